@@ -1,0 +1,23 @@
+cmake_minimum_required(VERSION 3.8)
+project(obb_fabric_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/FabricObb.msg"
+  "msg/FabricObbSeries.msg"
+  "msg/EndpointState.msg"
+  "msg/Obstacle.msg"
+  "msg/ObstacleArray.msg"
+  "msg/PlannedTrajectory.msg"
+  "srv/PredictFabricMotion.srv"
+  "action/PlanTransport.action"
+  "action/ExecuteTrajectory.action"
+  DEPENDENCIES std_msgs geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

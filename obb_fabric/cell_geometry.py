@@ -1,0 +1,54 @@
+"""The robot cell's fixed geometry, from the paper (section V), in SI units and base_link.
+
+Every component that needs the paper's start, goal, search area or obstacle cases reads them
+from here, so the digital twin, the planner and the trials agree by construction.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Endpoint start p_s and goal p_g [m, base_link] (paper V-B).
+START = np.array([0.350, 0.450, -1.000])
+GOAL = np.array([-0.250, 0.450, -1.000])
+#: Endpoint x velocity at the control point v_c^x [m/s] (paper V-B; negative: towards the goal).
+CONTROL_VELOCITY_X = -0.8
+#: Search area ABCD of the control point p_c: x and z ranges [m, base_link] (paper V-B).
+SEARCH_X = (-0.150, 0.250)
+SEARCH_Z = (-1.000, -0.920)
+#: Grid resolution of the control-point candidates [m] (paper V-C3: 25 candidates).
+SEARCH_DX = 0.100
+SEARCH_DZ = 0.020
+#: Safety margin d*_min [m] (paper V-C3: twice the largest std of the observed d_min).
+CLEARANCE_THRESHOLD = 0.0156
+#: Footprints of the paper's obstacles, x by y [m], and their height above the floor [m].
+OBSTACLE_A_SIZE = (0.200, 0.200)
+OBSTACLE_B_SIZE = (0.100, 0.100)
+OBSTACLE_HEIGHT = 0.950
+
+
+@dataclass(frozen=True)
+class ObstacleCase:
+    """One obstacle case in the robot working space (x-z plane) [m, base_link]."""
+
+    name: str
+    x_min: float
+    x_max: float
+    z_max: float
+    #: The control point the paper chose for this case [m, base_link] (None: not given).
+    paper_control: tuple | None = None
+
+    @property
+    def z_floor(self) -> float:
+        """Floor height under the obstacle [m, base_link]."""
+        return self.z_max - OBSTACLE_HEIGHT
+
+
+#: Table III of the paper, plus the obstacle of Fig. 10 (V-C3).
+PAPER_CASES = (
+    ObstacleCase('case1', 0.1746, 0.3821, -1.3483, (0.050, 0.450, -0.940)),
+    ObstacleCase('case2', 0.1487, 0.3580, -1.3479, (-0.150, 0.450, -0.940)),
+    ObstacleCase('case3', 0.1981, 0.2989, -1.3480, (-0.050, 0.450, -0.980)),
+    ObstacleCase('case4', 0.1566, 0.2562, -1.3485, (-0.150, 0.450, -0.960)),
+    ObstacleCase('fig10', 0.1755, 0.3727, -1.3481),
+)

@@ -1,0 +1,1 @@
+"""Point cloud to fabric OBB, obstacle top-surface segmentation, and their nodes."""

@@ -1,0 +1,1 @@
+"""Quintic trajectories, candidate search, clearance check and the transport planner node."""

@@ -1,0 +1,1 @@
+"""OBB-Transformer, OBB-LSTM, baselines, dataset, training, metrics and the inference node."""

@@ -1,0 +1,1 @@
+"""Digital twin of the robot cell: cloth physics, depth camera, robot, data collection."""
