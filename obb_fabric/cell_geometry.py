@@ -52,3 +52,17 @@ PAPER_CASES = (
     ObstacleCase('case4', 0.1566, 0.2562, -1.3485, (-0.150, 0.450, -0.960)),
     ObstacleCase('fig10', 0.1755, 0.3727, -1.3481),
 )
+
+
+# --- Clamp tool, fabric attachment and camera: not given by the paper; chosen for the twin
+# --- (docs/digital-twin.md says why). Perception uses the same numbers to cut the tool away.
+
+#: Clamp tool as a box relative to the endpoint: center offset and size [m, base_link axes].
+CLAMP_TOOL_OFFSET = np.array([0.030, 0.000, -0.025])
+CLAMP_TOOL_SIZE = np.array([0.080, 0.300, 0.050])
+#: Where the fabric's clamped top edge hangs from, relative to the endpoint [m, base_link axes].
+FABRIC_ATTACH_OFFSET = np.array([0.060, 0.000, -0.050])
+#: Depth camera pose in base_link: position [m] and orientation quaternion (x, y, z, w) of the
+#: optical frame (z forward, x right, y down).
+CAMERA_POSITION = np.array([-1.100, 0.450, -0.850])
+CAMERA_QUATERNION = np.array([0.5, -0.5, 0.5, -0.5])

@@ -1,7 +1,7 @@
 """The user CLI `obb-fabric`: one entry point, verbs contributed by each package.
 
-Each package's `cli.py` has `register(subparsers)`, which adds its verbs; a verb's parser sets
-`func(args) -> int`. Heavy imports (torch, open3d, rclpy) happen inside the verbs, so
+Each package's `cli.py` has `register(subparsers, bench)`, which adds its verbs to `subparsers`
+and its benchmarks to `bench` (the verbs of `obb-fabric bench`); a parser sets `func(args) -> int`. Heavy imports (torch, open3d, rclpy) happen inside the verbs, so
 `obb-fabric --help` stays fast.
 """
 
@@ -33,8 +33,11 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest='verb', metavar='VERB')
     version = subparsers.add_parser('version', help='print the version and exit')
     version.set_defaults(func=lambda args: print(f'obb-fabric {__version__}') or 0)
+    bench_parser = subparsers.add_parser(
+        'bench', help='benchmarks: each measures the project against its baseline in one run')
+    bench = bench_parser.add_subparsers(dest='bench', metavar='BENCH', required=True)
     for name in VERB_MODULES:
-        importlib.import_module(name).register(subparsers)
+        importlib.import_module(name).register(subparsers, bench)
     return parser
 
 

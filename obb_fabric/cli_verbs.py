@@ -1,5 +1,5 @@
 """Verbs of the shared package for the `obb-fabric` CLI (bring-up, bags)."""
 
 
-def register(subparsers) -> None:
-    """Add this package's verbs to the obb-fabric CLI."""
+def register(subparsers, bench) -> None:
+    """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""

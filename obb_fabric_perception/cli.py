@@ -1,5 +1,5 @@
 """Verbs of obb_fabric_perception for the `obb-fabric` CLI."""
 
 
-def register(subparsers) -> None:
-    """Add this package's verbs to the obb-fabric CLI."""
+def register(subparsers, bench) -> None:
+    """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""

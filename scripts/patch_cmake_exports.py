@@ -13,7 +13,8 @@ import sysconfig
 import numpy
 
 BUILD_PREFIX = re.compile(r'/opt/python/cp311-cp311/include/python3\.11')
-BUILD_NUMPY = re.compile(r'/opt/python/cp311-cp311/lib/python3\.11/site-packages/numpy/_core/include')
+BUILD_NUMPY = re.compile(
+    r'/opt/python/cp311-cp311/lib/python3\.11/site-packages/numpy/_core/include')
 
 
 def main(venv: str) -> int:
