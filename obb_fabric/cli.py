@@ -1,7 +1,8 @@
 """The user CLI `obb-fabric`: one entry point, verbs contributed by each package.
 
 Each package's `cli.py` has `register(subparsers, bench)`, which adds its verbs to `subparsers`
-and its benchmarks to `bench` (the verbs of `obb-fabric bench`); a parser sets `func(args) -> int`. Heavy imports (torch, open3d, rclpy) happen inside the verbs, so
+and its benchmarks to `bench` (the verbs of `obb-fabric bench`); a parser sets
+`func(args) -> int`. Heavy imports (torch, open3d, rclpy) happen inside the verbs, so
 `obb-fabric --help` stays fast.
 """
 
