@@ -1,0 +1,59 @@
+"""What every obb_fabric node's `main()` shares: parameters from YAML, spin, clean shutdown."""
+
+import sys
+from types import SimpleNamespace
+
+from obb_fabric.paths import config_dir
+
+
+def default_parameter_args() -> list[str]:
+    """Return `--params-file` arguments for every YAML file in config/, in name order.
+
+    Each file holds one node's parameters under its node name, so the same files serve a
+    console script, the in-process bring-up and the launch file.
+    """
+    args = []
+    for path in sorted(config_dir().glob('*.yaml')):
+        args += ['--params-file', str(path)]
+    return args
+
+
+def ros_args_with_defaults(args: list[str] | None) -> list[str]:
+    """Prepend the default parameter files to `args`, so that the user's --ros-args win."""
+    args = list(sys.argv if args is None else args)
+    program, rest = (args[:1], args[1:]) if args else ([], [])
+    return program + ['--ros-args', *default_parameter_args(), '--'] + rest
+
+
+def declare_parameters(node, specs: dict) -> SimpleNamespace:
+    """Declare `specs` = {name: (default, description)} on `node`; return their values.
+
+    The description should name the unit. Values come from the YAML files or the command
+    line when given there, else from the default.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+    values = {}
+    for name, (default, description) in specs.items():
+        descriptor = ParameterDescriptor(description=description)
+        values[name] = node.declare_parameter(name, default, descriptor).value
+    return SimpleNamespace(**values)
+
+
+def run(node_class, args: list[str] | None = None, multithreaded: bool = False) -> int:
+    """Init rclpy with the default parameters, spin one node until shutdown, clean up."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    rclpy.init(args=ros_args_with_defaults(args))
+    node = None
+    try:
+        node = node_class()
+        executor = MultiThreadedExecutor() if multithreaded else None
+        rclpy.spin(node, executor=executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
