@@ -1,0 +1,77 @@
+"""Non-learned predictors and the at-rest initial state.
+
+- `RigidPredictor`: the fabric hangs rigidly from the endpoint as in the last observed box
+  (which, before a transport, is the fabric at rest): that box translated with the endpoint.
+- `PhysicsPredictor`: the digital twin's cloth physics with nominal parameters (the paper's
+  mass-spring-damper baseline, V-C2).
+- `AT_REST` / `at_rest_observation`: the nominal box of fabric A hanging at rest, for callers
+  (planner, tests) that have no observed boxes yet.
+
+All in SI units, base_link; shapes as in obb_fabric_predictor.rollout.
+"""
+
+import numpy as np
+
+from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET
+from obb_fabric_predictor.rollout import WINDOW, check_rollout_inputs
+
+#: Nominal hanging height and width of fabric A [m] (paper V-A: 280 x 415 mm incl. the clamped
+#: part) and the apparent thickness of its box [m] (camera noise and slight curl).
+FABRIC_A_HEIGHT = 0.415
+FABRIC_A_WIDTH = 0.280
+AT_REST_THICKNESS = 0.005
+
+#: Fabric A at rest relative to the endpoint: S with the center given as an offset from the
+#: endpoint [m, base_link axes]; the box hangs straight down from the attach point (theta = pi/2,
+#: e_f^x = +z, so l_x is the height and l_y the width).
+AT_REST = np.array([
+    FABRIC_ATTACH_OFFSET[0], FABRIC_ATTACH_OFFSET[1], FABRIC_ATTACH_OFFSET[2] - FABRIC_A_HEIGHT / 2,
+    FABRIC_A_HEIGHT, FABRIC_A_WIDTH, AT_REST_THICKNESS, np.pi / 2,
+])
+
+
+def at_rest_observation(endpoint, window: int = WINDOW, at_rest=AT_REST):
+    """Observed boxes and endpoint states of a fabric hanging still under `endpoint` [m].
+
+    Returns (observed_S (window, 7), observed_pv (window, 6)) for `Predictor.rollout`; `at_rest`
+    is an S whose center is an offset from the endpoint (default: the nominal `AT_REST`).
+    """
+    endpoint = np.asarray(endpoint, dtype=np.float64)
+    state = np.asarray(at_rest, dtype=np.float64).copy()
+    state[:3] += endpoint
+    observed_pv = np.concatenate([endpoint, np.zeros(3)])
+    return np.tile(state, (window, 1)), np.tile(observed_pv, (window, 1))
+
+
+class RigidPredictor:
+    """The rigid-hanging baseline: the last observed box moves with the endpoint, unchanged.
+
+    Center = future endpoint + (last observed center - last observed endpoint); size and theta
+    stay those of the last observed box.
+    """
+
+    window = 1
+
+    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
+        """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout."""
+        observed_s, observed_pv, future_pv = check_rollout_inputs(
+            observed_s, observed_pv, future_pv, self.window)
+        last = observed_s[-1]
+        out = np.broadcast_to(last, future_pv.shape[:2] + (7,)).copy()
+        out[..., :3] = future_pv[..., :3] + (last[:3] - observed_pv[-1, :3])
+        return out
+
+
+class PhysicsPredictor:
+    """The twin's cloth physics with nominal parameters, as a predictor.
+
+    Not implemented yet: it needs a pure (rclpy-free) simulation API from obb_fabric_sim that
+    steps the sheet along a given endpoint trajectory and returns its box per camera frame.
+    """
+
+    window = 1
+
+    def __init__(self):
+        raise NotImplementedError(
+            "the 'physics' predictor needs obb_fabric_sim's pure simulation API, which has not "
+            "landed; use 'rigid' or a checkpoint")

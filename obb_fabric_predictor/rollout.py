@@ -1,0 +1,115 @@
+"""The rollout interface every fabric-motion predictor implements, and `load_predictor`.
+
+A predictor turns the last L observed fabric OBBs and endpoint states plus a batch of candidate
+future endpoint trajectories into predicted OBBs along each candidate (paper IV-B):
+
+    predictor.rollout(observed_S (L, 7), observed_pv (L, 6), future_pv (B, T, 6)) -> (B, T, 7)
+
+All arrays are numpy float64, SI units, base_link. S = (cx, cy, cz, lx, ly, lz, theta)
+(obb_fabric.obb); pv = (px, py, pz, vx, vy, vz) of the endpoint [m, m/s]. Rows are at the camera
+period `CAMERA_PERIOD`: observed_S[-1] holds at time t, future_pv[:, k] at t + (k + 1) *
+CAMERA_PERIOD. Every candidate starts from the same observed boxes; learned models iterate
+L-step windows to the end of the trajectory (`WindowedPredictor`).
+"""
+
+from typing import Protocol
+
+import numpy as np
+
+#: Camera period [s]: the depth camera runs at 13 Hz (paper V-A); every model step is one frame.
+CAMERA_PERIOD = 1.0 / 13.0
+#: Number of observed and predicted steps per window (paper V-B: L = 5).
+WINDOW = 5
+#: Dimensions of an OBB state S and of an endpoint state (p, v).
+STATE_DIM = 7
+PV_DIM = 6
+
+
+class Predictor(Protocol):
+    """Anything with the batched rollout below is a predictor (rigid, physics, learned)."""
+
+    #: Number of observed steps the predictor needs (L).
+    window: int
+
+    def rollout(self, observed_s: np.ndarray, observed_pv: np.ndarray,
+                future_pv: np.ndarray) -> np.ndarray:
+        """Predict (B, T, 7) OBBs along B candidate endpoint trajectories (B, T, 6)."""
+
+
+def check_rollout_inputs(observed_s, observed_pv, future_pv, window: int):
+    """Validate and convert rollout inputs; returns float64 arrays, future_pv always (B, T, 6).
+
+    A single trajectory (T, 6) is accepted and gets a batch axis. Raises ValueError naming the
+    offending argument when a shape is wrong or a value is not finite.
+    """
+    observed_s = np.asarray(observed_s, dtype=np.float64)
+    observed_pv = np.asarray(observed_pv, dtype=np.float64)
+    future_pv = np.asarray(future_pv, dtype=np.float64)
+    if future_pv.ndim == 2:
+        future_pv = future_pv[None]
+    if observed_s.ndim != 2 or observed_s.shape[1] != STATE_DIM or len(observed_s) < window:
+        raise ValueError(f'observed_S must be (L>={window}, {STATE_DIM}), got {observed_s.shape}')
+    if observed_pv.shape != (len(observed_s), PV_DIM):
+        raise ValueError(f'observed_pv must be ({len(observed_s)}, {PV_DIM}), '
+                         f'got {observed_pv.shape}')
+    if future_pv.ndim != 3 or future_pv.shape[2] != PV_DIM:
+        raise ValueError(f'future_pv must be (B, T, {PV_DIM}), got {future_pv.shape}')
+    for name, a in (('observed_S', observed_s), ('observed_pv', observed_pv),
+                    ('future_pv', future_pv)):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f'{name} holds non-finite values')
+    return observed_s[-window:], observed_pv[-window:], future_pv
+
+
+class WindowedPredictor:
+    """Batched rollout by iterating L-step windows, for any `step` model.
+
+    `step(past_s (B, L, 7), past_pv (B, L, 6), next_pv (B, L, 6)) -> (B, L, 7)` predicts the
+    next L boxes from the last L boxes and endpoint states and the next L endpoint states. The
+    predicted boxes feed the next window; the final window is padded with the last endpoint
+    state (the robot holds still at the goal) and cut to T.
+    """
+
+    def __init__(self, step, window: int = WINDOW):
+        self.step = step
+        self.window = window
+
+    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
+        """Predict (B, T, 7) OBBs; see the module docstring."""
+        observed_s, observed_pv, future_pv = check_rollout_inputs(
+            observed_s, observed_pv, future_pv, self.window)
+        n_batch, horizon, _ = future_pv.shape
+        n_windows = -(-horizon // self.window)
+        pad = n_windows * self.window - horizon
+        if pad:
+            future_pv = np.concatenate(
+                [future_pv, np.repeat(future_pv[:, -1:], pad, axis=1)], axis=1)
+        past_s = np.broadcast_to(observed_s, (n_batch, self.window, STATE_DIM))
+        past_pv = np.broadcast_to(observed_pv, (n_batch, self.window, PV_DIM))
+        out = np.empty((n_batch, n_windows * self.window, STATE_DIM))
+        for w in range(n_windows):
+            window = slice(w * self.window, (w + 1) * self.window)
+            next_pv = future_pv[:, window]
+            past_s = self.step(past_s, past_pv, next_pv)
+            past_pv = next_pv
+            out[:, window] = past_s
+        return out[:, :horizon]
+
+
+def load_predictor(spec: str, device: str = 'cpu') -> Predictor:
+    """Return the predictor named by `spec`.
+
+    'rigid': the fabric hanging rigidly from the endpoint (baselines.RigidPredictor);
+    'physics': the digital twin's cloth physics with nominal parameters;
+    anything else: the path of a checkpoint written by `obb-fabric train`.
+    Raises FileNotFoundError or ValueError with a clear message for a missing or incompatible
+    checkpoint.
+    """
+    if spec == 'rigid':
+        from obb_fabric_predictor.baselines import RigidPredictor
+        return RigidPredictor()
+    if spec == 'physics':
+        from obb_fabric_predictor.baselines import PhysicsPredictor
+        return PhysicsPredictor()
+    from obb_fabric_predictor.checkpoint import load_learned_predictor
+    return load_learned_predictor(spec, device=device)
