@@ -1,0 +1,67 @@
+"""Configuration of the learned predictors and of their training, as dataclasses.
+
+Defaults are the paper's (V-B) where it gives a value; the rest are this project's choices,
+named as such. A checkpoint stores its `ModelConfig` and `TrainConfig` as dicts.
+"""
+
+from dataclasses import dataclass, fields
+
+#: Model kinds `obb-fabric train --model` accepts.
+MODEL_KINDS = ('transformer', 'lstm')
+#: How the candidate trajectory's future endpoint motion enters the decoder (the paper is
+#: silent; docs/predictor.md): 'future' = decoder token k is (p, v) at t+k concatenated with a
+#: box state; 'none' = the decoder sees only the observed past (the ablation).
+CONDITIONINGS = ('future', 'none')
+
+
+@dataclass
+class ModelConfig:
+    """Architecture of OBB-Transformer or OBB-LSTM (paper III-B, V-B)."""
+
+    kind: str = 'transformer'
+    #: Observed and predicted steps per window L (paper: 5).
+    window: int = 5
+    conditioning: str = 'future'
+    # OBB-Transformer (paper: 8 heads, hidden 512, 2 + 2 layers, FF 2048, dropout 0.1).
+    d_model: int = 512
+    n_heads: int = 8
+    n_encoder_layers: int = 2
+    n_decoder_layers: int = 2
+    d_feedforward: int = 2048
+    dropout: float = 0.1
+    #: Transformer output: False = S directly (the paper), True = S_t + a learned change.
+    residual: bool = False
+    # OBB-LSTM (paper: hidden 8192, predicting the change of S per step).
+    lstm_hidden: int = 8192
+
+    def __post_init__(self):
+        """Reject unknown kinds and conditionings early, naming the choices."""
+        if self.kind not in MODEL_KINDS:
+            raise ValueError(f'model kind must be one of {MODEL_KINDS}, got {self.kind!r}')
+        if self.conditioning not in CONDITIONINGS:
+            raise ValueError(f'conditioning must be one of {CONDITIONINGS}, '
+                             f'got {self.conditioning!r}')
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation (paper: Adam, MSE, batch 512, at most 2000 epochs with early stopping)."""
+
+    batch_size: int = 512
+    max_epochs: int = 2000
+    #: Adam learning rate (not in the paper; this project's choice).
+    learning_rate: float = 3e-4
+    #: Stop after this many epochs without a better validation loss (not in the paper).
+    patience: int = 30
+    #: Stop after this much wall time [s] (0: no limit), to fit a CPU budget.
+    max_seconds: float = 0.0
+    seed: int = 0
+    #: CPU threads torch may use (the machine has 2 cores).
+    num_threads: int = 2
+
+
+def from_dict(cls, values: dict):
+    """Build dataclass `cls` from a dict, ignoring keys it does not have (older checkpoints)."""
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in values.items() if k in names})
+

@@ -1,0 +1,138 @@
+"""OBB-Transformer and OBB-LSTM (paper III-B, Figs 4-5), in one file.
+
+Both map one window to the next:
+
+    forward(past_s (B, L, 7), past_pv (B, L, 6), next_pv (B, L, 6)) -> next_s (B, L, 7)
+
+in SI units, base_link: the last L observed (or predicted) boxes S and endpoint states
+(p, v), and the endpoint states of the next L camera frames along the candidate trajectory, give
+the boxes of those next L frames. Inputs are standardised inside the model by the dataset's mean
+and standard deviation, kept as buffers so a checkpoint carries its own normalisation.
+
+How the future endpoint motion enters (the paper is silent; ModelConfig.conditioning):
+- 'future' (default): decoder token k = (p_{t+k}, v_{t+k}) concatenated with a box state -- for
+  the Transformer the last observed box S_t (all L outputs in one pass, no autoregression), for
+  the LSTM its own previous prediction S_{t+k-1} (it steps anyway).
+- 'none' (ablation): the decoder sees no future motion -- the Transformer's decoder tokens are
+  the observed tokens (p, v, S)_{t-L+1..t}, the LSTM's decoder input is its previous box only.
+
+The paper removes embedding and positional encoding "because the inputs and outputs are aligned
+and sequential"; a linear projection of the 13 input features to d_model is still needed (it is
+not an embedding table). Order within the decoder comes from its causal mask.
+"""
+
+import torch
+from torch import nn
+
+from obb_fabric_predictor.config import ModelConfig
+
+STATE_DIM = 7
+PV_DIM = 6
+TOKEN_DIM = STATE_DIM + PV_DIM
+
+
+class Normalizer(nn.Module):
+    """Per-feature standardisation of S, (p, v) and the per-step change of S (buffers)."""
+
+    def __init__(self):
+        super().__init__()
+        for name, dim in (('s', STATE_DIM), ('pv', PV_DIM), ('ds', STATE_DIM)):
+            self.register_buffer(f'{name}_mean', torch.zeros(dim))
+            self.register_buffer(f'{name}_std', torch.ones(dim))
+
+    def fit(self, states, pvs, deltas) -> None:
+        """Set the statistics from training arrays (..., 7), (..., 6), (..., 7) [SI]."""
+        for name, x in (('s', states), ('pv', pvs), ('ds', deltas)):
+            x = torch.as_tensor(x, dtype=torch.float32).reshape(-1, x.shape[-1])
+            getattr(self, f'{name}_mean').copy_(x.mean(0))
+            # A feature that never varies (e.g. y at 2D) must not blow up.
+            getattr(self, f'{name}_std').copy_(x.std(0).clamp_min(1e-4))
+
+    def norm(self, name: str, x):
+        """Standardise x with the statistics of `name` ('s', 'pv' or 'ds')."""
+        return (x - getattr(self, f'{name}_mean')) / getattr(self, f'{name}_std')
+
+    def denorm(self, name: str, x):
+        """Undo `norm`."""
+        return x * getattr(self, f'{name}_std') + getattr(self, f'{name}_mean')
+
+
+class OBBTransformer(nn.Module):
+    """Encoder-decoder Transformer over aligned (p, v, S) tokens (paper Fig. 5)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.normalizer = Normalizer()
+        self.encoder_in = nn.Linear(TOKEN_DIM, cfg.d_model)
+        self.decoder_in = nn.Linear(TOKEN_DIM, cfg.d_model)
+        self.transformer = nn.Transformer(
+            d_model=cfg.d_model, nhead=cfg.n_heads, num_encoder_layers=cfg.n_encoder_layers,
+            num_decoder_layers=cfg.n_decoder_layers, dim_feedforward=cfg.d_feedforward,
+            dropout=cfg.dropout, batch_first=True)
+        self.head = nn.Linear(cfg.d_model, STATE_DIM)
+        mask = nn.Transformer.generate_square_subsequent_mask(cfg.window)
+        self.register_buffer('causal_mask', mask, persistent=False)
+
+    def forward(self, past_s, past_pv, next_pv):
+        """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
+        n = self.normalizer
+        s, pv = n.norm('s', past_s), n.norm('pv', past_pv)
+        past = torch.cat([pv, s], -1)
+        if self.cfg.conditioning == 'future':
+            last = s[:, -1:].expand(-1, next_pv.shape[1], -1)
+            target = torch.cat([n.norm('pv', next_pv), last], -1)
+        else:
+            target = past
+        length = target.shape[1]
+        out = self.transformer(self.encoder_in(past), self.decoder_in(target),
+                               tgt_mask=self.causal_mask[:length, :length], tgt_is_causal=True)
+        out = self.head(out)
+        if self.cfg.residual:
+            out = out + s[:, -1:]
+        return n.denorm('s', out)
+
+
+class OBBLSTM(nn.Module):
+    """LSTM over the observed tokens, then stepping the future predicting ΔS (paper Fig. 4).
+
+    One LSTM cell runs over the L observed tokens (p, v, S)_{t-L+1..t} and then on over the L
+    future steps: the input of step k is (p, v)_{t+k} (zeros under conditioning 'none') with the
+    box S_{t+k-1} (S_t observed, then its own predictions); a linear layer turns the hidden
+    state into ΔS_{t+k-1}, and S_{t+k} = S_{t+k-1} + ΔS_{t+k-1}.
+    """
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.normalizer = Normalizer()
+        self.cell = nn.LSTMCell(TOKEN_DIM, cfg.lstm_hidden)
+        self.head = nn.Linear(cfg.lstm_hidden, STATE_DIM)
+
+    def forward(self, past_s, past_pv, next_pv):
+        """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
+        n = self.normalizer
+        s, pv = n.norm('s', past_s), n.norm('pv', past_pv)
+        state = None
+        for k in range(s.shape[1]):
+            state = self.cell(torch.cat([pv[:, k], s[:, k]], -1), state)
+        future_pv = n.norm('pv', next_pv)
+        if self.cfg.conditioning == 'none':
+            future_pv = torch.zeros_like(future_pv)
+        box = past_s[:, -1]
+        out = []
+        for k in range(next_pv.shape[1]):
+            state = self.cell(torch.cat([future_pv[:, k], n.norm('s', box)], -1), state)
+            box = box + n.denorm('ds', self.head(state[0]))
+            out.append(box)
+        return torch.stack(out, 1)
+
+
+def build_model(cfg: ModelConfig) -> nn.Module:
+    """Return an untrained OBBTransformer or OBBLSTM for `cfg`."""
+    return OBBTransformer(cfg) if cfg.kind == 'transformer' else OBBLSTM(cfg)
+
+
+def parameter_count(model: nn.Module) -> int:
+    """Return the number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)

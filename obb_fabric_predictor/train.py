@@ -1,0 +1,110 @@
+"""Training of OBB-Transformer / OBB-LSTM on a FabricDataset (paper V-B).
+
+Adam on the mean squared error of the standardised box states of each L-step window, batch 512,
+early stopping on the validation loss (the best epoch's weights are kept), seeded, a tqdm bar
+per run. `init` fine-tunes an existing model (the paper's 20 trials of a new fabric): its
+architecture and normalisation are kept, only the weights move.
+"""
+
+import copy
+import time
+
+import numpy as np
+import torch
+
+from obb_fabric_predictor.config import ModelConfig, TrainConfig
+from obb_fabric_predictor.dataset import FabricDataset, Windows
+from obb_fabric_predictor.model import build_model
+
+
+def _tensors(windows: Windows, device) -> list[torch.Tensor]:
+    return [torch.as_tensor(a, dtype=torch.float32, device=device)
+            for a in (windows.past_s, windows.past_pv, windows.next_pv, windows.next_s)]
+
+
+def fit_normalizer(model, dataset: FabricDataset) -> None:
+    """Set the model's input statistics from the training split's frames."""
+    train = dataset.trajectory_ids('train')
+    rows = np.isin(dataset.traj, train)
+    deltas = [np.diff(dataset.state[seg], axis=0) for seg in dataset.segments('train')]
+    model.normalizer.fit(dataset.state[rows], dataset.pv[rows],
+                         np.concatenate(deltas) if deltas else np.zeros((1, 7)))
+
+
+def window_loss(model, batch) -> torch.Tensor:
+    """MSE of the predicted boxes against the targets, in standardised units."""
+    past_s, past_pv, next_pv, next_s = batch
+    predicted = model(past_s, past_pv, next_pv)
+    std = model.normalizer.s_std
+    return torch.mean(((predicted - next_s) / std) ** 2)
+
+
+@torch.no_grad()
+def evaluate_loss(model, tensors, batch_size: int) -> float:
+    """Mean window loss over all windows (eval mode, no dropout)."""
+    model.eval()
+    n = len(tensors[0])
+    total = 0.0
+    for i in range(0, n, batch_size):
+        batch = [t[i:i + batch_size] for t in tensors]
+        total += window_loss(model, batch).item() * len(batch[0])
+    return total / max(n, 1)
+
+
+def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
+          train_config: TrainConfig | None = None, init_model=None, device: str = 'cpu',
+          progress: bool = True):
+    """Train a model; returns (best model in eval mode, history list of per-epoch dicts).
+
+    Validation windows come from the 'val' split; without one the training loss decides
+    early stopping (the history says so).
+    """
+    from tqdm import tqdm
+    train_config = train_config or TrainConfig()
+    torch.set_num_threads(train_config.num_threads)
+    torch.manual_seed(train_config.seed)
+    rng = np.random.default_rng(train_config.seed)
+    if init_model is not None:
+        model = copy.deepcopy(init_model)
+    else:
+        model = build_model(model_config or ModelConfig())
+        fit_normalizer(model, dataset)
+    model.to(device)
+    window = model.cfg.window
+    train_t = _tensors(dataset.windows('train', window), device)
+    if len(train_t[0]) == 0:
+        raise ValueError(f'no training window of {2 * window} consecutive frames')
+    val_windows = dataset.windows('val', window)
+    val_t = _tensors(val_windows, device) if len(val_windows) else None
+    optimizer = torch.optim.Adam(model.parameters(), lr=train_config.learning_rate)
+    best, best_loss, stale, history = None, float('inf'), 0, []
+    started = time.monotonic()
+    bar = tqdm(range(train_config.max_epochs), desc=f'train {model.cfg.kind}',
+               disable=not progress)
+    for epoch in bar:
+        model.train()
+        order = torch.as_tensor(rng.permutation(len(train_t[0])), device=device)
+        total = 0.0
+        for i in range(0, len(order), train_config.batch_size):
+            batch = [t[order[i:i + train_config.batch_size]] for t in train_t]
+            loss = window_loss(model, batch)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(batch[0])
+        train_loss = total / len(order)
+        val_loss = (evaluate_loss(model, val_t, train_config.batch_size) if val_t is not None
+                    else train_loss)
+        history.append({'epoch': epoch, 'train_loss': train_loss, 'val_loss': val_loss,
+                        'seconds': time.monotonic() - started,
+                        'val_split': val_t is not None})
+        bar.set_postfix(train=f'{train_loss:.4f}', val=f'{val_loss:.4f}')
+        if val_loss < best_loss:
+            best, best_loss, stale = copy.deepcopy(model.state_dict()), val_loss, 0
+        else:
+            stale += 1
+        if stale >= train_config.patience or (
+                train_config.max_seconds and time.monotonic() - started > train_config.max_seconds):
+            break
+    model.load_state_dict(best)
+    return model.eval(), history
