@@ -13,7 +13,7 @@ import re
 import sys
 
 import yaml
-from mcap.reader import NonSeekingReader
+from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, Writer
 from rclpy.serialization import deserialize_message, serialize_message
 
@@ -124,7 +124,7 @@ def qos_name(metadata: dict) -> str:
 class BagWriter:
     """Write ROS 2 messages to an MCAP bag; use as a context manager."""
 
-    def __init__(self, path, chunk_size: int = 4 * 1024 * 1024):
+    def __init__(self, path, chunk_size: int = 1024 * 1024):
         """Open `path` for writing (zstd-compressed chunks of `chunk_size` bytes)."""
         self.path = pathlib.Path(path)
         self._file = open(self.path, 'wb')  # noqa: SIM115 (closed in close())
@@ -191,27 +191,43 @@ class BagReader:
         with open(self.path, 'rb') as f:
             reader = NonSeekingReader(f, validate_crcs=True)
             try:
-                for schema, channel, message in reader.iter_messages(topics=topics):
+                for schema, channel, message in reader.iter_messages(topics=topics,
+                                                                     log_time_order=False):
                     count += 1
                     yield schema, channel, message
             except Exception as error:  # noqa: BLE001 (any decoder failure = unreadable bag)
                 raise BagError(f'{self.path}: unreadable after {count} messages '
                                f'({type(error).__name__}: {error})') from error
 
-    def topics(self) -> dict[str, str]:
-        """Return {topic: 'pkg/msg/Type'} of every channel (reads the whole file)."""
-        found = {}
-        for schema, channel, _ in self._records():
-            found.setdefault(channel.topic, schema.name)
-        return found
-
     def channels(self) -> dict[str, dict]:
-        """Return {topic: {'type': ..., 'qos': 'sensor'|'reliable'|'latched'}}."""
+        """Return {topic: {'type': 'pkg/msg/Type', 'qos': 'sensor'|'reliable'|'latched'}}.
+
+        From the summary section when the file has one, else by scanning the file.
+        """
+        summary = None
+        with open(self.path, 'rb') as f:
+            try:
+                summary = SeekingReader(f).get_summary()
+            except Exception:  # noqa: BLE001 (truncated: no footer or summary; scan instead)
+                summary = None
+        if summary is not None:
+            pairs = [(summary.schemas[c.schema_id], c) for c in summary.channels.values()]
+        else:
+            pairs = []
+            try:
+                for schema, channel, _ in self._records():
+                    pairs.append((schema, channel))
+            except BagError:
+                pass  # the channels seen before the damage; messages() reports the error
         found = {}
-        for schema, channel, _ in self._records():
+        for schema, channel in pairs:
             found.setdefault(channel.topic, {'type': schema.name,
                                              'qos': qos_name(channel.metadata)})
         return found
+
+    def topics(self) -> dict[str, str]:
+        """Return {topic: 'pkg/msg/Type'} of every channel."""
+        return {topic: info['type'] for topic, info in self.channels().items()}
 
     def raw_messages(self, topics=None):
         """Yield (topic, type_name, cdr_bytes, log_time_ns) without deserializing."""

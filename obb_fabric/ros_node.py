@@ -18,11 +18,14 @@ def default_parameter_args() -> list[str]:
     return args
 
 
-def ros_args_with_defaults(args: list[str] | None) -> list[str]:
-    """Prepend the default parameter files to `args`, so that the user's --ros-args win."""
+def ros_args_with_defaults(args: list[str] | None, extra: list[str] = ()) -> list[str]:
+    """Prepend the default parameter files (then `extra` ROS args) to `args`.
+
+    The user's own --ros-args come later, so they win over the YAML files.
+    """
     args = list(sys.argv if args is None else args)
     program, rest = (args[:1], args[1:]) if args else ([], [])
-    return program + ['--ros-args', *default_parameter_args(), '--'] + rest
+    return program + ['--ros-args', *default_parameter_args(), *extra, '--'] + rest
 
 
 def declare_parameters(node, specs: dict) -> SimpleNamespace:

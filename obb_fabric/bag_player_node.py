@@ -1,0 +1,97 @@
+"""Node `bag_player`: replays an MCAP bag onto its topics with the recorded QoS and timing.
+
+Publishes each topic with the QoS recorded in the bag (a latched topic stays latched),
+serialized bytes as recorded (no re-encoding), and /clock at the bag's time. A truncated or
+corrupt bag is played up to its last readable message and the error is logged.
+"""
+
+import threading
+
+from rclpy.node import Node
+
+from obb_fabric.bag import BagError, BagReader, message_class
+from obb_fabric.playback import PlaybackOptions, play
+from obb_fabric.qos import PROFILES
+from obb_fabric.ros_node import declare_parameters, run
+
+
+class BagPlayerNode(Node):
+    """Replay `bag_path` in a background thread; /clock follows the bag's log times."""
+
+    def __init__(self):
+        """Read the parameters, open the bag and start playing."""
+        super().__init__('bag_player')
+        self.params = declare_parameters(self, {
+            'bag_path': ('', 'MCAP bag to replay (a file path)'),
+            'rate': (1.0, 'playback rate factor (1.0 = recorded timing) [-]'),
+            'loop': (False, 'start again from the beginning when the bag ends'),
+            'start_offset': (0.0, 'skip the first seconds of the bag [s]'),
+            'topics': ([''], 'topics to replay; [""] = all'),
+            'publish_clock': (True, 'publish rosgraph_msgs/Clock at the bag time on /clock'),
+        })
+        self.finished = threading.Event()
+        self.published = 0
+        self._stop = threading.Event()
+        self._topic_publishers = {}
+        self._clock_publisher = None
+        try:
+            self._reader = BagReader(self.params.bag_path)
+            self._channels = self._reader.channels()
+        except BagError as error:
+            self.get_logger().error(f'cannot play: {error}')
+            self.finished.set()
+            return
+        self._options = PlaybackOptions(
+            rate=self.params.rate, start_offset=self.params.start_offset,
+            topics=tuple(t for t in self.params.topics if t))
+        if self.params.publish_clock:
+            from rosgraph_msgs.msg import Clock
+            self._clock_publisher = self.create_publisher(Clock, '/clock', 10)
+        for topic, info in self._channels.items():
+            if not self._options.topics or topic in self._options.topics:
+                self._topic_publishers[topic] = self.create_publisher(
+                    message_class(info['type']), topic, PROFILES[info['qos']])
+        self.get_logger().info(f'playing {self.params.bag_path}: {sorted(self._topic_publishers)}')
+        self._thread = threading.Thread(target=self._play, daemon=True)
+        self._thread.start()
+
+    def _publish(self, topic, _type_name, data, _log_time):
+        self._topic_publishers[topic].publish(data)
+
+    def _publish_clock(self, log_time_ns: int):
+        from rosgraph_msgs.msg import Clock
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(log_time_ns), 1_000_000_000)
+        self._clock_publisher.publish(msg)
+
+    def _play(self):
+        try:
+            self._play_loop()
+        except Exception as error:  # noqa: BLE001 (log it; the node keeps running)
+            self.get_logger().error(f'playback failed: {type(error).__name__}: {error}')
+        finally:
+            self.finished.set()
+
+    def _play_loop(self):
+        clock = self._publish_clock if self._clock_publisher is not None else None
+        while not self._stop.is_set():
+            count, error = play(self._reader, self._options, self._publish, clock,
+                                sleep=self._stop.wait, should_stop=self._stop.is_set)
+            self.published += count
+            if error:
+                self.get_logger().error(f'bag ended early after {count} messages: {error}')
+            if error or not self.params.loop or count == 0:
+                break
+        self.get_logger().info(f'playback finished: {self.published} messages')
+
+    def destroy_node(self):
+        """Stop the playback thread, then destroy the node."""
+        self._stop.set()
+        if getattr(self, '_thread', None) is not None:
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args=None):
+    """Run the bag player until Ctrl-C."""
+    return run(BagPlayerNode, args)
