@@ -1,0 +1,187 @@
+"""The transport planner (paper IV-B) and the naive lift-move-lower baseline (V-C3).
+
+The planner predicts the fabric along every candidate, keeps the safe ones, picks the shortest.
+
+Each candidate trajectory is sampled at the camera period (the predictor's step) from one period
+after the start until `settle_time` after the goal (the fabric keeps swinging after the stop);
+the predicted boxes, preceded by the last observed box, are checked against the obstacles by
+`clearance.clearance`. A candidate is safe when its predicted d_min > d*_min; the plan is the
+safe candidate with the shortest path (ties: the lower one). With no safe candidate the result
+says so and names the candidate with the largest d_min.
+
+The predictor is any object with `window` (L) and `rollout(observed_S (L, 7), observed_pv (L, 6),
+future_pv (B, T, 6)) -> (B, T, 7)` (obb_fabric_predictor.rollout). Units: SI, base_link.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, CONTROL_VELOCITY_X
+from obb_fabric.obb import obb_corners_3d
+from obb_fabric_planner.clearance import Clearance, clearance
+from obb_fabric_planner.trajectory import TransportTrajectory
+from obb_fabric_predictor.baselines import at_rest_observation
+from obb_fabric_predictor.rollout import CAMERA_PERIOD
+
+#: Time the prediction runs on after the robot stops at the goal [s].
+SETTLE_TIME = 0.5
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Planner parameters: v_c^x [m/s], d*_min [m], prediction period and settle time [s].
+
+    batch_size: candidates per predictor call (0: all at once; 1: a per-candidate loop).
+    planar: enforce eq. 9 in full (2D); False for the 3D scenario.
+    """
+
+    control_velocity_x: float = CONTROL_VELOCITY_X
+    clearance_threshold: float = CLEARANCE_THRESHOLD
+    prediction_period: float = CAMERA_PERIOD
+    settle_time: float = SETTLE_TIME
+    batch_size: int = 0
+    planar: bool = True
+
+
+@dataclass
+class Plan:
+    """The outcome of one planning run over B candidates.
+
+    success: a candidate is safe; chosen: index of the plan (or, when none is safe, of the
+    closest candidate); predicted (B, K + 1, 7): the last observed box then the predicted boxes
+    at `prediction_times` (K + 1,) [s from the start].
+    """
+
+    success: bool
+    message: str
+    candidates: TransportTrajectory
+    path_lengths: np.ndarray
+    max_heights: np.ndarray
+    clearance: Clearance
+    safe: np.ndarray
+    chosen: int
+    predicted: np.ndarray
+    prediction_times: np.ndarray
+    settings: PlannerSettings = field(default_factory=PlannerSettings)
+
+    @property
+    def trajectory(self) -> TransportTrajectory:
+        """The chosen (or closest) trajectory."""
+        return self.candidates[self.chosen]
+
+    @property
+    def d_min(self) -> float:
+        """Predicted d_min of the chosen (or closest) candidate [m]."""
+        return float(self.clearance.d_min[self.chosen])
+
+    def table(self) -> list:
+        """Return one dict per candidate: p_c [m], path length [m], height [m], d_min [m], safe."""
+        return [{'index': i, 'control': self.candidates.control[i].tolist(),
+                 'path_length': float(self.path_lengths[i]),
+                 'max_height': float(self.max_heights[i]),
+                 'd_min': float(self.clearance.d_min[i]), 'safe': bool(self.safe[i])}
+                for i in range(len(self.candidates))]
+
+
+def prediction_times(duration: float, period: float, settle_time: float) -> np.ndarray:
+    """Return the predicted steps' times k * period, k = 1 .. K, up to duration + settle [s]."""
+    count = int(np.ceil((duration + settle_time) / period - 1e-9))
+    return period * np.arange(1, count + 1)
+
+
+def future_endpoint(candidates: TransportTrajectory, times) -> np.ndarray:
+    """Return the endpoint states (B, T, 6) = (p [m], v [m/s]) of the candidates at `times`."""
+    positions, velocities, _ = candidates.sample(times)
+    return np.concatenate([positions, velocities], axis=-1)
+
+
+def _predict(predictor, observed_s, observed_pv, future_pv, batch_size, progress):
+    """Run the predictor over all candidates in chunks of `batch_size` (0: one call)."""
+    total = len(future_pv)
+    size = total if batch_size <= 0 else batch_size
+    chunks = []
+    for begin in range(0, total, size):
+        chunks.append(predictor.rollout(observed_s, observed_pv, future_pv[begin:begin + size]))
+        if progress is not None:
+            progress(min(begin + size, total), total)
+    return np.concatenate(chunks)
+
+
+def _clearance(states, obstacles, batch_size) -> Clearance:
+    """Clearance of all candidates, in chunks of `batch_size` like the prediction."""
+    size = len(states) if batch_size <= 0 else batch_size
+    parts = [clearance(states[i:i + size], obstacles) for i in range(0, len(states), size)]
+    return Clearance(*(np.concatenate(values) for values in zip(*(
+        (p.d_min, p.collides, p.closest_step, p.closest_obstacle) for p in parts), strict=True)))
+
+
+def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
+                   settings: PlannerSettings = PlannerSettings(), progress=None) -> Plan:
+    """Plan the transport from `start` to `goal` over the control points `controls` (B, 3) [m].
+
+    obstacles: clearance.BoxObstacle sequence; observed: (observed_S (L, 7), observed_pv (L, 6))
+    with the robot at `start`, or None for the fabric at rest under `start`
+    (obb_fabric_predictor.baselines.at_rest_observation); progress(evaluated, total): called
+    after each predictor call. Raises TrajectoryConstraintError for a candidate that violates
+    eq. 9.
+    """
+    candidates = TransportTrajectory(start, np.atleast_2d(controls), goal,
+                                     settings.control_velocity_x, settings.planar)
+    if observed is None:
+        observed = at_rest_observation(candidates.start, window=max(predictor.window, 1))
+    observed_s, observed_pv = (np.asarray(a, dtype=float) for a in observed)
+    times = prediction_times(candidates.duration, settings.prediction_period,
+                             settings.settle_time)
+    predicted = _predict(predictor, observed_s, observed_pv, future_endpoint(candidates, times),
+                         settings.batch_size, progress)
+    first = np.broadcast_to(observed_s[-1], (len(predicted), 1, 7))
+    predicted = np.concatenate([first, predicted], axis=1)
+    result = _clearance(predicted, obstacles, settings.batch_size)
+    lengths = candidates.path_length()
+    heights = candidates.max_height()
+    safe = result.d_min > settings.clearance_threshold
+    threshold_mm = settings.clearance_threshold * 1000
+    if safe.any():
+        order = np.lexsort((heights, np.where(safe, lengths, np.inf)))
+        chosen = int(order[0])
+        message = (f'{int(safe.sum())} of {len(safe)} candidates clear d*_min = '
+                   f'{threshold_mm:.1f} mm; the shortest path is {lengths[chosen] * 1000:.1f} mm')
+    else:
+        chosen = int(np.argmax(result.d_min))
+        message = (f'no candidate clears d*_min = {threshold_mm:.1f} mm: the closest, p_c = '
+                   f'{_mm(candidates.control[chosen])} mm, has d_min = '
+                   f'{result.d_min[chosen] * 1000:.1f} mm')
+    return Plan(bool(safe.any()), message, candidates, lengths, heights, result, safe, chosen,
+                predicted, np.concatenate([[0.0], times]), settings)
+
+
+def _mm(point) -> str:
+    """Format a point [m] as '(x, y, z)' in mm."""
+    return '(' + ', '.join(f'{v * 1000:.1f}' for v in point) + ')'
+
+
+@dataclass(frozen=True)
+class NaiveTransport:
+    """The naive transport: lift to `height`, move across, lower (paper V-C3) [m, base_link]."""
+
+    height: float
+    path_length: float
+    waypoints: np.ndarray
+
+
+def naive_transport(start, goal, obstacles, rest_box,
+                    clearance_threshold: float = CLEARANCE_THRESHOLD) -> NaiveTransport:
+    """Return the lowest naive transport whose still-hanging fabric clears every obstacle top.
+
+    rest_box: the fabric's box (7,) hanging at rest under `start`; the fabric is assumed to hang
+    like that all the way (the naive method ignores its swing), so its lowest corner must pass
+    d*_min above the highest obstacle top.
+    """
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    hang = start[2] - obb_corners_3d(np.asarray(rest_box, dtype=float))[:, 2].min()
+    tops = [o.z_max for o in obstacles]
+    height = max([start[2], goal[2]] + [top + clearance_threshold + hang for top in tops])
+    waypoints = np.array([start, [start[0], start[1], height], [goal[0], goal[1], height], goal])
+    length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+    return NaiveTransport(float(height), length, waypoints)

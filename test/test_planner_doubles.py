@@ -1,0 +1,58 @@
+"""Test doubles of the planner tests (no tests here): a fabric that swings in the air stream.
+
+`SwingPredictor` is a stand-in for a trained model until one lands: the fabric is a flat plate
+hinged at its top edge, tilted towards the trailing side by the quasi-static balance of air
+drag and weight, 0.5 rho C_n A v^2 cos^2(phi) = m g sin(phi), reached with a first-order lag.
+Not a physics model: C_n = 2.0 (not the flat plate's 1.2, which gives 37 deg at 0.8 m/s) makes
+it swing about 46 deg, as the transient swing with inertia can, so that Table III's obstacles
+are passable by some but not all of the 25 candidates with a margin the tests can rely on.
+"""
+
+import numpy as np
+
+from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET
+from obb_fabric_predictor.baselines import AT_REST, FABRIC_A_HEIGHT, FABRIC_A_WIDTH
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, check_rollout_inputs
+
+AIR_DENSITY = 1.2
+NORMAL_COEFFICIENT = 2.0
+FABRIC_A_MASS = 0.05 * FABRIC_A_HEIGHT * FABRIC_A_WIDTH
+
+
+def equilibrium_tilt(speed, area=FABRIC_A_HEIGHT * FABRIC_A_WIDTH, mass=FABRIC_A_MASS):
+    """Return the steady tilt phi [rad] of the hinged plate at `speed` [m/s] (vectorized)."""
+    ratio = 0.5 * AIR_DENSITY * NORMAL_COEFFICIENT * area * np.square(speed) / (mass * 9.81)
+    # ratio cos^2 = sin  <=>  ratio s^2 + s - ratio = 0, s = sin(phi) in [0, 1).
+    safe = np.maximum(ratio, 1e-12)
+    sine = (-1 + np.sqrt(1 + 4 * safe**2)) / (2 * safe)
+    return np.arcsin(np.where(ratio > 1e-12, sine, 0.0))
+
+
+class SwingPredictor:
+    """Fabric A as a lagged quasi-static hinged plate swinging in the x-z plane."""
+
+    window = 1
+
+    def __init__(self, time_constant=0.1, period=CAMERA_PERIOD):
+        self.time_constant = time_constant
+        self.period = period
+
+    def rollout(self, observed_s, observed_pv, future_pv):
+        """Predict (B, T, 7) boxes along (B, T, 6) endpoint states."""
+        _, _, future_pv = check_rollout_inputs(observed_s, observed_pv, future_pv, self.window)
+        velocity_x = future_pv[..., 3]
+        target = equilibrium_tilt(np.abs(velocity_x)) * np.sign(-velocity_x)
+        gain = 1 - np.exp(-self.period / self.time_constant)
+        tilt = np.zeros(target.shape)
+        previous = np.zeros(target.shape[0])
+        for k in range(target.shape[1]):
+            previous = previous + gain * (target[:, k] - previous)
+            tilt[:, k] = previous
+        attach = future_pv[..., :3] + FABRIC_ATTACH_OFFSET
+        half = FABRIC_A_HEIGHT / 2
+        out = np.broadcast_to(AT_REST, tilt.shape + (7,)).copy()
+        out[..., 0] = attach[..., 0] + half * np.sin(tilt)
+        out[..., 1] = attach[..., 1]
+        out[..., 2] = attach[..., 2] - half * np.cos(tilt)
+        out[..., 6] = np.pi / 2 + tilt
+        return out

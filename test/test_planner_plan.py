@@ -1,0 +1,138 @@
+"""Candidate grids, planning over Table III's obstacles, clean failure, naive baseline, 3D."""
+
+import numpy as np
+import pytest
+from test_planner_doubles import SwingPredictor
+
+from obb_fabric.cell_geometry import (
+    CLEARANCE_THRESHOLD,
+    FABRIC_ATTACH_OFFSET,
+    GOAL,
+    PAPER_CASES,
+    START,
+)
+from obb_fabric_planner.candidates import (
+    TSHIRT_SCENARIO,
+    SearchAreaError,
+    box_candidates,
+    grid_candidates,
+)
+from obb_fabric_planner.clearance import BoxObstacle
+from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
+from obb_fabric_predictor.baselines import AT_REST, RigidPredictor, at_rest_observation
+
+
+def case_obstacle(case):
+    return BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor)
+
+
+def rest_box_at_start():
+    box = AT_REST.copy()
+    box[:3] += START
+    return box
+
+
+def test_paper_grid_has_25_candidates_over_abcd():
+    controls = grid_candidates()
+    assert controls.shape == (25, 3)
+    np.testing.assert_allclose(np.unique(controls[:, 0]), [-0.15, -0.05, 0.05, 0.15, 0.25])
+    np.testing.assert_allclose(np.unique(controls[:, 2]), [-1.0, -0.98, -0.96, -0.94, -0.92])
+    np.testing.assert_allclose(controls[:, 1], START[1])
+
+
+def test_ten_times_finer_grid():
+    assert grid_candidates(dx=0.01, dz=0.002).shape == (41 * 41, 3)
+
+
+@pytest.mark.parametrize(('kwargs', 'constraint'), [
+    ({'x_range': (-0.15, 0.40)}, 'eq10a'),
+    ({'x_range': (-0.30, 0.25)}, 'eq10a'),
+    ({'z_max': -1.02}, 'eq10b'),
+])
+def test_search_area_violations(kwargs, constraint):
+    with pytest.raises(SearchAreaError, match=constraint):
+        grid_candidates(**kwargs)
+
+
+@pytest.mark.parametrize('case', PAPER_CASES, ids=lambda case: case.name)
+def test_plan_over_table_iii_is_safe_and_shorter_than_naive(case):
+    obstacles = [case_obstacle(case)]
+    plan = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), obstacles)
+    assert plan.success, plan.message
+    assert plan.d_min > CLEARANCE_THRESHOLD
+    # The problem is the paper's: the straight candidates (p_c^z = p_s^z) collide, not all clear.
+    straight = plan.candidates.control[:, 2] == START[2]
+    assert np.all(plan.clearance.collides[straight])
+    assert 0 < plan.safe.sum() < 25
+    assert plan.path_lengths[plan.chosen] == pytest.approx(plan.path_lengths[plan.safe].min())
+    naive = naive_transport(START, GOAL, obstacles, rest_box_at_start())
+    assert plan.path_lengths[plan.chosen] < naive.path_length
+    assert plan.max_heights[plan.chosen] < naive.height
+
+
+def test_impossible_obstacle_fails_cleanly_with_the_closest_candidate():
+    wall = [BoxObstacle(x_min=0.0, x_max=0.1, z_max=-1.05)]
+    plan = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), wall)
+    assert not plan.success
+    assert 'no candidate' in plan.message
+    assert not plan.safe.any()
+    assert plan.chosen == int(np.argmax(plan.clearance.d_min))
+    assert plan.d_min <= CLEARANCE_THRESHOLD
+
+
+def test_rigid_baseline_depth_of_the_straight_path():
+    # Rigid fabric A hangs 0.465 m below the endpoint: the straight path dips 15 mm into an
+    # obstacle whose top is at -1.45 m.
+    low = [BoxObstacle(x_min=0.1746, x_max=0.3821, z_max=-1.45)]
+    plan = plan_transport(RigidPredictor(), START, GOAL, [[0.05, START[1], START[2]]], low)
+    assert plan.clearance.d_min[0] == pytest.approx(-0.015, abs=1e-9)
+    assert not plan.success
+
+
+def test_per_candidate_loop_equals_batch_and_reports_progress():
+    obstacles = [case_obstacle(PAPER_CASES[0])]
+    calls = []
+    batch = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), obstacles)
+    loop = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), obstacles,
+                          settings=PlannerSettings(batch_size=1),
+                          progress=lambda done, total: calls.append((done, total)))
+    np.testing.assert_allclose(loop.clearance.d_min, batch.clearance.d_min)
+    assert loop.chosen == batch.chosen
+    assert calls[0] == (1, 25) and calls[-1] == (25, 25) and len(calls) == 25
+
+
+def test_prediction_covers_the_trajectory_and_the_settle_time():
+    plan = plan_transport(RigidPredictor(), START, GOAL, grid_candidates(), [])
+    assert plan.success and np.isinf(plan.d_min)
+    assert plan.prediction_times[0] == 0.0
+    assert plan.prediction_times[-1] >= plan.candidates.duration + plan.settings.settle_time
+    np.testing.assert_allclose(np.diff(plan.prediction_times), 1 / 13)
+    assert plan.predicted.shape == (25, len(plan.prediction_times), 7)
+    # Without obstacles the shortest path is the straight line.
+    assert plan.path_lengths[plan.chosen] == pytest.approx(0.6)
+
+
+def test_naive_baseline_height_and_length():
+    fig10 = [case_obstacle(PAPER_CASES[4])]
+    naive = naive_transport(START, GOAL, fig10, rest_box_at_start())
+    hang = -FABRIC_ATTACH_OFFSET[2] + AT_REST[3]
+    assert naive.height == pytest.approx(-1.3481 + CLEARANCE_THRESHOLD + hang)
+    assert naive.path_length == pytest.approx(2 * (naive.height - START[2]) + 0.6)
+
+
+def test_3d_tshirt_scenario_plans_with_a_pluggable_predictor():
+    scenario = TSHIRT_SCENARIO
+    controls = box_candidates(scenario.start, scenario.goal, scenario.search, scenario.steps)
+    assert controls.shape == (5 * 5 * 9, 3)
+    tshirt = AT_REST.copy()                      # fabric D panel, 0.45 m by 0.335 m
+    tshirt[2], tshirt[3], tshirt[4] = FABRIC_ATTACH_OFFSET[2] - 0.225, 0.45, 0.335
+    observed = at_rest_observation(scenario.start, 1, tshirt)
+    obstacles = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in scenario.obstacles]
+    plan = plan_transport(RigidPredictor(), scenario.start, scenario.goal, controls, obstacles,
+                          observed=observed, settings=PlannerSettings(planar=False))
+    assert plan.success, plan.message
+    lowest = plan.candidates.control[:, 2] == scenario.start[2]
+    assert np.all(plan.clearance.collides[lowest])
+    naive = naive_transport(scenario.start, scenario.goal, obstacles, observed[0][-1])
+    assert plan.path_lengths[plan.chosen] < naive.path_length
+    np.testing.assert_allclose(plan.trajectory.control, [0.1, 0.35, -0.76])
