@@ -1,5 +1,171 @@
-"""Verbs of obb_fabric_predictor for the `obb-fabric` CLI."""
+"""Verbs of obb_fabric_predictor for the `obb-fabric` CLI: dataset, train, evaluate, bench."""
+
+import json
+import pathlib
+import sys
+
+#: File name of the shipped OBB-Transformer checkpoint in models/.
+SHIPPED_CHECKPOINT = 'obb_transformer.pt'
+
+
+def shipped_checkpoint() -> pathlib.Path:
+    """Return the path of the shipped checkpoint (it may not exist in a fresh checkout)."""
+    from obb_fabric.paths import models_dir
+    return models_dir() / SHIPPED_CHECKPOINT
+
+
+def _bag_paths(items) -> list[pathlib.Path]:
+    paths = []
+    for item in map(pathlib.Path, items):
+        paths.extend(sorted(item.glob('*.mcap')) if item.is_dir() else [item])
+    return paths
+
+
+def _dataset_build(args) -> int:
+    from obb_fabric_predictor.dataset import build_dataset
+    bags = _bag_paths(args.bags)
+    if not bags:
+        print('no .mcap bag given', file=sys.stderr)
+        return 2
+    dataset = build_dataset(bags, fabric=args.fabric, val_fraction=args.val_fraction,
+                            test_fraction=args.test_fraction, seed=args.seed,
+                            n_points=args.points)
+    dataset.save(args.out)
+    print(json.dumps({'out': str(args.out), **dataset.summary()}))
+    return 0
+
+
+def _train(args) -> int:
+    from obb_fabric_predictor.checkpoint import load_checkpoint, resolve_device, save_checkpoint
+    from obb_fabric_predictor.config import ModelConfig, TrainConfig
+    from obb_fabric_predictor.dataset import FabricDataset
+    from obb_fabric_predictor.evaluate import evaluate
+    from obb_fabric_predictor.model import parameter_count
+    from obb_fabric_predictor.train import train
+    device = resolve_device(args.device)
+    dataset = FabricDataset.load(args.data)
+    init = load_checkpoint(args.init, device)[0] if args.init else None
+    overrides = {k: v for k, v in (('conditioning', args.conditioning),
+                                   ('lstm_hidden', args.lstm_hidden), ('d_model', args.d_model),
+                                   ('d_feedforward', args.d_feedforward),
+                                   ('residual', args.residual)) if v is not None}
+    model_config = ModelConfig(kind=args.model, **overrides)
+    train_config = TrainConfig(seed=args.seed, max_seconds=60 * args.max_minutes,
+                               **{k: v for k, v in (('max_epochs', args.epochs),
+                                                    ('patience', args.patience),
+                                                    ('learning_rate', args.lr))
+                                  if v is not None})
+    model, history = train(dataset, model_config, train_config, init_model=init, device=device)
+    meta = {'data': str(args.data), 'data_summary': dataset.summary(),
+            'init': str(args.init) if args.init else None, 'epochs': len(history),
+            'best_val_loss': min(h['val_loss'] for h in history),
+            'train_seconds': history[-1]['seconds'], 'parameters': parameter_count(model),
+            'command': 'obb-fabric ' + ' '.join(sys.argv[1:])}
+    if len(dataset.trajectory_ids('val')):
+        from obb_fabric_predictor.checkpoint import LearnedPredictor
+        meta['val_metrics'] = evaluate(LearnedPredictor(model.cpu()), dataset, 'val')
+    save_checkpoint(args.out, model.cpu(), train_config, meta, weights_dtype=args.weights_dtype)
+    print(json.dumps({'out': str(args.out), **{k: meta[k] for k in (
+        'epochs', 'best_val_loss', 'train_seconds', 'parameters')},
+        'val_metrics': meta.get('val_metrics')}))
+    return 0
+
+
+def _evaluate(args) -> int:
+    from obb_fabric_predictor.dataset import FabricDataset
+    from obb_fabric_predictor.evaluate import evaluate
+    from obb_fabric_predictor.rollout import load_predictor
+    dataset = FabricDataset.load(args.data)
+    metrics = evaluate(load_predictor(args.model, args.device), dataset, args.split)
+    if args.json:
+        print(json.dumps({'model': args.model, 'split': args.split, **metrics}))
+        return 0
+    print(f'{args.model} on {args.data} [{args.split}]')
+    print(f'{"":10s}' + ''.join(f'{k:>9s}' for k in ('ADE mm', 'FDE mm', 'AIOU', 'FIOU',
+                                                     'APCCR', 'FPCCR', 'n')))
+    for kind, m in metrics.items():
+        print(f'{kind:10s}' + ''.join(f'{m[k]:9.3f}' for k in (
+            'ADE_mm', 'FDE_mm', 'AIOU', 'FIOU', 'APCCR', 'FPCCR')) + f'{m["sequences"]:9d}')
+    return 0
+
+
+def _bench(args) -> int:
+    import torch
+
+    from obb_fabric_predictor.bench import bench_rollout
+    from obb_fabric_predictor.rollout import load_predictor
+    torch.set_num_threads(args.threads)
+    model = args.model or str(shipped_checkpoint())
+    rows = bench_rollout(load_predictor(model, args.device), sizes=args.candidates,
+                         repeats=args.repeats)
+    if args.json:
+        print(json.dumps({'model': model, 'threads': args.threads, 'rows': rows}))
+        return 0
+    print(f'rollout latency of {model} ({args.threads} threads), median of {args.repeats}')
+    for r in rows:
+        print(f'{r["candidates"]:5d} candidates x {r["steps"]} steps: batched '
+              f'{r["batched_ms"]:9.1f} ms, one at a time {r["one_at_a_time_ms"]:9.1f} ms '
+              f'(x{r["speedup"]:.1f}; {r["single_measured"]} run and scaled)')
+    return 0
 
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
+    dataset = subparsers.add_parser('dataset', help='OBB datasets for the predictors')
+    dataset_verbs = dataset.add_subparsers(dest='dataset_verb', metavar='VERB', required=True)
+    build = dataset_verbs.add_parser(
+        'build', help='bags -> (p, v, S) sequences through the perception code (npz)')
+    build.add_argument('bags', nargs='+', help='MCAP bags, or folders of them (one trajectory '
+                       'per bag)')
+    build.add_argument('--out', required=True, type=pathlib.Path, help='npz file to write')
+    build.add_argument('--fabric', default='A', help='fabric name stored with the data')
+    build.add_argument('--val-fraction', type=float, default=0.15,
+                       help='share of trajectories for validation')
+    build.add_argument('--test-fraction', type=float, default=0.0,
+                       help='share of trajectories held out for testing')
+    build.add_argument('--seed', type=int, default=0, help='seed of the split')
+    build.add_argument('--points', type=int, default=256,
+                       help='fabric points kept per frame for the coverage metrics')
+    build.set_defaults(func=_dataset_build)
+
+    train = subparsers.add_parser('train', help='train OBB-Transformer or OBB-LSTM')
+    train.add_argument('--model', choices=('transformer', 'lstm'), default='transformer')
+    train.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
+    train.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
+    train.add_argument('--init', type=pathlib.Path, help='checkpoint to fine-tune from')
+    train.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
+    train.add_argument('--epochs', type=int, help='maximum epochs (default 2000)')
+    train.add_argument('--patience', type=int, help='early-stopping patience [epochs]')
+    train.add_argument('--lr', type=float, help='Adam learning rate')
+    train.add_argument('--max-minutes', type=float, default=0.0,
+                       help='wall-time limit [min] (0: none)')
+    train.add_argument('--seed', type=int, default=0)
+    train.add_argument('--conditioning', choices=('future', 'none'),
+                       help='how the future endpoint motion enters the decoder')
+    train.add_argument('--residual', action='store_true', default=None,
+                       help='Transformer predicts S_t + a change instead of S')
+    train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
+    train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')
+    train.add_argument('--d-feedforward', type=int, help='Transformer FF width (paper: 2048)')
+    train.add_argument('--weights-dtype', default='float16',
+                       choices=('float16', 'bfloat16', 'float32'),
+                       help='storage type of the weights in the checkpoint')
+    train.set_defaults(func=_train)
+
+    evaluate = subparsers.add_parser('evaluate', help='Table II metrics of a predictor')
+    evaluate.add_argument('--model', required=True, help="checkpoint path, 'rigid' or 'physics'")
+    evaluate.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
+    evaluate.add_argument('--split', default='test', choices=('train', 'val', 'test'))
+    evaluate.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
+    evaluate.add_argument('--json', action='store_true', help='print one JSON object')
+    evaluate.set_defaults(func=_evaluate)
+
+    predictor = bench.add_parser('predictor', help='rollout latency, batched vs one at a time')
+    predictor.add_argument('--model', help="checkpoint, 'rigid' or 'physics' (default: the "
+                           'shipped checkpoint)')
+    predictor.add_argument('--candidates', type=int, nargs='+', default=[25, 1000])
+    predictor.add_argument('--repeats', type=int, default=5)
+    predictor.add_argument('--threads', type=int, default=2, help='torch CPU threads')
+    predictor.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
+    predictor.add_argument('--json', action='store_true')
+    predictor.set_defaults(func=_bench)
