@@ -1,0 +1,290 @@
+"""DENSO's slave-mode handshake and the 8 ms streaming loop, with its stop-safe policy.
+
+Pure (b-CAP client only, no ROS). `DensoSession` holds one b-CAP session with the controller
+and runs DENSO's handshake (shared/reference/bcap.md): ServiceStart -> Controller_Connect ->
+GetRobot -> @TYPE_NAME -> ClearError -> @CURRENT_POSITION, then for motion @SERVO_ON ->
+slvSendFormat -> slvRecvFormat -> TakeArm -> slvChangeMode 0x201 (synchronous, P pose) ->
+slvMove every cycle -> slvChangeMode 0 -> GiveArm.
+
+`run_trajectory` validates a trajectory against the robot's position before any motion, then
+streams one P pose per control cycle. In synchronous mode the controller paces the loop: each
+slvMove returns on its cycle and the next pose goes out at once. Stop-safe policy:
+- cancel: a controlled stop along the planned path (bounded deceleration), then leave;
+- E_BUF_FULL: the pose was not taken; re-send it, at most `max_buf_full_retries` in a row;
+- any other fault (timeout, failure HRESULT, lost link, garbage that never resolves, an
+  exception): stop streaming at once (the controller halts the robot when its buffer runs
+  dry), leave slave mode and give the arm back if the link still works, read GetCurErrorInfo,
+  and send nothing further.
+"""
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from obb_fabric_driver import bcap_protocol as bp
+from obb_fabric_driver.bcap_client import DEFAULT_SERVICE_OPTION, BcapClient
+from obb_fabric_driver.p_pose import orientation, p_pose, position_m
+from obb_fabric_driver.trajectory_check import (
+    MotionLimits,
+    Trajectory,
+    TrajectoryRejected,
+    braking_stream,
+    plan_stream,
+)
+
+LOG = logging.getLogger(__name__)
+#: slvRecvFormat: P pose with a timestamp; timestamp unit 1 = microseconds.
+RECV_P_WITH_TIMESTAMP = 0x0011
+TIMESTAMP_US = 1
+#: slvChangeMode: P pose, synchronous (the call returns on the controller cycle).
+SLAVE_SYNC_P = 0x0201
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """How to reach and drive the controller.
+
+    connection: `tcp|udp:ip:port`; timeout_s [s]: reply timeout of ordinary calls; retries:
+    UDP re-sends of ordinary calls; cycle_s [s]: the control cycle (8 ms on RC8);
+    cycle_timeout_s [s]: hard limit on one slvMove (more is a fault); motion_retries: UDP
+    re-sends of a slvMove within that limit; max_buf_full_retries: E_BUF_FULL replies in a
+    row tolerated; leave_timeout_s [s]: how long to keep trying to leave slave mode while the
+    controller answers E_BUSY_PROC; settle_cycles: cycles the goal is held before leaving.
+    """
+
+    connection: str = 'tcp:127.0.0.1:5007'
+    timeout_s: float = 3.0
+    retries: int = 5
+    cycle_s: float = 0.008
+    cycle_timeout_s: float = 0.05
+    motion_retries: int = 3
+    max_buf_full_retries: int = 3
+    leave_timeout_s: float = 1.0
+    settle_cycles: int = 3
+    robot_name: str = 'Arm'
+    provider: str = 'CaoProv.DENSO.VRC'
+    machine: str = 'localhost'
+    service_option: str = DEFAULT_SERVICE_OPTION
+
+
+class DensoSession:
+    """One b-CAP session with an RC8: connect, read state, enter and leave slave mode."""
+
+    def __init__(self, config: SessionConfig):
+        self.config = config
+        self.client = None
+        self.controller = self.robot = None
+        self.type_name = ''
+        self.in_slave_mode = False
+        self.arm_taken = False
+
+    @property
+    def alive(self) -> bool:
+        """True while the link to the controller works."""
+        return self.client is not None and self.client.alive
+
+    def open(self) -> 'DensoSession':
+        """ServiceStart, Controller_Connect, GetRobot, @TYPE_NAME, ClearError."""
+        cfg = self.config
+        self.client = BcapClient(cfg.connection, cfg.timeout_s, cfg.retries, cfg.service_option)
+        try:
+            self.client.open()
+            self.controller = self.client.controller_connect('', cfg.provider, cfg.machine)
+            self.robot = self.client.controller_get_robot(self.controller, cfg.robot_name)
+            self.type_name = self.client.read_variable(self.robot, '@TYPE_NAME')
+            self.client.controller_execute(self.controller, 'ClearError')
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __enter__(self) -> 'DensoSession':
+        """Open the session."""
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        """Leave slave mode if needed and release everything."""
+        self.close()
+
+    def close(self) -> None:
+        """Leave slave mode (if in it), release every handle, stop the service."""
+        if self.client is not None:
+            self.leave_slave_mode()
+            self.client.close()
+            self.client = None
+
+    def current_pose(self) -> list:
+        """Read the robot's P pose from @CURRENT_POSITION [mm, deg, fig]."""
+        return [float(x) for x in self.client.read_variable(self.robot, '@CURRENT_POSITION')]
+
+    def enter_slave_mode(self) -> None:
+        """@SERVO_ON, slvSendFormat, slvRecvFormat, TakeArm, slvChangeMode (sync, P pose)."""
+        client, robot = self.client, self.robot
+        client.write_variable(robot, '@SERVO_ON', True)
+        client.robot_execute(robot, 'slvSendFormat', 0)
+        client.robot_execute(robot, 'slvRecvFormat', [RECV_P_WITH_TIMESTAMP, TIMESTAMP_US])
+        client.robot_execute(robot, 'TakeArm', [0, 1])
+        self.arm_taken = True
+        client.robot_execute(robot, 'slvChangeMode', SLAVE_SYNC_P)
+        self.in_slave_mode = True
+
+    def move(self, pose) -> tuple[float, list]:
+        """SlvMove one P pose; -> (controller timestamp [s], the robot's P pose it reports)."""
+        cfg = self.config
+        reply = self.client.robot_execute(
+            self.robot, 'slvMove', bp.Variant(bp.VT.ARRAY | bp.VT.R8, tuple(pose)),
+            timeout_s=cfg.cycle_timeout_s / (1 + cfg.motion_retries),
+            deadline_s=cfg.cycle_timeout_s, retries=cfg.motion_retries)
+        if not isinstance(reply, list) or len(reply) != 2:
+            raise bp.ProtocolError(f'slvMove reply {reply!r} is not [timestamp, pose]')
+        return reply[0] * 1e-6, reply[1]
+
+    def _retry_busy(self, command: str, param) -> None:
+        """Robot_Execute, retried while the controller is still busy with an earlier call."""
+        give_up = time.monotonic() + self.config.leave_timeout_s
+        while True:
+            try:
+                self.client.robot_execute(self.robot, command, param)
+                return
+            except bp.BusyError:
+                if time.monotonic() > give_up:
+                    raise
+                time.sleep(self.config.cycle_s)
+
+    def leave_slave_mode(self) -> list:
+        """Leave slave mode (slvChangeMode 0), then GiveArm; best effort; -> errors met."""
+        errors = []
+        for needed, command, param in ((self.in_slave_mode, 'slvChangeMode', 0),
+                                       (self.arm_taken, 'GiveArm', None)):
+            if not needed:
+                continue
+            if not self.alive:
+                errors.append(f'{command} not sent: link lost')
+                continue
+            try:
+                self._retry_busy(command, param)
+            except (bp.BcapError, bp.ProtocolError) as exc:
+                errors.append(f'{command} failed: {exc}')
+        self.in_slave_mode = self.arm_taken = False
+        return errors
+
+    def error_info(self) -> str:
+        """Read the controller's current error (GetCurErrorInfo; '' if none or unreachable)."""
+        if not self.alive:
+            return ''
+        try:
+            info = self.client.controller_execute(self.controller, 'GetCurErrorInfo')
+        except (bp.BcapError, bp.ProtocolError) as exc:
+            return f'GetCurErrorInfo failed: {exc}'
+        if isinstance(info, list) and info and isinstance(info[0], int):
+            code = info[0] & 0xFFFFFFFF
+            text = ' '.join(str(x) for x in info[1:])
+            return f'0x{code:08X} {text}'.strip() if code else ''
+        return str(info or '')
+
+
+@dataclass
+class StreamResult:
+    """What a streamed trajectory did.
+
+    success: the whole stream was sent and the robot stopped at its goal; reason: why it
+    ended; controller_error: GetCurErrorInfo text after a fault; sent (n, 3) [m]: commanded
+    positions; received (n, 7): P poses the controller reported; reply_times (n,) [s,
+    monotonic]: when each reply arrived; controller_times (n,) [s]: the replies' timestamps.
+    """
+
+    success: bool
+    reason: str
+    controller_error: str = ''
+    planned: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    sent: list = field(default_factory=list)
+    received: list = field(default_factory=list)
+    reply_times: list = field(default_factory=list)
+    controller_times: list = field(default_factory=list)
+    leave_errors: list = field(default_factory=list)
+
+    @property
+    def poses_sent(self) -> int:
+        """Number of poses the controller took."""
+        return len(self.sent)
+
+    def periods(self) -> np.ndarray:
+        """Intervals between consecutive replies [s]."""
+        return np.diff(np.asarray(self.reply_times))
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, bp.LinkLostError):
+        return f'link to the controller lost ({exc})'
+    if isinstance(exc, bp.BcapTimeoutError):
+        return f'timeout ({exc})'
+    if isinstance(exc, bp.BcapError):
+        return f'controller error {exc}'
+    return f'{type(exc).__name__}: {exc}'
+
+
+def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits, *,
+                   dry_run: bool = False, should_cancel=None, on_cycle=None) -> StreamResult:
+    """Validate `traj` against the robot's position, then stream it (unless `dry_run`).
+
+    should_cancel() -> bool is polled every cycle; on_cycle(k, commanded_m, reported_pose,
+    controller_time_s) runs after each accepted pose and must return within a fraction of
+    a cycle.
+    """
+    cfg = session.config
+    start = session.current_pose()
+    try:
+        planned = plan_stream(traj, position_m(start), limits, cfg.cycle_s, cfg.settle_cycles)
+    except TrajectoryRejected as exc:
+        return StreamResult(False, f'rejected before any motion: {exc}')
+    if dry_run:
+        return StreamResult(True, f'dry run: valid, {len(planned)} poses over '
+                            f'{traj.duration:.3f} s, nothing sent', planned=planned)
+    result = StreamResult(False, '', planned=planned)
+    fault = None
+    try:
+        session.enter_slave_mode()
+        fault = _stream(session, planned, orientation(start), limits, result,
+                        should_cancel or (lambda: False), on_cycle)
+    except Exception as exc:  # any failure: stop, whatever it was
+        fault = exc
+    finally:
+        result.leave_errors = session.leave_slave_mode()
+    if fault is not None:
+        result.reason = _describe(fault)
+        result.controller_error = session.error_info()
+        LOG.error('streaming stopped after %d poses: %s; controller: %s',
+                  result.poses_sent, result.reason, result.controller_error or 'no error')
+    elif not result.reason:
+        result.success = True
+        result.reason = f'completed: {result.poses_sent} poses'
+    return result
+
+
+def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
+    """Send one pose per cycle; returns the fault that stopped it, or None."""
+    cfg = session.config
+    stream, k, full_in_row = planned, 0, 0
+    while k < len(stream):
+        if stream is planned and should_cancel():
+            stream, k = braking_stream(planned, k - 1, limits.max_accel, cfg.cycle_s), 0
+            result.reason = 'cancelled: stopped along the path'
+            continue
+        try:
+            stamp, reported = session.move(p_pose(stream[k], orient))
+        except bp.BufferFullError as exc:
+            full_in_row += 1
+            if full_in_row > cfg.max_buf_full_retries:
+                return exc
+            continue  # the pose was not taken: send it again next cycle
+        full_in_row = 0
+        result.sent.append(stream[k])
+        result.received.append(reported)
+        result.reply_times.append(time.monotonic())
+        result.controller_times.append(stamp)
+        if on_cycle is not None:
+            on_cycle(k, stream[k], reported, stamp)
+        k += 1
+    return None
