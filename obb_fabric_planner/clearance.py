@@ -103,8 +103,10 @@ def _signed_distances(hulls, y_intervals, obstacle: BoxObstacle) -> np.ndarray:
     distance = np.hypot(d_xz, d_y)
     hit = np.flatnonzero((d_y == 0) & shapely.intersects(hulls, polygon))
     if hit.size:
-        overlap = shapely.intersection(hulls[hit], polygon)
-        distance[hit] = -(obstacle.z_max - shapely.bounds(overlap)[:, 1])
+        # clip_by_rect is much faster than intersection; a sweep that only touches the
+        # boundary clips to nothing (NaN bounds): depth 0.
+        lowest = shapely.bounds(shapely.clip_by_rect(hulls[hit], *shapely.bounds(polygon)))[:, 1]
+        distance[hit] = -(obstacle.z_max - np.where(np.isnan(lowest), obstacle.z_max, lowest))
     return distance
 
 

@@ -1,5 +1,145 @@
-"""Verbs of obb_fabric_planner for the `obb-fabric` CLI."""
+"""Verbs of obb_fabric_planner for the `obb-fabric` CLI: `plan` and `bench planner`.
+
+Arguments are in SI units (m); reports print mm like the paper.
+"""
+
+import argparse
+
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES, SEARCH_DX, SEARCH_DZ
 
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
+    plan = subparsers.add_parser(
+        'plan', help='plan the shortest collision-free transport past obstacles (paper IV-B)',
+        description='Predict the fabric along every control-point candidate, keep those whose '
+        'predicted d_min exceeds the clearance, pick the shortest. Exit code 1 when no '
+        'candidate is safe.')
+    plan.add_argument('--obstacle', action='append', type=_obstacle, default=[],
+                      metavar='XMIN,XMAX,ZMAX',
+                      help='an obstacle x_min <= x <= x_max, z <= z_max [m, base_link]; repeatable')
+    plan.add_argument('--case', choices=[case.name for case in PAPER_CASES],
+                      help="one of the paper's obstacle cases (Table III, fig10)")
+    plan.add_argument('--3d', dest='three_d', action='store_true',
+                      help='the T-shirt scenario (V-C4): 3D candidates, the sewing-machine box')
+    plan.add_argument('--model', default='', metavar='CKPT|rigid',
+                      help='predictor: a checkpoint, rigid or physics (default: the shipped '
+                      'models/obb_transformer.pt, else rigid)')
+    plan.add_argument('--clearance', type=float, default=CLEARANCE_THRESHOLD, metavar='M',
+                      help=f'safety margin d*_min [m] (default {CLEARANCE_THRESHOLD})')
+    plan.add_argument('--dx', type=float, default=SEARCH_DX, metavar='M',
+                      help=f'grid step along x [m] (default {SEARCH_DX})')
+    plan.add_argument('--dz', type=float, default=SEARCH_DZ, metavar='M',
+                      help=f'grid step along z [m] (default {SEARCH_DZ})')
+    plan.add_argument('--json', action='store_true', help='print the result as JSON')
+    plan.add_argument('--plot', metavar='FILE', help='write a figure like Figs 6 and 11')
+    plan.set_defaults(func=_plan)
+
+    planner = bench.add_parser(
+        'planner', help='latency of a whole plan, 25 and 1681 candidates, batched vs loop')
+    planner.add_argument('--model', default='rigid', metavar='CKPT|rigid',
+                         help='predictor (default rigid)')
+    planner.add_argument('--repeats', type=int, default=5, help='timed runs per case')
+    planner.set_defaults(func=_bench)
+
+
+def _obstacle(text: str):
+    """Parse 'XMIN,XMAX,ZMAX' [m] into a 2D BoxObstacle."""
+    from obb_fabric_planner.clearance import BoxObstacle
+    try:
+        x_min, x_max, z_max = (float(v) for v in text.split(','))
+        return BoxObstacle(x_min, x_max, z_max)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f'expected XMIN,XMAX,ZMAX in m: {error}') from None
+
+
+def _plan(args) -> int:
+    import json
+
+    from obb_fabric.cell_geometry import GOAL, START
+    from obb_fabric_planner.candidates import TSHIRT_SCENARIO, grid_candidates
+    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
+    from obb_fabric_planner.predictor_source import load_model
+    from obb_fabric_predictor.baselines import at_rest_observation
+
+    obstacles = list(args.obstacle)
+    if args.case:
+        case = next(c for c in PAPER_CASES if c.name == args.case)
+        obstacles.append(BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor))
+    predictor, model = load_model(args.model)
+    window = max(predictor.window, 1)
+    if args.three_d:
+        scenario = TSHIRT_SCENARIO
+        start, goal, controls = scenario.start, scenario.goal, scenario.controls()
+        obstacles = obstacles or [BoxObstacle.from_corners(b.min_corner, b.max_corner)
+                                  for b in scenario.obstacles]
+        rest = scenario.rest_box()
+        observed = at_rest_observation(start, window, rest - [*start, 0, 0, 0, 0])
+    else:
+        if not obstacles:
+            print('give at least one --obstacle XMIN,XMAX,ZMAX or --case NAME')
+            return 2
+        start, goal = START, GOAL
+        controls = grid_candidates(dx=args.dx, dz=args.dz)
+        observed = at_rest_observation(start, window)
+    settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d)
+    plan = plan_transport(predictor, start, goal, controls, obstacles, observed, settings)
+    naive = naive_transport(start, goal, obstacles, observed[0][-1], args.clearance)
+    summary = _summary(plan, naive, model)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+    if args.plot:
+        from obb_fabric_planner.plot import plot_plan
+        plot_plan(plan, obstacles, naive, args.plot)
+        if not args.json:
+            print(f'figure: {args.plot}')
+    return 0 if plan.success else 1
+
+
+def _summary(plan, naive, model: str) -> dict:
+    """Return the plan as a JSON-ready dict (SI units)."""
+    return {
+        'success': plan.success,
+        'message': plan.message,
+        'model': model,
+        'clearance_threshold': plan.settings.clearance_threshold,
+        'chosen': {'index': plan.chosen, 'control': plan.trajectory.control.tolist(),
+                   'path_length': float(plan.path_lengths[plan.chosen]),
+                   'max_height': float(plan.max_heights[plan.chosen]), 'd_min': plan.d_min},
+        'naive': {'height': naive.height, 'path_length': naive.path_length},
+        'candidates_total': len(plan.candidates),
+        'candidates_safe': int(plan.safe.sum()),
+        'candidates': plan.table(),
+    }
+
+
+def _mm(values) -> str:
+    return ', '.join(f'{v * 1000:7.1f}' for v in values)
+
+
+def _print_summary(summary: dict) -> None:
+    chosen, naive = summary['chosen'], summary['naive']
+    print(f'model: {summary["model"]}; d*_min = {summary["clearance_threshold"] * 1000:.1f} mm')
+    print(summary['message'])
+    label = 'chosen' if summary['success'] else 'closest (unsafe)'
+    print(f'{label}: p_c = ({_mm(chosen["control"])}) mm, path {chosen["path_length"] * 1000:.1f}'
+          f' mm, max height {chosen["max_height"] * 1000:.1f} mm, predicted d_min '
+          f'{chosen["d_min"] * 1000:.1f} mm')
+    print(f'naive: lift to z = {naive["height"] * 1000:.1f} mm, path '
+          f'{naive["path_length"] * 1000:.1f} mm')
+    print(f'{"#":>4s}  {"p_c x, y, z [mm]":^27s} {"path mm":>8s} {"d_min mm":>9s}  safe')
+    for row in summary['candidates']:
+        mark = '*' if row['index'] == chosen['index'] else ' '
+        print(f'{row["index"]:4d}{mark} ({_mm(row["control"])}) {row["path_length"] * 1000:8.1f} '
+              f'{row["d_min"] * 1000:9.1f}  {"yes" if row["safe"] else "no"}')
+
+
+def _bench(args) -> int:
+    from obb_fabric_planner.bench import bench_planner, print_bench
+    from obb_fabric_planner.predictor_source import load_model
+    predictor, model = load_model(args.model)
+    print_bench(bench_planner(predictor, args.repeats), model)
+    return 0

@@ -60,12 +60,9 @@ def _quintic_coefficients(p0, v0, p1, v1, duration):
 def _evaluate(coefficients, tau):
     """Position, velocity, acceleration (..., T, 3) of quintics (..., 6, 3) at local times tau."""
     tau = tau[..., None]
-    powers = tau ** _POWERS
-    position = np.einsum('...tk,...kd->...td', powers, coefficients)
-    dpowers = _POWERS[1:] * tau ** _POWERS[:-1]
-    velocity = np.einsum('...tk,...kd->...td', dpowers, coefficients[..., 1:, :])
-    ddpowers = (_POWERS[2:] * _POWERS[1:-1]) * tau ** _POWERS[:-2]
-    acceleration = np.einsum('...tk,...kd->...td', ddpowers, coefficients[..., 2:, :])
+    position = (tau ** _POWERS) @ coefficients
+    velocity = (_POWERS[1:] * tau ** _POWERS[:-1]) @ coefficients[..., 1:, :]
+    acceleration = ((_POWERS[2:] * _POWERS[1:-1]) * tau ** _POWERS[:-2]) @ coefficients[..., 2:, :]
     return position, velocity, acceleration
 
 
@@ -194,8 +191,11 @@ class TransportTrajectory:
             length = length + np.asarray(duration) * (speed @ w)
         return float(length) if np.ndim(length) == 0 else length
 
-    def max_height(self, rate_hz: float = 1000.0):
-        """Highest endpoint z on the path [m, base_link]: float or (B,)."""
-        _, positions, _, _ = self.sample_uniform(rate_hz)
-        height = positions[..., 2].max(axis=-1)
+    def max_height(self):
+        """Highest endpoint z on the path [m, base_link]: float or (B,).
+
+        v_c has no z component, so z rises or falls monotonically on each segment (a quintic
+        between two points at rest in z): the highest z is one of p_s^z, p_c^z, p_g^z.
+        """
+        height = np.maximum(np.maximum(self.start[2], self.goal[2]), self.control[..., 2])
         return float(height) if np.ndim(height) == 0 else height

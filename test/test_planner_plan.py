@@ -122,11 +122,13 @@ def test_naive_baseline_height_and_length():
 
 def test_3d_tshirt_scenario_plans_with_a_pluggable_predictor():
     scenario = TSHIRT_SCENARIO
-    controls = box_candidates(scenario.start, scenario.goal, scenario.search, scenario.steps)
+    controls = scenario.controls()
     assert controls.shape == (5 * 5 * 9, 3)
-    tshirt = AT_REST.copy()                      # fabric D panel, 0.45 m by 0.335 m
-    tshirt[2], tshirt[3], tshirt[4] = FABRIC_ATTACH_OFFSET[2] - 0.225, 0.45, 0.335
-    observed = at_rest_observation(scenario.start, 1, tshirt)
+    np.testing.assert_allclose(controls, box_candidates(scenario.start, scenario.goal,
+                                                        scenario.search, scenario.steps))
+    rest = scenario.rest_box()
+    assert rest[3] == 0.45 and rest[2] == pytest.approx(-0.88 - 0.05 - 0.225)
+    observed = at_rest_observation(scenario.start, 1, rest - np.r_[scenario.start, np.zeros(4)])
     obstacles = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in scenario.obstacles]
     plan = plan_transport(RigidPredictor(), scenario.start, scenario.goal, controls, obstacles,
                           observed=observed, settings=PlannerSettings(planar=False))

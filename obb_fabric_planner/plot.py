@@ -1,0 +1,85 @@
+"""Figures of a plan like the paper's Figs 6 and 11 (matplotlib, Agg backend; mm on the axes).
+
+The x-z view shows the obstacle(s), every candidate's endpoint path (grey; safe ones light
+green), the control points, the chosen path (orange), the predicted OBBs along it (blue, darker
+later) and the naive lift-move-lower path (dashed). A 3D plan adds the x-y (top) view.
+"""
+
+import numpy as np
+
+from obb_fabric.obb import obb_corners_xz
+from obb_fabric_planner.planner import NaiveTransport, Plan
+
+MM = 1000.0
+
+
+def _obstacle_patches(axis, obstacles, plane, top_margin):
+    """Draw the obstacles on `axis` in the 'xz' or 'xy' plane [mm]."""
+    from matplotlib.patches import Rectangle
+    for obstacle in obstacles:
+        if plane == 'xz':
+            low = max(obstacle.bottom, obstacle.z_max - top_margin)
+            xy, height = (obstacle.x_min * MM, low * MM), (obstacle.z_max - low) * MM
+        else:
+            y_min, y_max = (obstacle.y_min, obstacle.y_max) if np.isfinite(obstacle.y_min) \
+                else (-1.0, 2.0)
+            xy, height = (obstacle.x_min * MM, y_min * MM), (y_max - y_min) * MM
+        axis.add_patch(Rectangle(xy, (obstacle.x_max - obstacle.x_min) * MM, height,
+                                 color='dimgray', alpha=0.8, label='obstacle'))
+
+
+def plot_plan(plan: Plan, obstacles, naive: NaiveTransport | None, path, title: str = ''):
+    """Write the plan's figure to `path` (PNG, SVG or PDF by its suffix)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    three_d = not plan.settings.planar
+    figure, axes = plt.subplots(1, 2 if three_d else 1, figsize=(13 if three_d else 8, 6),
+                                squeeze=False)
+    _, positions, _, _ = plan.candidates.sample_uniform(200.0)
+    chosen = plan.chosen
+    views = (('xz', 2, 'z'), ('xy', 1, 'y')) if three_d else (('xz', 2, 'z'),)
+    for axis, (plane, column, name) in zip(axes[0], views, strict=True):
+        obstacle_list = list(obstacles)
+        _obstacle_patches(axis, obstacle_list, plane, top_margin=0.25)
+        for i in range(len(plan.candidates)):
+            color = 'yellowgreen' if plan.safe[i] else 'silver'
+            axis.plot(positions[i, :, 0] * MM, positions[i, :, column] * MM, color=color, lw=0.7)
+        controls = plan.candidates.control
+        axis.scatter(controls[:, 0] * MM, controls[:, column] * MM, s=12, zorder=3,
+                     c=np.where(plan.safe, 'green', 'gray'), label='p_c candidates')
+        style = dict(color='darkorange' if plan.success else 'red', lw=2.2, zorder=4)
+        label = 'chosen path' if plan.success else 'closest candidate (unsafe)'
+        axis.plot(positions[chosen, :, 0] * MM, positions[chosen, :, column] * MM,
+                  label=label, **style)
+        axis.scatter(*(controls[chosen, [0, column]] * MM), s=60, c='red', zorder=5)
+        if naive is not None:
+            axis.plot(naive.waypoints[:, 0] * MM, naive.waypoints[:, column] * MM, 'k--',
+                      lw=1.0, label=f'naive ({naive.path_length * MM:.0f} mm)')
+        if plane == 'xz':
+            _draw_boxes(axis, plan.predicted[chosen])
+        axis.set_xlabel('x [mm]')
+        axis.set_ylabel(f'{name} [mm]')
+        axis.set_aspect('equal')
+        axis.invert_xaxis()                      # the robot moves towards -x, left to right
+        axis.grid(alpha=0.3)
+    axes[0, 0].legend(loc='lower right', fontsize=8)
+    d_min = plan.d_min * MM
+    axes[0, 0].set_title(title or f'{"plan" if plan.success else "NO SAFE CANDIDATE"}: '
+                         f'path {plan.path_lengths[chosen] * MM:.1f} mm, '
+                         f'predicted d_min {d_min:.1f} mm')
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def _draw_boxes(axis, states):
+    """Draw predicted OBBs (T, 7) in the x-z plane, later ones darker [mm]."""
+    from matplotlib.patches import Polygon
+    corners = obb_corners_xz(states) * MM
+    for k, rectangle in enumerate(corners):
+        shade = 0.25 + 0.75 * k / max(len(corners) - 1, 1)
+        axis.add_patch(Polygon(rectangle, closed=True, fill=False, lw=0.8,
+                               color=(0.1, 0.3, shade), alpha=0.8))
+
