@@ -39,8 +39,10 @@ vpy=$venv/bin/python
 req_hash=$(hash_of requirements/base.txt requirements/constraints.txt)
 if ! done_for wheels "$req_hash"; then
   log "installing pinned dependencies (first run: several minutes)"
-  "$vpy" -m pip install -q --upgrade pip wheel setuptools
-  "$vpy" -m pip install -q -r requirements/base.txt -c requirements/constraints.txt
+  # The machine's pip.conf names index folders that may be absent: hide those warnings.
+  quiet() { "$@" 2> >(grep -v 'is ignored: it is neither a file nor a directory' >&2); }
+  quiet "$vpy" -m pip install -q --upgrade pip wheel setuptools
+  quiet "$vpy" -m pip install -q -r requirements/base.txt -c requirements/constraints.txt
   mark wheels "$req_hash"
   rm -f "$stamps/patch" "$stamps/msgs"
 fi
