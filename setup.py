@@ -28,6 +28,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + PACKAGE + '/models', glob('models/*')),
         ('share/' + PACKAGE + '/bags', glob('bags/*.mcap') + glob('bags/*.md')),
     ],

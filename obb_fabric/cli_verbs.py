@@ -17,6 +17,16 @@ def register(subparsers, bench) -> None:
                          help='override a parameter of one node, e.g. bag_player:rate:=2.0')
     bringup.set_defaults(func=_bringup)
 
+    trials = subparsers.add_parser(
+        'trials', help='closed-loop trials in the twin: plan, execute N times, count collisions')
+    trials.add_argument('--scenario', default=None, metavar='FILE',
+                        help='scenario YAML (default: config/scenarios/paper_table3.yaml)')
+    trials.add_argument('--trials', type=int, help='executions per plan (overrides the file)')
+    trials.add_argument('--predictor', help="'rigid', 'physics' or a checkpoint (overrides)")
+    trials.add_argument('--json', metavar='FILE', help='write all results as JSON')
+    trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
+    trials.set_defaults(func=_trials)
+
     info = subparsers.add_parser('bag-info', help='list the topics, types, QoS and counts of a bag')
     info.add_argument('bag', metavar='BAG')
     info.set_defaults(func=_bag_info)
@@ -31,6 +41,34 @@ def _bringup(args) -> int:
     runner = run_processes if args.processes else run_in_process
     print(f'bring-up {mode}: {", ".join(MODES[mode])}')
     return runner(MODES[mode], overrides, args.duration)
+
+
+def _trials(args) -> int:
+    import dataclasses
+    import json
+
+    from obb_fabric.paths import config_dir
+    from obb_fabric.trials import Scenario, run_scenario
+    scenario = Scenario.load(args.scenario or config_dir() / 'scenarios' / 'paper_table3.yaml')
+    changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor)) if v}
+    scenario = dataclasses.replace(scenario, **changes)
+    report = run_scenario(scenario)
+    print(f"{'case':8s} {'d*':>6s} {'p_c x,z [mm]':>14s} {'path':>7s} {'naive':>7s} "
+          f"{'pred':>7s} {'obs mean':>8s} {'std':>5s} {'min':>6s} {'coll':>6s}")
+    for r in report['results']:
+        pc = f"{r['control'][0] * 1000:.0f},{r['control'][2] * 1000:.0f}"
+        print(f"{r['case']:8s} {r['margin'] * 1000:6.1f} {pc:>14s} "
+              f"{r['path_length'] * 1000:7.1f} {r['naive_path_length'] * 1000:7.1f} "
+              f"{r['predicted_d_min'] * 1000:7.1f} {r['observed_mean'] * 1000:8.1f} "
+              f"{r['observed_std'] * 1000:5.1f} {r['observed_min'] * 1000:6.1f} "
+              f"{r['collisions']:3d}/{r['trials']:<3d}")
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(report, f, indent=1)
+    if args.plot:
+        from obb_fabric.trials_plot import plot_trials
+        plot_trials(report, args.plot)
+    return 0
 
 
 def _bag_info(args) -> int:

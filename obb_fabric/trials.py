@@ -1,0 +1,175 @@
+"""Closed-loop trials in the digital twin: the paper's protocol of section V-C3, no rclpy.
+
+For each obstacle case: the twin's camera observes the cell at rest (the fabric's last L OBBs
+and the obstacle, through the same perception code the nodes run); the planner picks the
+shortest candidate whose predicted d_min exceeds d*_min; the chosen trajectory is executed N
+times in the twin with the hard-to-estimate factors (airflow, fabric properties) drawn
+afresh; each trial's observed d_min is the true mesh's smallest clearance, and contact is the
+physics' own contact test. With `margins` = [0, 'auto'], the first pass (d*_min = 0) gives
+the observed spread, and the second uses twice its largest standard deviation, as the paper
+chose 15.6 mm.
+"""
+
+import concurrent.futures
+import dataclasses
+import pathlib
+
+import numpy as np
+import yaml
+
+from obb_fabric.cell_geometry import GOAL, START
+
+#: Camera frames observed at rest before planning (the model's window L).
+OBSERVED_FRAMES = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """What `obb-fabric trials` runs; loaded from a YAML file (see config/scenarios/)."""
+
+    cases: tuple = ('case1', 'case2', 'case3', 'case4')
+    fabric: str = 'A'
+    predictor: str = 'models/obb_transformer.pt'
+    trials: int = 20
+    seed: int = 1000
+    margins: tuple = (0.0, 'auto')
+
+    @classmethod
+    def load(cls, path) -> 'Scenario':
+        """Read a scenario YAML; unknown keys are an error naming them."""
+        data = yaml.safe_load(pathlib.Path(path).read_text()) or {}
+        unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f'{path}: unknown scenario keys {sorted(unknown)}')
+        for key in ('cases', 'margins'):
+            if key in data:
+                data[key] = tuple(data[key])
+        return cls(**data)
+
+
+@dataclasses.dataclass
+class CaseResult:
+    """One obstacle case planned with one margin and executed `trials` times [m]."""
+
+    case: str
+    margin: float
+    planned: bool
+    message: str
+    control: list
+    path_length: float
+    max_height: float
+    predicted_d_min: float
+    observed_d_min: list
+    collisions: int
+    naive_path_length: float
+    naive_height: float
+    detected_obstacle: list
+
+    def summary(self) -> dict:
+        """Return the row of the results table (observed statistics included)."""
+        observed = np.asarray(self.observed_d_min, dtype=float)
+        row = dataclasses.asdict(self)
+        row.update(trials=len(observed),
+                   observed_mean=float(observed.mean()) if len(observed) else float('nan'),
+                   observed_std=float(observed.std()) if len(observed) else float('nan'),
+                   observed_min=float(observed.min()) if len(observed) else float('nan'))
+        return row
+
+
+def observe_at_rest(case, fabric: str, seed: int):
+    """Observe the cell at rest with the twin's camera through the perception code.
+
+    Returns (observed_S (L, 7), observed_pv (L, 6), obstacles [BoxObstacle]); raises
+    RuntimeError when the fabric or the obstacle is not seen.
+    """
+    from obb_fabric_perception.fabric_obb import fabric_obb
+    from obb_fabric_perception.obstacle import average_obstacles, detect_obstacles
+    from obb_fabric_perception.offline import default_camera_pose
+    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric_sim.cell import SimCell
+
+    cell = SimCell(fabric, case, seed, endpoint=START)
+    pose = default_camera_pose()
+    period = 1.0 / cell.camera.model.rate
+    states, detections = [], []
+    for k in range(OBSERVED_FRAMES):
+        cell.step_to((k + 1) * period, START)
+        cloud = cell.render_cloud()
+        result = fabric_obb(cloud, pose, START)
+        if result.state is None:
+            raise RuntimeError(f'the fabric is not seen at rest: {result.reason}')
+        states.append(result.state)
+        detections.append(detect_obstacles(cloud, pose))
+    obstacles = [BoxObstacle.from_corners(o.min_corner(), o.max_corner())
+                 for o in average_obstacles(detections)]
+    if case is not None and not obstacles:
+        raise RuntimeError('the obstacle is not detected in the rest frames')
+    observed_pv = np.tile(np.concatenate([START, np.zeros(3)]), (OBSERVED_FRAMES, 1))
+    return np.array(states), observed_pv, obstacles
+
+
+def _execute(args):
+    from obb_fabric_sim.cell import run_trial
+    trajectory, case, seed, fabric = args
+    result = run_trial(trajectory, case, seed=seed, fabric=fabric, render=False, camera=None)
+    return result.min_distance, result.contact
+
+
+def run_case(case_name: str, margin: float, scenario: Scenario, predictor,
+             workers: int = 2) -> CaseResult:
+    """Observe, plan and execute one case `scenario.trials` times."""
+    from obb_fabric_planner.candidates import grid_candidates
+    from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
+    from obb_fabric_sim.scene import parse_obstacle
+
+    case = parse_obstacle(case_name)
+    observed_s, observed_pv, obstacles = observe_at_rest(case, scenario.fabric, scenario.seed)
+    plan = plan_transport(predictor, START, GOAL, grid_candidates(), obstacles,
+                          (observed_s, observed_pv), PlannerSettings(clearance_threshold=margin))
+    naive = naive_transport(START, GOAL, obstacles, observed_s[-1], margin)
+    observed, collisions = [], 0
+    if plan.success:
+        jobs = [(plan.trajectory, case, scenario.seed + 1 + i, scenario.fabric)
+                for i in range(scenario.trials)]
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+            for d_min, contact in pool.map(_execute, jobs):
+                observed.append(float(d_min))
+                collisions += int(contact)
+    detected = [[o.x_min, o.x_max, o.z_max] for o in obstacles]
+    return CaseResult(case_name, float(margin), plan.success, plan.message,
+                      plan.trajectory.control.tolist(), float(plan.path_lengths[plan.chosen]),
+                      float(plan.max_heights[plan.chosen]), plan.d_min, observed, collisions,
+                      naive.path_length, naive.height, detected)
+
+
+def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
+    """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m]."""
+    from obb_fabric_predictor.rollout import load_predictor
+    predictor = load_predictor(str(_resolve(scenario.predictor)))
+    results, margins_used = [], []
+    for margin in scenario.margins:
+        if margin == 'auto':
+            stds = [np.std(r.observed_d_min) for r in results if len(r.observed_d_min) > 1]
+            if not stds:
+                raise ValueError("margin 'auto' needs an earlier margin with executed trials")
+            margin = 2.0 * float(max(stds))
+        margins_used.append(float(margin))
+        for name in scenario.cases:
+            result = run_case(name, float(margin), scenario, predictor, workers)
+            results.append(result)
+            if progress:
+                row = result.summary()
+                mean, std = row['observed_mean'] * 1000, row['observed_std'] * 1000
+                progress(f'{name} d*={margin * 1000:.1f} mm: {result.message}; '
+                         f'{result.collisions}/{row["trials"]} collisions, observed d_min '
+                         f'{mean:.1f} +- {std:.1f} mm')
+    return {'scenario': dataclasses.asdict(scenario), 'margins': margins_used,
+            'results': [r.summary() for r in results]}
+
+
+def _resolve(spec: str) -> str:
+    """Return the predictor spec with a relative checkpoint path made absolute (share dir)."""
+    if spec in ('rigid', 'physics') or pathlib.Path(spec).is_absolute():
+        return spec
+    from obb_fabric.paths import share_dir
+    return str(share_dir() / spec)
