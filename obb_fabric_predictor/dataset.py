@@ -211,18 +211,51 @@ def frames_from_bag(path, perceive, n_points: int = 256, cloud_topic: str = '/ca
                                                                            n_points)
 
 
-def perception_step():
-    """Return the `fabric_perception` node's own cloud -> box step as a `perceive` callable."""
-    from obb_fabric_perception.dataset_adapter import perceive_cloud
-    return perceive_cloud
+def perception_step(fabric_size=None):
+    """Return the `fabric_perception` node's own cloud -> box step as a `perceive` callable.
+
+    Same functions (cloud_input.cloud_points, fabric_obb.fabric_obb) and same parameters: the
+    declared defaults overlaid with config/fabric_perception.yaml, as the node gets them;
+    `fabric_size` (width, height) [m] overrides the fabric's size for another fabric. Bags of
+    the training protocol hold no obstacle, so none is cut out.
+    """
+    import yaml
+
+    from obb_fabric.paths import config_dir
+    from obb_fabric_perception.camera_model import pose_matrix
+    from obb_fabric_perception.cloud_input import cloud_points
+    from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
+    from obb_fabric_perception.parameter_specs import (
+        CAMERA_SPECS,
+        dataclass_from_values,
+        fabric_specs,
+    )
+    values = {k: v[0] for k, v in {**CAMERA_SPECS, **fabric_specs()}.items()}
+    path = config_dir() / 'fabric_perception.yaml'
+    if path.is_file():
+        values.update(yaml.safe_load(path.read_text())['fabric_perception']['ros__parameters'])
+    if fabric_size is not None:
+        values['fabric_width'], values['fabric_height'] = map(float, fabric_size)
+    params = dataclass_from_values(FabricObbParams, values)
+    camera_pose = pose_matrix(values['camera_position'], values['camera_quaternion'])
+
+    def perceive(cloud, endpoint):
+        points, pose = cloud_points(cloud, values['camera_frame'], camera_pose)
+        result = fabric_obb(points, pose, endpoint, params)
+        return None if result.state is None else (result.state, result.points, result.partial)
+
+    return perceive
 
 
 def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: float = 0.15,
                   test_fraction: float = 0.0, seed: int = 0, n_points: int = 256,
-                  progress: bool = True) -> FabricDataset:
-    """Build a dataset from bags (one trajectory each), split by trajectory with `seed`."""
+                  progress: bool = True, fabric_size=None) -> FabricDataset:
+    """Build a dataset from bags (one trajectory each), split by trajectory with `seed`.
+
+    `perceive` defaults to `perception_step(fabric_size)`.
+    """
     from tqdm import tqdm
-    perceive = perceive or perception_step()
+    perceive = perceive or perception_step(fabric_size)
     bag_paths = [pathlib.Path(p) for p in bag_paths]
     rows = []
     for k, path in enumerate(tqdm(bag_paths, desc='bags', disable=not progress)):

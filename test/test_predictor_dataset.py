@@ -1,0 +1,94 @@
+"""Dataset building from an MCAP bag through the perception code, windows, splits, save/load."""
+
+import numpy as np
+import pytest
+
+from obb_fabric.bag import BagWriter
+from obb_fabric.pointcloud import make_cloud
+from obb_fabric_predictor.dataset import (
+    FabricDataset,
+    assign_splits,
+    build_dataset,
+    interpolate_endpoint,
+)
+from obb_fabric_predictor.fabric_predictor_node import seconds_stamp
+from obb_fabric_predictor.rollout import CAMERA_PERIOD
+from obb_fabric_predictor.synthetic import synthetic_dataset
+
+T0 = 1_000.0  # bag start [s since epoch]
+TILTS = np.radians([0.0, 0.0, 5.0, 12.0, 20.0, 25.0, 20.0, 10.0])
+SPEED = -0.2  # endpoint x velocity [m/s]
+
+
+def endpoint_at(t):
+    return np.array([0.35 + SPEED * (t - T0), 0.45, -1.0])
+
+
+@pytest.fixture(scope='module')
+def sheet_bag(tmp_path_factory):
+    """Write a bag of a sheet of known tilt moving along x: 125 Hz endpoint, 13 Hz camera."""
+    from obb_fabric_msgs.msg import EndpointState
+
+    from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera
+    camera = SyntheticCamera(width=400, height=300)
+    path = tmp_path_factory.mktemp('bag') / 'sheet.mcap'
+    with BagWriter(path) as bag:
+        for t in T0 + np.arange(0, len(TILTS) * CAMERA_PERIOD + 0.05, 1 / 125):
+            msg = EndpointState()
+            msg.header.stamp = seconds_stamp(t)
+            msg.header.frame_id = 'base_link'
+            msg.position.x, msg.position.y, msg.position.z = endpoint_at(t)
+            msg.velocity.x = SPEED
+            bag.write('/robot/endpoint', msg, int(t * 1e9))
+        for k, tilt in enumerate(TILTS):
+            t = T0 + 0.01 + k * CAMERA_PERIOD
+            sheet = SheetPose(endpoint=tuple(endpoint_at(t)), tilt=float(tilt))
+            cloud = make_cloud(camera.render(sheet, seed=k), 'camera', seconds_stamp(t))
+            bag.write('/camera/points', cloud, int(t * 1e9), qos='sensor')
+    return path
+
+
+def test_bag_to_dataset_through_perception(sheet_bag, tmp_path):
+    dataset = build_dataset([sheet_bag], val_fraction=0, n_points=64, progress=False)
+    assert len(dataset.state) == len(TILTS)
+    np.testing.assert_allclose(dataset.time, np.arange(len(TILTS)) * CAMERA_PERIOD, atol=1e-6)
+    # The endpoint interpolated to each capture stamp.
+    np.testing.assert_allclose(dataset.pv[:, 0], [endpoint_at(T0 + 0.01 + k * CAMERA_PERIOD)[0]
+                                                  for k in range(len(TILTS))], atol=1e-6)
+    np.testing.assert_allclose(dataset.pv[:, 3], SPEED, atol=1e-9)
+    # The perceived box follows the known sheet: theta = pi/2 + tilt within a degree.
+    np.testing.assert_allclose(dataset.state[:, 6], np.pi / 2 + TILTS, atol=np.radians(1.0))
+    assert np.all(np.isfinite(dataset.points[:, 0]))
+    again = FabricDataset.load(dataset.save(tmp_path / 'd.npz'))
+    np.testing.assert_array_equal(again.state, dataset.state)
+    np.testing.assert_array_equal(again.points, dataset.points)
+    assert list(again.traj_split) == ['train']
+
+
+def test_windows_respect_segments_and_gaps():
+    data = synthetic_dataset(3, seed=0, val_fraction=0, test_fraction=0)
+    n = [int((data.traj == t).sum()) for t in range(3)]
+    assert len(data.windows('train', 5)) == sum(k - 9 for k in n)
+    # Drop one frame in the middle of trajectory 0: it splits into two segments.
+    keep = np.ones(len(data.state), bool)
+    keep[np.flatnonzero(data.traj == 0)[12]] = False
+    cut = FabricDataset(data.state[keep], data.pv[keep], data.time[keep], data.traj[keep],
+                        data.points[keep], data.traj_name, data.traj_split, data.traj_fabric)
+    assert len(cut.segments('train')) == 4
+    w = cut.windows('train', 5)
+    assert len(w) == (12 - 9) + (n[0] - 13 - 9) + sum(k - 9 for k in n[1:])
+    # No window spans the missing frame: its targets are consecutive frames.
+    np.testing.assert_allclose(np.diff(cut.time[w.rows], axis=1), CAMERA_PERIOD)
+
+
+def test_split_is_by_trajectory_and_seeded():
+    labels = assign_splits(100, 0.15, 0.3, seed=3)
+    assert (labels == 'test').sum() == 30 and (labels == 'val').sum() == 15
+    np.testing.assert_array_equal(labels, assign_splits(100, 0.15, 0.3, seed=3))
+    assert not np.array_equal(labels, assign_splits(100, 0.15, 0.3, seed=4))
+
+
+def test_interpolation_is_linear():
+    stamps = np.array([0.0, 1.0])
+    pv = interpolate_endpoint(stamps, np.array([[0, 0, 0], [1, 2, 3.0]]), np.zeros((2, 3)), 0.25)
+    np.testing.assert_allclose(pv, [0.25, 0.5, 0.75, 0, 0, 0])

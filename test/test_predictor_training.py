@@ -1,0 +1,121 @@
+"""Training lowers the loss, checkpoints round-trip, fine-tuning and the CLI verbs work."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from obb_fabric.cli import main as cli_main
+from obb_fabric_predictor.checkpoint import (
+    LearnedPredictor,
+    load_checkpoint,
+    load_learned_predictor,
+    save_checkpoint,
+)
+from obb_fabric_predictor.config import ModelConfig, TrainConfig
+from obb_fabric_predictor.evaluate import evaluate
+from obb_fabric_predictor.model import build_model
+from obb_fabric_predictor.synthetic import synthetic_dataset
+from obb_fabric_predictor.train import evaluate_loss, train
+
+TINY = {'transformer': ModelConfig(d_model=32, n_heads=4, d_feedforward=64, dropout=0.0),
+        'lstm': ModelConfig(kind='lstm', lstm_hidden=32)}
+
+
+@pytest.fixture(scope='module')
+def data():
+    return synthetic_dataset(12, seed=2, val_fraction=0.2, test_fraction=0.2)
+
+
+@pytest.mark.parametrize('kind', ['transformer', 'lstm'])
+def test_short_training_lowers_the_loss(data, kind):
+    cfg = TrainConfig(max_epochs=15, learning_rate=3e-3, batch_size=64, num_threads=1)
+    model, history = train(data, TINY[kind], cfg, progress=False)
+    assert len(history) == 15
+    assert history[-1]['train_loss'] < 0.6 * history[0]['train_loss']
+    assert min(h['val_loss'] for h in history) < history[0]['val_loss']
+    assert not model.training
+
+
+def test_same_seed_same_model(data):
+    cfg = TrainConfig(max_epochs=2, batch_size=64, seed=5, num_threads=1)
+    a, _ = train(data, TINY['lstm'], cfg, progress=False)
+    b, _ = train(data, TINY['lstm'], cfg, progress=False)
+    for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize('kind', ['transformer', 'lstm'])
+def test_save_load_equality(data, kind, tmp_path):
+    model = build_model(TINY[kind])
+    from obb_fabric_predictor.train import fit_normalizer
+    fit_normalizer(model, data)
+    model.eval()
+    seg = data.segments('test')[0]
+    args = data.state[seg[:5]], data.pv[seg[:5]], data.pv[seg[5:]][None]
+    expected = LearnedPredictor(model).rollout(*args)
+    exact = load_learned_predictor(save_checkpoint(tmp_path / 'a.pt', model,
+                                                   weights_dtype='float32'))
+    np.testing.assert_array_equal(exact.rollout(*args), expected)
+    half = load_learned_predictor(save_checkpoint(tmp_path / 'b.pt', model))
+    np.testing.assert_allclose(half.rollout(*args), expected, atol=2e-3)
+    restored, ckpt = load_checkpoint(tmp_path / 'b.pt')
+    torch.testing.assert_close(restored.normalizer.s_mean, model.normalizer.s_mean)
+    assert ckpt['state_dict']['normalizer.s_mean'].dtype == torch.float32
+    assert ckpt['model_config']['kind'] == kind
+
+
+def test_incompatible_checkpoints_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match='not found'):
+        load_checkpoint(tmp_path / 'none.pt')
+    (tmp_path / 'junk.pt').write_bytes(b'not a checkpoint')
+    with pytest.raises(ValueError, match='not a readable'):
+        load_checkpoint(tmp_path / 'junk.pt')
+    model = build_model(TINY['lstm'])
+    path = save_checkpoint(tmp_path / 'c.pt', model)
+    ckpt = torch.load(path, weights_only=True)
+    ckpt['model_config']['lstm_hidden'] = 64  # weights no longer fit the configuration
+    torch.save(ckpt, path)
+    with pytest.raises(ValueError, match='does not match'):
+        load_checkpoint(path)
+
+
+def test_fine_tuning_keeps_architecture_and_normalisation(data):
+    base, _ = train(data, TINY['lstm'], TrainConfig(max_epochs=2, batch_size=64),
+                    progress=False)
+    other = synthetic_dataset(4, seed=9, val_fraction=0.25, test_fraction=0)
+    tuned, _ = train(other, train_config=TrainConfig(max_epochs=3, batch_size=64),
+                     init_model=base, progress=False)
+    torch.testing.assert_close(tuned.normalizer.s_std, base.normalizer.s_std)
+    assert any(not torch.equal(a, b) for a, b in zip(tuned.parameters(), base.parameters(),
+                                                     strict=True))
+
+
+def test_cli_train_evaluate(data, tmp_path, capsys):
+    path = data.save(tmp_path / 'data.npz')
+    ckpt = tmp_path / 'm.pt'
+    assert cli_main(['train', '--model', 'lstm', '--data', str(path), '--out', str(ckpt),
+                     '--lstm-hidden', '16', '--epochs', '2', '--seed', '1']) == 0
+    capsys.readouterr()
+    assert cli_main(['evaluate', '--model', str(ckpt), '--data', str(path), '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report['window']) >= {'ADE_mm', 'FDE_mm', 'AIOU', 'FIOU', 'APCCR', 'FPCCR'}
+    assert report['rollout']['sequences'] == len(data.trajectory_ids('test'))
+    assert cli_main(['evaluate', '--model', 'rigid', '--data', str(path), '--json']) == 0
+    rigid = json.loads(capsys.readouterr().out)
+    assert rigid['window']['ADE_mm'] > 0
+    assert evaluate(load_learned_predictor(ckpt), data)['window']['ADE_mm'] == pytest.approx(
+        report['window']['ADE_mm'])
+
+
+def test_validation_loss_matches_manual_mse(data):
+    model = build_model(TINY['lstm'])
+    from obb_fabric_predictor.train import _tensors, fit_normalizer
+    fit_normalizer(model, data)
+    w = data.windows('val', 5)
+    tensors = _tensors(w, 'cpu')
+    with torch.no_grad():
+        pred = model(*tensors[:3]).numpy()
+    manual = np.mean(((pred - w.next_s) / model.normalizer.s_std.numpy()) ** 2)
+    assert evaluate_loss(model, tensors, 7) == pytest.approx(manual, rel=1e-4)
