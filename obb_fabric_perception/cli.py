@@ -1,5 +1,105 @@
-"""Verbs of obb_fabric_perception for the `obb-fabric` CLI."""
+"""Verbs of obb_fabric_perception for the `obb-fabric` CLI.
+
+obb-fabric perceive BAG [--json] [--truth] [--obstacles detect|truth|none]
+obb-fabric obstacles BAG [--json] [--frames N]
+obb-fabric bench perception [--frames N] [--naive-frames N] [--bag BAG] [--json]
+"""
+
+import json
 
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
+    perceive = subparsers.add_parser(
+        'perceive', help='fabric OBB of every camera frame of a bag (paper III-A)')
+    perceive.add_argument('bag', help='MCAP bag with /camera/points and /robot/endpoint')
+    perceive.add_argument('--json', action='store_true', help='one JSON object per frame')
+    perceive.add_argument('--truth', action='store_true',
+                          help="compare with the twin's /sim/fabric_obb and /sim/obstacles "
+                          'and print the accuracy summary')
+    perceive.add_argument('--obstacles', choices=('detect', 'truth', 'none'), default='detect',
+                          help='obstacle boxes cut out of the fabric region: detected in the '
+                          "first frames (as the running graph does), the bag's truth, or none")
+    perceive.set_defaults(func=_perceive)
+    obstacles = subparsers.add_parser(
+        'obstacles', help='obstacles detected from their top surface in a bag (paper V-C3)')
+    obstacles.add_argument('bag', help='MCAP bag with /camera/points')
+    obstacles.add_argument('--json', action='store_true', help='print JSON')
+    obstacles.add_argument('--frames', type=int, default=5, help='frames to average (5)')
+    obstacles.set_defaults(func=_obstacles)
+    perception = bench.add_parser(
+        'perception', help="cropped fabric pipeline vs the paper's whole-frame order")
+    perception.add_argument('--frames', type=int, default=8,
+                            help='distinct full-resolution frames (8)')
+    perception.add_argument('--naive-frames', type=int, default=4,
+                            help='frames also run through the whole-frame chain (4; ~10 s each)')
+    perception.add_argument('--repeats', type=int, default=5,
+                            help='passes of the fast pipeline over the frames (5)')
+    perception.add_argument('--bag', help='take the frames from this bag instead of synthetic')
+    perception.add_argument('--json', action='store_true', help='print JSON')
+    perception.set_defaults(func=_bench)
+
+
+def _obstacle_text(o) -> str:
+    return (f'x [{1e3 * o.x_min:.1f}, {1e3 * o.x_max:.1f}] mm  y [{1e3 * o.y_min:.1f}, '
+            f'{1e3 * o.y_max:.1f}] mm  z_max {1e3 * o.z_max:.1f} mm  ({o.point_count} points)')
+
+
+def _perceive(args) -> int:
+    from obb_fabric_perception import offline
+    truth_obstacles = offline.bag_truth_obstacles(args.bag) if (
+        args.truth or args.obstacles == 'truth') else []
+    cut = {'detect': lambda: offline.bag_obstacles(args.bag), 'truth': lambda: truth_obstacles,
+           'none': list}[args.obstacles]()
+    frames = offline.perceive_bag(args.bag, obstacles=cut)
+    for frame in frames:
+        if args.json:
+            print(json.dumps(frame.as_dict()))
+        elif frame.state is None:
+            print(f'{frame.stamp:.3f}  no OBB: {frame.reason}')
+        else:
+            c, s, t = 1e3 * frame.state[:3], 1e3 * frame.state[3:6], frame.state[6]
+            print(f'{frame.stamp:.3f}  center ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) mm  size '
+                  f'({s[0]:.1f}, {s[1]:.1f}, {s[2]:.1f}) mm  theta {t:.4f} rad  '
+                  f'{frame.point_count} points{"  partial" if frame.partial else ""}')
+    if args.truth:
+        summary = {'obb': offline.obb_accuracy(frames),
+                   'obstacles': offline.obstacle_accuracy(cut, truth_obstacles)}
+        print(json.dumps({'accuracy': summary}) if args.json
+              else 'accuracy: ' + json.dumps(summary, indent=2))
+    return 0
+
+
+def _obstacles(args) -> int:
+    from obb_fabric_perception import offline
+    found = offline.bag_obstacles(args.bag, frames=args.frames)
+    if args.json:
+        print(json.dumps([{'x_min': o.x_min, 'x_max': o.x_max, 'z_max': o.z_max,
+                           'min_corner': o.min_corner().tolist(),
+                           'max_corner': o.max_corner().tolist(),
+                           'point_count': o.point_count} for o in found]))
+    else:
+        print(f'{len(found)} obstacle(s)')
+        for o in found:
+            print('  ' + _obstacle_text(o))
+    return 0
+
+
+def _bench(args) -> int:
+    from obb_fabric_perception import bench
+    frames = (bench.recorded_frames(args.bag, args.frames) if args.bag
+              else bench.synthetic_frames(args.frames))
+    summary = bench.run_benchmark(frames, args.naive_frames, args.repeats)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f'perception bench: {summary["frames"]} frames of 1120 x 800 '
+          f'({"bag" if args.bag else "synthetic"})')
+    print(f'  cropped pipeline  median {summary["fast_median_ms"]:8.1f} ms  p95 '
+          f'{summary["fast_p95_ms"]:8.1f} ms  ({summary["fast_runs"]} runs)')
+    print(f'  paper order       median {summary["naive_median_ms"]:8.1f} ms  p95 '
+          f'{summary["naive_p95_ms"]:8.1f} ms  ({summary["naive_runs"]} runs)')
+    print(f'  ratio {summary["ratio"]:.0f}x; largest OBB difference over '
+          f'{summary["compared"]} frames: center {summary["max_center_diff_mm"]:.4f} mm, size '
+          f'{summary["max_size_diff_mm"]:.4f} mm, theta {summary["max_theta_diff_deg"]:.5f} deg')
+    return 0

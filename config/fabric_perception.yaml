@@ -1,0 +1,58 @@
+# fabric_perception: camera cloud -> fabric OBB (paper III-A).
+# Every parameter is declared, with its description and unit, by the node (see
+# obb_fabric_perception/parameter_specs.py); docs/perception.md explains the choices.
+fabric_perception:
+  ros__parameters:
+    # --- camera
+    # frame_id of the camera clouds (optical frame); clouds in base_link are accepted too, others are dropped with a warning
+    camera_frame: 'camera'
+    # camera optical frame position in base_link [m] (x, y, z)
+    camera_position: [-1.1, 0.45, -0.85]
+    # camera optical frame orientation in base_link, quaternion (x, y, z, w)
+    camera_quaternion: [0.5, -0.5, 0.5, -0.5]
+    # shortest interval between two warnings of the same kind [s]
+    warn_period: 5.0
+    # --- node
+    # how long endpoint states are kept to match clouds [s]
+    endpoint_horizon: 2.0
+    # largest gap between a capture stamp and the nearest endpoint state when the stamp is not bracketed by two states [s]
+    endpoint_tolerance: 0.1
+    # cut the boxes latched on /obstacles out of the fabric region
+    use_obstacles: true
+    # publish the extracted fabric points on /fabric/points
+    publish_points: true
+    # --- pipeline
+    # voxel grid leaf size (paper III-A step 1) [m]
+    voxel_size: 0.005
+    # radius outlier removal: neighbourhood radius [m]
+    outlier_radius: 0.015
+    # radius outlier removal: fewest other points within the radius
+    outlier_min_neighbors: 6
+    # fabric width along the clamped edge [m]
+    fabric_width: 0.28
+    # fabric height, clamped part included [m]
+    fabric_height: 0.415
+    # largest swing of the fabric from vertical, bounds the extraction region [rad]
+    max_swing: 1.308996939
+    # margin of the extraction region beyond the fabric envelope [m]
+    region_margin: 0.03
+    # fabric attachment point relative to the endpoint, base_link axes [m]
+    attach_offset: [0.06, 0.0, -0.05]
+    # clamp tool box center relative to the endpoint, base_link axes [m]
+    clamp_offset: [0.03, 0.0, -0.025]
+    # clamp tool box size along base_link x, y, z [m]
+    clamp_size: [0.08, 0.3, 0.05]
+    # margin removed around the clamp tool box [m]
+    clamp_margin: 0.006
+    # margin removed around each detected obstacle box [m]
+    obstacle_margin: 0.004
+    # fewest fabric points for an OBB at all
+    min_points: 30
+    # fewer fabric points than this: the OBB is partial
+    partial_min_points: 400
+    # longest OBB extent below this fraction of the fabric height: partial [1]
+    partial_length_fraction: 0.7
+    # second OBB extent below this fraction of the fabric width: partial [1]
+    partial_width_fraction: 0.8
+    # an OBB corner projecting closer than this to the image border: partial [px]
+    border_margin_px: 2.0

@@ -1,0 +1,46 @@
+# obstacle_detector: camera cloud -> obstacle top surfaces (paper V-C3).
+# Every parameter is declared, with its description and unit, by the node (see
+# obb_fabric_perception/parameter_specs.py); docs/perception.md explains the choices.
+obstacle_detector:
+  ros__parameters:
+    # --- camera
+    # frame_id of the camera clouds (optical frame); clouds in base_link are accepted too, others are dropped with a warning
+    camera_frame: 'camera'
+    # camera optical frame position in base_link [m] (x, y, z)
+    camera_position: [-1.1, 0.45, -0.85]
+    # camera optical frame orientation in base_link, quaternion (x, y, z, w)
+    camera_quaternion: [0.5, -0.5, 0.5, -0.5]
+    # shortest interval between two warnings of the same kind [s]
+    warn_period: 5.0
+    # --- node
+    # frames whose detections are combined (median) into one result
+    frames_to_average: 5
+    # set true to detect again from the next frames (reset to false once the new result is published)
+    redetect: false
+    # --- detection
+    # pass-through box lower corner in base_link [m]
+    passthrough_min: [-0.8, 0.0, -2.2483]
+    # pass-through box upper corner in base_link [m]
+    passthrough_max: [1.0, 0.9, -1.1]
+    # pixel stride over an organized cloud before RANSAC [px]
+    pixel_stride: 2
+    # voxel leaf size before RANSAC [m]
+    voxel_size: 0.004
+    # RANSAC inlier distance to the plane [m]
+    plane_distance: 0.004
+    # RANSAC iterations per plane
+    ransac_iterations: 300
+    # planes segmented per frame, one after the other
+    max_planes: 6
+    # a plane is a top surface when its normal is within this of z [rad]
+    horizontal_tolerance: 0.0872664626
+    # neighbour distance that connects a top-surface patch [m]
+    cluster_distance: 0.015
+    # fewest points of a top-surface patch
+    min_points: 100
+    # narrowest x and y width of a top-surface patch [m]
+    min_width: 0.03
+    # floor height, the bottom of each obstacle box, base_link [m]
+    floor_z: -2.2983
+    # RANSAC random seed (same frame, same answer)
+    seed: 0

@@ -1,0 +1,56 @@
+"""A short history of robot endpoint states, to know where the endpoint was at a capture time."""
+
+import bisect
+from collections import deque
+
+import numpy as np
+
+
+class EndpointBuffer:
+    """Endpoint positions [m, base_link] and velocities [m/s] by time [s], the last `horizon` s.
+
+    `at(t)` interpolates linearly between the states either side of t; past the newest state
+    (a cloud that arrives before the endpoint state of its capture time) it extrapolates with
+    the newest velocity, by at most `tolerance` s; it returns None outside that.
+    """
+
+    def __init__(self, horizon: float = 2.0, tolerance: float = 0.1):
+        self.horizon = horizon
+        self.tolerance = tolerance
+        self._times: deque = deque()
+        self._states: deque = deque()
+
+    def __len__(self) -> int:
+        return len(self._times)
+
+    def add(self, stamp: float, position, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Record the state at `stamp` [s]; an out-of-order state is inserted in place."""
+        state = (np.asarray(position, float), np.asarray(velocity, float))
+        if self._times and stamp < self._times[-1]:
+            index = bisect.bisect(self._times, stamp)
+            self._times.insert(index, stamp)
+            self._states.insert(index, state)
+        else:
+            self._times.append(stamp)
+            self._states.append(state)
+        while self._times[-1] - self._times[0] > self.horizon:
+            self._times.popleft()
+            self._states.popleft()
+
+    def at(self, stamp: float) -> np.ndarray | None:
+        """Return the endpoint position [m, base_link] at `stamp` [s], or None if unknown."""
+        if not self._times:
+            return None
+        index = bisect.bisect_left(self._times, stamp)
+        if index < len(self._times) and self._times[index] == stamp:
+            return self._states[index][0].copy()
+        if 0 < index < len(self._times):
+            t0, t1 = self._times[index - 1], self._times[index]
+            w = (stamp - t0) / (t1 - t0)
+            return (1.0 - w) * self._states[index - 1][0] + w * self._states[index][0]
+        nearest = 0 if index == 0 else len(self._times) - 1
+        dt = stamp - self._times[nearest]
+        if abs(dt) > self.tolerance:
+            return None
+        position, velocity = self._states[nearest]
+        return position + velocity * dt

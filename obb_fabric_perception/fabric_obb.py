@@ -1,0 +1,265 @@
+"""Fabric point cloud -> fabric OBB state S in R^7 (paper III-A, steps 1-7), no rclpy.
+
+Input: one camera frame, organized (H, W, 3) or unorganized (N, 3) float32 in the camera's
+optical frame [m] (NaN = no return), the camera pose T_base_camera (4x4), and the robot
+endpoint position [m, base_link] at the capture time.
+
+The paper's order (`fabric_obb_naive`) runs the voxel grid and radius outlier removal over the
+whole frame, then extracts the fabric and runs PCA; on a 0.9 MP frame that costs seconds.
+`fabric_obb` gives the same result by cropping first: the extraction region (a box around the
+endpoint holding every place the hanging fabric can reach) is dilated by the reach of the two
+filters, radius + voxel diagonal, so every voxel and every neighbour that decides a fabric
+point's fate is computed from the same raw points as on the whole frame. For an organized
+cloud the crop box becomes a pixel window (its corners projected with the pinhole model fitted
+from the cloud), so only the window's pixels are read.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from obb_fabric.cell_geometry import CLAMP_TOOL_OFFSET, CLAMP_TOOL_SIZE, FABRIC_ATTACH_OFFSET
+from obb_fabric.obb import obb_axes, obb_corners_3d
+from obb_fabric_perception.camera_model import (
+    box_corners,
+    fit_pinhole,
+    rotate,
+    transform_points,
+)
+from obb_fabric_perception.cloud_filters import (
+    radius_outlier_mask,
+    radius_outlier_open3d,
+    voxel_grid,
+    voxel_grid_open3d,
+)
+
+#: Fabric A, size M (paper V-A): width x height incl. the clamped part [m].
+FABRIC_A_SIZE = (0.280, 0.415)
+
+
+@dataclass(frozen=True)
+class FabricObbParams:
+    """Thresholds and sizes of the fabric OBB pipeline [m unless named otherwise]."""
+
+    #: Voxel grid leaf size (step 1).
+    voxel_size: float = 0.005
+    #: Radius outlier removal: neighbourhood radius, and the fewest other points in it (step 1).
+    outlier_radius: float = 0.015
+    outlier_min_neighbors: int = 6
+    #: Fabric width and height, the clamped part included (step 2).
+    fabric_width: float = FABRIC_A_SIZE[0]
+    fabric_height: float = FABRIC_A_SIZE[1]
+    #: Largest swing of the fabric from hanging straight down, either way in x [rad]: with
+    #: the fabric height it bounds the extraction region in x.
+    max_swing: float = np.radians(75.0)
+    #: Margin of the extraction region beyond the fabric's reachable envelope.
+    region_margin: float = 0.03
+    #: Fabric attachment point, clamp tool box center and size, relative to the endpoint.
+    attach_offset: tuple = tuple(FABRIC_ATTACH_OFFSET)
+    clamp_offset: tuple = tuple(CLAMP_TOOL_OFFSET)
+    clamp_size: tuple = tuple(CLAMP_TOOL_SIZE)
+    #: Margin removed around the clamp tool box (its surface noise and edge pixels).
+    clamp_margin: float = 0.006
+    #: Margin removed around each known obstacle box (points of the obstacle, not the fabric).
+    obstacle_margin: float = 0.004
+    #: Fewest fabric points for an OBB at all; below `partial_min_points` it is partial.
+    min_points: int = 30
+    partial_min_points: int = 400
+    #: Partial when the OBB's longest extent is below this fraction of the fabric height, or
+    #: its second-longest below this fraction of the fabric width (part of it cut off).
+    partial_length_fraction: float = 0.7
+    partial_width_fraction: float = 0.8
+    #: Partial when an OBB corner projects closer than this to the image border [px].
+    border_margin_px: float = 2.0
+
+    def crop_dilation(self) -> float:
+        """Return how far the crop must reach beyond the extraction region for equality [m].
+
+        A voxel that loses points to the crop has all its points within a voxel diagonal of
+        a cut-off point, so its centroid lies at least `dilation - diagonal` from the region:
+        with `dilation > radius + diagonal` it can neither be a fabric point nor a neighbour
+        of one. One more voxel keeps clear of rounding.
+        """
+        return self.outlier_radius + (np.sqrt(3.0) + 1.0) * self.voxel_size
+
+
+@dataclass
+class FabricObbResult:
+    """One frame's result: the state (7,) or None with the reason, and what it came from."""
+
+    state: np.ndarray | None
+    point_count: int = 0
+    partial: bool = False
+    #: Why the frame is partial (empty when it is not).
+    partial_reasons: tuple = ()
+    #: Why there is no state (None when there is one).
+    reason: str | None = None
+    #: The extracted fabric points P_f (K, 3) [m, base_link].
+    points: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+
+
+def extraction_region(endpoint, params: FabricObbParams) -> tuple[np.ndarray, np.ndarray]:
+    """Return the box (lower, upper) [m, base_link] in which the fabric can be.
+
+    Centred in y on the attachment point, reaching the fabric's swing either way in x, down by
+    the fabric height and up to the top of the clamp tool: everything above that is the robot.
+    """
+    attach = np.asarray(endpoint, float) + np.asarray(params.attach_offset)
+    reach_x = params.fabric_height * np.sin(params.max_swing) + params.region_margin
+    half_y = 0.5 * params.fabric_width + params.region_margin
+    clamp_top = endpoint[2] + params.clamp_offset[2] + 0.5 * params.clamp_size[2]
+    lower = np.array([attach[0] - reach_x, attach[1] - half_y,
+                      attach[2] - params.fabric_height - params.region_margin])
+    upper = np.array([attach[0] + reach_x, attach[1] + half_y, clamp_top])
+    return lower, upper
+
+
+def _in_box(points: np.ndarray, lower, upper) -> np.ndarray:
+    return np.all((points >= lower) & (points <= upper), axis=1)
+
+
+def _crop_mask(points: np.ndarray, pose: np.ndarray, lower, upper) -> np.ndarray:
+    """Return which points (N, 3) [camera frame] lie in the box [lower, upper] [base_link].
+
+    One base_link coordinate at a time in the points' own float32, never stacked: this runs
+    over the whole pixel window, so it is the pipeline's widest pass.
+    """
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    rotation = pose[:3, :3].astype(points.dtype)
+    mask = np.ones(len(points), dtype=bool)
+    for i in range(3):
+        coordinate = rotation[i, 0] * x + rotation[i, 1] * y + rotation[i, 2] * z
+        mask &= coordinate >= lower[i] - pose[i, 3]
+        mask &= coordinate <= upper[i] - pose[i, 3]
+    return mask
+
+
+def fabric_mask(points_base: np.ndarray, endpoint, params: FabricObbParams,
+                obstacles=()) -> np.ndarray:
+    """Return which points (N, 3) [m, base_link] belong to the fabric P_f (step 2).
+
+    Kept: the points in the extraction region, less the clamp tool box and the obstacle
+    boxes, each dilated by its margin. `obstacles` are boxes (min_corner, max_corner)
+    [m, base_link].
+    """
+    endpoint = np.asarray(endpoint, float)
+    keep = _in_box(points_base, *extraction_region(endpoint, params))
+    clamp_center = endpoint + np.asarray(params.clamp_offset)
+    clamp_half = 0.5 * np.asarray(params.clamp_size) + params.clamp_margin
+    keep &= ~_in_box(points_base, clamp_center - clamp_half, clamp_center + clamp_half)
+    for lower, upper in obstacles:
+        keep &= ~_in_box(points_base, np.asarray(lower) - params.obstacle_margin,
+                         np.asarray(upper) + params.obstacle_margin)
+    return keep
+
+
+def obb_from_points(points: np.ndarray) -> np.ndarray:
+    """Return S = (p_obb, l_obb, theta_obb) (7,) of the fabric points (N, 3) [m, base_link].
+
+    Eq. 1: theta = atan2(z, x) of PCA's first eigenvector, signed so that z > 0; eq. 2: the
+    box axes; eqs 3 and 5: extents and mid-points of the projections on each axis; eq. 4:
+    the center.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    centered = points - points.mean(axis=0)
+    # The scatter matrix by its six sums (no BLAS: see camera_model.rotate).
+    scatter = np.array([[np.dot(centered[:, i], centered[:, j]) for j in range(3)]
+                        for i in range(3)])
+    _, vectors = np.linalg.eigh(scatter)
+    first = vectors[:, -1]
+    if first[2] < 0 or (first[2] == 0 and first[0] < 0):
+        first = -first
+    theta = np.arctan2(first[2], first[0])
+    axes = obb_axes(theta)                       # rows e_f^x, e_f^y, e_f^z
+    projections = rotate(axes, points)
+    low, high = projections.min(axis=0), projections.max(axis=0)
+    center = axes.T.dot(0.5 * (low + high))      # eq. 4: sum of d_i e_f^i
+    return np.concatenate([center, high - low, [theta]])
+
+
+def _finish(fabric: np.ndarray, params: FabricObbParams, camera_pose, pinhole) -> FabricObbResult:
+    """Run steps 3-7 on P_f, then decide `partial`."""
+    count = len(fabric)
+    if count < params.min_points:
+        return FabricObbResult(None, count, reason=f'no fabric in the crop region: {count} '
+                               f'points after filtering (fewer than {params.min_points})')
+    state = obb_from_points(fabric)
+    reasons = []
+    if count < params.partial_min_points:
+        reasons.append(f'only {count} points (fewer than {params.partial_min_points})')
+    longest, second = np.sort(state[3:6])[::-1][:2]
+    if longest < params.partial_length_fraction * params.fabric_height:
+        reasons.append(f'longest extent {longest:.3f} m is short of the fabric height')
+    if second < params.partial_width_fraction * params.fabric_width:
+        reasons.append(f'second extent {second:.3f} m is short of the fabric width')
+    if pinhole is not None:
+        corners = transform_points(np.linalg.inv(camera_pose), obb_corners_3d(state))
+        if not pinhole.inside(corners, params.border_margin_px):
+            reasons.append('the box leaves the image')
+    return FabricObbResult(state, count, bool(reasons), tuple(reasons), points=fabric)
+
+
+def _check_cloud(cloud: np.ndarray) -> str | None:
+    """Return why the cloud cannot be used, or None."""
+    if cloud.ndim not in (2, 3) or cloud.shape[-1] != 3:
+        return f'cloud must be (N, 3) or (H, W, 3), got shape {cloud.shape}'
+    if cloud.size == 0:
+        return 'empty cloud'
+    return None
+
+
+def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
+               params: FabricObbParams = FabricObbParams(), obstacles=()) -> FabricObbResult:
+    """Return the fabric OBB of one frame, cropping around the endpoint first (fast path).
+
+    `cloud` (H, W, 3) or (N, 3) [m, camera frame]; `camera_pose` T_base_camera (4x4);
+    `endpoint` [m, base_link]; `obstacles` boxes (min_corner, max_corner) [m, base_link].
+    """
+    cloud = np.asarray(cloud)
+    problem = _check_cloud(cloud)
+    if problem:
+        return FabricObbResult(None, reason=problem)
+    lower, upper = extraction_region(np.asarray(endpoint, float), params)
+    dilation = params.crop_dilation()
+    crop_lower, crop_upper = lower - dilation, upper + dilation
+    pinhole = fit_pinhole(cloud) if cloud.ndim == 3 else None
+    if pinhole is not None:
+        corners = transform_points(np.linalg.inv(camera_pose), box_corners(crop_lower, crop_upper))
+        window = pinhole.window(corners)
+        if window is not None:
+            cloud = cloud[window[0], window[1]]
+    raw = cloud.reshape(-1, 3)
+    # NaN pixels fail every comparison, so the crop drops them without a separate pass.
+    cropped = raw[_crop_mask(raw, camera_pose, crop_lower, crop_upper)]
+    if len(cropped) == 0:
+        reason = 'all points NaN' if not np.isfinite(raw).any() else 'no points in the crop region'
+        return FabricObbResult(None, reason=reason)
+    voxels = transform_points(camera_pose, voxel_grid(cropped, params.voxel_size))
+    # Outlier verdicts only where they matter: the voxels extraction keeps.
+    candidates = voxels[fabric_mask(voxels, endpoint, params, obstacles)]
+    fabric = candidates[radius_outlier_mask(voxels, params.outlier_radius,
+                                            params.outlier_min_neighbors, candidates)]
+    return _finish(fabric, params, camera_pose, pinhole)
+
+
+def fabric_obb_naive(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
+                     params: FabricObbParams = FabricObbParams(), obstacles=()) -> FabricObbResult:
+    """Return the fabric OBB in the paper's order (the reference for `fabric_obb`).
+
+    Open3D's voxel grid and radius outlier removal over the whole frame, then extraction and
+    PCA.
+    """
+    cloud = np.asarray(cloud)
+    problem = _check_cloud(cloud)
+    if problem:
+        return FabricObbResult(None, reason=problem)
+    pinhole = fit_pinhole(cloud) if cloud.ndim == 3 else None
+    raw = cloud.reshape(-1, 3)
+    raw = raw[np.isfinite(raw).all(axis=1)]
+    if len(raw) == 0:
+        return FabricObbResult(None, reason='all points NaN')
+    voxels = voxel_grid_open3d(raw, params.voxel_size)
+    voxels = radius_outlier_open3d(voxels, params.outlier_radius, params.outlier_min_neighbors)
+    voxels = transform_points(camera_pose, voxels)
+    fabric = voxels[fabric_mask(voxels, endpoint, params, obstacles)]
+    return _finish(fabric, params, camera_pose, pinhole)

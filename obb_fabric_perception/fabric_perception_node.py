@@ -1,0 +1,107 @@
+"""Node fabric_perception: /camera/points + /robot/endpoint -> /fabric/obb, /fabric/points.
+
+Thin wiring around `fabric_obb.fabric_obb`: each cloud is matched by its capture stamp to the
+endpoint position (interpolated from a short buffer), the OBB keeps the capture stamp, and a
+frame that cannot give an OBB gives a throttled warning instead. Obstacles latched on
+/obstacles are cut out of the fabric's region.
+"""
+
+import numpy as np
+from rclpy.node import Node
+
+from obb_fabric.obb import obb_to_msg
+from obb_fabric.pointcloud import make_cloud
+from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
+from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric_perception.camera_model import pose_matrix
+from obb_fabric_perception.cloud_input import (
+    BASE_FRAME,
+    CloudInputError,
+    cloud_points,
+    stamp_seconds,
+)
+from obb_fabric_perception.endpoint_buffer import EndpointBuffer
+from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
+from obb_fabric_perception.parameter_specs import (
+    CAMERA_SPECS,
+    dataclass_from_values,
+    fabric_specs,
+)
+
+NODE_SPECS = {
+    'endpoint_horizon': (2.0, 'how long endpoint states are kept to match clouds [s]'),
+    'endpoint_tolerance': (0.1, 'largest gap between a capture stamp and the nearest endpoint '
+                           'state when the stamp is not bracketed by two states [s]'),
+    'use_obstacles': (True, 'cut the boxes latched on /obstacles out of the fabric region'),
+    'publish_points': (True, 'publish the extracted fabric points on /fabric/points'),
+}
+
+
+class FabricPerceptionNode(Node):
+    """Fabric OBB per camera frame (paper III-A)."""
+
+    def __init__(self):
+        super().__init__('fabric_perception')
+        self.cfg = declare_parameters(self, {**CAMERA_SPECS, **NODE_SPECS, **fabric_specs()})
+        self.params = dataclass_from_values(FabricObbParams, self.cfg)
+        self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
+        self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
+        self.obstacles = []
+        from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
+        from sensor_msgs.msg import PointCloud2
+        self.obb_pub = self.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)
+        self.points_pub = self.create_publisher(PointCloud2, '/fabric/points', SENSOR_QOS)
+        self.create_subscription(EndpointState, '/robot/endpoint', self.on_endpoint, RELIABLE_QOS)
+        self.create_subscription(PointCloud2, '/camera/points', self.on_cloud, SENSOR_QOS)
+        if self.cfg.use_obstacles:
+            self.create_subscription(ObstacleArray, '/obstacles', self.on_obstacles, LATCHED_QOS)
+
+    def warn(self, text: str) -> None:
+        """Log a warning, at most once per warn_period for the same call site."""
+        self.get_logger().warning(text, throttle_duration_sec=self.cfg.warn_period)
+
+    def on_endpoint(self, msg) -> None:
+        """Buffer one endpoint state."""
+        p, v = msg.position, msg.velocity
+        self.endpoints.add(stamp_seconds(msg.header.stamp), (p.x, p.y, p.z), (v.x, v.y, v.z))
+
+    def on_obstacles(self, msg) -> None:
+        """Keep the latest obstacle boxes [m, base_link]."""
+        self.obstacles = [((o.min_corner.x, o.min_corner.y, o.min_corner.z),
+                           (o.max_corner.x, o.max_corner.y, o.max_corner.z))
+                          for o in msg.obstacles]
+
+    def on_cloud(self, msg) -> None:
+        """Compute and publish the fabric OBB of one cloud, or warn why not."""
+        if not len(self.endpoints):
+            self.warn('no endpoint state received yet on /robot/endpoint; cloud dropped')
+            return
+        stamp = stamp_seconds(msg.header.stamp)
+        endpoint = self.endpoints.at(stamp)
+        if endpoint is None:
+            self.warn(f'no endpoint state within {self.cfg.endpoint_tolerance} s of the cloud '
+                      f'capture time {stamp:.3f} s; cloud dropped')
+            return
+        try:
+            points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose)
+        except CloudInputError as error:
+            self.warn(str(error))
+            return
+        result = fabric_obb(points, pose, endpoint, self.params, self.obstacles)
+        if result.state is None:
+            self.warn(f'no fabric OBB: {result.reason}')
+            return
+        self.obb_pub.publish(obb_to_msg(result.state, msg.header.stamp, BASE_FRAME,
+                                        result.point_count, result.partial))
+        if self.cfg.publish_points:
+            self.points_pub.publish(make_cloud(result.points.astype(np.float32), BASE_FRAME,
+                                               msg.header.stamp))
+
+
+def main(args=None):
+    """Run the fabric_perception node."""
+    return run(FabricPerceptionNode, args)
+
+
+if __name__ == '__main__':
+    main()

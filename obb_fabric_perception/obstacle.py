@@ -1,0 +1,148 @@
+"""Obstacle detection from its horizontal top surface (paper V-C3, Fig. 9), no rclpy.
+
+Pass-through (a box in base_link), then RANSAC planes, one after the other: each plane whose
+normal is within a few degrees of z is split into connected patches, and each patch wide in
+both x and y is an obstacle top. From its points: x_min, x_max (and y_min, y_max) and z_max
+(the plane's median height: the maximum of noisy points would sit above the true top); the 3D
+box reaches down to the floor.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from obb_fabric.cell_geometry import PAPER_CASES
+from obb_fabric_perception.camera_model import transform_points
+
+
+@dataclass(frozen=True)
+class ObstacleParams:
+    """Thresholds and sizes of obstacle detection [m unless named otherwise]."""
+
+    #: Pass-through box [m, base_link]: below the endpoint's path, above the floor.
+    passthrough_min: tuple = (-0.8, 0.0, PAPER_CASES[0].z_floor + 0.05)
+    passthrough_max: tuple = (1.0, 0.9, -1.10)
+    #: Pixel stride over an organized cloud, and voxel leaf size, before RANSAC.
+    pixel_stride: int = 2
+    voxel_size: float = 0.004
+    #: RANSAC: inlier distance to the plane, iterations, planes tried per frame.
+    plane_distance: float = 0.004
+    ransac_iterations: int = 300
+    max_planes: int = 6
+    #: A plane is horizontal when its normal is within this angle of z [rad].
+    horizontal_tolerance: float = np.radians(5.0)
+    #: Connected patch of a plane: neighbour distance, fewest points, narrowest x and y width.
+    cluster_distance: float = 0.015
+    min_points: int = 100
+    min_width: float = 0.03
+    #: Floor height, the bottom of every detected box [m, base_link].
+    floor_z: float = PAPER_CASES[0].z_floor
+    #: RANSAC seed, so a frame always gives the same answer.
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class DetectedObstacle:
+    """A box obstacle from its top surface [m, base_link]."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    z_max: float
+    z_floor: float
+    point_count: int
+
+    def min_corner(self) -> np.ndarray:
+        """Return the box's lower corner (x_min, y_min, z_floor)."""
+        return np.array([self.x_min, self.y_min, self.z_floor])
+
+    def max_corner(self) -> np.ndarray:
+        """Return the box's upper corner (x_max, y_max, z_max)."""
+        return np.array([self.x_max, self.y_max, self.z_max])
+
+    def center(self) -> np.ndarray:
+        """Return the center of the top surface."""
+        return np.array([0.5 * (self.x_min + self.x_max), 0.5 * (self.y_min + self.y_max),
+                         self.z_max])
+
+
+def passthrough(cloud: np.ndarray, camera_pose: np.ndarray, params: ObstacleParams) -> np.ndarray:
+    """Return the finite points of the pass-through box (N, 3) [m, base_link]."""
+    if cloud.ndim == 3:
+        cloud = cloud[::params.pixel_stride, ::params.pixel_stride]
+    points = transform_points(camera_pose, cloud.reshape(-1, 3))
+    keep = np.all((points >= params.passthrough_min) & (points <= params.passthrough_max), axis=1)
+    return points[keep]
+
+
+def _top_surface(patch: np.ndarray, params: ObstacleParams) -> DetectedObstacle | None:
+    lower, upper = patch.min(axis=0), patch.max(axis=0)
+    if len(patch) < params.min_points or np.any(upper[:2] - lower[:2] < params.min_width):
+        return None
+    return DetectedObstacle(float(lower[0]), float(upper[0]), float(lower[1]), float(upper[1]),
+                            float(np.median(patch[:, 2])), params.floor_z, len(patch))
+
+
+def detect_obstacles(cloud: np.ndarray, camera_pose: np.ndarray,
+                     params: ObstacleParams = ObstacleParams()) -> list[DetectedObstacle]:
+    """Return the obstacles seen in one frame (organized or not) [m, base_link].
+
+    `cloud` (H, W, 3) or (N, 3) [m, camera frame]; `camera_pose` T_base_camera (4x4).
+    """
+    import open3d as o3d
+    cloud = np.asarray(cloud)
+    if cloud.size == 0 or cloud.shape[-1] != 3:
+        return []
+    points = passthrough(cloud, camera_pose, params)
+    if len(points) < params.min_points:
+        return []
+    remaining = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    remaining = remaining.voxel_down_sample(params.voxel_size)
+    o3d.utility.random.seed(params.seed)
+    obstacles = []
+    for _ in range(params.max_planes):
+        if len(remaining.points) < params.min_points:
+            break
+        model, inliers = remaining.segment_plane(params.plane_distance, 3,
+                                                 params.ransac_iterations)
+        if len(inliers) < params.min_points:
+            break
+        normal = np.asarray(model[:3]) / np.linalg.norm(model[:3])
+        if abs(normal[2]) >= np.cos(params.horizontal_tolerance):
+            plane = remaining.select_by_index(inliers)
+            labels = np.asarray(plane.cluster_dbscan(params.cluster_distance, 5))
+            plane_points = np.asarray(plane.points)
+            for label in range(labels.max() + 1):
+                top = _top_surface(plane_points[labels == label], params)
+                if top is not None:
+                    obstacles.append(top)
+        remaining = remaining.select_by_index(inliers, invert=True)
+    return sorted(obstacles, key=lambda o: o.x_min)
+
+
+def average_obstacles(frames: list[list[DetectedObstacle]],
+                      match_distance: float = 0.05) -> list[DetectedObstacle]:
+    """Return the median obstacle over several frames' detections [m, base_link].
+
+    Detections whose top centers lie within `match_distance` [m] are one obstacle; an
+    obstacle seen in fewer than half the frames is dropped as spurious.
+    """
+    groups: list[list[DetectedObstacle]] = []
+    for detections in frames:
+        for obstacle in detections:
+            for group in groups:
+                if np.linalg.norm(group[0].center() - obstacle.center()) < match_distance:
+                    group.append(obstacle)
+                    break
+            else:
+                groups.append([obstacle])
+    averaged = []
+    for group in groups:
+        if 2 * len(group) < len(frames):
+            continue
+        fields = np.array([[o.x_min, o.x_max, o.y_min, o.y_max, o.z_max] for o in group])
+        median = np.median(fields, axis=0)
+        averaged.append(DetectedObstacle(*map(float, median), group[0].z_floor,
+                                         int(np.median([o.point_count for o in group]))))
+    return sorted(averaged, key=lambda o: o.x_min)

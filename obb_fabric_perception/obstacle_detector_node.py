@@ -1,0 +1,104 @@
+"""Node obstacle_detector: /camera/points -> /obstacles ObstacleArray (latched).
+
+Detects the obstacles in the first `frames_to_average` usable frames, publishes their median
+once (transient local, so late subscribers get it) and then ignores clouds until the
+`redetect` parameter is set true, which starts a fresh detection (and resets itself).
+"""
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from obb_fabric.qos import LATCHED_QOS, SENSOR_QOS
+from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric_perception.camera_model import pose_matrix
+from obb_fabric_perception.cloud_input import BASE_FRAME, CloudInputError, cloud_points
+from obb_fabric_perception.obstacle import ObstacleParams, average_obstacles, detect_obstacles
+from obb_fabric_perception.parameter_specs import (
+    CAMERA_SPECS,
+    dataclass_from_values,
+    obstacle_specs,
+)
+
+NODE_SPECS = {
+    'frames_to_average': (5, 'frames whose detections are combined (median) into one result'),
+    'redetect': (False, 'set true to detect again from the next frames (reset to false once '
+                 'the new result is published)'),
+}
+
+
+def obstacle_array_msg(obstacles, stamp):
+    """Return an obb_fabric_msgs/ObstacleArray of DetectedObstacle at `stamp`."""
+    from obb_fabric_msgs.msg import Obstacle, ObstacleArray
+    array = ObstacleArray()
+    array.header.stamp = stamp
+    array.header.frame_id = BASE_FRAME
+    for detected in obstacles:
+        msg = Obstacle()
+        msg.header = array.header
+        msg.x_min, msg.x_max, msg.z_max = detected.x_min, detected.x_max, detected.z_max
+        lower, upper = detected.min_corner(), detected.max_corner()
+        msg.min_corner.x, msg.min_corner.y, msg.min_corner.z = map(float, lower)
+        msg.max_corner.x, msg.max_corner.y, msg.max_corner.z = map(float, upper)
+        msg.point_count = detected.point_count
+        array.obstacles.append(msg)
+    return array
+
+
+class ObstacleDetectorNode(Node):
+    """Obstacle top-surface detection (paper V-C3)."""
+
+    def __init__(self):
+        super().__init__('obstacle_detector')
+        self.cfg = declare_parameters(self, {**CAMERA_SPECS, **NODE_SPECS, **obstacle_specs()})
+        self.params = dataclass_from_values(ObstacleParams, self.cfg)
+        self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
+        self.frames = []
+        self.done = False
+        from obb_fabric_msgs.msg import ObstacleArray
+        from sensor_msgs.msg import PointCloud2
+        self.pub = self.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS)
+        self.create_subscription(PointCloud2, '/camera/points', self.on_cloud, SENSOR_QOS)
+        self.add_on_set_parameters_callback(self.on_parameters)
+
+    def on_parameters(self, parameters) -> SetParametersResult:
+        """Start a fresh detection when `redetect` is set true."""
+        for parameter in parameters:
+            if parameter.name == 'redetect' and parameter.value:
+                self.frames, self.done = [], False
+                self.get_logger().info('re-detecting obstacles')
+        return SetParametersResult(successful=True)
+
+    def on_cloud(self, msg) -> None:
+        """Detect in one more frame; publish the median after `frames_to_average`."""
+        if self.done:
+            return
+        try:
+            points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose)
+        except CloudInputError as error:
+            self.get_logger().warning(str(error), throttle_duration_sec=self.cfg.warn_period)
+            return
+        if points.size == 0:
+            self.get_logger().warning('empty cloud; dropped',
+                                      throttle_duration_sec=self.cfg.warn_period)
+            return
+        self.frames.append(detect_obstacles(points, pose, self.params))
+        if len(self.frames) < self.cfg.frames_to_average:
+            return
+        obstacles = average_obstacles(self.frames)
+        self.done = True
+        self.pub.publish(obstacle_array_msg(obstacles, msg.header.stamp))
+        if self.get_parameter('redetect').value:
+            self.set_parameters([Parameter('redetect', Parameter.Type.BOOL, False)])
+        self.get_logger().info(
+            f'{len(obstacles)} obstacle(s): ' + '; '.join(
+                f'x [{o.x_min:.4f}, {o.x_max:.4f}] m, z_max {o.z_max:.4f} m' for o in obstacles))
+
+
+def main(args=None):
+    """Run the obstacle_detector node."""
+    return run(ObstacleDetectorNode, args)
+
+
+if __name__ == '__main__':
+    main()
