@@ -3,9 +3,7 @@
 import pathlib
 
 from obb_fabric.paths import models_dir
-
-#: The shipped OBB-Transformer checkpoint, relative to the models folder.
-SHIPPED_CHECKPOINT = 'obb_transformer.pt'
+from obb_fabric_predictor.cli import shipped_checkpoint
 
 
 def resolve_model(spec: str = '') -> str:
@@ -15,7 +13,7 @@ def resolve_model(spec: str = '') -> str:
     the baselines; a relative path that is not a file here is looked up in the models folder.
     """
     if not spec:
-        shipped = models_dir() / SHIPPED_CHECKPOINT
+        shipped = shipped_checkpoint()
         return str(shipped) if shipped.is_file() else 'rigid'
     if spec in ('rigid', 'physics'):
         return spec

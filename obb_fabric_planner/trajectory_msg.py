@@ -18,7 +18,7 @@ from obb_fabric_planner.trajectory import TransportTrajectory
 COMMAND_RATE_HZ = 125.0
 
 
-def _add_seconds(stamp: Time, seconds: float) -> Time:
+def add_seconds(stamp: Time, seconds: float) -> Time:
     """Return `stamp` + `seconds` as builtin_interfaces/Time."""
     total = stamp.sec * 1_000_000_000 + stamp.nanosec + round(seconds * 1e9)
     return Time(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)
@@ -55,7 +55,7 @@ def trajectory_to_msg(trajectory: TransportTrajectory, stamp: Time,
     msg.clearance_threshold = float(clearance_threshold)
     msg.predicted.header = msg.header
     if predicted is not None:
-        msg.predicted.boxes = [obb_to_msg(state, _add_seconds(stamp, float(t)), frame_id)
+        msg.predicted.boxes = [obb_to_msg(state, add_seconds(stamp, float(t)), frame_id)
                                for state, t in zip(predicted, predicted_times, strict=True)]
     return msg
 

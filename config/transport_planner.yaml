@@ -1,0 +1,48 @@
+# Parameters of the transport_planner node (obb_fabric_planner/transport_planner_node.py).
+# Geometry defaults are the paper's (obb_fabric/cell_geometry.py, section V); SI units.
+transport_planner:
+  ros__parameters:
+    # Predictor: in_process (the model below) or service (predict_fabric_motion).
+    predictor_mode: in_process
+    # In-process predictor: a checkpoint path, 'rigid' or 'physics'; empty = the shipped
+    # models/obb_transformer.pt, else rigid.
+    model: ''
+    device: cpu
+    # torch CPU threads of an in-process model [count].
+    threads: 2
+    service_name: predict_fabric_motion
+    # Observed boxes the service's predictor needs (L) [count] and per-request timeout [s].
+    service_window: 5
+    service_timeout: 10.0
+    action_name: plan_transport
+    # Driver action a plan goes to when a goal asks to execute it, and its time limit [s].
+    execute_action: execute_trajectory
+    execute_timeout: 60.0
+    obstacles_topic: /obstacles
+    obb_topic: /fabric/obb
+    endpoint_topic: /robot/endpoint
+    trajectory_topic: /planner/trajectory
+    path_topic: /planner/path
+    markers_topic: /planner/markers
+    frame_id: base_link
+    # Search area ABCD (eq. 10): control-point x range [m] and highest lift above p_s^z [m];
+    # grid steps [m] (the paper: 0.1 m and 0.02 m, 25 candidates).
+    search_x_min: -0.15
+    search_x_max: 0.25
+    search_lift: 0.08
+    search_dx: 0.1
+    search_dz: 0.02
+    # Endpoint x velocity at the control point v_c^x [m/s] (negative: towards the goal).
+    control_velocity_x: -0.8
+    # Safety margin d*_min [m] (the paper: 15.6 mm, twice the largest std of observed d_min).
+    clearance_threshold: 0.0156
+    # Prediction continues this long after the robot stops at the goal [s].
+    settle_time: 0.5
+    # Candidates per predictor call, 0 = all at once (feedback comes per call) [count].
+    batch_size: 0
+    # Sample rate of the published plan [Hz] (the RC8's 8 ms slave-mode cycle).
+    command_rate: 125.0
+    # Refuse to plan when no obstacle is known (the goal gives none, /obstacles has none).
+    require_obstacles: true
+    # Oldest observed box still used as the initial state [s]; 0 = any age.
+    observation_max_age: 2.0

@@ -1,0 +1,267 @@
+"""Node `transport_planner`: the action `plan_transport` and the plan's topics (paper IV-B).
+
+- action `plan_transport` (obb_fabric_msgs/action/PlanTransport): plans from the goal's start to
+  its goal (both all zero: the paper's p_s and p_g) over the grid of control points; feedback
+  per predictor call; the result holds the plan, or with success = false the closest candidate;
+  with `execute`, a plan is then sent to the driver's `execute_trajectory` action;
+- publishes a plan (and only a plan: nothing when no candidate is safe) on
+  `/planner/trajectory` (PlannedTrajectory) and `/planner/path` (nav_msgs/Path), latched, and
+  every planning run on `/planner/markers` (MarkerArray), latched;
+- obstacles: the goal's, else the latest `/obstacles` (ObstacleArray, latched);
+- observed fabric: the last L non-partial boxes on `/fabric/obb` (shifted by start - latest
+  `/robot/endpoint` position, since the plan starts from rest at the start); before any
+  observation, or when they are older than `observation_max_age`, the fabric at rest;
+- the predictor in-process (`model`), or over the `predict_fabric_motion` service
+  (`predictor_mode: service`).
+"""
+
+import sys
+import threading
+import time
+from collections import deque
+
+import numpy as np
+from nav_msgs.msg import Path
+from obb_fabric_msgs.action import ExecuteTrajectory, PlanTransport
+from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray, PlannedTrajectory
+from obb_fabric_msgs.srv import PredictFabricMotion
+from rclpy.action import ActionClient, ActionServer
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from obb_fabric.cell_geometry import (
+    CLEARANCE_THRESHOLD,
+    CONTROL_VELOCITY_X,
+    GOAL,
+    SEARCH_DX,
+    SEARCH_DZ,
+    SEARCH_X,
+    SEARCH_Z,
+    START,
+)
+from obb_fabric.obb import obb_from_msg
+from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
+from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric_planner.candidates import grid_candidates
+from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
+from obb_fabric_planner.planner import SETTLE_TIME, PlannerSettings, plan_transport
+from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
+from obb_fabric_predictor.baselines import at_rest_observation
+from obb_fabric_predictor.rollout import WINDOW
+
+
+def _point(p) -> np.ndarray:
+    return np.array([p.x, p.y, p.z], dtype=float)
+
+
+class TransportPlannerNode(Node):
+    """Wires planner.plan_transport to the action, the topics and a predictor.
+
+    predictor: injected predictor object (tests); None loads the one the parameters name.
+    """
+
+    def __init__(self, predictor=None):
+        super().__init__('transport_planner')
+        self.params = declare_parameters(self, {
+            'predictor_mode': ('in_process', "'in_process' (the model parameter) or 'service'"),
+            'model': ('', "in-process predictor: a checkpoint path, 'rigid' or 'physics'; "
+                          'empty = the shipped models/obb_transformer.pt, else rigid'),
+            'device': ('cpu', "torch device of an in-process model: 'cpu', 'cuda' or 'auto'"),
+            'threads': (2, 'torch CPU threads of an in-process model [count]'),
+            'service_name': ('predict_fabric_motion', 'PredictFabricMotion service name'),
+            'service_window': (WINDOW, 'observed boxes the service predictor needs [count]'),
+            'service_timeout': (10.0, 'timeout of one prediction request [s]'),
+            'action_name': ('plan_transport', 'name of the PlanTransport action'),
+            'execute_action': ('execute_trajectory', 'driver ExecuteTrajectory action name'),
+            'execute_timeout': (60.0, 'time the driver may take to execute a plan [s]'),
+            'obstacles_topic': ('/obstacles', 'detected obstacles (ObstacleArray)'),
+            'obb_topic': ('/fabric/obb', 'observed fabric boxes (FabricObb)'),
+            'endpoint_topic': ('/robot/endpoint', 'endpoint states (EndpointState)'),
+            'trajectory_topic': ('/planner/trajectory', 'the plan (PlannedTrajectory, latched)'),
+            'path_topic': ('/planner/path', 'the plan as nav_msgs/Path (latched)'),
+            'markers_topic': ('/planner/markers', 'MarkerArray of each planning run (latched)'),
+            'frame_id': ('base_link', 'frame of every output'),
+            'search_x_min': (SEARCH_X[0], 'search area ABCD: smallest control-point x [m]'),
+            'search_x_max': (SEARCH_X[1], 'search area ABCD: largest control-point x [m]'),
+            'search_lift': (SEARCH_Z[1] - SEARCH_Z[0], 'search area ABCD: highest control '
+                                                       'point above p_s^z [m] (eq. 10b)'),
+            'search_dx': (SEARCH_DX, 'grid step of the control points along x [m]'),
+            'search_dz': (SEARCH_DZ, 'grid step of the control points along z [m]'),
+            'control_velocity_x': (CONTROL_VELOCITY_X, 'endpoint x velocity at p_c, < 0 [m/s]'),
+            'clearance_threshold': (CLEARANCE_THRESHOLD, 'default safety margin d*_min [m]'),
+            'settle_time': (SETTLE_TIME, 'prediction time after the goal is reached [s]'),
+            'batch_size': (0, 'candidates per predictor call (0 = all at once) [count]'),
+            'command_rate': (COMMAND_RATE_HZ, 'sample rate of the published plan [Hz]'),
+            'require_obstacles': (True, 'refuse to plan with no obstacle known (else plan the '
+                                        'straight path)'),
+            'observation_max_age': (2.0, 'oldest usable observed box, 0 = any age [s]'),
+        })
+        self.group = ReentrantCallbackGroup()
+        self.predictor = predictor if predictor is not None else self._make_predictor()
+        self.window = max(int(self.predictor.window), 1)
+        self.boxes = deque(maxlen=self.window)
+        self.endpoint = None
+        self.obstacles = []
+        self.plan_lock = threading.Lock()
+        self.trajectory_pub = self.create_publisher(
+            PlannedTrajectory, self.params.trajectory_topic, LATCHED_QOS)
+        self.path_pub = self.create_publisher(Path, self.params.path_topic, LATCHED_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, self.params.markers_topic,
+                                                 LATCHED_QOS)
+        self.create_subscription(ObstacleArray, self.params.obstacles_topic, self._on_obstacles,
+                                 LATCHED_QOS, callback_group=self.group)
+        self.create_subscription(FabricObb, self.params.obb_topic, self._on_box, RELIABLE_QOS,
+                                 callback_group=self.group)
+        self.create_subscription(EndpointState, self.params.endpoint_topic, self._on_endpoint,
+                                 RELIABLE_QOS, callback_group=self.group)
+        self.execute_client = ActionClient(self, ExecuteTrajectory, self.params.execute_action,
+                                           callback_group=self.group)
+        self.server = ActionServer(self, PlanTransport, self.params.action_name,
+                                   execute_callback=self._execute, callback_group=self.group)
+        self.get_logger().info(f'transport planner ready (predictor {self.predictor_name}, '
+                               f'L = {self.window})')
+
+    def _make_predictor(self):
+        if self.params.predictor_mode == 'service':
+            from obb_fabric_planner.service_predictor import ServicePredictor
+            client = self.create_client(PredictFabricMotion, self.params.service_name,
+                                        callback_group=self.group)
+            self.predictor_name = f'service {self.params.service_name}'
+            return ServicePredictor(client, lambda: self.get_clock().now().to_msg(),
+                                    self.params.service_window, self.params.service_timeout)
+        if self.params.predictor_mode != 'in_process':
+            raise SystemExit(f"transport_planner: predictor_mode must be 'in_process' or "
+                             f"'service', got {self.params.predictor_mode!r}")
+        from obb_fabric_planner.predictor_source import load_model
+        try:
+            predictor, self.predictor_name = load_model(self.params.model, self.params.device)
+        except (FileNotFoundError, ValueError, NotImplementedError) as exc:
+            self.get_logger().fatal(f'cannot load the predictor: {exc}')
+            raise SystemExit(f'transport_planner: cannot load the predictor: {exc}') from exc
+        torch = sys.modules.get('torch')      # loaded by a checkpoint, not by the baselines
+        if torch is not None:
+            torch.set_num_threads(self.params.threads)
+        return predictor
+
+    # --- inputs ------------------------------------------------------------------------------
+    def _on_obstacles(self, msg: ObstacleArray) -> None:
+        self.obstacles = list(msg.obstacles)
+
+    def _on_box(self, msg: FabricObb) -> None:
+        if not msg.partial:
+            self.boxes.append((time.monotonic(), obb_from_msg(msg)))
+
+    def _on_endpoint(self, msg: EndpointState) -> None:
+        self.endpoint = _point(msg.position)
+
+    def _observed(self, start):
+        """Return (observed_S, observed_pv) for a plan from rest at `start`, and their source."""
+        boxes = list(self.boxes)
+        max_age = self.params.observation_max_age
+        fresh = boxes and (max_age <= 0 or time.monotonic() - boxes[-1][0] <= max_age)
+        if len(boxes) < self.window or not fresh:
+            return at_rest_observation(start, self.window), 'the fabric at rest'
+        states = np.array([b[1] for b in boxes])
+        if self.endpoint is not None:
+            states[:, :3] += start - self.endpoint
+        pv = np.tile(np.concatenate([start, np.zeros(3)]), (len(states), 1))
+        return (states, pv), f'the last {len(states)} observed boxes'
+
+    # --- action ------------------------------------------------------------------------------
+    def _execute(self, goal_handle):
+        with self.plan_lock:
+            result = self._plan(goal_handle)
+        if result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def _plan(self, goal_handle) -> PlanTransport.Result:
+        goal, result = goal_handle.request, PlanTransport.Result()
+        feedback = PlanTransport.Feedback()
+
+        def report(stage, done=0, total=0):
+            feedback.stage, feedback.candidates_evaluated = stage, done
+            feedback.candidates_total = total
+            goal_handle.publish_feedback(feedback)
+
+        start, end = _point(goal.start), _point(goal.goal)
+        if not start.any() and not end.any():
+            start, end = START.copy(), GOAL.copy()
+        obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles)
+        if not obstacles and self.params.require_obstacles:
+            result.message = 'no obstacles in the goal and none received on ' \
+                             f'{self.params.obstacles_topic}'
+            return result
+        threshold = goal.clearance_threshold if goal.clearance_threshold > 0 \
+            else self.params.clearance_threshold
+        settings = PlannerSettings(self.params.control_velocity_x, threshold,
+                                   settle_time=self.params.settle_time,
+                                   batch_size=self.params.batch_size)
+        observed, source = self._observed(start)
+        try:
+            controls = grid_candidates(start, end,
+                                       (self.params.search_x_min, self.params.search_x_max),
+                                       start[2] + self.params.search_lift,
+                                       self.params.search_dx, self.params.search_dz)
+            report(f'predicting from {source}', 0, len(controls))
+            plan = plan_transport(self.predictor, start, end, controls, obstacles, observed,
+                                  settings, progress=lambda done, total:
+                                  report('predicting', done, total))
+        except (ValueError, RuntimeError, TimeoutError) as exc:
+            result.message = f'planning failed: {exc}'
+            self.get_logger().error(result.message)
+            return result
+        stamp = self.get_clock().now().to_msg()
+        frame = self.params.frame_id
+        result.trajectory = trajectory_to_msg(
+            plan.trajectory, stamp, self.params.command_rate,
+            predicted=plan.predicted[plan.chosen], predicted_times=plan.prediction_times,
+            min_distance=plan.d_min, clearance_threshold=threshold, frame_id=frame)
+        result.candidates_total, result.candidates_safe = len(plan.candidates), int(
+            plan.safe.sum())
+        result.success, result.message = plan.success, plan.message
+        self.markers_pub.publish(markers_msg(plan, obstacles, stamp, frame))
+        report('done', len(plan.candidates), len(plan.candidates))
+        self.get_logger().info(plan.message)
+        if plan.success:
+            self.trajectory_pub.publish(result.trajectory)
+            self.path_pub.publish(path_msg(plan, stamp, self.params.command_rate, frame))
+            if goal.execute:
+                report('executing', len(plan.candidates), len(plan.candidates))
+                result.success, message = self._send_to_driver(result.trajectory)
+                result.message = f'{plan.message}; {message}'
+        return result
+
+    def _send_to_driver(self, trajectory) -> tuple:
+        """Send the plan to the driver's ExecuteTrajectory action; return (ok, message)."""
+        timeout = self.params.execute_timeout
+        if not self.execute_client.wait_for_server(timeout_sec=5.0):
+            return False, f'driver action {self.params.execute_action} not available'
+        goal = ExecuteTrajectory.Goal(trajectory=trajectory, dry_run=False)
+        accepted = self._wait(self.execute_client.send_goal_async(goal), 5.0)
+        if accepted is None or not accepted.accepted:
+            return False, 'the driver rejected the trajectory'
+        response = self._wait(accepted.get_result_async(), timeout)
+        if response is None:
+            return False, f'the driver did not finish within {timeout} s'
+        outcome = response.result
+        return outcome.success, f'driver: {outcome.message}'
+
+    @staticmethod
+    def _wait(future, timeout: float):
+        """Wait for an rclpy future completed by another executor thread; None on timeout."""
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        return future.result() if done.wait(timeout) else None
+
+
+def main(args=None) -> int:
+    """Run the transport_planner node."""
+    return run(TransportPlannerNode, args, multithreaded=True)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,135 @@
+"""The transport_planner node in its own process, over DDS: action, feedback, latched topics."""
+
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = '91'
+
+import rclpy  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from obb_fabric_msgs.action import PlanTransport  # noqa: E402
+from obb_fabric_msgs.msg import Obstacle, ObstacleArray, PlannedTrajectory  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from obb_fabric.qos import LATCHED_QOS  # noqa: E402
+
+
+def obstacle(x_min, x_max, z_max):
+    msg = Obstacle()
+    msg.header.frame_id = 'base_link'
+    msg.x_min, msg.x_max, msg.z_max = x_min, x_max, z_max
+    return msg
+
+
+class Client:
+    """A test node with the action client and subscribers of the planner's outputs."""
+
+    def __init__(self):
+        self.node = rclpy.create_node('planner_test_client')
+        self.action = ActionClient(self.node, PlanTransport, 'plan_transport')
+        self.received = {'trajectory': [], 'path': [], 'markers': []}
+        for key, kind, topic in (('trajectory', PlannedTrajectory, '/planner/trajectory'),
+                                 ('path', Path, '/planner/path'),
+                                 ('markers', MarkerArray, '/planner/markers')):
+            self.node.create_subscription(kind, topic, self.received[key].append, LATCHED_QOS)
+        self.obstacles = self.node.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS)
+        self.executor = MultiThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def plan(self, goal, timeout=60.0):
+        """Send a goal; return its result and the feedback messages."""
+        feedback = []
+        sent = self.action.send_goal_async(goal, feedback_callback=feedback.append)
+        handle = wait(sent, timeout)
+        assert handle.accepted
+        return wait(handle.get_result_async(), timeout).result, feedback
+
+    def close(self):
+        """Stop spinning and destroy the node."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def wait(future, timeout):
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        assert time.monotonic() < deadline, 'timed out'
+        time.sleep(0.01)
+    return future.result()
+
+
+def wait_for(predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return predicate()
+
+
+@pytest.fixture(scope='module')
+def client():
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'obb_fabric_planner.transport_planner_node', '--ros-args',
+         '-p', 'model:=rigid', '-p', 'batch_size:=5'], env=dict(os.environ),
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    rclpy.init()
+    test_client = Client()
+    try:
+        assert test_client.action.wait_for_server(timeout_sec=60), 'planner did not come up'
+        yield test_client
+    finally:
+        test_client.close()
+        rclpy.shutdown()
+        process.terminate()
+        output, _ = process.communicate(timeout=20)
+        print(output)
+
+
+def test_impossible_obstacle_fails_and_publishes_no_plan(client):
+    goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.1, -1.05)])
+    result, feedback = client.plan(goal)
+    assert not result.success
+    assert 'no candidate' in result.message
+    assert result.candidates_total == 25 and result.candidates_safe == 0
+    # The closest candidate comes back, with its (unsafe) predicted d_min.
+    assert result.trajectory.predicted_min_distance <= result.trajectory.clearance_threshold
+    assert len(result.trajectory.positions) == len(result.trajectory.time_from_start) > 100
+    assert [f.feedback.candidates_evaluated for f in feedback if
+            f.feedback.stage == 'predicting'] == [5, 10, 15, 20, 25]
+    assert wait_for(lambda: client.received['markers'])
+    time.sleep(0.5)
+    assert client.received['trajectory'] == [] and client.received['path'] == []
+
+
+def test_plan_with_obstacles_from_the_topic(client):
+    client.obstacles.publish(ObstacleArray(obstacles=[obstacle(0.1746, 0.3821, -1.45)]))
+    time.sleep(0.5)
+    result, _ = client.plan(PlanTransport.Goal())
+    assert result.success, result.message
+    plan = result.trajectory
+    assert plan.predicted_min_distance > plan.clearance_threshold == pytest.approx(0.0156)
+    assert plan.start.x == pytest.approx(0.35) and plan.goal.x == pytest.approx(-0.25)
+    assert 0.6 < plan.path_length < 0.66
+    assert len(plan.predicted.boxes) > 20
+    assert wait_for(lambda: client.received['trajectory'] and client.received['path'])
+    latched = client.received['trajectory'][-1]
+    assert latched.control == plan.control
+    assert len(client.received['path'][-1].poses) == len(plan.positions)
+    namespaces = {m.ns for m in client.received['markers'][-1].markers}
+    assert {'obstacles', 'candidates', 'chosen', 'predicted_obbs'} <= namespaces
+
+
+def test_goal_threshold_overrides_the_default(client):
+    goal = PlanTransport.Goal(obstacles=[obstacle(0.1746, 0.3821, -1.45)],
+                              clearance_threshold=0.5)
+    result, _ = client.plan(goal)
+    assert not result.success
+    assert result.trajectory.clearance_threshold == pytest.approx(0.5)
