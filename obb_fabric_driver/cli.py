@@ -1,5 +1,27 @@
-"""Verbs of obb_fabric_driver for the `obb-fabric` CLI."""
+"""Verbs of obb_fabric_driver for the `obb-fabric` CLI: `fake-rc8` and `bench driver`."""
+
+
+def _fake_rc8(args) -> int:
+    from obb_fabric_driver.fake_rc8 import serve
+    return serve(args)
+
+
+def _bench(args) -> int:
+    from obb_fabric_driver.bench import run_bench
+    return run_bench(args)
 
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
+    from obb_fabric_driver.fake_rc8 import add_arguments
+    fake = subparsers.add_parser('fake-rc8', help='run a fake DENSO RC8 b-CAP controller')
+    add_arguments(fake)
+    fake.set_defaults(func=_fake_rc8)
+    driver = bench.add_parser('driver', help='8 ms slave-mode streaming to fake_rc8: cycle '
+                              'period p50/p99/max and missed cycles vs. a sleep-paced baseline')
+    driver.add_argument('--seconds', type=float, default=10.0, help='streaming time [s]')
+    driver.add_argument('--baseline-seconds', type=float, default=10.0,
+                        help='streaming time of the baseline [s]')
+    driver.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
+    driver.add_argument('--transport', choices=('tcp', 'udp'), default='tcp')
+    driver.set_defaults(func=_bench)

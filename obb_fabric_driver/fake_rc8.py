@@ -724,13 +724,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
     parser.add_argument('--pacing', choices=sorted(PACERS), default='deadline',
                         help='control-cycle pacing (sleep: the naive baseline)')
+    parser.add_argument('--max-empty-cycles', type=int, default=0,
+                        help='empty cycles tolerated while moving before E_BUF_EMPTY')
 
 
 def serve(options) -> int:
     """Serve with the parsed options until interrupted; prints the port it listens on."""
     logging.basicConfig(level=logging.INFO)
     server = FakeRc8(options.host, options.port, udp=not options.no_udp,
-                     cycle_s=options.cycle, pacing=options.pacing)
+                     cycle_s=options.cycle, pacing=options.pacing,
+                     max_empty_cycles=options.max_empty_cycles)
     with server:
         print(f'fake_rc8 listening on {options.host}:{server.port}', flush=True)
         try:

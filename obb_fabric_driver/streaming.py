@@ -192,7 +192,8 @@ class StreamResult:
     success: the whole stream was sent and the robot stopped at its goal; reason: why it
     ended; controller_error: GetCurErrorInfo text after a fault; sent (n, 3) [m]: commanded
     positions; received (n, 7): P poses the controller reported; reply_times (n,) [s,
-    monotonic]: when each reply arrived; controller_times (n,) [s]: the replies' timestamps.
+    monotonic]: when each reply arrived; send_times (n,) [s, monotonic]: when each accepted
+    pose was sent; controller_times (n,) [s]: the replies' timestamps.
     """
 
     success: bool
@@ -202,6 +203,7 @@ class StreamResult:
     sent: list = field(default_factory=list)
     received: list = field(default_factory=list)
     reply_times: list = field(default_factory=list)
+    send_times: list = field(default_factory=list)
     controller_times: list = field(default_factory=list)
     leave_errors: list = field(default_factory=list)
 
@@ -213,6 +215,10 @@ class StreamResult:
     def periods(self) -> np.ndarray:
         """Intervals between consecutive replies [s]."""
         return np.diff(np.asarray(self.reply_times))
+
+    def turnarounds(self) -> np.ndarray:
+        """Return the bridge's own time per cycle, from a reply to the next send [s]."""
+        return np.asarray(self.send_times[1:]) - np.asarray(self.reply_times[:-1])
 
 
 def _describe(exc: BaseException) -> str:
@@ -272,6 +278,7 @@ def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
             stream, k = braking_stream(planned, k - 1, limits.max_accel, cfg.cycle_s), 0
             result.reason = 'cancelled: stopped along the path'
             continue
+        sent_at = time.monotonic()
         try:
             stamp, reported = session.move(p_pose(stream[k], orient))
         except bp.BufferFullError as exc:
@@ -283,6 +290,7 @@ def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
         result.sent.append(stream[k])
         result.received.append(reported)
         result.reply_times.append(time.monotonic())
+        result.send_times.append(sent_at)
         result.controller_times.append(stamp)
         if on_cycle is not None:
             on_cycle(k, stream[k], reported, stamp)

@@ -39,7 +39,8 @@ class MotionLimits:
     workspace_min, workspace_max: box of allowed endpoint positions [m, base_link];
     max_speed [m/s] and max_accel [m/s^2]: endpoint limits on the resampled stream;
     start_tolerance [m]: largest distance between the first pose and the robot's position;
-    end_speed [m/s]: largest speed at the last sample (the robot must stop at the goal).
+    end_speed [m/s]: largest speed at the first and last samples (the robot starts and stops
+    at rest).
     """
 
     workspace_min: tuple = (-0.6, 0.0, -1.2)
@@ -120,8 +121,6 @@ def check_stream(positions: np.ndarray, current, limits: MotionLimits, cycle_s: 
     if accel.size and accel.max() > limits.max_accel:
         raise TrajectoryRejected(f'acceleration {accel.max():.2f} m/s^2 at pose '
                                  f'{int(accel.argmax())} exceeds {limits.max_accel} m/s^2')
-    if speed.size and speed[-1] > limits.end_speed:
-        raise TrajectoryRejected(f'trajectory ends moving at {speed[-1]:.3f} m/s')
 
 
 def plan_stream(traj: Trajectory, current, limits: MotionLimits, cycle_s: float,
@@ -131,9 +130,14 @@ def plan_stream(traj: Trajectory, current, limits: MotionLimits, cycle_s: float,
     The settle cycles repeat the goal so the controller sees the robot stopped before the
     bridge leaves slave mode.
     """
+    for name, k in (('starts', 0), ('ends', -1)):
+        speed = float(np.linalg.norm(traj.v[k]))
+        if speed > limits.end_speed:
+            raise TrajectoryRejected(f'trajectory {name} moving at {speed:.3f} m/s')
     positions = resample(traj, cycle_s)
-    check_stream(positions, current, limits, cycle_s)
-    return np.vstack([positions, np.repeat(positions[-1:], settle_cycles, axis=0)])
+    stream = np.vstack([positions, np.repeat(positions[-1:], settle_cycles, axis=0)])
+    check_stream(stream, current, limits, cycle_s)  # the stop at the goal is checked too
+    return stream
 
 
 def braking_stream(positions: np.ndarray, index: int, max_accel: float,

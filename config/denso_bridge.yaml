@@ -1,0 +1,42 @@
+# Parameters of the denso_bridge node (obb_fabric_driver/denso_bridge_node.py); docs/driver.md.
+denso_bridge:
+  ros__parameters:
+    # b-CAP address of the RC8, tcp|udp:ip:port. The bridge talks to this address only.
+    # Default: fake_rc8 on loopback; a real cell sets its controller's IP here.
+    controller: tcp:127.0.0.1:5007
+    # Reply timeout of ordinary b-CAP calls [s] and UDP re-sends of them [count].
+    timeout: 3.0
+    retries: 5
+    # Controller control cycle [s]: 8 ms on RC8/RC9 (DENSO's driver refuses any other).
+    cycle_period: 0.008
+    # Hard limit on one slvMove reply [s] (more is a fault: stop) and UDP re-sends within it.
+    cycle_timeout: 0.05
+    motion_retries: 3
+    # E_BUF_FULL replies in a row tolerated (the pose is re-sent) [count].
+    max_buf_full_retries: 3
+    # Cycles the goal pose is held before leaving slave mode [count].
+    settle_cycles: 3
+    # Workspace box of the endpoint [m, base_link]: every streamed pose must lie inside.
+    workspace_min: [-0.6, 0.0, -1.2]
+    workspace_max: [0.6, 0.9, -0.7]
+    # Endpoint limits of the resampled 8 ms stream [m/s], [m/s^2].
+    max_speed: 1.5
+    max_accel: 15.0
+    # Largest distance of the first pose from the robot's position [m].
+    start_tolerance: 0.001
+    # Largest endpoint speed at the trajectory's last sample [m/s].
+    end_speed: 0.01
+    # Validate and report only, never move [bool].
+    dry_run: false
+    # Execute PlannedTrajectory messages from the topic (stamped after the bridge started).
+    execute_from_topic: true
+    # @CURRENT_POSITION polling period while idle [s]; /robot/status period [s].
+    poll_period: 0.1
+    status_period: 1.0
+    # Action feedback every this many cycles [count].
+    feedback_every: 10
+    trajectory_topic: /planner/trajectory
+    endpoint_topic: /robot/endpoint
+    status_topic: /robot/status
+    action_name: execute_trajectory
+    frame_id: base_link
