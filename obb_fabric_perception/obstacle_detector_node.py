@@ -2,8 +2,11 @@
 
 Detects the obstacles in the first `frames_to_average` usable frames, publishes their median
 once (transient local, so late subscribers get it) and then ignores clouds until the
-`redetect` parameter is set true, which starts a fresh detection (and resets itself).
+`redetect` parameter is set true, which starts a fresh detection with the detection
+parameters as they are then (and resets itself).
 """
+
+import dataclasses
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -73,6 +76,11 @@ class ObstacleDetectorNode(Node):
         """Detect in one more frame; publish the median after `frames_to_average`."""
         if self.done:
             return
+        if not self.frames:
+            # A fresh detection takes the parameters as they are now (set with redetect).
+            names = [f.name for f in dataclasses.fields(ObstacleParams)]
+            values = {p.name: p.value for p in self.get_parameters(names)}
+            self.params = dataclass_from_values(ObstacleParams, values)
         try:
             points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose)
         except CloudInputError as error:

@@ -1,0 +1,28 @@
+"""Endpoint states matched to capture stamps: interpolation, extrapolation, order."""
+
+import numpy as np
+
+from obb_fabric_perception.endpoint_buffer import EndpointBuffer
+
+
+def test_interpolates_between_states_and_extrapolates_a_little():
+    buffer = EndpointBuffer(horizon=1.0, tolerance=0.05)
+    assert buffer.at(0.0) is None
+    buffer.add(10.0, (0.0, 0.45, -1.0), (-0.8, 0.0, 0.0))
+    buffer.add(10.1, (-0.08, 0.45, -1.0), (-0.8, 0.0, 0.0))
+    np.testing.assert_allclose(buffer.at(10.025), [-0.02, 0.45, -1.0])
+    np.testing.assert_allclose(buffer.at(10.1), [-0.08, 0.45, -1.0])
+    # Past the newest state: extrapolated with its velocity, within the tolerance only.
+    np.testing.assert_allclose(buffer.at(10.14), [-0.112, 0.45, -1.0])
+    assert buffer.at(10.2) is None
+    assert buffer.at(9.9) is None
+
+
+def test_out_of_order_states_and_horizon():
+    buffer = EndpointBuffer(horizon=0.5, tolerance=0.0)
+    for t in (0.0, 0.2, 0.1, 0.4, 0.3):
+        buffer.add(t, (t, 0.0, 0.0))
+    np.testing.assert_allclose(buffer.at(0.15), [0.15, 0.0, 0.0])
+    buffer.add(0.8, (0.8, 0.0, 0.0))
+    assert len(buffer) == 3          # 0.3, 0.4, 0.8 are within 0.5 s of the newest
+    assert buffer.at(0.2) is None

@@ -1,0 +1,171 @@
+"""fabric_perception and obstacle_detector over DDS: OBBs with capture stamps, bad input warned.
+
+Each bad input gives its own warning and no OBB, and the node goes on to the next frame.
+"""
+
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = '80'
+
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
+from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
+
+from obb_fabric.cell_geometry import PAPER_CASES, START  # noqa: E402
+from obb_fabric.obb import obb_from_msg  # noqa: E402
+from obb_fabric.pointcloud import make_cloud, read_points  # noqa: E402
+from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
+from obb_fabric_perception.fabric_obb import fabric_obb  # noqa: E402
+from obb_fabric_perception.fabric_perception_node import FabricPerceptionNode  # noqa: E402
+from obb_fabric_perception.obstacle_detector_node import ObstacleDetectorNode  # noqa: E402
+from obb_fabric_perception.synthetic_scene import (  # noqa: E402
+    SheetPose,
+    SyntheticCamera,
+    obstacle_box,
+)
+
+#: Quarter resolution keeps a frame at 0.7 MB over best-effort DDS.
+CAMERA = SyntheticCamera(width=280, height=200)
+POSE = np.asarray(CAMERA.pose)
+SHEET = SheetPose(tilt=np.radians(20.0))
+BOX = obstacle_box(PAPER_CASES[0])
+
+
+def _stamp(seconds: float) -> Time:
+    return Time(sec=int(seconds), nanosec=int(round((seconds % 1) * 1e9)))
+
+
+@pytest.fixture(scope='module')
+def graph():
+    rclpy.init()
+    executor = MultiThreadedExecutor(num_threads=3)
+    perception = FabricPerceptionNode()
+    detector = ObstacleDetectorNode()
+    probe = rclpy.create_node('perception_probe')
+    warnings = []
+    original = perception.warn
+    perception.warn = lambda text: (warnings.append(text), original(text))
+    received = {'obb': [], 'points': [], 'obstacles': []}
+    probe.create_subscription(FabricObb, '/fabric/obb', received['obb'].append, RELIABLE_QOS)
+    probe.create_subscription(PointCloud2, '/fabric/points', received['points'].append,
+                              SENSOR_QOS)
+    probe.create_subscription(ObstacleArray, '/obstacles', received['obstacles'].append,
+                              LATCHED_QOS)
+    publishers = {
+        'cloud': probe.create_publisher(PointCloud2, '/camera/points', SENSOR_QOS),
+        'endpoint': probe.create_publisher(EndpointState, '/robot/endpoint', RELIABLE_QOS),
+    }
+    for node in (perception, detector, probe):
+        executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    time.sleep(0.5)
+    yield perception, detector, publishers, received, warnings
+    executor.shutdown()
+    for node in (perception, detector, probe):
+        node.destroy_node()
+    rclpy.shutdown()
+
+
+def _wait(predicate, timeout=8.0, every=None):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        if every:
+            every()
+        time.sleep(0.1)
+    return predicate()
+
+
+def _send_endpoints(publisher, stamps):
+    for t in stamps:
+        msg = EndpointState()
+        msg.header.stamp = _stamp(t)
+        msg.header.frame_id = 'base_link'
+        msg.position.x, msg.position.y, msg.position.z = map(float, START)
+        publisher.publish(msg)
+
+
+def _warned(warnings, publisher, cloud, words):
+    before = len(warnings)
+    return _wait(lambda: any(words in w for w in warnings[before:]),
+                 every=lambda: publisher.publish(cloud))
+
+
+def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
+    perception, _, pubs, received, warnings = graph
+    cloud_points = CAMERA.render(SHEET, BOX)
+    t0 = 1_700_000_100.25
+    good = make_cloud(cloud_points, 'camera', _stamp(t0))
+
+    # No endpoint state yet: warned, no OBB.
+    assert _warned(warnings, pubs['cloud'], good, 'no endpoint state received yet')
+    assert received['obb'] == []
+
+    _send_endpoints(pubs['endpoint'], [t0 - 0.05, t0 + 0.05])
+    assert _wait(lambda: len(perception.endpoints) == 2)
+    assert _wait(lambda: received['obb'], every=lambda: pubs['cloud'].publish(good))
+    obb = received['obb'][0]
+    assert (obb.header.stamp.sec, obb.header.stamp.nanosec) == (good.header.stamp.sec,
+                                                                good.header.stamp.nanosec)
+    assert obb.header.frame_id == 'base_link'
+    # /obstacles is not latched yet, so the node cut nothing out: the pure result, no boxes.
+    expected = fabric_obb(cloud_points, POSE, START)
+    np.testing.assert_allclose(obb_from_msg(obb), expected.state, atol=1e-6)
+    assert obb.point_count == expected.point_count and not obb.partial
+    assert _wait(lambda: received['points'])
+    assert len(read_points(received['points'][0])) == expected.point_count
+
+    # Each bad input: its own warning, no OBB.
+    count = len(received['obb'])
+    bad = {
+        'empty cloud': make_cloud(np.empty((0, 3), np.float32), 'camera', _stamp(t0)),
+        'all points NaN': make_cloud(np.full((20, 30, 3), np.nan, np.float32), 'camera',
+                                     _stamp(t0)),
+        'no fabric in the crop': make_cloud(CAMERA.render(None), 'camera', _stamp(t0)),
+        'unknown frame': make_cloud(cloud_points, 'map', _stamp(t0)),
+        'no endpoint state within': make_cloud(cloud_points, 'camera', _stamp(t0 + 50.0)),
+    }
+    no_z = make_cloud(cloud_points, 'camera', _stamp(t0))
+    no_z.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                   for i, n in enumerate(('x', 'y', 'q'))]
+    bad['missing field'] = no_z
+    for words, cloud in bad.items():
+        assert _warned(warnings, pubs['cloud'], cloud, words), (words, warnings[-3:])
+    time.sleep(0.3)
+    assert len(received['obb']) == count
+
+    # Still running: the next good frame gives an OBB.
+    again = make_cloud(cloud_points, 'camera', _stamp(t0 + 0.01))
+    assert _wait(lambda: len(received['obb']) > count, every=lambda: pubs['cloud'].publish(again))
+    assert received['obb'][-1].header.stamp.nanosec == again.header.stamp.nanosec
+
+
+def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
+    perception, detector, pubs, received, _ = graph
+    # It has already seen (and answered) the first test's quarter-resolution frames: ask
+    # again, at full pixel density for these half-resolution ones.
+    detector.set_parameters([Parameter('pixel_stride', Parameter.Type.INTEGER, 1),
+                             Parameter('redetect', Parameter.Type.BOOL, True)])
+    received['obstacles'].clear()
+    cloud = make_cloud(SyntheticCamera(width=560, height=400).render(SHEET, BOX), 'camera',
+                       _stamp(1_700_000_200.0))
+    assert _wait(lambda: received['obstacles'], timeout=20.0,
+                 every=lambda: pubs['cloud'].publish(cloud))
+    (obstacle,) = received['obstacles'][-1].obstacles
+    case = PAPER_CASES[0]
+    assert obstacle.z_max == pytest.approx(case.z_max, abs=2e-3)
+    assert obstacle.x_min == pytest.approx(case.x_min, abs=0.02)
+    assert obstacle.x_max == pytest.approx(case.x_max, abs=0.02)
+    assert obstacle.min_corner.z == pytest.approx(case.z_floor)
+    assert detector.get_parameter('redetect').value is False
+    # The perception node took the latched boxes to cut them out of the fabric region.
+    assert _wait(lambda: len(perception.obstacles) == 1)

@@ -1,0 +1,52 @@
+"""Obstacle top-surface detection (paper V-C3) on synthetic frames of Table III's boxes."""
+
+import numpy as np
+import pytest
+
+from obb_fabric.cell_geometry import PAPER_CASES
+from obb_fabric_perception.obstacle import (
+    DetectedObstacle,
+    ObstacleParams,
+    average_obstacles,
+    detect_obstacles,
+)
+from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, obstacle_box
+
+CAMERA = SyntheticCamera(width=560, height=400)
+POSE = np.asarray(CAMERA.pose)
+#: Half resolution: every pixel, finer voxels.
+PARAMS = ObstacleParams(pixel_stride=1, voxel_size=0.003)
+
+
+@pytest.mark.parametrize('case', [PAPER_CASES[0], PAPER_CASES[2]], ids=lambda c: c.name)
+def test_table_iii_obstacle_is_found_with_the_fabric_beside_it(case):
+    box = obstacle_box(case)
+    cloud = CAMERA.render(SheetPose(), box)
+    found = detect_obstacles(cloud, POSE, PARAMS)
+    assert len(found) == 1
+    top = found[0]
+    # z_max from the plane's median height; x bounds within the pixel footprint on the top
+    # (seen at a grazing angle from this camera, ~10 mm along x at half resolution).
+    assert top.z_max == pytest.approx(case.z_max, abs=1.5e-3)
+    assert top.x_min == pytest.approx(case.x_min, abs=0.015)
+    assert top.x_max == pytest.approx(case.x_max, abs=0.015)
+    assert case.x_min <= top.x_min and top.x_max <= case.x_max + 2e-3
+    np.testing.assert_allclose(top.min_corner(), [top.x_min, top.y_min, PARAMS.floor_z])
+    np.testing.assert_allclose(top.max_corner(), [top.x_max, top.y_max, top.z_max])
+    assert top.y_min == pytest.approx(box[0][1], abs=0.015)
+    assert top.y_max == pytest.approx(box[1][1], abs=0.015)
+
+
+def test_no_obstacle_no_detection():
+    assert detect_obstacles(CAMERA.render(SheetPose()), POSE, PARAMS) == []
+    assert detect_obstacles(np.empty((0, 3)), POSE, PARAMS) == []
+    assert detect_obstacles(np.full((20, 30, 3), np.nan), POSE, PARAMS) == []
+
+
+def test_average_takes_the_median_and_drops_spurious_detections():
+    def box(x_min, z_max=-1.348):
+        return DetectedObstacle(x_min, x_min + 0.2, 0.35, 0.55, z_max, -2.3, 500)
+    frames = [[box(0.170)], [box(0.172), box(-0.5)], [box(0.180, -1.350)]]
+    (averaged,) = average_obstacles(frames)
+    assert averaged.x_min == pytest.approx(0.172)
+    assert averaged.z_max == pytest.approx(-1.348)
