@@ -13,7 +13,7 @@ All in SI units, base_link; shapes as in obb_fabric_predictor.rollout.
 import numpy as np
 
 from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET
-from obb_fabric_predictor.rollout import WINDOW, check_rollout_inputs
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, WINDOW, check_rollout_inputs
 
 #: Nominal hanging height and width of fabric A [m] (paper V-A: 280 x 415 mm incl. the clamped
 #: part) and the apparent thickness of its box [m] (camera noise and slight curl).
@@ -63,15 +63,45 @@ class RigidPredictor:
 
 
 class PhysicsPredictor:
-    """The twin's cloth physics with nominal parameters, as a predictor.
+    """The twin's cloth physics with nominal parameters (obb_fabric_sim.cell.SimCell).
 
-    Not implemented yet: it needs a pure (rclpy-free) simulation API from obb_fabric_sim that
-    steps the sheet along a given endpoint trajectory and returns its box per camera frame.
+    Each candidate runs in its own nominal cell (variation 0: the nominal fabric in still air,
+    no camera) whose fabric hangs settled at the last observed endpoint position; the endpoint
+    then follows the candidate, cubic-Hermite interpolated from its (p, v) samples at
+    `substeps` points per camera period. The box of the simulated mesh (eqs 1-6) is taken at
+    each camera frame and shifted by the difference between the last observed box and the
+    simulated one at the start (the camera sees less of the fabric than the mesh holds).
+    Assumes the fabric is at rest at the start, as every transport here starts. Slow (the
+    twin runs at about real time): for evaluation, not planning.
     """
 
     window = 1
 
-    def __init__(self):
-        raise NotImplementedError(
-            "the 'physics' predictor needs obb_fabric_sim's pure simulation API, which has not "
-            "landed; use 'rigid' or a checkpoint")
+    def __init__(self, fabric: str = 'A', substeps: int = 8):
+        from obb_fabric_sim.cell import SimCell
+        self._cell_class = SimCell
+        self.fabric = fabric
+        self.substeps = substeps
+
+    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
+        """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout."""
+        observed_s, observed_pv, future_pv = check_rollout_inputs(
+            observed_s, observed_pv, future_pv, self.window)
+        out = np.empty(future_pv.shape[:2] + (7,))
+        u = np.arange(1, self.substeps + 1) / self.substeps
+        # Cubic Hermite basis over one camera period.
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        for b, future in enumerate(future_pv):
+            cell = self._cell_class(self.fabric, variation=0.0, camera=None,
+                                    endpoint=observed_pv[-1, :3])
+            offset = observed_s[-1] - cell.true_obb()
+            previous = observed_pv[-1]
+            for k, current in enumerate(future):
+                for j in range(self.substeps):
+                    position = (h00[j] * previous[:3] + h10[j] * CAMERA_PERIOD * previous[3:]
+                                + h01[j] * current[:3] + h11[j] * CAMERA_PERIOD * current[3:])
+                    cell.step_to((k + u[j]) * CAMERA_PERIOD, position)
+                out[b, k] = cell.true_obb() + offset
+                previous = current
+        return out

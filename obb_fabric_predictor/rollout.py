@@ -100,7 +100,8 @@ def load_predictor(spec: str, device: str = 'cpu') -> Predictor:
     """Return the predictor named by `spec`.
 
     'rigid': the fabric hanging rigidly from the endpoint (baselines.RigidPredictor);
-    'physics': the digital twin's cloth physics with nominal parameters;
+    'physics' or 'physics:FABRIC' (B, C, D, 'B-L', ...; default A): the digital twin's cloth
+    physics with nominal parameters;
     anything else: the path of a checkpoint written by `obb-fabric train`.
     Raises FileNotFoundError or ValueError with a clear message for a missing or incompatible
     checkpoint.
@@ -108,8 +109,8 @@ def load_predictor(spec: str, device: str = 'cpu') -> Predictor:
     if spec == 'rigid':
         from obb_fabric_predictor.baselines import RigidPredictor
         return RigidPredictor()
-    if spec == 'physics':
+    if spec == 'physics' or spec.startswith('physics:'):
         from obb_fabric_predictor.baselines import PhysicsPredictor
-        return PhysicsPredictor()
+        return PhysicsPredictor(spec.partition(':')[2] or 'A')
     from obb_fabric_predictor.checkpoint import load_learned_predictor
     return load_learned_predictor(spec, device=device)

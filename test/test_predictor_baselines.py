@@ -54,6 +54,14 @@ def test_windowed_rollout_feeds_predictions_forward_and_cuts_to_horizon():
     assert len(calls) == 3
 
 
-def test_physics_is_clearly_unavailable():
-    with pytest.raises(NotImplementedError, match='physics'):
-        load_predictor('physics')
+def test_physics_starts_at_the_observed_box_and_swings_back_against_the_motion():
+    from obb_fabric_predictor.bench import candidate_futures
+    s, pv = at_rest_observation([0.35, 0.45, -1.0])
+    future = candidate_futures(1)
+    still = np.concatenate([np.tile(pv[-1], (1, 3, 1))], axis=0)
+    out = load_predictor('physics').rollout(s, pv, np.concatenate([future[:, :3], still]))
+    # Held still, the settled fabric stays where it was observed.
+    np.testing.assert_allclose(out[1], np.tile(s[-1], (3, 1)), atol=2e-3)
+    # Moving along -x, its lower edge trails towards +x: theta grows past pi/2.
+    moving = load_predictor('physics').rollout(s, pv, future)[0]
+    assert np.degrees(moving[:, 6].max() - np.pi / 2) > 10
