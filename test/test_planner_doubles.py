@@ -2,10 +2,10 @@
 
 `SwingPredictor` is a stand-in for a trained model until one lands: the fabric is a flat plate
 hinged at its top edge, tilted towards the trailing side by the quasi-static balance of air
-drag and weight, 0.5 rho C_n A v^2 cos^2(phi) = m g sin(phi), reached with a first-order lag.
-Not a physics model: C_n = 2.0 (not the flat plate's 1.2, which gives 37 deg at 0.8 m/s) makes
-it swing about 46 deg, as the transient swing with inertia can, so that Table III's obstacles
-are passable by some but not all of the 25 candidates with a margin the tests can rely on.
+drag and weight, 0.5 rho C_n A v^2 cos^2(phi) = m g sin(phi) with the flat plate's C_n = 1.2
+(37 deg at 0.8 m/s, DESIGN.md's sanity anchor), reached with a first-order lag of 0.15 s. Not
+a physics model: just enough swing for Table III's obstacles to be passable by some but not
+all of the 25 candidates.
 """
 
 import numpy as np
@@ -15,7 +15,7 @@ from obb_fabric_predictor.baselines import AT_REST, FABRIC_A_HEIGHT, FABRIC_A_WI
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, check_rollout_inputs
 
 AIR_DENSITY = 1.2
-NORMAL_COEFFICIENT = 2.0
+NORMAL_COEFFICIENT = 1.2
 FABRIC_A_MASS = 0.05 * FABRIC_A_HEIGHT * FABRIC_A_WIDTH
 
 
@@ -33,7 +33,7 @@ class SwingPredictor:
 
     window = 1
 
-    def __init__(self, time_constant=0.1, period=CAMERA_PERIOD):
+    def __init__(self, time_constant=0.15, period=CAMERA_PERIOD):
         self.time_constant = time_constant
         self.period = period
 

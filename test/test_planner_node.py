@@ -6,6 +6,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 os.environ['ROS_DOMAIN_ID'] = '91'
@@ -18,7 +19,14 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from obb_fabric.cell_geometry import START  # noqa: E402
+from obb_fabric.obb import obb_corners_3d  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS  # noqa: E402
+from obb_fabric_predictor.baselines import AT_REST  # noqa: E402
+
+#: An obstacle (Table III case 1's footprint) whose top is 15 mm above the lowest corner of the
+#: rigid baseline's fabric under the start: the straight path collides, lifted paths clear.
+LOW_TOP = obb_corners_3d(AT_REST + np.r_[START, np.zeros(4)])[:, 2].min() + 0.015
 
 
 def obstacle(x_min, x_max, z_max):
@@ -110,7 +118,7 @@ def test_impossible_obstacle_fails_and_publishes_no_plan(client):
 
 
 def test_plan_with_obstacles_from_the_topic(client):
-    client.obstacles.publish(ObstacleArray(obstacles=[obstacle(0.1746, 0.3821, -1.45)]))
+    client.obstacles.publish(ObstacleArray(obstacles=[obstacle(0.1746, 0.3821, LOW_TOP)]))
     time.sleep(0.5)
     result, _ = client.plan(PlanTransport.Goal())
     assert result.success, result.message
@@ -128,8 +136,52 @@ def test_plan_with_obstacles_from_the_topic(client):
 
 
 def test_goal_threshold_overrides_the_default(client):
-    goal = PlanTransport.Goal(obstacles=[obstacle(0.1746, 0.3821, -1.45)],
+    goal = PlanTransport.Goal(obstacles=[obstacle(0.1746, 0.3821, LOW_TOP)],
                               clearance_threshold=0.5)
     result, _ = client.plan(goal)
     assert not result.success
     assert result.trajectory.clearance_threshold == pytest.approx(0.5)
+
+
+def test_service_predictor_mode(client):
+    from obb_fabric_msgs.srv import PredictFabricMotion
+
+    from obb_fabric.obb import obb_from_msg, obb_to_msg
+    from obb_fabric_predictor.baselines import RigidPredictor
+
+    rigid, calls = RigidPredictor(), []
+
+    def predict(request, response):
+        calls.append(len(request.future_endpoint))
+        pv = [[e.position.x, e.position.y, e.position.z, e.velocity.x, e.velocity.y,
+               e.velocity.z] for e in (*request.observed_endpoint, *request.future_endpoint)]
+        observed = len(request.observed)
+        states = rigid.rollout([obb_from_msg(b) for b in request.observed], pv[:observed],
+                               [pv[observed:]])[0]
+        response.predicted.boxes = [obb_to_msg(s, e.header.stamp) for s, e in
+                                    zip(states, request.future_endpoint, strict=True)]
+        response.success = True
+        return response
+
+    client.node.create_service(PredictFabricMotion, 'test_predict', predict)
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'obb_fabric_planner.transport_planner_node', '--ros-args',
+         '-r', '__node:=service_planner', '-p', 'predictor_mode:=service',
+         '-p', 'service_name:=test_predict', '-p', 'action_name:=plan_by_service',
+         '-p', 'trajectory_topic:=/service_planner/trajectory'], env=dict(os.environ),
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        action = ActionClient(client.node, PlanTransport, 'plan_by_service')
+        assert action.wait_for_server(timeout_sec=60)
+        goal = PlanTransport.Goal(obstacles=[obstacle(0.1746, 0.3821, LOW_TOP)])
+        handle = wait(action.send_goal_async(goal), 30)
+        result = wait(handle.get_result_async(), 60).result
+        assert result.success, result.message
+        assert len(calls) == 25 and len(set(calls)) == 1
+    finally:
+        process.terminate()
+        try:
+            print(process.communicate(timeout=5)[0])
+        except subprocess.TimeoutExpired:
+            process.kill()
+            print(process.communicate()[0])

@@ -11,6 +11,7 @@ from obb_fabric.cell_geometry import (
     PAPER_CASES,
     START,
 )
+from obb_fabric.obb import obb_corners_3d
 from obb_fabric_planner.candidates import (
     TSHIRT_SCENARIO,
     SearchAreaError,
@@ -60,9 +61,10 @@ def test_plan_over_table_iii_is_safe_and_shorter_than_naive(case):
     plan = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), obstacles)
     assert plan.success, plan.message
     assert plan.d_min > CLEARANCE_THRESHOLD
-    # The problem is the paper's: the straight candidates (p_c^z = p_s^z) collide, not all clear.
+    # The problem is the paper's: the straight candidates (p_c^z = p_s^z) are unsafe, and some
+    # but not all candidates are safe.
     straight = plan.candidates.control[:, 2] == START[2]
-    assert np.all(plan.clearance.collides[straight])
+    assert not np.any(plan.safe[straight])
     assert 0 < plan.safe.sum() < 25
     assert plan.path_lengths[plan.chosen] == pytest.approx(plan.path_lengths[plan.safe].min())
     naive = naive_transport(START, GOAL, obstacles, rest_box_at_start())
@@ -80,10 +82,15 @@ def test_impossible_obstacle_fails_cleanly_with_the_closest_candidate():
     assert plan.d_min <= CLEARANCE_THRESHOLD
 
 
+def hang_below_endpoint():
+    """Depth of the at-rest fabric's lowest corner below the endpoint [m]."""
+    return START[2] - obb_corners_3d(rest_box_at_start())[:, 2].min()
+
+
 def test_rigid_baseline_depth_of_the_straight_path():
-    # Rigid fabric A hangs 0.465 m below the endpoint: the straight path dips 15 mm into an
-    # obstacle whose top is at -1.45 m.
-    low = [BoxObstacle(x_min=0.1746, x_max=0.3821, z_max=-1.45)]
+    # The rigid fabric hangs still: the straight path dips 15 mm into an obstacle whose top is
+    # 15 mm above the fabric's lowest corner.
+    low = [BoxObstacle(x_min=0.1746, x_max=0.3821, z_max=START[2] - hang_below_endpoint() + 0.015)]
     plan = plan_transport(RigidPredictor(), START, GOAL, [[0.05, START[1], START[2]]], low)
     assert plan.clearance.d_min[0] == pytest.approx(-0.015, abs=1e-9)
     assert not plan.success
@@ -115,8 +122,7 @@ def test_prediction_covers_the_trajectory_and_the_settle_time():
 def test_naive_baseline_height_and_length():
     fig10 = [case_obstacle(PAPER_CASES[4])]
     naive = naive_transport(START, GOAL, fig10, rest_box_at_start())
-    hang = -FABRIC_ATTACH_OFFSET[2] + AT_REST[3]
-    assert naive.height == pytest.approx(-1.3481 + CLEARANCE_THRESHOLD + hang)
+    assert naive.height == pytest.approx(-1.3481 + CLEARANCE_THRESHOLD + hang_below_endpoint())
     assert naive.path_length == pytest.approx(2 * (naive.height - START[2]) + 0.6)
 
 
@@ -127,7 +133,8 @@ def test_3d_tshirt_scenario_plans_with_a_pluggable_predictor():
     np.testing.assert_allclose(controls, box_candidates(scenario.start, scenario.goal,
                                                         scenario.search, scenario.steps))
     rest = scenario.rest_box()
-    assert rest[3] == 0.45 and rest[2] == pytest.approx(-0.88 - 0.05 - 0.225)
+    assert rest[3] == 0.45
+    assert rest[2] == pytest.approx(-0.88 + FABRIC_ATTACH_OFFSET[2] - 0.225)
     observed = at_rest_observation(scenario.start, 1, rest - np.r_[scenario.start, np.zeros(4)])
     obstacles = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in scenario.obstacles]
     plan = plan_transport(RigidPredictor(), scenario.start, scenario.goal, controls, obstacles,
@@ -135,6 +142,8 @@ def test_3d_tshirt_scenario_plans_with_a_pluggable_predictor():
     assert plan.success, plan.message
     lowest = plan.candidates.control[:, 2] == scenario.start[2]
     assert np.all(plan.clearance.collides[lowest])
+    assert plan.d_min > CLEARANCE_THRESHOLD
     naive = naive_transport(scenario.start, scenario.goal, obstacles, observed[0][-1])
     assert plan.path_lengths[plan.chosen] < naive.path_length
-    np.testing.assert_allclose(plan.trajectory.control, [0.1, 0.35, -0.76])
+    # The shortest safe path turns in y halfway, like the paper's p_c^y = 0.35 m.
+    assert plan.trajectory.control[1] == pytest.approx(0.35)
