@@ -1,0 +1,63 @@
+"""`obb-fabric plan` and `obb-fabric bench planner` in-process, with the rigid baseline."""
+
+import json
+
+import numpy as np
+
+from obb_fabric.cell_geometry import START
+from obb_fabric.cli import main
+from obb_fabric.obb import obb_corners_3d
+from obb_fabric_predictor.baselines import AT_REST
+
+#: An obstacle top 15 mm above the rigid fabric's lowest corner under the start [m].
+LOW_TOP = obb_corners_3d(AT_REST + np.r_[START, np.zeros(4)])[:, 2].min() + 0.015
+
+
+def run_json(capsys, *args):
+    code = main(['plan', '--model', 'rigid', '--json', *args])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def test_plan_json_reports_the_chosen_and_the_naive_path(capsys):
+    code, out = run_json(capsys, '--obstacle', f'0.1746,0.3821,{LOW_TOP}')
+    assert code == 0 and out['success']
+    assert out['candidates_total'] == 25 and len(out['candidates']) == 25
+    chosen = out['candidates'][out['chosen']['index']]
+    assert chosen['safe'] and chosen['control'] == out['chosen']['control']
+    assert out['chosen']['d_min'] > out['clearance_threshold']
+    safe_lengths = [c['path_length'] for c in out['candidates'] if c['safe']]
+    assert out['chosen']['path_length'] == min(safe_lengths)
+    assert out['chosen']['path_length'] < out['naive']['path_length']
+
+
+def test_impossible_obstacle_exits_1_with_the_closest(capsys):
+    code, out = run_json(capsys, '--obstacle', '0.0,0.1,-1.05', '--clearance', '0.02')
+    assert code == 1 and not out['success']
+    assert out['clearance_threshold'] == 0.02
+    assert out['chosen']['d_min'] == max(c['d_min'] for c in out['candidates'])
+
+
+def test_text_table_and_plot(capsys, tmp_path):
+    figure = tmp_path / 'plan.png'
+    code = main(['plan', '--model', 'rigid', '--obstacle', f'0.1746,0.3821,{LOW_TOP}',
+                 '--dx', '0.05', '--plot', str(figure)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert 'naive: lift to z =' in text and 'chosen: p_c =' in text
+    assert len([line for line in text.splitlines() if line.strip().endswith(('yes', 'no'))]) \
+        == 9 * 5
+    assert figure.stat().st_size > 10_000
+
+
+def test_3d_tshirt_plan(capsys, tmp_path):
+    code, out = run_json(capsys, '--3d')
+    assert code == 0 and out['candidates_total'] == 225
+    assert out['chosen']['path_length'] < out['naive']['path_length']
+
+
+def test_bench_prints_both_grids(capsys):
+    from obb_fabric_planner.bench import bench_planner
+    from obb_fabric_predictor.baselines import RigidPredictor
+    rows = bench_planner(RigidPredictor(), repeats=1)
+    assert [row['candidates'] for row in rows] == [25, 1681]
+    assert all(row['batched_s'] > 0 and row['loop_s'] > 0 for row in rows)
