@@ -165,9 +165,12 @@ class DensoBridgeNode(Node):
                 self._fault = result.reason
                 self._state = 'fault'
                 self._close_session()
-            log = self.get_logger().info if result.success else self.get_logger().error
-            log(f'{result.reason}'
-                + (f'; controller: {result.controller_error}' if result.controller_error else ''))
+            text = result.reason + (f'; controller: {result.controller_error}'
+                                    if result.controller_error else '')
+            if result.success:  # rclpy wants one severity per call site
+                self.get_logger().info(text)
+            else:
+                self.get_logger().error(text)
             self._publish_status()
             return result
         finally:

@@ -133,10 +133,11 @@ class DensoSession:
     def move(self, pose) -> tuple[float, list]:
         """SlvMove one P pose; -> (controller timestamp [s], the robot's P pose it reports)."""
         cfg = self.config
+        retries = cfg.motion_retries if self.client.endpoint.protocol == 'udp' else 0
         reply = self.client.robot_execute(
             self.robot, 'slvMove', bp.Variant(bp.VT.ARRAY | bp.VT.R8, tuple(pose)),
-            timeout_s=cfg.cycle_timeout_s / (1 + cfg.motion_retries),
-            deadline_s=cfg.cycle_timeout_s, retries=cfg.motion_retries)
+            timeout_s=cfg.cycle_timeout_s / (1 + retries), deadline_s=cfg.cycle_timeout_s,
+            retries=retries)
         if not isinstance(reply, list) or len(reply) != 2:
             raise bp.ProtocolError(f'slvMove reply {reply!r} is not [timestamp, pose]')
         return reply[0] * 1e-6, reply[1]

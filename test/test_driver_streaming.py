@@ -1,0 +1,149 @@
+"""The whole handshake and 8 ms streaming against fake_rc8 over real sockets, and every fault.
+
+Each fault test ends with the robot stopped (its commanded pose no longer changes, slave mode
+left or the controller in error) and the bridge's result saying why.
+"""
+
+import time
+
+import numpy as np
+import pytest
+
+from obb_fabric_driver import bcap_protocol as bp
+from obb_fabric_driver.demo_trajectory import rest_to_rest
+from obb_fabric_driver.fake_rc8 import FakeRc8
+from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
+from obb_fabric_driver.trajectory_check import MotionLimits
+
+LIMITS = MotionLimits()
+OFFSET = np.array([-0.08, 0.0, 0.04])
+
+
+@pytest.fixture()
+def fake():
+    # A loaded 2-core test machine may be late by a cycle or two; the benchmark is strict.
+    with FakeRc8(port=0, max_empty_cycles=2) as server:
+        yield server
+
+
+def stream(fake, protocol='tcp', duration=1.0, goal=None, **kw):
+    start = fake.commanded_endpoint()
+    traj = rest_to_rest(start, start + OFFSET if goal is None else goal, duration)
+    config = SessionConfig(connection=f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0)
+    with DensoSession(config) as session:
+        return run_trajectory(session, traj, LIMITS, **kw)
+
+
+def assert_stopped(fake):
+    before = fake.commanded_endpoint()
+    time.sleep(0.05)
+    np.testing.assert_array_equal(fake.commanded_endpoint(), before)
+    assert fake.slave_mode == 0 or fake.error_code != 0
+
+
+@pytest.mark.parametrize('protocol', ['tcp', 'udp'])
+def test_streamed_poses_are_the_plan(fake, protocol):
+    start = fake.commanded_endpoint()
+    result = stream(fake, protocol)
+    assert result.success, result.reason
+    times, poses = fake.pose_log()
+    assert len(poses) == result.poses_sent == len(result.planned) == 129
+    np.testing.assert_allclose(poses[:, :3] / 1000, result.planned, atol=1e-9)
+    np.testing.assert_array_equal(poses[:, 3:], np.tile([180.0, 0, 180, 5], (len(poses), 1)))
+    np.testing.assert_allclose(result.planned[0], start, atol=1e-12)
+    np.testing.assert_allclose(fake.commanded_endpoint(), start + OFFSET, atol=1e-12)
+    np.testing.assert_allclose(np.array(result.received)[:, :3], poses[:, :3])
+    assert np.median(np.diff(times)) == pytest.approx(0.008, abs=1e-6)
+    assert not fake.arm_taken and fake.slave_mode == 0 and fake.error_code == 0
+    assert fake._handles == {}
+
+
+def test_a_trajectory_outside_the_workspace_is_rejected_before_the_first_pose(fake):
+    start = fake.commanded_endpoint()
+    result = stream(fake, goal=start + [0, 0, 0.4])
+    assert not result.success and 'outside the workspace' in result.reason
+    assert fake.moves == 0 and not fake.arm_taken and fake.pose_log()[0].size == 0
+
+
+def test_dry_run_validates_and_sends_nothing(fake):
+    result = stream(fake, dry_run=True)
+    assert result.success and 'dry run' in result.reason and result.poses_sent == 0
+    assert fake.moves == 0 and not fake.arm_taken
+
+
+def test_controller_killed_mid_stream(fake):
+    fake.inject('kill', after_moves=40)
+    result = stream(fake)
+    assert not result.success and 'link to the controller lost' in result.reason
+    assert result.poses_sent == 40
+    assert any('link lost' in e for e in result.leave_errors)
+    assert_stopped(fake)
+    assert fake.error_code == bp.E_BUF_EMPTY  # the controller stopped the starving robot
+
+
+def test_garbage_before_replies_is_skipped_and_the_stream_completes(fake):
+    fake.inject('garbage', after_moves=30, count=3)
+    result = stream(fake)
+    assert result.success, result.reason
+    np.testing.assert_allclose(fake.pose_log()[1][:, :3] / 1000, result.planned, atol=1e-9)
+    assert_stopped(fake)
+
+
+def test_garbage_instead_of_a_reply_is_a_timeout(fake):
+    fake.inject('garbage_only', after_moves=30)
+    result = stream(fake)
+    assert not result.success and result.reason.startswith('timeout')
+    assert result.poses_sent == 30
+    assert 'buffer is empty' in result.controller_error
+    assert not fake.arm_taken
+    assert_stopped(fake)
+
+
+def test_an_error_reply_to_slvmove(fake):
+    fake.inject('error', after_moves=25, hresult=0x83204071)
+    result = stream(fake)
+    assert not result.success and '0x83204071' in result.reason
+    assert result.controller_error.startswith('0x83204071')
+    assert fake.moves == 26 and result.poses_sent == 25
+    assert not fake.arm_taken
+    assert_stopped(fake)
+
+
+def test_slow_replies_time_out_and_the_bridge_still_leaves_slave_mode(fake):
+    fake.inject('slow', after_moves=20, delay_s=0.2)
+    result = stream(fake)
+    assert not result.success and result.reason.startswith('timeout')
+    assert result.leave_errors == []  # E_BUSY_PROC while the slow call ran, then accepted
+    assert 'buffer is empty' in result.controller_error
+    assert fake.slave_mode == 0 and not fake.arm_taken
+    assert_stopped(fake)
+
+
+@pytest.mark.parametrize('count, success', [(2, True), (5, False)])
+def test_buffer_full_is_retried_a_few_times_then_stops(fake, count, success):
+    fake.inject('buf_full', after_moves=50, count=count)
+    result = stream(fake)
+    assert result.success is success, result.reason
+    if success:
+        np.testing.assert_allclose(fake.pose_log()[1][:, :3] / 1000, result.planned, atol=1e-9)
+    else:
+        assert 'E_BUF_FULL' in result.reason and result.poses_sent == 50
+    assert_stopped(fake)
+
+
+def test_cancel_stops_along_the_path_within_the_deceleration_limit(fake):
+    cancel_at = 60
+
+    def on_cycle(k, *_):
+        nonlocal cancel_at
+        cancel_at -= 1
+
+    result = stream(fake, should_cancel=lambda: cancel_at <= 0, on_cycle=on_cycle)
+    assert not result.success and result.reason.startswith('cancelled')
+    _, poses = fake.pose_log()
+    assert 60 < len(poses) < len(result.planned)
+    velocity = np.diff(poses[:, :3] / 1000, axis=0) / 0.008
+    accel = np.linalg.norm(np.diff(velocity, axis=0), axis=1) / 0.008
+    assert accel[58:].max() <= LIMITS.max_accel * 1.2
+    assert np.linalg.norm(velocity[-1]) == 0.0 and fake.error_code == 0
+    assert_stopped(fake)
