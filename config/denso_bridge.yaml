@@ -28,8 +28,10 @@ denso_bridge:
     end_speed: 0.01
     # Validate and report only, never move [bool].
     dry_run: false
-    # Execute PlannedTrajectory messages from the topic (stamped after the bridge started).
-    execute_from_topic: true
+    # Execute PlannedTrajectory messages from the topic (only those stamped after the bridge
+    # started). Off: the planner publishes every plan there, also those planned without
+    # `execute`; the action execute_trajectory is the command channel.
+    execute_from_topic: false
     # @CURRENT_POSITION polling period while idle [s]; /robot/status period [s].
     poll_period: 0.1
     status_period: 1.0

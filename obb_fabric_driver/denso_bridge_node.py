@@ -3,9 +3,10 @@
 - action `execute_trajectory` (obb_fabric_msgs/action/ExecuteTrajectory): validate, stream in
   synchronous slave mode (8 ms), feedback every `feedback_every` cycles, cancel = a controlled
   stop along the path; result with the controller's error text after a fault;
-- topic `/planner/trajectory` (PlannedTrajectory, transient local): executed like a goal when
-  `execute_from_topic`, but only when stamped after the bridge started (a latched plan from
-  before a restart must never move the robot);
+- topic `/planner/trajectory` (PlannedTrajectory, transient local): executed like a goal only
+  when `execute_from_topic` (off by default: the planner publishes every plan there, also the
+  ones planned without `execute`), and only when stamped after the bridge started (a latched
+  plan from before a restart must never move the robot);
 - `/robot/endpoint` (EndpointState): from every slvMove reply while streaming, and by polling
   @CURRENT_POSITION every `poll_period` while idle;
 - `/robot/status` (diagnostic_msgs/DiagnosticArray): state, last result, controller error.
@@ -50,7 +51,7 @@ PARAMETERS = {
     'start_tolerance': (0.001, 'largest distance of the first pose from the robot [m]'),
     'end_speed': (0.01, 'largest speed at the last sample [m/s]'),
     'dry_run': (False, 'validate and report only, never move (every goal) [bool]'),
-    'execute_from_topic': (True, 'execute trajectories arriving on the topic [bool]'),
+    'execute_from_topic': (False, 'execute trajectories arriving on the topic [bool]'),
     'poll_period': (0.1, 'period of @CURRENT_POSITION polls while idle [s]'),
     'status_period': (1.0, 'period of /robot/status [s]'),
     'feedback_every': (10, 'action feedback every this many cycles [count]'),

@@ -1,5 +1,6 @@
 """The denso_bridge node in its own process over DDS, streaming to fake_rc8 in this one."""
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -58,28 +59,32 @@ def run_goal(node, client, msg, cancel_after=None):
     return result.result(), feedback
 
 
-@pytest.fixture()
-def cell():
+@contextlib.contextmanager
+def bridge_cell(execute_from_topic=False):
+    """fake_rc8 here, denso_bridge in a subprocess, and a client node; -> (fake, node)."""
     with FakeRc8(port=0, max_empty_cycles=2) as fake:
         process = subprocess.Popen(
             [sys.executable, '-m', 'obb_fabric_driver.denso_bridge_node', '--ros-args',
              '-p', f'controller:=tcp:127.0.0.1:{fake.port}', '-p', 'poll_period:=0.05',
-             '-p', 'status_period:=0.2'],
+             '-p', 'status_period:=0.2', '-p', f'execute_from_topic:={execute_from_topic}'],
             env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         rclpy.init()
         node = rclpy.create_node('bridge_test_client')
         try:
-            yield fake, node, process
+            yield fake, node
         finally:
             node.destroy_node()
             rclpy.shutdown()
             process.terminate()
-            out = process.communicate(timeout=20)[0]
-            print(out)
+            print(process.communicate(timeout=20)[0])
 
 
-def test_action_goal_streams_the_plan_and_reports_over_dds(cell):
-    fake, node, process = cell
+def test_action_goal_streams_the_plan_and_reports_over_dds():
+    with bridge_cell() as (fake, node):
+        action_goals(fake, node)
+
+
+def action_goals(fake, node):
     endpoints, statuses = [], []
     node.create_subscription(EndpointState, '/robot/endpoint', endpoints.append, RELIABLE_QOS)
     node.create_subscription(DiagnosticArray, '/robot/status', statuses.append, RELIABLE_QOS)
@@ -124,8 +129,13 @@ def test_action_goal_streams_the_plan_and_reports_over_dds(cell):
     assert fake.slave_mode == 0 and not fake.arm_taken and fake.error_code == 0
 
 
-def test_only_trajectories_stamped_after_start_run_from_the_topic(cell):
-    fake, node, _ = cell
+@pytest.mark.parametrize('from_topic', [False, True])
+def test_topic_trajectories_run_only_when_enabled_and_fresh(from_topic):
+    with bridge_cell(from_topic) as (fake, node):
+        topic_trajectories(fake, node, from_topic)
+
+
+def topic_trajectories(fake, node, from_topic):
     publisher = node.create_publisher(PlannedTrajectory, '/planner/trajectory', LATCHED_QOS)
     endpoints = []
     node.create_subscription(EndpointState, '/robot/endpoint', endpoints.append, RELIABLE_QOS)
@@ -136,5 +146,9 @@ def test_only_trajectories_stamped_after_start_run_from_the_topic(cell):
     spin_until(node, lambda: False, 1.0)
     assert fake.moves == 0
     publisher.publish(trajectory_msg(traj, node.get_clock().now().to_msg()))
+    if not from_topic:  # the default: a plan on the topic never moves the robot
+        spin_until(node, lambda: False, 1.0)
+        assert fake.moves == 0
+        return
     assert spin_until(node, lambda: fake.moves >= 60 and not fake.arm_taken, 10)
     np.testing.assert_allclose(fake.commanded_endpoint(), start + OFFSET, atol=1e-12)
