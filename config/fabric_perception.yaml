@@ -1,15 +1,14 @@
 # fabric_perception: camera cloud -> fabric OBB (paper III-A).
 # Every parameter is declared, with its description and unit, by the node (see
 # obb_fabric_perception/parameter_specs.py); docs/perception.md explains the choices.
+# Not set here, so that they follow obb_fabric/cell_geometry.py (the twin and the
+# planner read the same numbers); set them here for a real cell:
+#   camera_position, camera_quaternion, attach_offset, clamp_offset, clamp_size
 fabric_perception:
   ros__parameters:
     # --- camera
     # frame_id of the camera clouds (optical frame); clouds in base_link are accepted too, others are dropped with a warning
     camera_frame: 'camera'
-    # camera optical frame position in base_link [m] (x, y, z)
-    camera_position: [-1.1, 0.45, -0.85]
-    # camera optical frame orientation in base_link, quaternion (x, y, z, w)
-    camera_quaternion: [0.5, -0.5, 0.5, -0.5]
     # shortest interval between two warnings of the same kind [s]
     warn_period: 5.0
     # --- node
@@ -36,12 +35,6 @@ fabric_perception:
     max_swing: 1.308996939
     # margin of the extraction region beyond the fabric envelope [m]
     region_margin: 0.03
-    # fabric attachment point relative to the endpoint, base_link axes [m]
-    attach_offset: [0.06, 0.0, -0.05]
-    # clamp tool box center relative to the endpoint, base_link axes [m]
-    clamp_offset: [0.03, 0.0, -0.025]
-    # clamp tool box size along base_link x, y, z [m]
-    clamp_size: [0.08, 0.3, 0.05]
     # margin removed around the clamp tool box [m]
     clamp_margin: 0.006
     # margin removed around each detected obstacle box [m]

@@ -1,15 +1,14 @@
 # obstacle_detector: camera cloud -> obstacle top surfaces (paper V-C3).
 # Every parameter is declared, with its description and unit, by the node (see
 # obb_fabric_perception/parameter_specs.py); docs/perception.md explains the choices.
+# Not set here, so that they follow obb_fabric/cell_geometry.py (the twin and the
+# planner read the same numbers); set them here for a real cell:
+#   camera_position, camera_quaternion
 obstacle_detector:
   ros__parameters:
     # --- camera
     # frame_id of the camera clouds (optical frame); clouds in base_link are accepted too, others are dropped with a warning
     camera_frame: 'camera'
-    # camera optical frame position in base_link [m] (x, y, z)
-    camera_position: [-1.1, 0.45, -0.85]
-    # camera optical frame orientation in base_link, quaternion (x, y, z, w)
-    camera_quaternion: [0.5, -0.5, 0.5, -0.5]
     # shortest interval between two warnings of the same kind [s]
     warn_period: 5.0
     # --- node
@@ -23,7 +22,7 @@ obstacle_detector:
     # pass-through box upper corner in base_link [m]
     passthrough_max: [1.0, 0.9, -1.1]
     # pixel stride over an organized cloud before RANSAC [px]
-    pixel_stride: 2
+    pixel_stride: 1
     # voxel leaf size before RANSAC [m]
     voxel_size: 0.004
     # RANSAC inlier distance to the plane [m]
@@ -31,15 +30,19 @@ obstacle_detector:
     # RANSAC iterations per plane
     ransac_iterations: 300
     # planes segmented per frame, one after the other
-    max_planes: 6
+    max_planes: 8
     # a plane is a top surface when its normal is within this of z [rad]
     horizontal_tolerance: 0.0872664626
     # neighbour distance that connects a top-surface patch [m]
     cluster_distance: 0.015
     # fewest points of a top-surface patch
-    min_points: 100
+    min_points: 20
     # narrowest x and y width of a top-surface patch [m]
     min_width: 0.03
+    # a side face widening a top must reach this far below it [m]
+    side_min_drop: 0.2
+    # a side face widening a top must lie within this of it in x and y [m]
+    side_max_gap: 0.1
     # floor height, the bottom of each obstacle box, base_link [m]
     floor_z: -2.2983
     # RANSAC random seed (same frame, same answer)

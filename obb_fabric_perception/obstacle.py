@@ -5,6 +5,12 @@ normal is within a few degrees of z is split into connected patches, and each pa
 both x and y is an obstacle top. From its points: x_min, x_max (and y_min, y_max) and z_max
 (the plane's median height: the maximum of noisy points would sit above the true top); the 3D
 box reaches down to the floor.
+
+Beyond the paper: a camera that sees the top obliquely may see part of it hidden behind the
+hanging fabric (the twin's camera does, at the start position). The box's vertical side faces,
+found by the same RANSAC loop, still show its full extent below the fabric: a side face that
+reaches far down from the top and lies next to it widens the top's x and y bounds to its own.
+The fabric itself never qualifies: it rises above the top and does not reach the floor.
 """
 
 from dataclasses import dataclass
@@ -23,18 +29,22 @@ class ObstacleParams:
     passthrough_min: tuple = (-0.8, 0.0, PAPER_CASES[0].z_floor + 0.05)
     passthrough_max: tuple = (1.0, 0.9, -1.10)
     #: Pixel stride over an organized cloud, and voxel leaf size, before RANSAC.
-    pixel_stride: int = 2
+    pixel_stride: int = 1
     voxel_size: float = 0.004
     #: RANSAC: inlier distance to the plane, iterations, planes tried per frame.
     plane_distance: float = 0.004
     ransac_iterations: int = 300
-    max_planes: int = 6
+    max_planes: int = 8
     #: A plane is horizontal when its normal is within this angle of z [rad].
     horizontal_tolerance: float = np.radians(5.0)
     #: Connected patch of a plane: neighbour distance, fewest points, narrowest x and y width.
     cluster_distance: float = 0.015
-    min_points: int = 100
+    min_points: int = 20
     min_width: float = 0.03
+    #: Side faces: widen a top's bounds with a vertical face reaching this far below it, lying
+    #: within `side_max_gap` of it in x and y, and not rising above it.
+    side_min_drop: float = 0.2
+    side_max_gap: float = 0.1
     #: Floor height, the bottom of every detected box [m, base_link].
     floor_z: float = PAPER_CASES[0].z_floor
     #: RANSAC seed, so a frame always gives the same answer.
@@ -76,12 +86,29 @@ def passthrough(cloud: np.ndarray, camera_pose: np.ndarray, params: ObstaclePara
     return points[keep]
 
 
-def _top_surface(patch: np.ndarray, params: ObstacleParams) -> DetectedObstacle | None:
+def _top_surface(patch: np.ndarray, sides: list, params: ObstacleParams):
+    """Return the DetectedObstacle of a horizontal patch, widened by its side faces, or None."""
     lower, upper = patch.min(axis=0), patch.max(axis=0)
     if len(patch) < params.min_points or np.any(upper[:2] - lower[:2] < params.min_width):
         return None
+    z_max = float(np.median(patch[:, 2]))
+    near_lower, near_upper = lower[:2] - params.side_max_gap, upper[:2] + params.side_max_gap
+    for side_lower, side_upper in sides:
+        if (side_upper[2] <= z_max + 2.0 * params.plane_distance
+                and side_lower[2] <= z_max - params.side_min_drop
+                and np.all(side_upper[:2] >= near_lower) and np.all(side_lower[:2] <= near_upper)):
+            lower[:2] = np.minimum(lower[:2], side_lower[:2])
+            upper[:2] = np.maximum(upper[:2], side_upper[:2])
     return DetectedObstacle(float(lower[0]), float(upper[0]), float(lower[1]), float(upper[1]),
-                            float(np.median(patch[:, 2])), params.floor_z, len(patch))
+                            z_max, params.floor_z, len(patch))
+
+
+def _patches(cloud, params: ObstacleParams) -> list:
+    """Split a plane's points into connected patches (arrays (K, 3)) of enough points."""
+    labels = np.asarray(cloud.cluster_dbscan(params.cluster_distance, 5))
+    points = np.asarray(cloud.points)
+    patches = [points[labels == label] for label in range(labels.max() + 1)]
+    return [patch for patch in patches if len(patch) >= params.min_points]
 
 
 def detect_obstacles(cloud: np.ndarray, camera_pose: np.ndarray,
@@ -100,25 +127,23 @@ def detect_obstacles(cloud: np.ndarray, camera_pose: np.ndarray,
     remaining = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     remaining = remaining.voxel_down_sample(params.voxel_size)
     o3d.utility.random.seed(params.seed)
-    obstacles = []
+    tops, sides = [], []
     for _ in range(params.max_planes):
-        if len(remaining.points) < params.min_points:
+        if len(remaining.points) < max(params.min_points, 3):
             break
         model, inliers = remaining.segment_plane(params.plane_distance, 3,
                                                  params.ransac_iterations)
         if len(inliers) < params.min_points:
             break
-        normal = np.asarray(model[:3]) / np.linalg.norm(model[:3])
-        if abs(normal[2]) >= np.cos(params.horizontal_tolerance):
-            plane = remaining.select_by_index(inliers)
-            labels = np.asarray(plane.cluster_dbscan(params.cluster_distance, 5))
-            plane_points = np.asarray(plane.points)
-            for label in range(labels.max() + 1):
-                top = _top_surface(plane_points[labels == label], params)
-                if top is not None:
-                    obstacles.append(top)
+        normal_z = abs(model[2]) / np.linalg.norm(model[:3])
+        plane = remaining.select_by_index(inliers)
+        if normal_z >= np.cos(params.horizontal_tolerance):
+            tops += _patches(plane, params)
+        elif normal_z <= np.sin(params.horizontal_tolerance):
+            sides += [(patch.min(axis=0), patch.max(axis=0)) for patch in _patches(plane, params)]
         remaining = remaining.select_by_index(inliers, invert=True)
-    return sorted(obstacles, key=lambda o: o.x_min)
+    obstacles = [_top_surface(patch, sides, params) for patch in tops]
+    return sorted((o for o in obstacles if o is not None), key=lambda o: o.x_min)
 
 
 def average_obstacles(frames: list[list[DetectedObstacle]],

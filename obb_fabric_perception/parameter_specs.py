@@ -59,6 +59,8 @@ OBSTACLE_DESCRIPTIONS = {
     'cluster_distance': 'neighbour distance that connects a top-surface patch [m]',
     'min_points': 'fewest points of a top-surface patch',
     'min_width': 'narrowest x and y width of a top-surface patch [m]',
+    'side_min_drop': 'a side face widening a top must reach this far below it [m]',
+    'side_max_gap': 'a side face widening a top must lie within this of it in x and y [m]',
     'floor_z': 'floor height, the bottom of each obstacle box, base_link [m]',
     'seed': 'RANSAC random seed (same frame, same answer)',
 }

@@ -93,11 +93,11 @@ def test_known_sheet_gives_its_obb(tilt_deg, bow):
     np.testing.assert_allclose(result.state[:3], visible[:3], atol=3e-3)
     np.testing.assert_allclose(result.state[3:6], visible[3:6], atol=5e-3)
     assert np.degrees(abs(result.state[6] - visible[6])) < 0.5
-    # Against the whole sheet: the clamp tool hides its top 10-20 mm from this camera.
+    # Against the whole sheet: the clamp tool may hide its top from the camera.
     truth = expected_obb(sheet)
     assert result.state[6] == pytest.approx(truth[6], abs=np.radians(1.0))
     assert result.state[6] == pytest.approx(np.pi / 2 + np.radians(tilt_deg), abs=np.radians(1.5))
-    assert truth[3] - 0.025 < result.state[3] < truth[3]
+    assert truth[3] - 0.025 < result.state[3] < truth[3] + 2e-3
     assert result.state[4] == pytest.approx(sheet.width, abs=8e-3)
     assert result.point_count == len(result.points) > PARAMS.partial_min_points
 
@@ -142,12 +142,16 @@ def test_unorganized_cloud_gives_the_same_obb():
 
 
 def test_fabric_leaving_the_image_is_partial():
-    # Endpoint 0.6 m in front of the camera: its field of view cuts the sheet's lower part.
-    endpoint = np.array([-0.5, START[1], START[2]])
-    sheet = SheetPose(endpoint=tuple(endpoint))
-    result = fabric_obb(CAMERA.render(sheet), POSE, endpoint, PARAMS)
+    # Keep the image columns up to the middle of the sheet's: the border cuts the sheet.
+    sheet = SheetPose()
+    cloud = CAMERA.render(sheet)
+    points = transform_points(POSE, cloud.reshape(-1, 3))
+    columns = np.nonzero(fabric_mask(points, START, PARAMS).reshape(cloud.shape[:2]).any(0))[0]
+    cut = cloud[:, :int(columns.mean())]
+    result = fabric_obb(cut, POSE, START, PARAMS)
     assert result.state is not None and result.partial
-    assert any('image' in reason or 'short' in reason for reason in result.partial_reasons)
+    assert 'the box leaves the image' in result.partial_reasons
+    assert not fabric_obb(cloud, POSE, START, PARAMS).partial
 
 
 def test_occluded_lower_part_is_partial():

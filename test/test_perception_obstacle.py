@@ -14,27 +14,26 @@ from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, ob
 
 CAMERA = SyntheticCamera(width=560, height=400)
 POSE = np.asarray(CAMERA.pose)
-#: Half resolution: every pixel, finer voxels.
-PARAMS = ObstacleParams(pixel_stride=1, voxel_size=0.003)
+PARAMS = ObstacleParams()
 
 
+@pytest.mark.parametrize('with_fabric', [False, True], ids=['alone', 'behind_fabric'])
 @pytest.mark.parametrize('case', [PAPER_CASES[0], PAPER_CASES[2]], ids=lambda c: c.name)
-def test_table_iii_obstacle_is_found_with_the_fabric_beside_it(case):
+def test_table_iii_obstacle_is_found(case, with_fabric):
     box = obstacle_box(case)
-    cloud = CAMERA.render(SheetPose(), box)
+    cloud = CAMERA.render(SheetPose() if with_fabric else None, box)
     found = detect_obstacles(cloud, POSE, PARAMS)
     assert len(found) == 1
     top = found[0]
-    # z_max from the plane's median height; x bounds within the pixel footprint on the top
-    # (seen at a grazing angle from this camera, ~10 mm along x at half resolution).
-    assert top.z_max == pytest.approx(case.z_max, abs=1.5e-3)
-    assert top.x_min == pytest.approx(case.x_min, abs=0.015)
-    assert top.x_max == pytest.approx(case.x_max, abs=0.015)
-    assert case.x_min <= top.x_min and top.x_max <= case.x_max + 2e-3
+    # z_max from the plane's median height; the bounds from the top's edges, and where the
+    # fabric hides part of the top, from the box's side faces (never from the fabric's plane).
+    assert top.z_max == pytest.approx(case.z_max, abs=1e-3)
+    assert top.x_min == pytest.approx(case.x_min, abs=3e-3)
+    assert top.x_max == pytest.approx(case.x_max, abs=3e-3)
+    assert top.y_min == pytest.approx(box[0][1], abs=3e-3)
+    assert top.y_max == pytest.approx(box[1][1], abs=3e-3)
     np.testing.assert_allclose(top.min_corner(), [top.x_min, top.y_min, PARAMS.floor_z])
     np.testing.assert_allclose(top.max_corner(), [top.x_max, top.y_max, top.z_max])
-    assert top.y_min == pytest.approx(box[0][1], abs=0.015)
-    assert top.y_max == pytest.approx(box[1][1], abs=0.015)
 
 
 def test_no_obstacle_no_detection():

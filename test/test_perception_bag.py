@@ -1,0 +1,150 @@
+"""A recorded bag through perception: offline CLI, and bag_player -> fabric_perception over DDS.
+
+The bag is made here like the twin's (clouds, endpoint states, true OBBs and true obstacles),
+from synthetic frames of a sheet swinging as the endpoint moves at constant velocity, so the
+expected OBB stream is known. The twin's shipped bags, once in bags/, are checked the same way
+by `obb-fabric perceive BAG --truth` (docs/results.md).
+"""
+
+import json
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = '81'
+
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
+from obb_fabric_msgs.msg import EndpointState, FabricObb, Obstacle, ObstacleArray  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+
+from obb_fabric.bag import BagWriter  # noqa: E402
+from obb_fabric.bag_player_node import BagPlayerNode  # noqa: E402
+from obb_fabric.cell_geometry import PAPER_CASES, START  # noqa: E402
+from obb_fabric.cli import main as cli_main  # noqa: E402
+from obb_fabric.obb import obb_from_msg, obb_to_msg  # noqa: E402
+from obb_fabric.pointcloud import make_cloud  # noqa: E402
+from obb_fabric.qos import RELIABLE_QOS  # noqa: E402
+from obb_fabric_perception import offline  # noqa: E402
+from obb_fabric_perception.fabric_obb import obb_from_points  # noqa: E402
+from obb_fabric_perception.fabric_perception_node import FabricPerceptionNode  # noqa: E402
+from obb_fabric_perception.synthetic_scene import (  # noqa: E402
+    SheetPose,
+    SyntheticCamera,
+    obstacle_box,
+)
+
+T0 = 1_700_000_300.0
+FRAMES = 6
+VELOCITY = np.array([-0.4, 0.0, 0.0])
+CASE = PAPER_CASES[0]
+
+
+def _stamp(seconds: float) -> Time:
+    return Time(sec=int(seconds), nanosec=int(round((seconds % 1) * 1e9)))
+
+
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp('bag') / 'swing.mcap'
+    camera = SyntheticCamera(width=280, height=200)
+    box = obstacle_box(CASE)
+    with BagWriter(path) as writer:
+        obstacles = ObstacleArray()
+        obstacles.header.stamp, obstacles.header.frame_id = _stamp(T0), 'base_link'
+        true_box = Obstacle(x_min=CASE.x_min, x_max=CASE.x_max, z_max=CASE.z_max)
+        true_box.min_corner.x, true_box.min_corner.y, true_box.min_corner.z = box[0]
+        true_box.max_corner.x, true_box.max_corner.y, true_box.max_corner.z = box[1]
+        obstacles.obstacles = [true_box]
+        writer.write('/sim/obstacles', obstacles, _ns(T0), 'latched')
+        # Endpoint states at 100 Hz; a frame every 1/13 s, lifted clear of the obstacle.
+        for k in range(int(FRAMES / 13.0 * 100) + 2):
+            t = T0 + 0.01 * k
+            state = EndpointState()
+            state.header.stamp, state.header.frame_id = _stamp(t), 'base_link'
+            p = START + [0.0, 0.0, 0.08] + VELOCITY * (t - T0)
+            state.position.x, state.position.y, state.position.z = map(float, p)
+            state.velocity.x = float(VELOCITY[0])
+            writer.write('/robot/endpoint', state, _ns(t), 'reliable')
+        for i in range(FRAMES):
+            t = T0 + 0.005 + i / 13.0
+            endpoint = START + [0.0, 0.0, 0.08] + VELOCITY * (t - T0)
+            sheet = SheetPose(endpoint=tuple(endpoint), tilt=np.radians(5.0 * i), bow=0.005)
+            cloud = make_cloud(camera.render(sheet, box, seed=i), 'camera', _stamp(t))
+            writer.write('/camera/points', cloud, _ns(t), 'sensor')
+            truth = obb_to_msg(obb_from_points(sheet.surface().reshape(-1, 3)), _stamp(t))
+            writer.write('/sim/fabric_obb', truth, _ns(t), 'reliable')
+    return path
+
+
+def test_offline_perception_follows_the_true_obbs(bag):
+    obstacles = offline.bag_truth_obstacles(bag)
+    frames = offline.perceive_bag(bag, obstacles=obstacles)
+    assert len(frames) == FRAMES
+    for i, frame in enumerate(frames):
+        assert frame.state is not None, frame.reason
+        assert frame.truth is not None
+        # The clamp hides the sheet's top: the box is shorter and its center lower.
+        assert np.linalg.norm(frame.state[:3] - frame.truth[:3]) < 0.012
+        assert abs(frame.state[3] - frame.truth[3]) < 0.03
+        assert abs(frame.state[4] - frame.truth[4]) < 0.012
+        assert np.degrees(abs(frame.state[6] - frame.truth[6])) < 1.5
+        assert frame.state[6] == pytest.approx(np.pi / 2 + np.radians(5.0 * i), abs=0.03)
+    summary = offline.obb_accuracy(frames)
+    assert summary['full']['frames'] + summary['partial']['frames'] == FRAMES
+
+
+def test_cli_perceive_and_obstacles_print_one_line_per_frame(bag, capsys):
+    assert cli_main(['perceive', str(bag), '--json', '--truth', '--obstacles', 'truth']) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    frames, summary = lines[:-1], lines[-1]['accuracy']
+    assert len(frames) == FRAMES
+    assert all({'stamp', 'center', 'size', 'theta', 'point_count', 'partial'} <= set(f)
+               for f in frames)
+    assert summary['obb']['frames'] == FRAMES
+    assert cli_main(['obstacles', str(bag), '--json']) == 0
+    # Quarter resolution and a grazing view: the top is found, its bounds to a few pixels.
+    (found,) = json.loads(capsys.readouterr().out)
+    assert found['z_max'] == pytest.approx(CASE.z_max, abs=3e-3)
+    assert found['x_min'] == pytest.approx(CASE.x_min, abs=0.03)
+
+
+def test_bag_player_through_the_node_gives_the_expected_obb_stream(bag):
+    expected = {round(f.stamp, 4): f for f in offline.perceive_bag(bag)}
+    rclpy.init(args=['--ros-args', '-p', f'bag_player:bag_path:={bag}',
+                     '-p', 'bag_player:rate:=0.5', '-p', 'bag_player:topics:=' +
+                     '["/camera/points", "/robot/endpoint"]'])
+    executor = MultiThreadedExecutor(num_threads=3)
+    perception = FabricPerceptionNode()
+    probe = rclpy.create_node('bag_probe')
+    received = []
+    probe.create_subscription(FabricObb, '/fabric/obb', received.append, RELIABLE_QOS)
+    executor.add_node(perception)
+    executor.add_node(probe)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    time.sleep(1.0)
+    player = BagPlayerNode()
+    executor.add_node(player)
+    try:
+        assert player.finished.wait(20.0)
+        end = time.monotonic() + 5.0
+        while len(received) < FRAMES and time.monotonic() < end:
+            time.sleep(0.05)
+    finally:
+        executor.shutdown()
+        for node in (player, perception, probe):
+            node.destroy_node()
+        rclpy.shutdown()
+    # Best-effort clouds may drop one on a loaded machine; every OBB that came is exact.
+    assert len(received) >= FRAMES - 1
+    for msg in received:
+        frame = expected[round(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, 4)]
+        np.testing.assert_allclose(obb_from_msg(msg), frame.state, atol=1e-6)
+        assert msg.point_count == frame.point_count and msg.partial == frame.partial
