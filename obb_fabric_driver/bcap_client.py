@@ -142,6 +142,8 @@ class BcapClient:
         self.alive = False
         #: HRESULT of the last reply (S_FALSE, S_BUF_FULL... are successes worth seeing).
         self.last_hresult = bp.S_OK
+        #: When the last request went out and its reply came in [s, time.monotonic].
+        self.last_sent_at = self.last_reply_at = 0.0
 
     # --- session ---------------------------------------------------------------------------
     def open(self) -> 'BcapClient':
@@ -220,6 +222,7 @@ class BcapClient:
             reply_by = min(now + timeout_s, hard)
             resent = 0
             try:
+                self.last_sent_at = time.monotonic()
                 self._transport.send(request)
                 while True:
                     now = time.monotonic()
@@ -233,13 +236,15 @@ class BcapClient:
                         self._transport.send(bp.encode_packet(retry, func, args, serial))
                         reply_by = min(now + timeout_s, hard)
                         continue
-                    for packet in self._transport.receive(reply_by - now):
+                    packets = self._transport.receive(reply_by - now)
+                    received_at = time.monotonic()
+                    for packet in packets:
                         if packet.serial not in serials:
                             continue  # a late reply to an earlier call
                         if packet.code == bp.S_EXECUTING:
                             reply_by = min(time.monotonic() + timeout_s, hard)
                             continue
-                        self.last_hresult = packet.code
+                        self.last_hresult, self.last_reply_at = packet.code, received_at
                         if bp.is_failure(packet.code):
                             raise bp.error_from_hresult(packet.code, _name(func))
                         return packet

@@ -8,6 +8,7 @@ measured where the bridge sees it (between slvMove replies) and the missed cycle
 controller's own timestamps (a gap of n cycles between two accepted poses = n - 1 missed).
 """
 
+import os
 import subprocess
 import sys
 import time
@@ -15,6 +16,7 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import START
+from obb_fabric_driver.cycle_clock import make_realtime
 from obb_fabric_driver.demo_trajectory import out_and_back
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
 from obb_fabric_driver.trajectory_check import MotionLimits
@@ -23,12 +25,13 @@ from obb_fabric_driver.trajectory_check import MotionLimits
 TURN_OFFSET = np.array([-0.4, 0.0, 0.06])
 
 
-def start_fake(pacing: str, cycle_s: float, protocol: str) -> tuple[subprocess.Popen, int]:
+def start_fake(pacing: str, cycle_s: float, protocol: str,
+               realtime: bool) -> tuple[subprocess.Popen, int]:
     """Start fake_rc8 in a subprocess on a free loopback port; -> (process, port)."""
     command = [sys.executable, '-m', 'obb_fabric_driver.fake_rc8', '--port', '0',
                '--pacing', pacing, '--cycle', str(cycle_s), '--max-empty-cycles', '1000000']
-    if protocol == 'tcp':
-        command.append('--no-udp')
+    command += ['--no-udp'] if protocol == 'tcp' else []
+    command += ['--realtime'] if realtime else []
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                                text=True)
     line = process.stdout.readline()
@@ -38,9 +41,10 @@ def start_fake(pacing: str, cycle_s: float, protocol: str) -> tuple[subprocess.P
     return process, int(line.rsplit(':', 1)[1])
 
 
-def measure(pacing: str, seconds: float, cycle_s: float, protocol: str) -> dict:
+def measure(pacing: str, seconds: float, cycle_s: float, protocol: str,
+            realtime: bool = False) -> dict:
     """Stream `seconds` [s] to a fake paced by `pacing`; -> timing figures [s] and counts."""
-    process, port = start_fake(pacing, cycle_s, protocol)
+    process, port = start_fake(pacing, cycle_s, protocol, realtime)
     try:
         config = SessionConfig(connection=f'{protocol}:127.0.0.1:{port}', cycle_s=cycle_s,
                                cycle_timeout_s=0.5)
@@ -54,6 +58,7 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str) -> dict:
         process.wait(timeout=5)
     periods = result.periods()
     turnarounds = result.turnarounds()
+    # The fake's timestamps count real cycles: a gap of n between two poses = n - 1 missed.
     ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
     return {
         'pacing': pacing, 'success': result.success, 'reason': result.reason,
@@ -63,6 +68,7 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str) -> dict:
         'turn_p99': np.percentile(turnarounds, 99), 'turn_max': turnarounds.max(),
         'late': int(np.sum(periods > 1.5 * cycle_s)),
         'missed': int(np.sum(np.maximum(ticks - 1, 0))),
+        'missed_at': [(int(k) + 1, int(ticks[k] - 1)) for k in np.flatnonzero(ticks > 1)],
     }
 
 
@@ -79,12 +85,21 @@ def report(row: dict, cycle_s: float) -> str:
 def run_bench(args) -> int:
     """Run the project's pacing and the naive baseline back to back; print both and ratios."""
     cycle_s = args.cycle
-    rows = [measure('deadline', args.seconds, cycle_s, args.transport),
-            measure('sleep', args.baseline_seconds, cycle_s, args.transport)]
+    realtime = args.realtime and make_realtime()
+    if args.realtime and not realtime:
+        print('SCHED_FIFO not permitted: measuring with normal priority')
+    rows = [measure('deadline', args.seconds, cycle_s, args.transport, realtime),
+            measure('sleep', args.baseline_seconds, cycle_s, args.transport, realtime)]
     print(f'bench driver: synchronous slave mode over {args.transport} loopback, '
-          f'{cycle_s * 1e3:g} ms cycle (fake_rc8 in its own process)')
+          f'{cycle_s * 1e3:g} ms cycle, fake_rc8 in its own process'
+          f'{", both SCHED_FIFO" if realtime else ", normal priority"}; '
+          f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs')
     for row in rows:
         print(report(row, cycle_s))
+        events = ', '.join(f'{n} before pose {k}' for k, n in row['missed_at'][:12])
+        more = len(row['missed_at']) - 12
+        print(f"           missed cycles: {events or 'none'}"
+              + (f' and {more} more events' if more > 0 else ''))
     ours, naive = rows
     drift = (naive['p50'] - cycle_s) / max(abs(ours['p50'] - cycle_s), 1e-6)
     print(f"baseline / deadline: p99 jitter x{naive['jitter_p99'] / ours['jitter_p99']:.1f}, "

@@ -24,4 +24,6 @@ def register(subparsers, bench) -> None:
                         help='streaming time of the baseline [s]')
     driver.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
     driver.add_argument('--transport', choices=('tcp', 'udp'), default='tcp')
+    driver.add_argument('--realtime', action='store_true',
+                        help='run bridge and fake SCHED_FIFO, as on a controller PC')
     driver.set_defaults(func=_bench)

@@ -6,6 +6,7 @@ A late loop skips the deadlines it missed (and counts them) instead of bursting 
 `SleepPacer` is the naive baseline, `time.sleep(period)` after each pass, kept for the benchmark.
 """
 
+import os
 import time
 
 
@@ -53,3 +54,15 @@ class SleepPacer:
 
 
 PACERS = {'deadline': DeadlinePacer, 'sleep': SleepPacer}
+
+
+def make_realtime(priority: int = 50) -> bool:
+    """Run the calling thread (and threads it starts later) SCHED_FIFO at `priority`.
+
+    What a controller PC does for its streaming loop; returns False where not permitted.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError):
+        return False
+    return True

@@ -193,13 +193,19 @@ class DensoBridgeNode(Node):
             self._state = 'dry run' if dry_run else 'streaming'
             self._previous_endpoint = None
 
+            broken = []
+
             def cycle(k, commanded, reported, stamp):
-                self._publish_endpoint(reported, stamp)
-                if on_cycle is not None:
-                    on_cycle(k, commanded, reported, stamp)
+                try:
+                    self._publish_endpoint(reported, stamp)
+                    if on_cycle is not None:
+                        on_cycle(k, commanded, reported, stamp)
+                except Exception as exc:  # e.g. ROS shut down: brake, do not drop the stream
+                    broken.append(exc)
 
             def cancel():
-                return self._stopping.is_set() or (should_cancel is not None and should_cancel())
+                return (self._stopping.is_set() or bool(broken)
+                        or (should_cancel is not None and should_cancel()))
             try:
                 return run_trajectory(session, traj, self.limits, dry_run=dry_run,
                                       should_cancel=cancel, on_cycle=cycle)

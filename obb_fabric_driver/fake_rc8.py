@@ -30,7 +30,7 @@ import numpy as np
 from obb_fabric.cell_geometry import START
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bcap_protocol import VT, FuncId, Variant
-from obb_fabric_driver.cycle_clock import PACERS
+from obb_fabric_driver.cycle_clock import PACERS, make_realtime
 from obb_fabric_driver.p_pose import MM_PER_M, P_POSE_SIZE, position_m
 
 LOG = logging.getLogger(__name__)
@@ -629,8 +629,9 @@ class FakeRc8:
             deadline = self._pacer.wait()
             applied = None
             with self._lock:
-                self._tick += 1
                 t = deadline - self._t0
+                # The controller's clock counts real cycles, also those a late loop lost.
+                self._tick = max(self._tick + 1, int(round(t / self.cycle_s)))
                 waiter, self._sync_waiter = self._sync_waiter, None
                 if self._mode and not self._error:
                     applied = self._cycle(waiter.pose if waiter else None, t)
@@ -726,11 +727,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='control-cycle pacing (sleep: the naive baseline)')
     parser.add_argument('--max-empty-cycles', type=int, default=0,
                         help='empty cycles tolerated while moving before E_BUF_EMPTY')
+    parser.add_argument('--realtime', action='store_true',
+                        help='run SCHED_FIFO, like a controller (needs the privilege)')
 
 
 def serve(options) -> int:
     """Serve with the parsed options until interrupted; prints the port it listens on."""
     logging.basicConfig(level=logging.INFO)
+    if options.realtime and not make_realtime():
+        LOG.warning('SCHED_FIFO not permitted: running with normal priority')
     server = FakeRc8(options.host, options.port, udp=not options.no_udp,
                      cycle_s=options.cycle, pacing=options.pacing,
                      max_empty_cycles=options.max_empty_cycles)

@@ -2,9 +2,11 @@
 
 Pure (b-CAP client only, no ROS). `DensoSession` holds one b-CAP session with the controller
 and runs DENSO's handshake (shared/reference/bcap.md): ServiceStart -> Controller_Connect ->
-GetRobot -> @TYPE_NAME -> ClearError -> @CURRENT_POSITION, then for motion @SERVO_ON ->
+GetRobot -> @TYPE_NAME -> @CURRENT_POSITION, then for motion ClearError -> @SERVO_ON ->
 slvSendFormat -> slvRecvFormat -> TakeArm -> slvChangeMode 0x201 (synchronous, P pose) ->
-slvMove every cycle -> slvChangeMode 0 -> GiveArm.
+slvMove every cycle -> slvChangeMode 0 -> GiveArm. ClearError comes after the position read
+(DENSO's driver clears first) so that only a motion command, never an idle session or a
+position poll, clears a controller error.
 
 `run_trajectory` validates a trajectory against the robot's position before any motion, then
 streams one P pose per control cycle. In synchronous mode the controller paces the loop: each
@@ -86,7 +88,7 @@ class DensoSession:
         return self.client is not None and self.client.alive
 
     def open(self) -> 'DensoSession':
-        """ServiceStart, Controller_Connect, GetRobot, @TYPE_NAME, ClearError."""
+        """ServiceStart, Controller_Connect, GetRobot, @TYPE_NAME (no motion, no state change)."""
         cfg = self.config
         self.client = BcapClient(cfg.connection, cfg.timeout_s, cfg.retries, cfg.service_option)
         try:
@@ -94,7 +96,6 @@ class DensoSession:
             self.controller = self.client.controller_connect('', cfg.provider, cfg.machine)
             self.robot = self.client.controller_get_robot(self.controller, cfg.robot_name)
             self.type_name = self.client.read_variable(self.robot, '@TYPE_NAME')
-            self.client.controller_execute(self.controller, 'ClearError')
         except BaseException:
             self.close()
             raise
@@ -120,8 +121,9 @@ class DensoSession:
         return [float(x) for x in self.client.read_variable(self.robot, '@CURRENT_POSITION')]
 
     def enter_slave_mode(self) -> None:
-        """@SERVO_ON, slvSendFormat, slvRecvFormat, TakeArm, slvChangeMode (sync, P pose)."""
+        """ClearError, @SERVO_ON, slvSendFormat, slvRecvFormat, TakeArm, slvChangeMode."""
         client, robot = self.client, self.robot
+        client.controller_execute(self.controller, 'ClearError')
         client.write_variable(robot, '@SERVO_ON', True)
         client.robot_execute(robot, 'slvSendFormat', 0)
         client.robot_execute(robot, 'slvRecvFormat', [RECV_P_WITH_TIMESTAMP, TIMESTAMP_US])
@@ -193,8 +195,8 @@ class StreamResult:
     success: the whole stream was sent and the robot stopped at its goal; reason: why it
     ended; controller_error: GetCurErrorInfo text after a fault; sent (n, 3) [m]: commanded
     positions; received (n, 7): P poses the controller reported; reply_times (n,) [s,
-    monotonic]: when each reply arrived; send_times (n,) [s, monotonic]: when each accepted
-    pose was sent; controller_times (n,) [s]: the replies' timestamps.
+    monotonic]: when each reply was received; send_times (n,) [s, monotonic]: when each
+    accepted pose went out (encoded); controller_times (n,) [s]: the replies' timestamps.
     """
 
     success: bool
@@ -218,7 +220,7 @@ class StreamResult:
         return np.diff(np.asarray(self.reply_times))
 
     def turnarounds(self) -> np.ndarray:
-        """Return the bridge's own time per cycle, from a reply to the next send [s]."""
+        """Return the bridge's own time per cycle: a reply received to the next pose sent [s]."""
         return np.asarray(self.send_times[1:]) - np.asarray(self.reply_times[:-1])
 
 
@@ -241,7 +243,10 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
     a cycle.
     """
     cfg = session.config
-    start = session.current_pose()
+    try:
+        start = session.current_pose()
+    except (bp.BcapError, bp.ProtocolError) as exc:
+        return StreamResult(False, f'cannot read the robot position: {_describe(exc)}')
     try:
         planned = plan_stream(traj, position_m(start), limits, cfg.cycle_s, cfg.settle_cycles)
     except TrajectoryRejected as exc:
@@ -279,7 +284,6 @@ def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
             stream, k = braking_stream(planned, k - 1, limits.max_accel, cfg.cycle_s), 0
             result.reason = 'cancelled: stopped along the path'
             continue
-        sent_at = time.monotonic()
         try:
             stamp, reported = session.move(p_pose(stream[k], orient))
         except bp.BufferFullError as exc:
@@ -290,8 +294,8 @@ def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
         full_in_row = 0
         result.sent.append(stream[k])
         result.received.append(reported)
-        result.reply_times.append(time.monotonic())
-        result.send_times.append(sent_at)
+        result.reply_times.append(session.client.last_reply_at)
+        result.send_times.append(session.client.last_sent_at)
         result.controller_times.append(stamp)
         if on_cycle is not None:
             on_cycle(k, stream[k], reported, stamp)
