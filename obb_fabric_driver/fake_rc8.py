@@ -400,9 +400,12 @@ class FakeRc8:
             return self._dispatch(conn, packet, args)
         except bp.BcapError as exc:
             return _Reply(exc.hresult)
-        except (IndexError, TypeError, ValueError) as exc:
+        except (IndexError, TypeError, ValueError, AttributeError, KeyError) as exc:
             LOG.debug('bad arguments to %s: %s', packet.code, exc)
             return _Reply(bp.E_INVALIDARG)
+        except Exception:  # a bug here must not kill the connection's thread
+            LOG.exception('fake_rc8 failed on function %s', packet.code)
+            return _Reply(bp.E_UNEXPECTED)
 
     def _dispatch(self, conn, packet, args) -> _Reply:
         func = packet.code

@@ -199,3 +199,17 @@ def test_a_killed_controller_is_a_lost_link_and_nothing_more_is_sent(fake):
     with pytest.raises(bp.LinkLostError, match='not connected'):
         client.robot_execute(robot, 'slvGetMode')
     assert client.close() == []
+
+
+def test_wrong_arguments_get_error_replies_and_the_link_survives(fake):
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
+        controller, robot = robot_session(client)
+        with pytest.raises(bp.InvalidArgError):
+            client.call(bp.FuncId.ROBOT_GET_VARIABLE, [robot, 12, ''])
+        with pytest.raises(bp.InvalidArgError):
+            client.call(bp.FuncId.CONTROLLER_GET_ROBOT, [controller])
+        with pytest.raises(bp.NotImplementedBcapError):
+            client.call(bp.FuncId.ROBOT_MOVE, [robot, 1, 'P(0,0,0)', ''])
+        with pytest.raises(bp.NotImplementedBcapError):
+            client.robot_execute(robot, 'NoSuchCommand')
+        assert client.read_variable(robot, '@TYPE_NAME') == 'VS-087'
