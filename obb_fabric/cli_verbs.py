@@ -3,6 +3,19 @@
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
+    demo = subparsers.add_parser(
+        'demo', help='the main job: plan and execute a transport in the digital twin, end to end')
+    demo.add_argument('--obstacle', default='case1',
+                      help='twin obstacle: case1..case4, fig10 or XMIN,XMAX,ZMAX [m]')
+    demo.add_argument('--bag', help='replay this bag through the nodes instead (plan only)')
+    demo.add_argument('--model', default='',
+                      help="planner predictor: checkpoint, 'rigid' or 'physics' (default: shipped)")
+    demo.add_argument('--seed', type=int, default=0, help="seed of the twin's random factors")
+    demo.add_argument('--plot', default='demo.png', help='where to write the plot (PNG)')
+    demo.add_argument('--json', metavar='FILE', help='also write the report as JSON')
+    demo.add_argument('--timeout', type=float, default=300.0, help='give up after S seconds')
+    demo.set_defaults(func=_demo)
+
     bringup = subparsers.add_parser(
         'bringup', help='start the node graph (digital twin, bag replay or live cell)')
     mode = bringup.add_mutually_exclusive_group(required=True)
@@ -30,6 +43,18 @@ def register(subparsers, bench) -> None:
     info = subparsers.add_parser('bag-info', help='list the topics, types, QoS and counts of a bag')
     info.add_argument('bag', metavar='BAG')
     info.set_defaults(func=_bag_info)
+
+
+def _demo(args) -> int:
+    import dataclasses
+    import json
+
+    from obb_fabric.main_job import run_demo
+    report = run_demo(args.obstacle, args.bag, args.model, args.plot, args.seed, args.timeout)
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(dataclasses.asdict(report), f, indent=1)
+    return 0 if report.success and not report.contact else 1
 
 
 def _bringup(args) -> int:

@@ -1,0 +1,271 @@
+"""The main job (`obb-fabric demo`): the whole node graph on the digital twin, end to end.
+
+Sim mode starts, in this process on one MultiThreadedExecutor (real DDS between the nodes):
+sim_cell (fabric physics, depth camera, obstacle, and an in-process fake RC8 that moves the
+simulated endpoint), fabric_perception, obstacle_detector, fabric_predictor, transport_planner
+and denso_bridge. The obstacle is detected from the camera, a PlanTransport goal with
+`execute` is sent, the planner plans with the shipped model and hands the plan to the bridge,
+which streams it over b-CAP to the fake RC8; the twin's ground truth (/sim/clearance,
+/sim/contact, /sim/fabric_obb) tells how close the fabric came. Bag mode replays a bag
+through the pipeline instead and plans without executing.
+"""
+
+import dataclasses
+import socket
+import threading
+import time
+
+import numpy as np
+
+from obb_fabric.cell_geometry import GOAL, START
+
+
+@dataclasses.dataclass
+class DemoReport:
+    """What the main job prints [m]; observed values only in sim mode."""
+
+    success: bool
+    message: str
+    control: list
+    path_length: float
+    naive_path_length: float
+    naive_height: float
+    predicted_d_min: float
+    obstacles: list
+    observed_d_min: float = float('nan')
+    contact: bool | None = None
+    candidates_safe: int = 0
+    candidates_total: int = 0
+
+    def lines(self) -> list[str]:
+        """Return the human-readable report."""
+        mm = 1000.0
+        out = [f'plan: {"ok" if self.success else "FAILED"}: {self.message}']
+        for o in self.obstacles:
+            out.append(f'obstacle detected from the camera: x {o[0] * mm:.1f}..{o[1] * mm:.1f}'
+                       f' mm, top z {o[2] * mm:.1f} mm')
+        if self.control:
+            pc = ', '.join(f'{v * mm:.1f}' for v in self.control)
+            out.append(f'chosen p_c = ({pc}) mm; {self.candidates_safe} of '
+                       f'{self.candidates_total} candidates predicted safe')
+            out.append(f'path length {self.path_length * mm:.1f} mm vs naive '
+                       f'{self.naive_path_length * mm:.1f} mm (naive height '
+                       f'{self.naive_height * mm:.1f} mm)')
+            out.append(f'predicted d_min {self.predicted_d_min * mm:.1f} mm')
+        if self.contact is not None:
+            out.append(f'observed d_min {self.observed_d_min * mm:.1f} mm; fabric touched the '
+                       f'obstacle: {"YES" if self.contact else "no"}')
+        return out
+
+
+def free_port() -> int:
+    """Return a TCP port on loopback that is free now (for the in-process fake RC8)."""
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+class DemoClient:
+    """A node that waits for the perception results, sends the goal, and watches the twin."""
+
+    def __init__(self, execute: bool):
+        """Create the client node with its subscriptions and the action client."""
+        from obb_fabric_msgs.action import PlanTransport
+        from obb_fabric_msgs.msg import FabricObb, ObstacleArray
+        from rclpy.action import ActionClient
+        from rclpy.node import Node
+        from std_msgs.msg import Bool, Float64
+
+        from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
+        self.node = Node('obb_fabric_demo')
+        self.execute = execute
+        self.obstacles = None
+        self.boxes, self.truth = [], []
+        self.clearances, self.contacts = [], []
+        self.watching = False
+        self.feedback = ''
+        self._lock = threading.Lock()
+        node = self.node
+        node.create_subscription(ObstacleArray, '/obstacles', self._on_obstacles, LATCHED_QOS)
+        node.create_subscription(FabricObb, '/fabric/obb', self.boxes.append, RELIABLE_QOS)
+        node.create_subscription(FabricObb, '/sim/fabric_obb', self._on_truth, RELIABLE_QOS)
+        node.create_subscription(Float64, '/sim/clearance', self._on_clearance, RELIABLE_QOS)
+        node.create_subscription(Bool, '/sim/contact', self._on_contact, RELIABLE_QOS)
+        self.action = ActionClient(node, PlanTransport, 'plan_transport')
+        self._goal_type = PlanTransport.Goal
+
+    def _on_obstacles(self, msg):
+        if msg.obstacles:
+            self.obstacles = msg
+
+    def _on_truth(self, msg):
+        if self.watching:
+            self.truth.append(msg)
+
+    def _on_clearance(self, msg):
+        if self.watching:
+            self.clearances.append(msg.data)
+
+    def _on_contact(self, msg):
+        if self.watching:
+            self.contacts.append(msg.data)
+
+    def wait_for_scene(self, timeout: float, say=print) -> None:
+        """Wait until an obstacle is detected and the fabric has been seen at rest."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.obstacles is not None and len(self.boxes) >= 5:
+                return
+            time.sleep(0.1)
+        raise TimeoutError(f'after {timeout:.0f} s: obstacles '
+                           f'{"detected" if self.obstacles else "not detected"}, '
+                           f'{len(self.boxes)} fabric OBBs seen')
+
+    def plan(self, timeout: float, say=print):
+        """Send the PlanTransport goal (executing it in sim mode); return the result."""
+        from geometry_msgs.msg import Point
+
+        from obb_fabric.obb import obb_from_msg
+        if not self.action.wait_for_server(timeout_sec=10.0):
+            raise TimeoutError('the plan_transport action server is not available')
+        goal = self._goal_type(start=Point(x=START[0], y=START[1], z=START[2]),
+                               goal=Point(x=GOAL[0], y=GOAL[1], z=GOAL[2]),
+                               execute=self.execute)
+        self.rest_box = obb_from_msg(self.boxes[-1])
+        self.watching = self.execute
+        future = self.action.send_goal_async(
+            goal, feedback_callback=lambda f: setattr(self, 'feedback', f.feedback.stage))
+        handle = _wait_future(future, 10.0, 'the planner did not accept the goal')
+        if not handle.accepted:
+            raise RuntimeError('the planner rejected the goal')
+        result = _wait_future(handle.get_result_async(), timeout,
+                              f'no result after {timeout:.0f} s').result
+        time.sleep(0.5)            # the last frames of the settle at the goal
+        self.watching = False
+        return result
+
+
+def _wait_future(future, timeout: float, message: str):
+    end = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > end:
+            raise TimeoutError(message)
+        time.sleep(0.05)
+    return future.result()
+
+
+def _report(result, client: DemoClient) -> DemoReport:
+    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric_planner.planner import naive_transport
+    traj = result.trajectory
+    obstacles = [BoxObstacle.from_corners((o.min_corner.x, o.min_corner.y, o.min_corner.z),
+                                          (o.max_corner.x, o.max_corner.y, o.max_corner.z))
+                 for o in client.obstacles.obstacles]
+    naive = naive_transport(START, GOAL, obstacles, client.rest_box)
+    report = DemoReport(
+        success=result.success, message=result.message,
+        control=[traj.control.x, traj.control.y, traj.control.z] if traj.positions else [],
+        path_length=traj.path_length, naive_path_length=naive.path_length,
+        naive_height=naive.height, predicted_d_min=traj.predicted_min_distance,
+        obstacles=[[o.x_min, o.x_max, o.z_max] for o in client.obstacles.obstacles],
+        candidates_safe=result.candidates_safe, candidates_total=result.candidates_total)
+    if client.execute:
+        clearances = np.asarray(client.clearances, dtype=float)
+        report.observed_d_min = float(clearances.min()) if len(clearances) else float('nan')
+        report.contact = bool(any(client.contacts))
+    return report
+
+
+def plot_demo(result, client: DemoClient, report: DemoReport, path) -> None:
+    """Write the x-z plot: obstacle, the executed plan, predicted and observed true OBBs."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon, Rectangle
+
+    from obb_fabric.obb import obb_corners_xz, obb_from_msg
+    mm = 1000.0
+    fig, ax = plt.subplots(figsize=(8, 6))
+    for o in client.obstacles.obstacles:
+        ax.add_patch(Rectangle((o.x_min * mm, (o.z_max - 0.3) * mm), (o.x_max - o.x_min) * mm,
+                               0.3 * mm, color='dimgray', alpha=0.8, label='obstacle (detected)'))
+    traj = result.trajectory
+    xs = [p.x * mm for p in traj.positions]
+    zs = [p.z * mm for p in traj.positions]
+    ax.plot(xs, zs, color='darkorange', lw=2,
+            label=f'planned path {report.path_length * mm:.0f} mm')
+    for i, box in enumerate(traj.predicted.boxes[::2]):
+        corners = obb_corners_xz(obb_from_msg(box)) * mm
+        ax.add_patch(Polygon(corners, fill=False, color='tab:blue', lw=0.6, alpha=0.7,
+                             label='predicted OBB' if i == 0 else None))
+    for i, box in enumerate(client.truth[::2]):
+        corners = obb_corners_xz(obb_from_msg(box)) * mm
+        ax.add_patch(Polygon(corners, fill=False, color='tab:green', lw=0.6, alpha=0.7,
+                             label='true fabric OBB (twin)' if i == 0 else None))
+    ax.set_xlabel('x [mm]')
+    ax.set_ylabel('z [mm]')
+    ax.set_aspect('equal')
+    ax.invert_xaxis()
+    ax.autoscale_view()
+    ax.set_ylim(min(zs) - 600, max(zs) + 80)
+    ax.grid(alpha=0.3)
+    ax.legend(loc='lower left', fontsize=8)
+    touched = {None: '', True: ', TOUCHED', False: ', no contact'}[report.contact]
+    ax.set_title(f'predicted d_min {report.predicted_d_min * mm:.1f} mm, observed '
+                 f'{report.observed_d_min * mm:.1f} mm{touched}')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
+             plot: str | None = 'demo.png', seed: int = 0, timeout: float = 240.0,
+             say=print) -> DemoReport:
+    """Run the main job; return its report (also printed through `say`)."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+
+    from obb_fabric.bringup import MODES, node_class
+    from obb_fabric.ros_node import ros_args_with_defaults
+    mode = 'bag' if bag else 'sim'
+    overrides = [f'transport_planner:model:={model}'] if model else []
+    if mode == 'sim':
+        port = free_port()
+        overrides += [f'sim_cell:obstacle:={obstacle}', f'sim_cell:seed:={seed}',
+                      'sim_cell:endpoint_source:=fake_rc8', f'sim_cell:fake_rc8_port:={port}',
+                      f'denso_bridge:controller:=tcp:127.0.0.1:{port}']
+    else:
+        overrides += [f'bag_player:bag_path:={bag}']
+    extra = []
+    for item in overrides:
+        extra += ['-p', item]
+    rclpy.init(args=ros_args_with_defaults(['obb-fabric-demo'], extra))
+    executor = MultiThreadedExecutor(num_threads=8)
+    nodes = []
+    try:
+        for name in MODES[mode]:
+            say(f'starting {name}')
+            nodes.append(node_class(name)())
+            executor.add_node(nodes[-1])
+        client = DemoClient(execute=mode == 'sim')
+        executor.add_node(client.node)
+        nodes.append(client.node)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        say('waiting for the obstacle and the fabric at rest ...')
+        client.wait_for_scene(timeout / 2)
+        say('planning' + (' and executing through denso_bridge -> b-CAP -> fake RC8 ...'
+                          if client.execute else ' ...'))
+        result = client.plan(timeout)
+        report = _report(result, client)
+        for line in report.lines():
+            say(line)
+        if plot and result.trajectory.positions:
+            plot_demo(result, client, report, plot)
+            say(f'plot written to {plot}')
+        return report
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
