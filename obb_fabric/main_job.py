@@ -169,7 +169,7 @@ def _report(result, client: DemoClient) -> DemoReport:
         naive_height=naive.height, predicted_d_min=traj.predicted_min_distance,
         obstacles=[[o.x_min, o.x_max, o.z_max] for o in client.obstacles.obstacles],
         candidates_safe=result.candidates_safe, candidates_total=result.candidates_total)
-    if client.execute:
+    if client.execute and result.success:
         clearances = np.asarray(client.clearances, dtype=float)
         report.observed_d_min = float(clearances.min()) if len(clearances) else float('nan')
         report.contact = bool(any(client.contacts))
@@ -228,7 +228,8 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
     from obb_fabric.bringup import MODES, node_class
     from obb_fabric.ros_node import ros_args_with_defaults
     mode = 'bag' if bag else 'sim'
-    overrides = [f'transport_planner:model:={model}'] if model else []
+    overrides = [f'{node}:model:={model}' for node in ('transport_planner', 'fabric_predictor')
+                 if model]
     if mode == 'sim':
         port = free_port()
         overrides += [f'sim_cell:obstacle:={obstacle}', f'sim_cell:seed:={seed}',
@@ -265,7 +266,7 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
         return report
     finally:
         executor.shutdown(timeout_sec=2.0)
-        for node in nodes:
+        for node in reversed(nodes):     # the bridge lets go of the RC8 before the twin stops
             node.destroy_node()
         rclpy.try_shutdown()
 
