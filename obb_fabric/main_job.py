@@ -81,13 +81,14 @@ class DemoClient:
         self.execute = execute
         self.obstacles = None
         self.boxes, self.truth = [], []
+        self.clean_boxes = 0   # boxes published after the obstacle was known (cut out of them)
         self.clearances, self.contacts = [], []
         self.watching = False
         self.feedback = ''
         self._lock = threading.Lock()
         node = self.node
         node.create_subscription(ObstacleArray, '/obstacles', self._on_obstacles, LATCHED_QOS)
-        node.create_subscription(FabricObb, '/fabric/obb', self.boxes.append, RELIABLE_QOS)
+        node.create_subscription(FabricObb, '/fabric/obb', self._on_box, RELIABLE_QOS)
         node.create_subscription(FabricObb, '/sim/fabric_obb', self._on_truth, RELIABLE_QOS)
         node.create_subscription(Float64, '/sim/clearance', self._on_clearance, RELIABLE_QOS)
         node.create_subscription(Bool, '/sim/contact', self._on_contact, RELIABLE_QOS)
@@ -97,6 +98,10 @@ class DemoClient:
     def _on_obstacles(self, msg):
         if msg.obstacles:
             self.obstacles = msg
+
+    def _on_box(self, msg):
+        self.boxes.append(msg)
+        self.clean_boxes += self.obstacles is not None
 
     def _on_truth(self, msg):
         if self.watching:
@@ -114,7 +119,8 @@ class DemoClient:
         """Wait until an obstacle is detected and the fabric has been seen at rest."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if self.obstacles is not None and len(self.boxes) >= 5:
+            # The planner's window of L boxes must all be free of obstacle points.
+            if self.clean_boxes >= 8:
                 return
             time.sleep(0.1)
         raise TimeoutError(f'after {timeout:.0f} s: obstacles '

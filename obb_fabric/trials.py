@@ -91,19 +91,23 @@ def observe_at_rest(case, fabric: str, seed: int):
     cell = SimCell(fabric, case, seed, endpoint=START)
     pose = default_camera_pose()
     period = 1.0 / cell.camera.model.rate
-    states, detections = [], []
+    clouds, detections = [], []
     for k in range(OBSERVED_FRAMES):
         cell.step_to((k + 1) * period, START)
-        cloud = cell.render_cloud()
-        result = fabric_obb(cloud, pose, START)
+        clouds.append(cell.render_cloud())
+        detections.append(detect_obstacles(clouds[-1], pose))
+    detected = average_obstacles(detections)
+    if case is not None and not detected:
+        raise RuntimeError('the obstacle is not detected in the rest frames')
+    # As the perception node does: the detected boxes are cut out of the fabric's region.
+    boxes = [(o.min_corner(), o.max_corner()) for o in detected]
+    states = []
+    for cloud in clouds:
+        result = fabric_obb(cloud, pose, START, obstacles=boxes)
         if result.state is None:
             raise RuntimeError(f'the fabric is not seen at rest: {result.reason}')
         states.append(result.state)
-        detections.append(detect_obstacles(cloud, pose))
-    obstacles = [BoxObstacle.from_corners(o.min_corner(), o.max_corner())
-                 for o in average_obstacles(detections)]
-    if case is not None and not obstacles:
-        raise RuntimeError('the obstacle is not detected in the rest frames')
+    obstacles = [BoxObstacle.from_corners(*box) for box in boxes]
     observed_pv = np.tile(np.concatenate([START, np.zeros(3)]), (OBSERVED_FRAMES, 1))
     return np.array(states), observed_pv, obstacles
 
