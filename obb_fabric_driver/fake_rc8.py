@@ -205,7 +205,8 @@ class FakeRc8:
     [m, base_link]; pacing: 'deadline' or the naive 'sleep' (benchmark baseline);
     max_empty_cycles: cycles without a pose tolerated while moving before E_BUF_EMPTY (0: none,
     the strict RC8 behaviour; a loaded test machine may need 1-2, the benchmark counts them);
-    on_pose(t_s, position_m): called on every pose the robot takes (from the cycle thread).
+    on_pose(t_s, position_m): called on every pose the robot takes (from the cycle thread);
+    self_paced: run the control cycle on a thread (False: the owner calls `run_cycle`).
     """
 
     def __init__(self, host: str = '127.0.0.1', port: int = 5007, udp: bool = True,
@@ -213,7 +214,7 @@ class FakeRc8:
                  workspace_max_m=(0.8, 1.2, -0.5), max_speed_m_s: float = 2.0,
                  initial_position_m=START, orientation=DEFAULT_ORIENTATION,
                  type_name: str = 'VS-087', pacing: str = 'deadline', max_empty_cycles: int = 0,
-                 on_pose=None):
+                 on_pose=None, self_paced: bool = True):
         self.host, self._port, self._udp_enabled = host, port, udp
         self.cycle_s = cycle_s
         self._ws_min = np.asarray(workspace_min_m, float) * MM_PER_M
@@ -222,6 +223,7 @@ class FakeRc8:
         self.type_name = type_name
         self._pacer = PACERS[pacing](cycle_s)
         self.on_pose = on_pose
+        self._self_paced = self_paced
         self._max_empty = max_empty_cycles
         self._empty_run = 0
         self._lock = threading.RLock()
@@ -277,7 +279,8 @@ class FakeRc8:
             self._sockets.append(udp)
             self._spawn(self._serve_udp, udp)
         self._t0 = time.perf_counter()
-        self._spawn(self._run_cycles)
+        if self._self_paced:
+            self._spawn(self._run_cycles)
         return self
 
     def _spawn(self, target, *args) -> None:
@@ -629,23 +632,29 @@ class FakeRc8:
     # --- the control cycle -------------------------------------------------------------------
     def _run_cycles(self) -> None:
         while self._running:
-            deadline = self._pacer.wait()
-            applied = None
-            with self._lock:
-                t = deadline - self._t0
-                # The controller's clock counts real cycles, also those a late loop lost.
-                self._tick = max(self._tick + 1, int(round(t / self.cycle_s)))
-                waiter, self._sync_waiter = self._sync_waiter, None
-                if self._mode and not self._error:
-                    applied = self._cycle(waiter.pose if waiter else None, t)
-                if waiter is not None:
-                    idle = bp.S_OK if self._mode else bp.E_NOT_SLAVE_MODE
-                    waiter.reply.hresult = self._error or idle
-                    waiter.reply.value = self._state_value()
+            self.run_cycle(self._pacer.wait() - self._t0)
+
+    def run_cycle(self, t_s: float) -> None:
+        """Run one control cycle at controller time `t_s` [s].
+
+        The cycle thread calls it every `cycle_s` of wall time; with `self_paced=False` the
+        owner (the digital twin, on its simulation clock) calls it instead.
+        """
+        applied = None
+        with self._lock:
+            # The controller's clock counts real cycles, also those a late loop lost.
+            self._tick = max(self._tick + 1, int(round(t_s / self.cycle_s)))
+            waiter, self._sync_waiter = self._sync_waiter, None
+            if self._mode and not self._error:
+                applied = self._cycle(waiter.pose if waiter else None, t_s)
             if waiter is not None:
-                waiter.conn.finish(waiter.packet, waiter.reply)
-            if applied is not None and self.on_pose is not None:
-                self.on_pose(t, applied)
+                idle = bp.S_OK if self._mode else bp.E_NOT_SLAVE_MODE
+                waiter.reply.hresult = self._error or idle
+                waiter.reply.value = self._state_value()
+        if waiter is not None:
+            waiter.conn.finish(waiter.packet, waiter.reply)
+        if applied is not None and self.on_pose is not None:
+            self.on_pose(t_s, applied)
 
     def _cycle(self, sync_pose, t: float):
         """One control cycle in slave mode (lock held); returns the position taken [m] or None."""

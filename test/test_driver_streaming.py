@@ -4,6 +4,7 @@ Each fault test ends with the robot stopped (its commanded pose no longer change
 left or the controller in error) and the bridge's result saying why.
 """
 
+import threading
 import time
 
 import numpy as np
@@ -147,3 +148,31 @@ def test_cancel_stops_along_the_path_within_the_deceleration_limit(fake):
     assert accel[58:].max() <= LIMITS.max_accel * 1.2
     assert np.linalg.norm(velocity[-1]) == 0.0 and fake.error_code == 0
     assert_stopped(fake)
+
+
+def test_an_externally_clocked_fake_follows_its_owner_clock():
+    # The digital twin runs the controller cycle on its simulation clock.
+    seen = []
+    with FakeRc8(port=0, self_paced=False, max_empty_cycles=2,
+                 on_pose=lambda t, p: seen.append((t, p))) as fake:
+        running = True
+
+        def clock():
+            k = 0
+            while running:
+                time.sleep(0.01)  # a twin slower than real time
+                k += 1
+                fake.run_cycle(k * 0.008)
+
+        thread = threading.Thread(target=clock, daemon=True)
+        thread.start()
+        try:
+            result = stream(fake, duration=0.5)
+        finally:
+            running = False
+            thread.join()
+    assert result.success, result.reason
+    cycles = np.diff([t for t, _ in seen]) / 0.008  # poses only on the owner's cycles
+    np.testing.assert_allclose(cycles, np.round(cycles), atol=1e-9)
+    assert np.median(np.round(cycles)) == 1
+    np.testing.assert_allclose(seen[-1][1], result.planned[-1], atol=1e-12)
