@@ -58,11 +58,15 @@ PAPER_CASES = (
 # --- (docs/digital-twin.md says why). Perception uses the same numbers to cut the tool away.
 
 #: Clamp tool as a box relative to the endpoint: center offset and size [m, base_link axes].
-CLAMP_TOOL_OFFSET = np.array([0.030, 0.000, -0.025])
+#: The endpoint (TCP) is the clamp's lower lip; the tool's plates rise 50 mm above it.
+CLAMP_TOOL_OFFSET = np.array([0.030, 0.000, 0.025])
 CLAMP_TOOL_SIZE = np.array([0.080, 0.300, 0.050])
-#: Where the fabric's clamped top edge hangs from, relative to the endpoint [m, base_link axes].
-FABRIC_ATTACH_OFFSET = np.array([0.060, 0.000, -0.050])
+#: Where the fabric leaves the clamp (the middle of its clamped edge at the lip), relative to
+#: the endpoint [m, base_link axes]; the clamped band of the fabric lies above it, in the tool.
+FABRIC_ATTACH_OFFSET = np.array([0.060, 0.000, 0.000])
 #: Depth camera pose in base_link: position [m] and orientation quaternion (x, y, z, w) of the
-#: optical frame (z forward, x right, y down).
-CAMERA_POSITION = np.array([-1.100, 0.450, -0.850])
-CAMERA_QUATERNION = np.array([0.5, -0.5, 0.5, -0.5])
+#: optical frame (z forward, x right, y down). Behind and above the start, on the far side
+#: from the robot, looking at (0.15, 0.45, -1.25): it sees the fabric's face and the
+#: obstacle's top obliquely, and the fabric near the goal leaves its working range.
+CAMERA_POSITION = np.array([1.100, 0.900, -0.800])
+CAMERA_QUATERNION = np.array([0.44637, 0.70535, -0.46532, -0.29447])

@@ -1,5 +1,61 @@
-"""Verbs of obb_fabric_sim for the `obb-fabric` CLI."""
+"""Verbs of obb_fabric_sim for the `obb-fabric` CLI: `sim collect` and `bench sim`."""
+
+import argparse
+
+
+def _resolution(text: str) -> tuple:
+    """'WIDTHxHEIGHT' in pixels."""
+    try:
+        width, height = (int(v) for v in text.lower().split('x'))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'resolution {text!r}: expected WIDTHxHEIGHT') from None
+    return width, height
 
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
+    sim = subparsers.add_parser('sim', help='digital twin of the robot cell')
+    verbs = sim.add_subparsers(dest='sim_verb', metavar='VERB', required=True)
+    collect = verbs.add_parser(
+        'collect', help='record trajectories of the paper protocol as MCAP bags',
+        description='p_c uniform in ABCD (or the T-shirt box with --3d), fixed p_s, p_g, '
+        'v_c^x = -0.8 m/s; 0.5 s at rest before, 0.5 s after; one bag per trajectory.')
+    collect.add_argument('--out', required=True, help='output folder (trial_NNNN.mcap)')
+    collect.add_argument('--trajectories', type=int, default=10, help='number of trajectories')
+    collect.add_argument('--seed', type=int, default=0, help='seed of the whole collection')
+    collect.add_argument('--fabric', default='A',
+                         help='A, B, C, D (Table I), with an optional size -M/-L/-S, or tshirt')
+    collect.add_argument('--obstacle', default='none',
+                         help='none, case1..case4, fig10 or XMIN,XMAX,ZMAX [m]; with --3d any '
+                         "value but none places the T-shirt scenario's sewing machine")
+    collect.add_argument('--3d', dest='three_d', action='store_true',
+                         help='the T-shirt scenario (paper V-C4): 3D p_s, p_g and p_c box')
+    collect.add_argument('--resolution', type=_resolution, default=(280, 200),
+                         help='camera resolution WIDTHxHEIGHT (full: 1120x800) [px]')
+    collect.add_argument('--variation', type=float, default=1.0,
+                         help='scale of airflow and fabric variation (1 calibrated, 0 none)')
+    collect.add_argument('--workers', type=int, default=2, help='processes')
+    collect.set_defaults(func=_collect)
+    speed = bench.add_parser('sim', help='twin speed: simulated seconds per wall second')
+    speed.add_argument('--resolution', type=_resolution, default=(280, 200))
+    speed.set_defaults(func=_bench)
+
+
+def _collect(args) -> int:
+    from obb_fabric_sim.collect import collect
+    from obb_fabric_sim.scene import parse_obstacle
+
+    parse_obstacle(None if args.three_d else args.obstacle)  # fail before starting workers
+    summaries = collect(args.out, args.trajectories, args.seed, args.fabric, args.obstacle,
+                        args.three_d, *args.resolution, args.variation, args.workers)
+    contacts = sum(s['contact'] for s in summaries)
+    print(f'{len(summaries)} bags in {args.out}; {contacts} with fabric-obstacle contact')
+    return 0
+
+
+def _bench(args) -> int:
+    from obb_fabric_sim.speed import measure_speed
+
+    for line in measure_speed(*args.resolution):
+        print(line)
+    return 0

@@ -1,0 +1,34 @@
+# sim_cell: the digital twin as a live robot cell (docs/digital-twin.md).
+# Every parameter is declared, with its description and unit, in obb_fabric_sim/sim_cell_node.py.
+sim_cell:
+  ros__parameters:
+    # fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or tshirt
+    fabric: 'A'
+    # obstacle: none, case1..case4, fig10 or "XMIN,XMAX,ZMAX" [m]
+    obstacle: 'none'
+    # seed of the hard-to-estimate factors (airflow, fabric variation, camera noise)
+    seed: 0
+    # scale of the hard-to-estimate factors (1 calibrated, 0 none)
+    variation: 1.0
+    # fabric face: across (perpendicular to the x travel, the default) or along (in the x-z plane)
+    orientation: 'across'
+    # camera image size [px] (the sensor's full resolution is 1120 x 800)
+    camera_width: 280
+    camera_height: 200
+    # endpoint state rate and physics command rate [Hz]
+    endpoint_rate: 125.0
+    # simulated seconds per wall second
+    real_time_factor: 1.0
+    # publish /clock and stamp messages with the simulation time
+    publish_clock: false
+    # what moves the endpoint: trajectory (/planner/trajectory) or fake_rc8 (b-CAP, in-process)
+    endpoint_source: 'trajectory'
+    # PlannedTrajectory to execute (latched)
+    trajectory_topic: '/planner/trajectory'
+    # largest distance of a trajectory's start from the endpoint [m]
+    start_tolerance: 0.005
+    # address and b-CAP port of the in-process fake RC8 (endpoint_source fake_rc8)
+    fake_rc8_host: '127.0.0.1'
+    fake_rc8_port: 5007
+    # publish the /sim/ ground-truth topics
+    publish_truth: true

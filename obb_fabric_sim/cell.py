@@ -1,0 +1,304 @@
+"""The simulated robot cell: endpoint, clamp tool, fabric, obstacle and depth camera.
+
+`SimCell` is the step-by-step API (what the sim_cell node and the fake RC8 drive);
+`run_trial` executes one endpoint trajectory from rest to rest and returns what a real trial
+would observe plus the ground truth (contact, true clearance, true OBBs). Times are simulation
+seconds; positions are metres in base_link. The endpoint follows the commanded positions
+exactly (the controller's tracking error is far below the fabric's), linearly interpolated
+between commands over the physics substeps.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from obb_fabric.cell_geometry import (
+    CLAMP_TOOL_OFFSET,
+    CLAMP_TOOL_SIZE,
+    FABRIC_ATTACH_OFFSET,
+    START,
+    ObstacleCase,
+)
+from obb_fabric_sim.camera import CameraModel, DepthCamera
+from obb_fabric_sim.cloth import AeroParams, Box, ClothSheet
+from obb_fabric_sim.disturbances import TrialVariation
+from obb_fabric_sim.fabrics import FabricSpec, fabric_by_name
+from obb_fabric_sim.ground_truth import obb_from_points
+from obb_fabric_sim.scene import box_triangles, floor_height, obstacle_box, parse_obstacle
+
+#: Orientations of the fabric face: the clamped edge's direction in base_link.
+WIDTH_AXES = {'across': (0.0, 1.0, 0.0), 'along': (1.0, 0.0, 0.0)}
+#: Time the fabric settles from its flat rest shape before t = 0 [s].
+SETTLE_TIME = 0.6
+#: The robot flange and wrist: a box of this size [m] on top of the clamp tool, on the endpoint
+#: axis.
+FLANGE_SIZE = np.array([0.080, 0.080, 0.150])
+#: The camera of the paper's cell at the twin's default resolution.
+DEFAULT_CAMERA = CameraModel()
+#: Node clearance below which the clearance is refined on the finer surface samples [m].
+FINE_CHECK_DISTANCE = 0.03
+#: Extent of the floor and of the back wall behind the goal [m, base_link].
+_FLOOR_HALF = 2.0
+_WALL_X = -1.2
+
+
+def _quad(a, b, c, d):
+    """Two triangles of the quad a-b-c-d: vertices (4, 3), triangles (2, 3)."""
+    return np.array([a, b, c, d], dtype=np.float32), np.array([[0, 1, 2], [0, 2, 3]])
+
+
+@dataclass
+class Frame:
+    """One camera frame of a trial: what was observed and the ground truth at its stamp."""
+
+    #: Capture time since the trial's start [s].
+    time: float
+    endpoint: np.ndarray
+    #: Ground-truth OBB S (7,) of the true mesh (eqs 1-6) [m, rad, base_link].
+    obb: np.ndarray
+    #: True when part of the fabric is outside the camera's view (or hidden behind the range).
+    partial: bool
+    #: Fabric in contact with an obstacle at any physics step since the previous frame.
+    contact: bool
+    #: True clearance between mesh and obstacles at the stamp [m] (+inf without obstacle).
+    min_distance: float
+    #: True mesh nodes (rows, columns, 3) of the visible fabric [m, base_link].
+    mesh: np.ndarray
+    #: Organized cloud (H, W, 3) float32 in the camera's optical frame, when rendered.
+    cloud: np.ndarray | None = None
+
+
+@dataclass
+class TrialResult:
+    """Outcome of `run_trial`: observation, ground truth and the trial's random draw."""
+
+    seed: int
+    fabric: str
+    frames: list[Frame]
+    #: Endpoint samples: times (T,) [s], positions and velocities (T, 3) [m, m/s].
+    endpoint_times: np.ndarray
+    endpoint_positions: np.ndarray
+    endpoint_velocities: np.ndarray
+    #: Smallest true clearance over the whole trial [m] and whether contact occurred.
+    min_distance: float
+    contact: bool
+    variation: dict = field(default_factory=dict)
+
+
+class SimCell:
+    """The digital twin of the cell, stepped in simulation time.
+
+    fabric: a FabricSpec or a name ('A'..'D', 'tshirt', with optional size 'B-L');
+    obstacles: None, a name or 'XMIN,XMAX,ZMAX' (see scene.parse_obstacle), an ObstacleCase, a
+    Box, or a list of those; variation: scale of the hard-to-estimate factors (1 = calibrated,
+    0 = nominal fabric in still air); orientation: 'across' (face perpendicular to the travel,
+    default) or 'along' (face in the x-z plane); camera: a CameraModel, or None for no camera.
+    """
+
+    def __init__(self, fabric='A', obstacles=None, seed=0, variation=1.0, orientation='across',
+                 camera: CameraModel | None = DEFAULT_CAMERA, nx=15, ny=21, dt=1e-3,
+                 endpoint=START):
+        self.variation_scale = float(variation)
+        self.orientation = orientation
+        self.grid = (nx, ny)
+        self.dt = dt
+        self._camera_model = camera
+        self.camera = DepthCamera(camera) if camera is not None else None
+        self.reset(seed, fabric, obstacles, endpoint)
+
+    # --- set-up -------------------------------------------------------------------------------
+
+    def reset(self, seed=None, fabric=None, obstacles=None, endpoint=START) -> None:
+        """Start a new trial: draw the factors from `seed`, hang the fabric at rest at `endpoint`.
+
+        Arguments left None keep the previous choice (obstacles: pass 'none' to remove them).
+        """
+        if seed is not None:
+            self.seed = int(seed)
+        if fabric is not None:
+            self.fabric = fabric if isinstance(fabric, FabricSpec) else fabric_by_name(fabric)
+        if obstacles is not None or not hasattr(self, 'obstacle_cases'):
+            self._set_obstacles(obstacles)
+        physics_rng, camera_rng = np.random.default_rng(self.seed).spawn(2)
+        self._camera_rng = camera_rng
+        nx, ny = self.grid
+        self.variation = TrialVariation.draw(physics_rng, (ny, nx), self.variation_scale)
+        var = self.variation
+        spec = self.fabric
+        aero = AeroParams(normal=AeroParams.normal * var.drag_factor)
+        self.endpoint = np.asarray(endpoint, dtype=float).copy()
+        self.sheet = ClothSheet(
+            spec, self._attach(self.endpoint), WIDTH_AXES[self.orientation], nx, ny, self.dt,
+            aero, mass_factors=var.mass_factor * var.node_mass_factors,
+            bending_factor=var.bending_factor, stiffness_factor=var.stiffness_factor)
+        self.sheet.obstacles = self.boxes
+        self.contact_distance = 0.5 * spec.thickness + 5e-4
+        self.time = -SETTLE_TIME
+        self.contact_steps, self.min_distance_seen = 0, float('inf')
+        self.step_to(0.0, self.endpoint)
+        self.reset_observations()
+
+    def _set_obstacles(self, obstacles) -> None:
+        """Normalize the obstacle argument into ObstacleCases (for messages) and Boxes."""
+        items = obstacles if isinstance(obstacles, list | tuple) else [obstacles]
+        self.obstacle_cases, self.boxes = [], []
+        for item in items:
+            if isinstance(item, str) or item is None:
+                item = parse_obstacle(item)
+            if item is None:
+                continue
+            if isinstance(item, ObstacleCase):
+                self.obstacle_cases.append(item)
+                item = obstacle_box(item)
+            self.boxes.append(item)
+        self.floor_z = floor_height(self.obstacle_cases[0] if self.obstacle_cases else None)
+
+    def _attach(self, endpoint) -> np.ndarray:
+        """Where this trial's clamp grips the fabric for an endpoint position [m]."""
+        return endpoint + FABRIC_ATTACH_OFFSET + self.variation.attach_offset
+
+    def reset_observations(self) -> None:
+        """Forget the contact and clearance seen so far (they accumulate over steps)."""
+        self.contact_steps = int(self.in_contact())
+        self.min_distance_seen = self.min_distance_to_obstacles()
+
+    @property
+    def contact_seen(self) -> bool:
+        """Whether the fabric touched an obstacle at any substep since the last reset."""
+        return self.contact_steps > 0
+
+    # --- stepping -----------------------------------------------------------------------------
+
+    def step_to(self, t: float, endpoint_position) -> None:
+        """Advance the physics to time t [s], the endpoint moving linearly to `endpoint_position`.
+
+        Contact and the smallest clearance are tracked at every substep.
+        """
+        steps = int(np.ceil((t - self.time) / self.dt - 1e-6))
+        target = np.asarray(endpoint_position, dtype=float)
+        start = self.endpoint
+        sheet, var = self.sheet, self.variation
+        for k in range(1, steps + 1):
+            fraction = k / steps
+            attach = self._attach(start + fraction * (target - start))
+            now = self.time + fraction * (t - self.time)
+            sheet.substep(sheet.clamp_positions(attach, var.attach_yaw), var.airflow(now))
+            if self.boxes:
+                distance = self.min_distance_to_obstacles()
+                self.min_distance_seen = min(self.min_distance_seen, distance)
+                self.contact_steps += distance <= self.contact_distance
+        self.endpoint = target.copy()
+        self.time = float(t)
+
+    # --- ground truth -------------------------------------------------------------------------
+
+    def fabric_vertices(self) -> np.ndarray:
+        """Vertices (N, 3) of the visible fabric: every row from the clamp's lip down [m]."""
+        return self.sheet.x[1:].reshape(-1, 3)
+
+    def true_obb(self) -> np.ndarray:
+        """OBB S (7,) of the true fabric mesh by the paper's eqs 1-6 [m, rad, base_link]."""
+        return obb_from_points(self.fabric_vertices())
+
+    def min_distance_to_obstacles(self) -> float:
+        """Smallest distance between the fabric surface and any obstacle now [m] (inf: none).
+
+        The nodes first; the finer surface samples only where a node is within
+        FINE_CHECK_DISTANCE (farther, the sampling error does not matter).
+        """
+        if not self.boxes:
+            return float('inf')
+        nodes = self.fabric_vertices()
+        distance = min(box.distance(nodes).min() for box in self.boxes)
+        if distance > FINE_CHECK_DISTANCE:
+            return float(distance)
+        samples = self.sheet.surface_samples()
+        return float(min(box.distance(samples).min() for box in self.boxes))
+
+    def in_contact(self) -> bool:
+        """Whether the fabric touches (or penetrates) an obstacle now."""
+        return self.min_distance_to_obstacles() <= self.contact_distance
+
+    def fully_in_view(self) -> bool:
+        """Whether every fabric vertex projects into the image, in front of the camera."""
+        if self.camera is None:
+            return True
+        m = self.camera.model
+        vertices = self.fabric_vertices()
+        depth = (vertices - np.asarray(m.position)) @ m.rotation[:, 2]
+        uv = m.project(vertices)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < m.width) & (uv[:, 1] >= 0) & (uv[:, 1] < m.height)
+        return bool(np.all(inside & (depth > m.min_depth) & (depth < m.max_depth)))
+
+    # --- camera -------------------------------------------------------------------------------
+
+    def meshes(self) -> list:
+        """Every surface of the cell as (vertices (V, 3), triangles (T, 3)) [m, base_link]."""
+        tool = Box(self.endpoint + CLAMP_TOOL_OFFSET - CLAMP_TOOL_SIZE / 2,
+                   self.endpoint + CLAMP_TOOL_OFFSET + CLAMP_TOOL_SIZE / 2)
+        flange_base = self.endpoint + [0.0, 0.0, CLAMP_TOOL_OFFSET[2] + CLAMP_TOOL_SIZE[2] / 2]
+        flange = Box(flange_base - FLANGE_SIZE * [0.5, 0.5, 0.0],
+                     flange_base + FLANGE_SIZE * [0.5, 0.5, 1.0])
+        z, h, y = self.floor_z, _FLOOR_HALF, START[1]
+        floor = _quad((-h, y - h, z), (h, y - h, z), (h, y + h, z), (-h, y + h, z))
+        wall = _quad((_WALL_X, y - h, z), (_WALL_X, y + h, z), (_WALL_X, y + h, z + 2 * h),
+                     (_WALL_X, y - h, z + 2 * h))
+        fabric = (self.sheet.x.reshape(-1, 3), self.sheet.triangles())
+        return [fabric, box_triangles(tool), box_triangles(flange), floor, wall,
+                *(box_triangles(box) for box in self.boxes)]
+
+    def render_cloud(self) -> np.ndarray:
+        """Render an organized cloud (H, W, 3) float32 in the optical frame; NaN: no return."""
+        if self.camera is None:
+            raise RuntimeError('this SimCell was made without a camera')
+        return self.camera.render(self.meshes(), self._camera_rng)
+
+
+def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
+              orientation='across', camera: CameraModel | None = DEFAULT_CAMERA, rest=0.5,
+              settle=0.5, endpoint_rate=125.0, render=True, cell: SimCell | None = None
+              ) -> TrialResult:
+    """Execute one endpoint trajectory in the twin and observe it like the paper's trials.
+
+    trajectory: anything with `duration` [s] and `sample(times) -> (positions, velocities, ...)`
+    (obb_fabric_planner.trajectory.TransportTrajectory); it starts after `rest` seconds at its
+    start point (the L observed frames before the motion) and is followed by `settle` seconds
+    at the goal. Endpoint samples come at `endpoint_rate` [Hz], camera frames at the camera's
+    rate (13 Hz) with the ground truth at each stamp; clouds only with `render` and a camera.
+    Pass `cell` to reuse one SimCell (and its camera) across trials: it is reset with this
+    seed, and `fabric` and `obstacles` replace its own unless None. Without `cell`, fabric None
+    is fabric A and obstacles None is none.
+    """
+    duration = rest + float(trajectory.duration) + settle
+    if cell is None:
+        cell = SimCell(fabric or 'A', obstacles, seed, variation, orientation, camera,
+                       endpoint=trajectory.sample(np.zeros(1))[0][0])
+    else:
+        cell.reset(seed, fabric, obstacles, trajectory.sample(np.zeros(1))[0][0])
+    rate = cell.camera.model.rate if cell.camera is not None else CameraModel.rate
+    endpoint_times = np.arange(0.0, duration + 1e-9, 1.0 / endpoint_rate)
+    frame_times = np.arange(0.0, duration + 1e-9, 1.0 / rate)
+    sampled = trajectory.sample(endpoint_times - rest)
+    positions, velocities = sampled[0], sampled[1]
+    frames = []
+    frame_positions = trajectory.sample(frame_times - rest)[0]
+    events = sorted([(t, 1, i) for i, t in enumerate(endpoint_times)]
+                    + [(t, 0, i) for i, t in enumerate(frame_times)])
+    contact_steps = cell.contact_steps
+    for t, kind, i in events:
+        if kind == 1:
+            cell.step_to(t, positions[i])
+            continue
+        cell.step_to(t, frame_positions[i])
+        frames.append(Frame(
+            time=float(t), endpoint=frame_positions[i].copy(), obb=cell.true_obb(),
+            partial=not cell.fully_in_view(), mesh=cell.sheet.x[1:].copy(),
+            contact=cell.contact_steps > contact_steps or cell.in_contact(),
+            min_distance=cell.min_distance_to_obstacles(),
+            cloud=cell.render_cloud() if render and cell.camera is not None else None))
+        contact_steps = cell.contact_steps
+    return TrialResult(
+        seed=cell.seed, fabric=cell.fabric.name, frames=frames, endpoint_times=endpoint_times,
+        endpoint_positions=positions, endpoint_velocities=velocities,
+        min_distance=cell.min_distance_seen, contact=bool(cell.contact_seen),
+        variation=cell.variation.summary())

@@ -1,0 +1,253 @@
+"""Cloth physics of the twin: a clamped rectangular sheet, vectorized XPBD in NumPy.
+
+The sheet is a regular grid of ny x nx nodes [m, base_link]. Row 0 and row 1 lie in the clamp
+(the clamped band of the fabric, one row spacing tall): they move rigidly with the clamp and so
+also fix the tangent of the fabric where it leaves the clamp. Per substep of length `dt`:
+
+1. forces: gravity; per-triangle aerodynamics against the relative air velocity (normal
+   pressure force 0.5 rho C_n A |v_n| v_n n, whose component across the flow is the lift of an
+   inclined plate, plus tangential skin friction 0.5 rho C_f A |v_t| v_t); linear isometric
+   bending, energy 0.5 B sum |second difference / h^2|^2 * cell area along rows and columns;
+2. semi-implicit velocity update and prediction, the clamp rows set to the clamp pose;
+3. XPBD distance constraints (structural and shear, compliance = 1 / stiffness), solved as
+   Gauss-Seidel over independent sets: every set is a matching of disjoint node pairs, so each
+   set is a single vectorized update on strided views of the position array;
+4. box obstacles push penetrating nodes out through the nearest face (no friction);
+5. velocities from the position change.
+
+With one constraint pass per small substep ("small steps" XPBD) the sheet stays within about
+1 % of its rest lengths at 1 kHz. No self-collision: a hanging sheet in this task does not fold
+onto itself.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from obb_fabric_sim.fabrics import FabricSpec
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+@dataclass(frozen=True)
+class AeroParams:
+    """Aerodynamic coefficients of the sheet's triangles (dimensionless) and air density."""
+
+    #: Normal-force coefficient of a flat plate (C_n ~ 1.2 at high incidence).
+    normal: float = 1.2
+    #: Tangential skin-friction coefficient.
+    tangential: float = 0.02
+    #: Air density [kg/m^3].
+    air_density: float = 1.2
+
+
+def _dot(a, b):
+    """Row-wise dot product over the last axis."""
+    return np.einsum('...i,...i->...', a, b)
+
+
+def _cross(a, b):
+    """Cross product over the last axis (np.cross is slow on small arrays)."""
+    out = np.empty_like(a)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+class Box:
+    """An axis-aligned box obstacle [m, base_link]."""
+
+    def __init__(self, min_corner, max_corner):
+        self.min_corner = np.asarray(min_corner, dtype=float).reshape(3)
+        self.max_corner = np.asarray(max_corner, dtype=float).reshape(3)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance of points (..., 3) to the box [m]: negative inside."""
+        below = self.min_corner - points
+        above = points - self.max_corner
+        outside = np.maximum(np.maximum(below, above), 0.0)
+        inside = np.minimum(np.max(np.maximum(below, above), axis=-1), 0.0)
+        return np.sqrt(_dot(outside, outside)) + inside
+
+    def push_out(self, points: np.ndarray, margin: float) -> None:
+        """Move points (N, 3) that lie within `margin` of the box out through the nearest face."""
+        low = points - (self.min_corner - margin)
+        high = (self.max_corner + margin) - points
+        inside = np.all((low > 0) & (high > 0), axis=-1)
+        if not inside.any():
+            return
+        lo, hi = low[inside], high[inside]
+        depth = np.minimum(lo, hi)
+        axis = np.argmin(depth, axis=-1)
+        rows = np.arange(axis.size)
+        sign = np.where(lo[rows, axis] < hi[rows, axis], -1.0, 1.0)
+        moved = points[inside]
+        moved[rows, axis] += sign * depth[rows, axis]
+        points[inside] = moved
+
+
+class ClothSheet:
+    """A rectangular fabric hanging from a clamped top edge, simulated with XPBD.
+
+    spec: the fabric; nx, ny: nodes across the width and down the height (row 0 and 1 clamped);
+    width_axis: unit vector of the clamped edge in base_link ((0, 1, 0): the face is
+    perpendicular to the x direction of travel, the default; (1, 0, 0): the face lies in the x-z
+    plane); dt: substep [s]; mass_factors: (ny, nx) multipliers of the nodes' masses (non-uniform
+    fabric); bending_factor, stiffness_factor: multipliers of the spec's bending and in-plane
+    stiffness; damping: global velocity damping rate [1/s].
+    """
+
+    def __init__(self, spec: FabricSpec, attach_point, width_axis=(0.0, 1.0, 0.0), nx=15, ny=21,
+                 dt=1e-3, aero=AeroParams(), mass_factors=None, bending_factor=1.0,
+                 stiffness_factor=1.0, damping=0.2):
+        self.spec = spec
+        self.nx, self.ny = nx, ny
+        self.dt = float(dt)
+        self.aero = aero
+        self.damping = float(damping)
+        self.hx = spec.width / (nx - 1)
+        self.hy = spec.height / (ny - 1)
+        width_axis = np.asarray(width_axis, dtype=float)
+        width_axis /= np.linalg.norm(width_axis)
+        across = (np.arange(nx) - (nx - 1) / 2) * self.hx
+        down = (1 - np.arange(ny)) * self.hy
+        #: Rest shape relative to the attach point (row 1, middle) [m]: (ny, nx, 3).
+        self.rest = across[None, :, None] * width_axis + down[:, None, None] * np.array([0, 0, 1.0])
+        self.x = self.rest + np.asarray(attach_point, dtype=float)
+        self.v = np.zeros_like(self.x)
+        self.mass = self._lumped_masses(mass_factors)
+        self.inv_mass = np.zeros((ny, nx))
+        self.inv_mass[2:] = 1.0 / self.mass[2:]
+        self._weight = self.mass[..., None] * GRAVITY
+        self._constraints = self._build_constraints(stiffness_factor)
+        # Linear bending stiffness per direction [N/m]: B * cell area / h^4.
+        bending = spec.bending_rigidity * bending_factor
+        self._bend_rows = bending * self.hy / self.hx**3
+        self._bend_cols = bending * self.hx / self.hy**3
+        self.obstacles: list[Box] = []
+        self.contact_margin = 0.5 * spec.thickness + 2e-4
+
+    def _lumped_masses(self, factors) -> np.ndarray:
+        """Node masses [kg]: each node carries its share of the surrounding cells."""
+        weight_x = np.ones(self.nx)
+        weight_x[[0, -1]] = 0.5
+        weight_y = np.ones(self.ny)
+        weight_y[[0, -1]] = 0.5
+        mass = self.spec.area_density * self.hx * self.hy * np.outer(weight_y, weight_x)
+        return mass if factors is None else mass * factors
+
+    def _build_constraints(self, stiffness_factor):
+        """Independent sets of distance constraints: (slice a, slice b, w_a, w_b, rest, alpha)."""
+        nx, ny, hx, hy = self.nx, self.ny, self.hx, self.hy
+        stretch = self.spec.stretch_stiffness * stiffness_factor
+        shear = self.spec.shear_stiffness * stiffness_factor
+        diagonal = np.hypot(hx, hy)
+        sets = []
+        for o in (0, 1):
+            # Horizontal (warp) pairs from row 2, vertical (weft) and shear pairs from row 1.
+            sets.append(((slice(2, ny), slice(o, nx - 1, 2)), (slice(2, ny), slice(o + 1, nx, 2)),
+                         hx, stretch * hy / hx))
+            sets.append(((slice(1 + o, ny - 1, 2), slice(None)),
+                         (slice(2 + o, ny, 2), slice(None)), hy, stretch * hx / hy))
+            sets.append(((slice(1 + o, ny - 1, 2), slice(0, nx - 1)),
+                         (slice(2 + o, ny, 2), slice(1, nx)), diagonal, shear))
+            sets.append(((slice(1 + o, ny - 1, 2), slice(1, nx)),
+                         (slice(2 + o, ny, 2), slice(0, nx - 1)), diagonal, shear))
+        built = []
+        for sa, sb, rest, stiffness in sets:
+            wa, wb = self.inv_mass[sa], self.inv_mass[sb]
+            alpha = 1.0 / (stiffness * self.dt**2)
+            built.append((sa, sb, rest, 1.0 / (wa + wb + alpha), wa[..., None], wb[..., None]))
+        return built
+
+    def clamp_positions(self, attach_point, yaw=0.0) -> np.ndarray:
+        """Positions (2, nx, 3) of the clamped rows for an attach point [m] and a yaw [rad]."""
+        rest = self.rest[:2]
+        if yaw:
+            c, s = np.cos(yaw), np.sin(yaw)
+            rest = rest @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1.0]])
+        return rest + np.asarray(attach_point, dtype=float)
+
+    def forces(self, air_velocity) -> np.ndarray:
+        """Total external and bending force on every node (ny, nx, 3) [N]."""
+        force = self._weight.copy()
+        self._add_aerodynamics(force, air_velocity)
+        self._add_bending(force)
+        return force
+
+    def _add_aerodynamics(self, force, air_velocity) -> None:
+        """Per-triangle normal pressure and skin friction against the relative air velocity."""
+        x, v = self.x[1:], self.v[1:]
+        a, b, c, d = x[:-1, :-1], x[:-1, 1:], x[1:, :-1], x[1:, 1:]
+        va, vb, vc, vd = v[:-1, :-1], v[:-1, 1:], v[1:, :-1], v[1:, 1:]
+        # Two triangles per quad: (a, b, c) and (d, c, b); stacked on a new leading axis.
+        cross = np.stack((_cross(b - a, c - a), _cross(c - d, b - d)))
+        twice_area = np.sqrt(_dot(cross, cross))[..., None]
+        normal = cross / twice_area
+        relative = np.asarray(air_velocity) - np.stack((va + vb + vc, vd + vc + vb)) / 3.0
+        v_normal = _dot(relative, normal)[..., None]
+        tangential = relative - v_normal * normal
+        speed_t = np.sqrt(_dot(tangential, tangential))[..., None]
+        q = 0.25 * self.aero.air_density * twice_area / 3.0  # 0.5 rho A, shared by 3 nodes
+        share = q * (self.aero.normal * np.abs(v_normal) * v_normal * normal
+                     + self.aero.tangential * speed_t * tangential)
+        f = force[1:]
+        f[:-1, :-1] += share[0]
+        f[:-1, 1:] += share[0] + share[1]
+        f[1:, :-1] += share[0] + share[1]
+        f[1:, 1:] += share[1]
+
+    def _add_bending(self, force) -> None:
+        """Linear isometric bending: minus the gradient of k |second difference|^2 / 2."""
+        x = self.x
+        rows = self._bend_rows * (x[:, :-2] - 2.0 * x[:, 1:-1] + x[:, 2:])
+        force[:, :-2] -= rows
+        force[:, 1:-1] += 2.0 * rows
+        force[:, 2:] -= rows
+        cols = self._bend_cols * (x[:-2] - 2.0 * x[1:-1] + x[2:])
+        force[:-2] -= cols
+        force[1:-1] += 2.0 * cols
+        force[2:] -= cols
+
+    def substep(self, clamp_rows, air_velocity) -> None:
+        """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
+        dt = self.dt
+        self.v += dt * self.forces(air_velocity) * self.inv_mass[..., None]
+        self.v *= 1.0 - self.damping * dt
+        p = self.x + dt * self.v
+        p[:2] = clamp_rows
+        for sa, sb, rest, scale, wa, wb in self._constraints:
+            a, b = p[sa], p[sb]
+            d = b - a
+            length = np.sqrt(_dot(d, d))
+            correction = d * ((length - rest) * scale / length)[..., None]
+            a += wa * correction
+            b -= wb * correction
+        if self.obstacles:
+            free = p[2:].reshape(-1, 3)
+            for box in self.obstacles:
+                box.push_out(free, self.contact_margin)
+            p[2:] = free.reshape(self.ny - 2, self.nx, 3)
+        self.v = (p - self.x) / dt
+        self.x = p
+
+    def surface_samples(self) -> np.ndarray:
+        """Points (N, 3) on the free sheet for distance checks: nodes, edge midpoints, centres.
+
+        Spacing half the grid's (about 10 mm), so a distance is overestimated by under 1 mm
+        for clearances of 15 mm and more.
+        """
+        x = self.x[1:]
+        mid_rows = 0.5 * (x[:, :-1] + x[:, 1:])
+        mid_cols = 0.5 * (x[:-1] + x[1:])
+        centres = 0.5 * (mid_rows[:-1] + mid_rows[1:])
+        return np.concatenate([a.reshape(-1, 3) for a in (x, mid_rows, mid_cols, centres)])
+
+    def triangles(self) -> np.ndarray:
+        """Triangle indices (T, 3) into the flattened nodes of the free sheet (rows 1..)."""
+        rows, cols = self.ny - 1, self.nx
+        idx = (np.arange(rows * cols).reshape(rows, cols) + cols)
+        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+        return np.concatenate([np.stack((a, b, c), -1).reshape(-1, 3),
+                               np.stack((d, c, b), -1).reshape(-1, 3)]).astype(np.int32)

@@ -1,0 +1,180 @@
+"""Node sim_cell: the digital twin as a live robot cell.
+
+Publishes `/camera/points` (PointCloud2, sensor QoS, 13 Hz, frame `camera`), `/robot/endpoint`
+(EndpointState, 125 Hz) and the ground truth `/sim/fabric_obb`, `/sim/contact`,
+`/sim/clearance` (per camera frame) and `/sim/obstacles` (latched). The endpoint either
+executes the PlannedTrajectory latched on `/planner/trajectory` (endpoint_source
+'trajectory') or follows a fake RC8 controller run inside this node, which the driver bridge
+streams to over b-CAP ('fake_rc8'). Simulation time runs at `real_time_factor` times the wall
+clock; with `publish_clock` it is published on /clock and stamps every message, otherwise the
+stamps are the node clock's.
+"""
+
+import numpy as np
+from rclpy.node import Node
+
+from obb_fabric.cell_geometry import START
+from obb_fabric.ros_node import declare_parameters, run
+
+PARAMETERS = {
+    'fabric': ('A', 'fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or tshirt'),
+    'obstacle': ('none', 'obstacle: none, case1..case4, fig10 or "XMIN,XMAX,ZMAX" [m]'),
+    'seed': (0, 'seed of the hard-to-estimate factors (airflow, fabric variation, noise)'),
+    'variation': (1.0, 'scale of the hard-to-estimate factors (1 calibrated, 0 none)'),
+    'orientation': ('across', 'fabric face: across (perpendicular to x travel) or along'),
+    'camera_width': (280, 'camera image width [px] (full resolution 1120)'),
+    'camera_height': (200, 'camera image height [px] (full resolution 800)'),
+    'endpoint_rate': (125.0, 'endpoint state rate and physics command rate [Hz]'),
+    'real_time_factor': (1.0, 'simulated seconds per wall second'),
+    'publish_clock': (False, 'publish /clock and stamp messages with the simulation time'),
+    'endpoint_source': ('trajectory', 'what moves the endpoint: trajectory or fake_rc8'),
+    'trajectory_topic': ('/planner/trajectory', 'PlannedTrajectory to execute (latched)'),
+    'start_tolerance': (0.005, 'largest distance of a trajectory start from the endpoint [m]'),
+    'fake_rc8_host': ('127.0.0.1', 'address the in-process fake RC8 listens on'),
+    'fake_rc8_port': (5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP)'),
+    'publish_truth': (True, 'publish the /sim/ ground-truth topics'),
+}
+
+
+class TrajectoryFollower:
+    """Endpoint positions of a PlannedTrajectory's samples, linearly interpolated in time."""
+
+    def __init__(self, msg, start_time: float):
+        self.times = np.asarray(msg.time_from_start, dtype=float)
+        self.positions = np.array([[p.x, p.y, p.z] for p in msg.positions], dtype=float)
+        self.start_time = start_time
+
+    def position(self, t: float) -> np.ndarray:
+        """Commanded endpoint position at simulation time t [m, base_link]."""
+        local = t - self.start_time
+        return np.array([np.interp(local, self.times, self.positions[:, k]) for k in range(3)])
+
+    def finished(self, t: float) -> bool:
+        """Whether the trajectory has ended by time t."""
+        return t - self.start_time >= self.times[-1]
+
+
+class SimCellNode(Node):
+    """The twin's robot, fabric and camera as ROS topics."""
+
+    def __init__(self):
+        super().__init__('sim_cell')
+        from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray, PlannedTrajectory
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import PointCloud2
+        from std_msgs.msg import Bool, Float64
+
+        from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
+        from obb_fabric_sim.camera import CameraModel
+        from obb_fabric_sim.cell import SimCell
+
+        p = declare_parameters(self, PARAMETERS)
+        self.params = p
+        camera = CameraModel(width=p.camera_width, height=p.camera_height)
+        self.cell = SimCell(p.fabric, p.obstacle, p.seed, p.variation, p.orientation, camera,
+                            endpoint=START)
+        self.endpoint_pub = self.create_publisher(EndpointState, '/robot/endpoint', RELIABLE_QOS)
+        self.cloud_pub = self.create_publisher(PointCloud2, '/camera/points', SENSOR_QOS)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if p.publish_clock else None
+        if p.publish_truth:
+            self.obb_pub = self.create_publisher(FabricObb, '/sim/fabric_obb', RELIABLE_QOS)
+            self.contact_pub = self.create_publisher(Bool, '/sim/contact', RELIABLE_QOS)
+            self.clearance_pub = self.create_publisher(Float64, '/sim/clearance', RELIABLE_QOS)
+            obstacles = self.create_publisher(ObstacleArray, '/sim/obstacles', LATCHED_QOS)
+            from obb_fabric_sim.collect import obstacle_array
+            obstacles.publish(obstacle_array(self.cell, self._stamp()))
+        self.follower = None
+        self.fake_rc8 = None
+        self._last_plan_stamp = None
+        if p.endpoint_source == 'fake_rc8':
+            from obb_fabric_driver.fake_rc8 import FakeRc8
+            self.fake_rc8 = FakeRc8(host=p.fake_rc8_host, port=p.fake_rc8_port,
+                                    initial_position_m=START).start()
+            self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
+        elif p.endpoint_source == 'trajectory':
+            self.create_subscription(PlannedTrajectory, p.trajectory_topic, self.on_trajectory,
+                                     LATCHED_QOS)
+        else:
+            raise ValueError(f'endpoint_source {p.endpoint_source!r}: trajectory or fake_rc8')
+        self._Bool, self._Float64, self._Clock = Bool, Float64, Clock
+        self.period = 1.0 / p.endpoint_rate
+        self.frame_period = 1.0 / camera.rate
+        self.next_frame = 0.0
+        self.sim_time = 0.0
+        self.previous = self.cell.endpoint.copy()
+        self._contact_steps = self.cell.contact_steps
+        self.create_timer(self.period / p.real_time_factor, self.tick)
+
+    def _stamp(self):
+        """Stamp of the current simulation time (sim clock) or of the node clock."""
+        if self.params.publish_clock:
+            from builtin_interfaces.msg import Time
+            ns = int(round(self.sim_time * 1e9))
+            return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        return self.get_clock().now().to_msg()
+
+    def on_trajectory(self, msg) -> None:
+        """Start executing a new plan if it starts where the endpoint is."""
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if stamp == self._last_plan_stamp or not msg.positions:
+            return
+        self._last_plan_stamp = stamp
+        first = np.array([msg.positions[0].x, msg.positions[0].y, msg.positions[0].z])
+        gap = float(np.linalg.norm(first - self.cell.endpoint))
+        if gap > self.params.start_tolerance:
+            self.get_logger().error(f'trajectory rejected: it starts {gap * 1000:.1f} mm from '
+                                    f'the endpoint (tolerance '
+                                    f'{self.params.start_tolerance * 1000:.1f} mm)')
+            return
+        self.follower = TrajectoryFollower(msg, self.sim_time)
+        self.get_logger().info(f'executing a {self.follower.times[-1]:.2f} s trajectory')
+
+    def _target(self) -> np.ndarray:
+        if self.fake_rc8 is not None:
+            return self.fake_rc8.commanded_endpoint()
+        if self.follower is not None:
+            target = self.follower.position(self.sim_time)
+            if self.follower.finished(self.sim_time):
+                self.follower = None
+            return target
+        return self.cell.endpoint
+
+    def tick(self) -> None:
+        """Advance one endpoint period; publish the endpoint and, when due, a camera frame."""
+        from obb_fabric.obb import obb_to_msg
+        from obb_fabric.pointcloud import make_cloud
+        from obb_fabric_sim.collect import endpoint_state
+
+        self.sim_time += self.period
+        target = self._target()
+        self.cell.step_to(self.sim_time, target)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(self._Clock(clock=self._stamp()))
+        stamp = self._stamp()
+        velocity = (target - self.previous) / self.period
+        self.previous = target.copy()
+        self.endpoint_pub.publish(endpoint_state(target, velocity, stamp))
+        if self.sim_time + 1e-9 < self.next_frame:
+            return
+        self.next_frame += self.frame_period
+        self.cloud_pub.publish(make_cloud(self.cell.render_cloud(), 'camera', stamp))
+        if self.params.publish_truth:
+            cell = self.cell
+            self.obb_pub.publish(obb_to_msg(cell.true_obb(), stamp, 'base_link',
+                                            len(cell.fabric_vertices()),
+                                            not cell.fully_in_view()))
+            touched = cell.contact_steps > self._contact_steps or cell.in_contact()
+            self._contact_steps = cell.contact_steps
+            self.contact_pub.publish(self._Bool(data=bool(touched)))
+            self.clearance_pub.publish(self._Float64(data=cell.min_distance_to_obstacles()))
+
+    def destroy_node(self):
+        """Stop the in-process fake RC8 with the node."""
+        if self.fake_rc8 is not None:
+            self.fake_rc8.stop()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the sim_cell node (console script `sim_cell`)."""
+    return run(SimCellNode, args)

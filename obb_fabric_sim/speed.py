@@ -1,0 +1,34 @@
+"""Speed of the twin (`obb-fabric bench sim`): simulated seconds per wall second, one core."""
+
+import time
+
+import numpy as np
+
+from obb_fabric.cell_geometry import PAPER_CASES
+from obb_fabric_sim.camera import CameraModel
+from obb_fabric_sim.cell import SimCell, run_trial
+from obb_fabric_sim.collect import REST_TIME, SETTLE_TIME, make_trajectory
+
+
+def measure_speed(width=280, height=200, repeats=2):
+    """Time a Table III case 1 trial with and without the camera; yield report lines."""
+    case = PAPER_CASES[0]
+    trajectory = make_trajectory(case.paper_control)
+    simulated = REST_TIME + trajectory.duration + SETTLE_TIME
+    camera = CameraModel(width=width, height=height)
+    cell = SimCell('A', case, 0, camera=camera, endpoint=trajectory.start)
+    for render in (False, True):
+        walls = []
+        for seed in range(repeats):
+            begin = time.perf_counter()
+            run_trial(trajectory, seed=seed, cell=cell, render=render)
+            walls.append(time.perf_counter() - begin)
+        wall = float(np.median(walls))
+        what = f'physics + camera {width}x{height}' if render else 'physics only'
+        yield (f'{what}: {simulated:.2f} s simulated in {wall:.2f} s wall '
+               f'({simulated / wall:.2f} simulated s per wall s)')
+    begin = time.perf_counter()
+    frames = 10
+    for _ in range(frames):
+        cell.render_cloud()
+    yield f'camera {width}x{height}: {(time.perf_counter() - begin) / frames * 1e3:.1f} ms/frame'
