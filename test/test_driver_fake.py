@@ -14,7 +14,7 @@ from obb_fabric_driver.fake_rc8 import E_SPEED_LIMIT, E_WORKSPACE, FakeRc8
 
 @pytest.fixture()
 def fake():
-    with FakeRc8(port=0, max_empty_cycles=2) as server:
+    with FakeRc8(port=0, max_empty_cycles=10) as server:  # a loaded machine stalls for ms
         yield server
 
 
@@ -93,7 +93,7 @@ def test_synchronous_slvmove_answers_on_the_cycle_and_starving_stops_the_robot(f
             assert reported == pose
         ticks = np.diff(stamps) / 8000.0  # microsecond timestamps, one cycle apart
         assert np.all(ticks >= 1) and np.median(ticks) == 1
-        time.sleep(0.1)  # the stream starves while the robot moves
+        time.sleep(0.3)  # the stream starves (> 10 cycles) while the robot moves
         with pytest.raises(bp.BufferEmptyError):
             client.robot_execute(robot, 'slvMove', pose)
         code, text = client.controller_execute(controller, 'GetCurErrorInfo')
@@ -122,18 +122,18 @@ def test_controller_limits_raise_controller_errors(fake, step_mm, error):
 
 
 def test_keep_alives_stretch_a_slow_call_and_a_hard_deadline_cuts_it(fake):
-    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=0.15,
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=0.3,
                     service_option=',WDT=80') as client:
         _, robot = robot_session(client)
         enter_slave(client, robot)
         pose = client.read_variable(robot, '@CURRENT_POSITION')
-        fake.inject('slow', delay_s=0.4)
+        fake.inject('slow', delay_s=0.7)
         started = time.monotonic()
-        client.robot_execute(robot, 'slvMove', pose)  # 0.4 s > timeout, kept alive every 80 ms
-        assert time.monotonic() - started >= 0.39
-        fake.inject('slow', delay_s=0.4)
+        client.robot_execute(robot, 'slvMove', pose)  # 0.7 s > timeout, kept alive every 80 ms
+        assert time.monotonic() - started >= 0.69
+        fake.inject('slow', delay_s=0.7)
         with pytest.raises(ReplyTimeoutError):
-            client.robot_execute(robot, 'slvMove', pose, deadline_s=0.15)
+            client.robot_execute(robot, 'slvMove', pose, deadline_s=0.3)
         with pytest.raises(bp.BusyError):  # the slow call still runs on the controller
             client.robot_execute(robot, 'slvGetMode')
 

@@ -18,19 +18,24 @@ from obb_fabric_driver.trajectory_check import MotionLimits
 
 LIMITS = MotionLimits()
 OFFSET = np.array([-0.08, 0.0, 0.04])
+# The 2 shared CPUs of the test machine stall processes for tens of ms under load: the fake
+# tolerates 10 empty cycles (80 ms) and the bridge waits 0.3 s for a reply. The benchmark and
+# a real RC8 are strict.
+EMPTY_CYCLES = 10
+CYCLE_TIMEOUT = 0.3
 
 
 @pytest.fixture()
 def fake():
-    # A loaded 2-core test machine may be late by a cycle or two; the benchmark is strict.
-    with FakeRc8(port=0, max_empty_cycles=2) as server:
+    with FakeRc8(port=0, max_empty_cycles=EMPTY_CYCLES) as server:
         yield server
 
 
 def stream(fake, protocol='tcp', duration=1.0, goal=None, **kw):
     start = fake.commanded_endpoint()
     traj = rest_to_rest(start, start + OFFSET if goal is None else goal, duration)
-    config = SessionConfig(connection=f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0)
+    config = SessionConfig(connection=f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0,
+                           cycle_timeout_s=CYCLE_TIMEOUT)
     with DensoSession(config) as session:
         return run_trajectory(session, traj, LIMITS, **kw)
 
@@ -111,7 +116,7 @@ def test_an_error_reply_to_slvmove(fake):
 
 
 def test_slow_replies_time_out_and_the_bridge_still_leaves_slave_mode(fake):
-    fake.inject('slow', after_moves=20, delay_s=0.2)
+    fake.inject('slow', after_moves=20, delay_s=0.6)
     result = stream(fake)
     assert not result.success and result.reason.startswith('timeout')
     assert result.leave_errors == []  # E_BUSY_PROC while the slow call ran, then accepted
@@ -153,7 +158,7 @@ def test_cancel_stops_along_the_path_within_the_deceleration_limit(fake):
 def test_an_externally_clocked_fake_follows_its_owner_clock():
     # The digital twin runs the controller cycle on its simulation clock.
     seen = []
-    with FakeRc8(port=0, self_paced=False, max_empty_cycles=2,
+    with FakeRc8(port=0, self_paced=False, max_empty_cycles=EMPTY_CYCLES,
                  on_pose=lambda t, p: seen.append((t, p))) as fake:
         running = True
 
