@@ -18,13 +18,15 @@ fabric_perception:
     endpoint_tolerance: 0.1
     # cut the boxes latched on /obstacles out of the fabric region
     use_obstacles: true
+    # publish no OBB before /obstacles has been received (an obstacle beside the fabric would otherwise join it)
+    wait_for_obstacles: false
     # publish the extracted fabric points on /fabric/points
     publish_points: true
     # --- pipeline
     # voxel grid leaf size (paper III-A step 1) [m]
     voxel_size: 0.005
     # radius outlier removal: neighbourhood radius [m]
-    outlier_radius: 0.015
+    outlier_radius: 0.018
     # radius outlier removal: fewest other points within the radius
     outlier_min_neighbors: 6
     # fabric width along the clamped edge [m]

@@ -17,40 +17,95 @@ from scipy.spatial import cKDTree
 VOXEL_ANCHOR = np.array([-100.0, -100.0, -100.0])
 #: The grid's opposite bound (Open3D's trace down-sampling needs both) [m].
 VOXEL_BOUND = np.array([100.0, 100.0, 100.0])
+#: Largest dense cell array `voxel_grid` counts in (32 MB per float64 sum).
+DENSE_CELLS = 1 << 22
 # Cells per axis are below 2**21 for any voxel above 0.1 mm, so one int64 holds a cell index.
 _CELL_BITS = 21
 
 
 def voxel_grid(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """Return the voxel centroids (M, 3) float64 of finite points (N, 3) [m]."""
-    points = np.asarray(points, dtype=np.float64)
-    if len(points) == 0:
+    return voxel_grid_planar(np.asarray(points).T, voxel_size)
+
+
+def voxel_grid_planar(planar: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Return the voxel centroids (M, 3) float64 of finite points given as planar (3, N) [m].
+
+    Planar, because NumPy's loops over an (N, 3) array run 3 elements at a time and are
+    several times slower. Cells are counted in a dense array over the points' bounding cells
+    when that is small (a crop around the fabric: ~1e6 cells), which avoids sorting; else by
+    sorting cell keys.
+    """
+    planar = np.ascontiguousarray(planar, dtype=np.float64)
+    if planar.shape[1] == 0:
         return np.empty((0, 3))
-    cells = np.floor((points - VOXEL_ANCHOR) / voxel_size).astype(np.int64)
-    keys = (cells[:, 0] << (2 * _CELL_BITS)) | (cells[:, 1] << _CELL_BITS) | cells[:, 2]
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    sums = np.stack([np.bincount(inverse, weights=points[:, i], minlength=len(counts))
+    cells = [np.floor((planar[i] - VOXEL_ANCHOR[i]) / voxel_size).astype(np.int64)
+             for i in range(3)]
+    low = [c.min() for c in cells]
+    dims = [int(c.max()) - lo + 1 for c, lo in zip(cells, low, strict=True)]
+    size = dims[0] * dims[1] * dims[2]
+    if size <= DENSE_CELLS:
+        index = ((cells[0] - low[0]) * dims[1] + (cells[1] - low[1])) * dims[2] + cells[2] - low[2]
+        counts = np.bincount(index, minlength=size)
+        occupied = np.flatnonzero(counts)
+        counts = counts[occupied]
+    else:
+        keys = (cells[0] << (2 * _CELL_BITS)) | (cells[1] << _CELL_BITS) | cells[2]
+        _, index, counts = np.unique(keys, return_inverse=True, return_counts=True)
+        index, size, occupied = index.ravel(), len(counts), slice(None)
+    sums = np.stack([np.bincount(index, weights=planar[i], minlength=size)[occupied]
                      for i in range(3)], axis=1)
     return sums / counts[:, None]
 
 
 def radius_outlier_mask(points: np.ndarray, radius: float, min_neighbors: int,
-                        queries: np.ndarray | None = None) -> np.ndarray:
+                        queries: np.ndarray | None = None,
+                        voxel_size: float | None = None) -> np.ndarray:
     """Return the keep mask of radius outlier removal over points (N, 3) [m].
 
     The verdict is given for `queries` (Q, 3) when given (their neighbours counted among
     `points`, which must hold the queries themselves), else for every point. A point is kept
     when its (min_neighbors + 1)-th nearest point, itself included, is closer than `radius`:
     the same test as counting, and several times faster than a ball query.
+
+    When `points` are the centroids of `voxel_grid(..., voxel_size)` in the grid's own frame
+    and the radius exceeds two voxel diagonals, a centroid in any of the 26 cells around a
+    query's cell is certainly within the radius; a query with enough such cells is kept
+    without a tree search, and only the rest are searched. Same verdicts, far fewer searches.
     """
     queries = points if queries is None else queries
+    keep = np.zeros(len(queries), dtype=bool)
     if len(queries) == 0 or len(points) <= min_neighbors:
-        return np.zeros(len(queries), dtype=bool)
-    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
-    distances, _ = tree.query(queries, k=[min_neighbors + 1],
-                              distance_upper_bound=np.nextafter(radius, np.inf), workers=-1)
-    return distances[:, 0] < radius
+        return keep
+    undecided = np.arange(len(queries))
+    if voxel_size is not None and radius > 2.0 * np.sqrt(3.0) * voxel_size * (1.0 + 1e-9):
+        keep = _neighbour_cells(points, queries, voxel_size) >= min_neighbors
+        undecided = np.flatnonzero(~keep)
+    if len(undecided):
+        tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+        distances, _ = tree.query(queries[undecided], k=[min_neighbors + 1],
+                                  distance_upper_bound=np.nextafter(radius, np.inf),
+                                  workers=-1)
+        keep[undecided] = distances[:, 0] < radius
+    return keep
+
+
+def _neighbour_cells(centroids: np.ndarray, queries: np.ndarray, voxel_size: float):
+    """Return, per query centroid, how many of the 26 cells around its cell are occupied."""
+    cells = np.floor((centroids.T - VOXEL_ANCHOR[:, None]) / voxel_size).astype(np.int64)
+    asked = np.floor((queries.T - VOXEL_ANCHOR[:, None]) / voxel_size).astype(np.int64)
+    low = cells.min(axis=1) - 1
+    dims = cells.max(axis=1) - low + 2
+    occupied = np.zeros(tuple(dims), dtype=bool)
+    occupied[tuple(cells - low[:, None])] = True
+    i, j, k = asked - low[:, None]
+    counts = np.zeros(len(queries), dtype=np.int64)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            for dk in (-1, 0, 1):
+                if di or dj or dk:
+                    counts += occupied[i + di, j + dj, k + dk]
+    return counts
 
 
 def voxel_grid_open3d(points: np.ndarray, voxel_size: float) -> np.ndarray:

@@ -29,8 +29,8 @@ from obb_fabric_perception.camera_model import (
 from obb_fabric_perception.cloud_filters import (
     radius_outlier_mask,
     radius_outlier_open3d,
-    voxel_grid,
     voxel_grid_open3d,
+    voxel_grid_planar,
 )
 
 #: Fabric A, size M (paper V-A): width x height incl. the clamped part [m].
@@ -44,7 +44,8 @@ class FabricObbParams:
     #: Voxel grid leaf size (step 1).
     voxel_size: float = 0.005
     #: Radius outlier removal: neighbourhood radius, and the fewest other points in it (step 1).
-    outlier_radius: float = 0.015
+    #: Above two voxel diagonals (17.3 mm here), most verdicts need no tree search.
+    outlier_radius: float = 0.018
     outlier_min_neighbors: int = 6
     #: Fabric width and height, the clamped part included (step 2).
     fabric_width: float = FABRIC_A_SIZE[0]
@@ -118,17 +119,20 @@ def _in_box(points: np.ndarray, lower, upper) -> np.ndarray:
     return np.all((points >= lower) & (points <= upper), axis=1)
 
 
-def _crop_mask(points: np.ndarray, pose: np.ndarray, lower, upper) -> np.ndarray:
-    """Return which points (N, 3) [camera frame] lie in the box [lower, upper] [base_link].
+def _crop_mask(planar: np.ndarray, pose: np.ndarray, lower, upper) -> np.ndarray:
+    """Return which points, planar (3, N) [camera frame], lie in a base_link box.
 
-    One base_link coordinate at a time in the points' own float32, never stacked: this runs
-    over the whole pixel window, so it is the pipeline's widest pass.
+    The box is [lower, upper] [m, base_link]. One base_link coordinate at a time, in the
+    points' own float32: this runs over the whole pixel window, the pipeline's widest pass.
     """
-    x, y, z = points[:, 0], points[:, 1], points[:, 2]
-    rotation = pose[:3, :3].astype(points.dtype)
-    mask = np.ones(len(points), dtype=bool)
+    x, y, z = planar
+    rotation = pose[:3, :3].astype(planar.dtype)
+    mask = np.ones(planar.shape[1], dtype=bool)
+    coordinate = np.empty_like(x)
     for i in range(3):
-        coordinate = rotation[i, 0] * x + rotation[i, 1] * y + rotation[i, 2] * z
+        np.multiply(x, rotation[i, 0], out=coordinate)
+        coordinate += rotation[i, 1] * y
+        coordinate += rotation[i, 2] * z
         mask &= coordinate >= lower[i] - pose[i, 3]
         mask &= coordinate <= upper[i] - pose[i, 3]
     return mask
@@ -208,6 +212,35 @@ def _check_cloud(cloud: np.ndarray) -> str | None:
     return None
 
 
+def _narrow_window(window: np.ndarray, camera_pose, endpoint, params: FabricObbParams,
+                   obstacles, pinhole, far_depth: float):
+    """Return the part (rows, cols) of a pixel window that can hold fabric voxels, or None.
+
+    The fabric is found on a coarse pixel grid (about one sample per voxel footprint at the
+    crop's far side, so no surface the voxel grid would keep falls between samples); the part
+    is their pixel box grown by the crop's dilation as seen at their nearest depth, so every
+    raw point that decides a fabric voxel is in it. None: no narrowing (a coarse image).
+    """
+    stride = int(max(pinhole.fx, pinhole.fy) * params.voxel_size / far_depth)
+    if stride < 2:
+        return None
+    coarse = window[::stride, ::stride]
+    points = coarse.reshape(-1, 3)
+    hits = fabric_mask(rotate(camera_pose[:3, :3], points, camera_pose[:3, 3]), endpoint, params,
+                       obstacles)
+    if not hits.any():
+        return None
+    near_depth = points[hits, 2].min() - params.crop_dilation()
+    if near_depth <= 1e-3:
+        return None
+    hits = hits.reshape(coarse.shape[:2])
+    rows, cols = np.flatnonzero(hits.any(axis=1)), np.flatnonzero(hits.any(axis=0))
+    margin = int(np.ceil(max(pinhole.fx, pinhole.fy) * params.crop_dilation() / near_depth
+                         + pinhole.residual)) + stride + 2
+    return (slice(max(rows[0] * stride - margin, 0), rows[-1] * stride + margin + 1),
+            slice(max(cols[0] * stride - margin, 0), cols[-1] * stride + margin + 1))
+
+
 def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
                params: FabricObbParams = FabricObbParams(), obstacles=()) -> FabricObbResult:
     """Return the fabric OBB of one frame, cropping around the endpoint first (fast path).
@@ -228,17 +261,24 @@ def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
         window = pinhole.window(corners)
         if window is not None:
             cloud = cloud[window[0], window[1]]
-    raw = cloud.reshape(-1, 3)
+            narrow = _narrow_window(cloud, camera_pose, endpoint, params, obstacles, pinhole,
+                                    corners[:, 2].max())
+            if narrow is not None:
+                cloud = cloud[narrow]
+    planar = np.ascontiguousarray(np.moveaxis(cloud, -1, 0).reshape(3, -1))
     # NaN pixels fail every comparison, so the crop drops them without a separate pass.
-    cropped = raw[_crop_mask(raw, camera_pose, crop_lower, crop_upper)]
-    if len(cropped) == 0:
-        reason = 'all points NaN' if not np.isfinite(raw).any() else 'no points in the crop region'
+    cropped = planar[:, _crop_mask(planar, camera_pose, crop_lower, crop_upper)]
+    if cropped.shape[1] == 0:
+        reason = 'all points NaN' if not np.isfinite(planar).any() else \
+            'no points in the crop region'
         return FabricObbResult(None, reason=reason)
-    voxels = transform_points(camera_pose, voxel_grid(cropped, params.voxel_size))
+    voxels = voxel_grid_planar(cropped, params.voxel_size)
+    voxels_base = transform_points(camera_pose, voxels)
     # Outlier verdicts only where they matter: the voxels extraction keeps.
-    candidates = voxels[fabric_mask(voxels, endpoint, params, obstacles)]
-    fabric = candidates[radius_outlier_mask(voxels, params.outlier_radius,
-                                            params.outlier_min_neighbors, candidates)]
+    candidates = fabric_mask(voxels_base, endpoint, params, obstacles)
+    keep = radius_outlier_mask(voxels, params.outlier_radius, params.outlier_min_neighbors,
+                               voxels[candidates], params.voxel_size)
+    fabric = voxels_base[candidates][keep]
     return _finish(fabric, params, camera_pose, pinhole)
 
 

@@ -33,6 +33,8 @@ NODE_SPECS = {
     'endpoint_tolerance': (0.1, 'largest gap between a capture stamp and the nearest endpoint '
                            'state when the stamp is not bracketed by two states [s]'),
     'use_obstacles': (True, 'cut the boxes latched on /obstacles out of the fabric region'),
+    'wait_for_obstacles': (False, 'publish no OBB before /obstacles has been received (an '
+                           'obstacle beside the fabric would otherwise join it)'),
     'publish_points': (True, 'publish the extracted fabric points on /fabric/points'),
 }
 
@@ -46,7 +48,7 @@ class FabricPerceptionNode(Node):
         self.params = dataclass_from_values(FabricObbParams, self.cfg)
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
-        self.obstacles = []
+        self.obstacles = None
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.obb_pub = self.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)
@@ -82,12 +84,15 @@ class FabricPerceptionNode(Node):
             self.warn(f'no endpoint state within {self.cfg.endpoint_tolerance} s of the cloud '
                       f'capture time {stamp:.3f} s; cloud dropped')
             return
+        if self.obstacles is None and self.cfg.use_obstacles and self.cfg.wait_for_obstacles:
+            self.warn('waiting for /obstacles (wait_for_obstacles); cloud dropped')
+            return
         try:
             points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose)
         except CloudInputError as error:
             self.warn(str(error))
             return
-        result = fabric_obb(points, pose, endpoint, self.params, self.obstacles)
+        result = fabric_obb(points, pose, endpoint, self.params, self.obstacles or ())
         if result.state is None:
             self.warn(f'no fabric OBB: {result.reason}')
             return

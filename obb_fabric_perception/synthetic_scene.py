@@ -25,8 +25,9 @@ from obb_fabric_perception.camera_model import pose_matrix
 
 #: Full-resolution frame of the paper's camera class [px].
 FRAME_WIDTH, FRAME_HEIGHT = 1120, 800
-#: Vertical field of view of the synthetic camera [rad].
-VERTICAL_FOV = np.radians(60.0)
+#: Horizontal field of view of the synthetic camera [rad] (the twin's camera model's; square
+#: pixels, so the vertical one follows from the aspect).
+HORIZONTAL_FOV = np.radians(56.0)
 #: Floor height and back-wall position of the synthetic cell [m, base_link].
 FLOOR_Z = PAPER_CASES[0].z_floor
 WALL_X = 1.30
@@ -93,7 +94,7 @@ class SyntheticCamera:
 
     def focal(self) -> float:
         """Return the focal length fx = fy [px]."""
-        return 0.5 * self.height / np.tan(0.5 * VERTICAL_FOV)
+        return 0.5 * self.width / np.tan(0.5 * HORIZONTAL_FOV)
 
     def render(self, sheet: SheetPose | None, obstacle=None, seed: int = 0) -> np.ndarray:
         """Return the organized cloud (H, W, 3) float32 [m, camera frame] of the scene.

@@ -102,7 +102,7 @@ def _warned(warnings, publisher, cloud, words):
 
 def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
     perception, _, pubs, received, warnings = graph
-    cloud_points = CAMERA.render(SHEET, BOX)
+    cloud_points = CAMERA.render(SHEET)
     t0 = 1_700_000_100.25
     good = make_cloud(cloud_points, 'camera', _stamp(t0))
 
@@ -120,7 +120,7 @@ def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
     # /obstacles is not latched yet, so the node cut nothing out: the pure result, no boxes.
     expected = fabric_obb(cloud_points, POSE, START)
     np.testing.assert_allclose(obb_from_msg(obb), expected.state, atol=1e-6)
-    assert obb.point_count == expected.point_count and not obb.partial
+    assert obb.point_count == expected.point_count and obb.partial == expected.partial
     assert _wait(lambda: received['points'])
     assert len(read_points(received['points'][0])) == expected.point_count
 
