@@ -81,6 +81,8 @@ class DensoSession:
         self.type_name = ''
         self.in_slave_mode = False
         self.arm_taken = False
+        self._stamp_raw = None
+        self._stamp_us = 0
 
     @property
     def alive(self) -> bool:
@@ -133,16 +135,26 @@ class DensoSession:
         self.in_slave_mode = True
 
     def move(self, pose) -> tuple[float, list]:
-        """SlvMove one P pose; -> (controller timestamp [s], the robot's P pose it reports)."""
+        """SlvMove one P pose; -> (controller timestamp [s], the robot's P pose it reports).
+
+        The timestamp is the controller's clock, unwrapped, so it only grows during a session.
+        """
         cfg = self.config
         retries = cfg.motion_retries if self.client.endpoint.protocol == 'udp' else 0
         reply = self.client.robot_execute(
             self.robot, 'slvMove', bp.Variant(bp.VT.ARRAY | bp.VT.R8, tuple(pose)),
             timeout_s=cfg.cycle_timeout_s / (1 + retries), deadline_s=cfg.cycle_timeout_s,
             retries=retries)
-        if not isinstance(reply, list) or len(reply) != 2:
+        if not isinstance(reply, list) or len(reply) != 2 or not isinstance(reply[0], int):
             raise bp.ProtocolError(f'slvMove reply {reply!r} is not [timestamp, pose]')
-        return reply[0] * 1e-6, reply[1]
+        # The I4 microsecond stamp wraps every 71 min (35 min signed): unwrap it.
+        raw = reply[0] & 0xFFFFFFFF
+        if self._stamp_raw is None:
+            self._stamp_us = raw
+        else:
+            self._stamp_us += (raw - self._stamp_raw) & 0xFFFFFFFF
+        self._stamp_raw = raw
+        return self._stamp_us * 1e-6, reply[1]
 
     def _retry_busy(self, command: str, param) -> None:
         """Robot_Execute, retried while the controller is still busy with an earlier call."""

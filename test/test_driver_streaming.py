@@ -181,3 +181,11 @@ def test_an_externally_clocked_fake_follows_its_owner_clock():
     np.testing.assert_allclose(cycles, np.round(cycles), atol=1e-9)
     assert np.median(np.round(cycles)) == 1
     np.testing.assert_allclose(seen[-1][1], result.planned[-1], atol=1e-12)
+
+
+def test_controller_timestamps_are_unwrapped_across_the_i4_wrap(fake):
+    fake._tick = 2**31 // 8000 - 20  # 20 cycles before the signed microsecond stamp wraps
+    result = stream(fake, duration=0.5)
+    assert result.success, result.reason
+    steps = np.round(np.diff(result.controller_times) / 0.008)
+    assert steps.min() >= 1 and np.median(steps) == 1
