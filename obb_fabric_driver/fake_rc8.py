@@ -109,10 +109,9 @@ class _Connection:
     E_BUSY_PROC, as on the real service.
     """
 
-    def __init__(self, server, send, label: str, sock=None):
+    def __init__(self, server, send, sock=None):
         self.server = server
         self.send = send
-        self.label = label
         self.sock = sock
         self.wdt_s = 0.0
         self.invoke_timeout_s = 180.0
@@ -231,7 +230,6 @@ class FakeRc8:
         self._servo = False
         self._arm_owner = None
         self._mode = 0
-        self._send_format = 0
         self._recv_format = _POSE_TYPE_P
         self._timestamp_us = False
         self._ext_speed = 100.0
@@ -355,7 +353,7 @@ class FakeRc8:
             def send(data, sock=sock, lock=lock):
                 with lock:
                     sock.sendall(data)
-            conn = _Connection(self, send, f'tcp {addr[0]}:{addr[1]}', sock)
+            conn = _Connection(self, send, sock)
             with self._lock:
                 self._connections.append(conn)
             self._spawn(self._serve_tcp, conn)
@@ -379,7 +377,7 @@ class FakeRc8:
                 return
             conn = peers.get(addr)
             if conn is None or conn not in self._connections:
-                conn = _Connection(self, lambda d, a=addr: sock.sendto(d, a), f'udp {addr}')
+                conn = _Connection(self, lambda d, a=addr: sock.sendto(d, a))
                 peers[addr] = conn
                 with self._lock:
                     self._connections.append(conn)
@@ -556,7 +554,6 @@ class FakeRc8:
             elif command == 'slvSendFormat':
                 if int(param) != 0:
                     raise bp.BcapError(bp.E_NOTIMPL)  # the fake takes poses without I/O
-                self._send_format = 0
             elif command == 'slvRecvFormat':
                 fmt, unit = (param + [0])[:2] if isinstance(param, list) else (param, 0)
                 if int(fmt) & ~_RECV_TIMESTAMP != _POSE_TYPE_P:
@@ -567,6 +564,8 @@ class FakeRc8:
             return _Reply()
 
     def _change_mode(self, conn, mode: int) -> _Reply:
+        if self._arm_owner not in (None, conn):
+            raise bp.BcapError(bp.E_ACCESSDENIED)  # another client holds the arm
         if mode == 0:
             self._mode, self._moving, self._buffer, self._latest = 0, False, [], None
             return _Reply()

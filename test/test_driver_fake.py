@@ -213,3 +213,20 @@ def test_wrong_arguments_get_error_replies_and_the_link_survives(fake):
         with pytest.raises(bp.NotImplementedBcapError):
             client.robot_execute(robot, 'NoSuchCommand')
         assert client.read_variable(robot, '@TYPE_NAME') == 'VS-087'
+
+
+def test_a_second_client_cannot_take_the_arm_or_stop_slave_mode(fake):
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as owner, \
+            BcapClient(f'udp:127.0.0.1:{fake.port}', timeout_s=1.0) as other:
+        _, robot = robot_session(owner)
+        enter_slave(owner, robot)
+        _, robot2 = robot_session(other)
+        with pytest.raises(bp.AccessDeniedError):
+            other.robot_execute(robot2, 'slvChangeMode', 0)
+        with pytest.raises(bp.AccessDeniedError):
+            other.robot_execute(robot2, 'slvMove', [350.0, 450, -1000, 180, 0, 180, 5])
+        assert other.robot_execute(robot2, 'slvGetMode') == 0x201
+    deadline = time.monotonic() + 2.0  # the owner's disconnect releases the arm
+    while (fake.slave_mode or fake.arm_taken) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert fake.slave_mode == 0 and not fake.arm_taken
