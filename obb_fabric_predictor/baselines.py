@@ -4,37 +4,35 @@
   (which, before a transport, is the fabric at rest): that box translated with the endpoint.
 - `PhysicsPredictor`: the digital twin's cloth physics with nominal parameters (the paper's
   mass-spring-damper baseline, V-C2).
-- `AT_REST` / `at_rest_observation`: the nominal box of fabric A hanging at rest, for callers
-  (planner, tests) that have no observed boxes yet.
+- `AT_REST` / `at_rest_observation`: the box of fabric A hanging at rest as perception sees
+  it, for callers (planner, tests) that have no observed boxes yet.
 
 All in SI units, base_link; shapes as in obb_fabric_predictor.rollout.
 """
 
 import numpy as np
 
-from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, WINDOW, check_rollout_inputs
 
-#: Nominal hanging height and width of fabric A [m] (paper V-A: 280 x 415 mm incl. the clamped
-#: part) and the apparent thickness of its box [m] (camera noise and slight curl).
+#: Fabric A's size [m] (paper V-A: 280 x 415 mm incl. the clamped part).
 FABRIC_A_HEIGHT = 0.415
 FABRIC_A_WIDTH = 0.280
-AT_REST_THICKNESS = 0.005
+#: Apparent thickness of the at-rest box [m] (camera noise and slight curl).
+AT_REST_THICKNESS = 0.008
 
-#: Fabric A at rest relative to the endpoint: S with the center given as an offset from the
-#: endpoint [m, base_link axes]; the box hangs straight down from the attach point (theta = pi/2,
-#: e_f^x = +z, so l_x is the height and l_y the width).
-AT_REST = np.array([
-    FABRIC_ATTACH_OFFSET[0], FABRIC_ATTACH_OFFSET[1], FABRIC_ATTACH_OFFSET[2] - FABRIC_A_HEIGHT / 2,
-    FABRIC_A_HEIGHT, FABRIC_A_WIDTH, AT_REST_THICKNESS, np.pi / 2,
-])
+#: Fabric A at rest as the camera pipeline sees it: S with the center given as an offset from
+#: the endpoint [m, base_link axes]; theta = pi/2 (e_f^x = +z: l_x is the visible height, l_y
+#: the width). Measured: mean of the first 5 frames (at rest) of the 100 twin trajectories of
+#: out/A_train.npz through the perception (std 0.5-2 mm, 0.3 deg); the clamped part is hidden,
+#: so the visible height is 0.390 m of the 0.415 m.
+AT_REST = np.array([0.060, 0.000, -0.201, 0.390, FABRIC_A_WIDTH, AT_REST_THICKNESS, np.pi / 2])
 
 
 def at_rest_observation(endpoint, window: int = WINDOW, at_rest=AT_REST):
     """Observed boxes and endpoint states of a fabric hanging still under `endpoint` [m].
 
     Returns (observed_S (window, 7), observed_pv (window, 6)) for `Predictor.rollout`; `at_rest`
-    is an S whose center is an offset from the endpoint (default: the nominal `AT_REST`).
+    is an S whose center is an offset from the endpoint (default: `AT_REST`).
     """
     endpoint = np.asarray(endpoint, dtype=np.float64)
     state = np.asarray(at_rest, dtype=np.float64).copy()

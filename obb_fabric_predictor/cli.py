@@ -27,9 +27,11 @@ def _dataset_build(args) -> int:
     if not bags:
         print('no .mcap bag given', file=sys.stderr)
         return 2
+    from obb_fabric_sim.fabrics import fabric_by_name
+    spec = fabric_by_name(args.fabric)  # the perception must know the fabric's size
     dataset = build_dataset(bags, fabric=args.fabric, val_fraction=args.val_fraction,
                             test_fraction=args.test_fraction, seed=args.seed,
-                            n_points=args.points)
+                            n_points=args.points, fabric_size=(spec.width, spec.height))
     dataset.save(args.out)
     print(json.dumps({'out': str(args.out), **dataset.summary()}))
     return 0
@@ -76,16 +78,25 @@ def _evaluate(args) -> int:
     from obb_fabric_predictor.evaluate import evaluate
     from obb_fabric_predictor.rollout import load_predictor
     dataset = FabricDataset.load(args.data)
-    metrics = evaluate(load_predictor(args.model, args.device), dataset, args.split)
+    predictors = {name: load_predictor(name, args.device) for name in args.model}
+    results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
+    if args.plot:
+        from obb_fabric_predictor.figures import plot_rollouts
+        plot_rollouts({pathlib.Path(n).stem: p for n, p in predictors.items()}, dataset,
+                      args.plot, args.split)
     if args.json:
-        print(json.dumps({'model': args.model, 'split': args.split, **metrics}))
+        for name, metrics in results.items():
+            print(json.dumps({'model': name, 'split': args.split, **metrics}))
         return 0
-    print(f'{args.model} on {args.data} [{args.split}]')
-    print(f'{"":10s}' + ''.join(f'{k:>9s}' for k in ('ADE mm', 'FDE mm', 'AIOU', 'FIOU',
+    print(f'{args.data} [{args.split}]')
+    print(f'{"":34s}' + ''.join(f'{k:>8s}' for k in ('ADE mm', 'FDE mm', 'AIOU', 'FIOU',
                                                      'APCCR', 'FPCCR', 'n')))
-    for kind, m in metrics.items():
-        print(f'{kind:10s}' + ''.join(f'{m[k]:9.3f}' for k in (
-            'ADE_mm', 'FDE_mm', 'AIOU', 'FIOU', 'APCCR', 'FPCCR')) + f'{m["sequences"]:9d}')
+    for name, metrics in results.items():
+        for kind, m in metrics.items():
+            label = f'{pathlib.Path(name).stem[:24]} {kind}'
+            print(f'{label:34s}' + ''.join(f'{m[k]:8.2f}' if k.endswith('mm') else f'{m[k]:8.3f}'
+                                           for k in ('ADE_mm', 'FDE_mm', 'AIOU', 'FIOU', 'APCCR',
+                                                     'FPCCR')) + f'{m["sequences"]:8d}')
     return 0
 
 
@@ -118,7 +129,8 @@ def register(subparsers, bench) -> None:
     build.add_argument('bags', nargs='+', help='MCAP bags, or folders of them (one trajectory '
                        'per bag)')
     build.add_argument('--out', required=True, type=pathlib.Path, help='npz file to write')
-    build.add_argument('--fabric', default='A', help='fabric name stored with the data')
+    build.add_argument('--fabric', default='A',
+                       help="the bags' fabric: A..D with optional size (-M, -L, -S) or tshirt")
     build.add_argument('--val-fraction', type=float, default=0.15,
                        help='share of trajectories for validation')
     build.add_argument('--test-fraction', type=float, default=0.0,
@@ -143,7 +155,7 @@ def register(subparsers, bench) -> None:
     train.add_argument('--conditioning', choices=('future', 'none'),
                        help='how the future endpoint motion enters the decoder')
     train.add_argument('--residual', action='store_true', default=None,
-                       help='Transformer predicts S_t + a change instead of S')
+                       help='Transformer predicts a change to the rigidly carried last box')
     train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
     train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')
     train.add_argument('--d-feedforward', type=int, help='Transformer FF width (paper: 2048)')
@@ -153,11 +165,14 @@ def register(subparsers, bench) -> None:
     train.set_defaults(func=_train)
 
     evaluate = subparsers.add_parser('evaluate', help='Table II metrics of a predictor')
-    evaluate.add_argument('--model', required=True, help="checkpoint path, 'rigid' or 'physics'")
+    evaluate.add_argument('--model', required=True, nargs='+',
+                          help="checkpoint paths, 'rigid' or 'physics[:FABRIC]' (one row each)")
     evaluate.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     evaluate.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     evaluate.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
-    evaluate.add_argument('--json', action='store_true', help='print one JSON object')
+    evaluate.add_argument('--json', action='store_true', help='print one JSON object per model')
+    evaluate.add_argument('--plot', type=pathlib.Path,
+                          help='write a Fig. 8-like figure of the first trajectory (PNG)')
     evaluate.set_defaults(func=_evaluate)
 
     predictor = bench.add_parser('predictor', help='rollout latency, batched vs one at a time')

@@ -29,7 +29,8 @@ class ModelConfig:
     n_decoder_layers: int = 2
     d_feedforward: int = 2048
     dropout: float = 0.1
-    #: Transformer output: False = S directly (the paper), True = S_t + a learned change.
+    #: Transformer output: False = S directly (the paper); True = a learned change added to
+    #: the last box carried rigidly with the endpoint (the rigid baseline's prediction).
     residual: bool = False
     # OBB-LSTM (paper: hidden 8192, predicting the change of S per step).
     lstm_hidden: int = 8192

@@ -88,8 +88,10 @@ class OBBTransformer(nn.Module):
         out = self.transformer(self.encoder_in(past), self.decoder_in(target),
                                tgt_mask=self.causal_mask[:length, :length], tgt_is_causal=True)
         out = self.head(out)
-        if self.cfg.residual:
-            out = out + s[:, -1:]
+        if self.cfg.residual:  # a change from the last box carried rigidly by the endpoint
+            carried = past_s[:, -1:].expand(-1, length, -1).clone()
+            carried[..., :3] += next_pv[..., :3] - past_pv[:, -1:, :3]
+            out = out + n.norm('s', carried)
         return n.denorm('s', out)
 
 

@@ -1,0 +1,48 @@
+"""A figure like the paper's Fig. 8: observed vs predicted OBBs along one trajectory (x-z plane)."""
+
+import numpy as np
+
+from obb_fabric.obb import obb_corners_xz
+from obb_fabric_predictor.rollout import WINDOW
+
+
+def plot_rollouts(predictors: dict, dataset, path, split: str = 'test', segment: int = 0,
+                  every: int = 3) -> None:
+    """Write one panel per predictor of one segment's whole rollout [mm].
+
+    Each panel shows the observed fabric points and boxes (grey) and the predicted boxes
+    (colour, early to late).
+    `predictors` maps a name to a Predictor; every `every`-th frame is drawn.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    seg = dataset.segments(split)[segment]
+    future = seg[WINDOW:]
+    fig, axes = plt.subplots(1, len(predictors), figsize=(4.2 * len(predictors), 4.6),
+                             sharex=True, sharey=True, squeeze=False)
+    colours = plt.cm.viridis(np.linspace(0.1, 0.9, len(future)))
+    for ax, (name, predictor) in zip(axes[0], predictors.items(), strict=True):
+        predicted = predictor.rollout(dataset.state[seg[:WINDOW]], dataset.pv[seg[:WINDOW]],
+                                      dataset.pv[future][None])[0]
+        for k in range(0, len(future), every):
+            row = future[k]
+            pts = dataset.points[row]
+            pts = pts[np.isfinite(pts).all(axis=1)]
+            ax.scatter(1000 * pts[:, 0], 1000 * pts[:, 2], s=1, color='0.75')
+            for box, style in ((dataset.state[row], dict(color='0.3', lw=0.8, ls='--')),
+                               (predicted[k], dict(color=colours[k], lw=1.4))):
+                corners = 1000 * np.vstack([obb_corners_xz(box), obb_corners_xz(box)[:1]])
+                ax.plot(corners[:, 0], corners[:, 1], **style)
+        ax.plot(1000 * dataset.pv[seg, 0], 1000 * dataset.pv[seg, 2], 'k-', lw=0.8)
+        ax.set_title(name)
+        ax.set_xlabel('x [mm]')
+        ax.set_aspect('equal')
+        ax.invert_xaxis()  # the transport runs towards -x: left to right on the page
+    axes[0, 0].set_ylabel('z [mm]')
+    fig.suptitle(f'{dataset.traj_name[dataset.traj[seg[0]]]}: observed (grey, dashed) vs '
+                 'predicted (colour: early -> late)', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
