@@ -120,10 +120,14 @@ class DensoBridgeNode(Node):
         every = max(1, self.params.feedback_every)
         cycle = self.params.cycle_period
 
-        def on_cycle(k, commanded, _reported, _stamp):
-            if k % every == 0:
-                feedback.time_from_start = k * cycle
-                feedback.poses_sent = k + 1
+        sent = 0  # counts braking poses too (their index restarts)
+
+        def on_cycle(_k, commanded, _reported, _stamp):
+            nonlocal sent
+            sent += 1
+            if sent % every == 1 or every == 1:
+                feedback.time_from_start = (sent - 1) * cycle
+                feedback.poses_sent = sent
                 feedback.commanded.x, feedback.commanded.y, feedback.commanded.z = map(
                     float, commanded)
                 goal_handle.publish_feedback(feedback)
@@ -162,7 +166,7 @@ class DensoBridgeNode(Node):
             result = self._stream(msg, dry_run, should_cancel, on_cycle)
             self._last = result
             self._state = 'idle'
-            if not result.success and not result.reason.startswith(('rejected', 'cancelled')):
+            if result.faulted:
                 self._fault = result.reason
                 self._state = 'fault'
                 self._close_session()

@@ -205,7 +205,8 @@ class StreamResult:
     """What a streamed trajectory did.
 
     success: the whole stream was sent and the robot stopped at its goal; reason: why it
-    ended; controller_error: GetCurErrorInfo text after a fault; sent (n, 3) [m]: commanded
+    ended; faulted: a fault stopped the stream (not a rejection or a cancel);
+    controller_error: GetCurErrorInfo text after a fault; sent (n, 3) [m]: commanded
     positions; received (n, 7): P poses the controller reported; reply_times (n,) [s,
     monotonic]: when each reply was received; send_times (n,) [s, monotonic]: when each
     accepted pose went out (encoded); controller_times (n,) [s]: the replies' timestamps.
@@ -213,6 +214,7 @@ class StreamResult:
 
     success: bool
     reason: str
+    faulted: bool = False
     controller_error: str = ''
     planned: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     sent: list = field(default_factory=list)
@@ -257,7 +259,8 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
     cfg = session.config
     try:
         start = session.current_pose()
-    except (bp.BcapError, bp.ProtocolError) as exc:
+        orient = orientation(start)
+    except (bp.BcapError, bp.ProtocolError, ValueError) as exc:
         return StreamResult(False, f'cannot read the robot position: {_describe(exc)}')
     try:
         planned = plan_stream(traj, position_m(start), limits, cfg.cycle_s, cfg.settle_cycles)
@@ -270,13 +273,14 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
     fault = None
     try:
         session.enter_slave_mode()
-        fault = _stream(session, planned, orientation(start), limits, result,
+        fault = _stream(session, planned, orient, limits, result,
                         should_cancel or (lambda: False), on_cycle)
     except Exception as exc:  # any failure: stop, whatever it was
         fault = exc
     finally:
         result.leave_errors = session.leave_slave_mode()
     if fault is not None:
+        result.faulted = True
         result.reason = _describe(fault)
         result.controller_error = session.error_info()
         LOG.error('streaming stopped after %d poses: %s; controller: %s',
@@ -302,7 +306,7 @@ def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
             full_in_row += 1
             if full_in_row > cfg.max_buf_full_retries:
                 return exc
-            continue  # the pose was not taken: send it again next cycle
+            continue  # the pose was not taken: send it again
         full_in_row = 0
         result.sent.append(stream[k])
         result.received.append(reported)

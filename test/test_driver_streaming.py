@@ -67,7 +67,8 @@ def test_streamed_poses_are_the_plan(fake, protocol):
 def test_a_trajectory_outside_the_workspace_is_rejected_before_the_first_pose(fake):
     start = fake.commanded_endpoint()
     result = stream(fake, goal=start + [0, 0, 0.4])
-    assert not result.success and 'outside the workspace' in result.reason
+    assert not result.success and not result.faulted
+    assert 'outside the workspace' in result.reason
     assert fake.moves == 0 and not fake.arm_taken and fake.pose_log()[0].size == 0
 
 
@@ -80,7 +81,7 @@ def test_dry_run_validates_and_sends_nothing(fake):
 def test_controller_killed_mid_stream(fake):
     fake.inject('kill', after_moves=40)
     result = stream(fake)
-    assert not result.success and 'link to the controller lost' in result.reason
+    assert result.faulted and 'link to the controller lost' in result.reason
     assert result.poses_sent == 40
     assert any('link lost' in e for e in result.leave_errors)
     assert_stopped(fake)
@@ -108,7 +109,7 @@ def test_garbage_instead_of_a_reply_is_a_timeout(fake):
 def test_an_error_reply_to_slvmove(fake):
     fake.inject('error', after_moves=25, hresult=0x83204071)
     result = stream(fake)
-    assert not result.success and '0x83204071' in result.reason
+    assert result.faulted and not result.success and '0x83204071' in result.reason
     assert result.controller_error.startswith('0x83204071')
     assert fake.moves == 26 and result.poses_sent == 25
     assert not fake.arm_taken
@@ -145,7 +146,8 @@ def test_cancel_stops_along_the_path_within_the_deceleration_limit(fake):
         cancel_at -= 1
 
     result = stream(fake, should_cancel=lambda: cancel_at <= 0, on_cycle=on_cycle)
-    assert not result.success and result.reason.startswith('cancelled')
+    assert not result.success and not result.faulted
+    assert result.reason.startswith('cancelled')
     _, poses = fake.pose_log()
     assert 60 < len(poses) < len(result.planned)
     velocity = np.diff(poses[:, :3] / 1000, axis=0) / 0.008
