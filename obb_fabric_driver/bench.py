@@ -56,6 +56,8 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str,
     finally:
         process.terminate()
         process.wait(timeout=5)
+    if result.poses_sent < 2:
+        raise RuntimeError(f'{pacing}: {result.reason}')
     periods = result.periods()
     turnarounds = result.turnarounds()
     # The fake's timestamps count real cycles: a gap of n between two poses = n - 1 missed.
@@ -88,8 +90,12 @@ def run_bench(args) -> int:
     realtime = args.realtime and make_realtime()
     if args.realtime and not realtime:
         print('SCHED_FIFO not permitted: measuring with normal priority')
-    rows = [measure('deadline', args.seconds, cycle_s, args.transport, realtime),
-            measure('sleep', args.baseline_seconds, cycle_s, args.transport, realtime)]
+    try:
+        rows = [measure('deadline', args.seconds, cycle_s, args.transport, realtime),
+                measure('sleep', args.baseline_seconds, cycle_s, args.transport, realtime)]
+    except RuntimeError as exc:
+        print(f'bench driver failed: {exc}')
+        return 1
     print(f'bench driver: synchronous slave mode over {args.transport} loopback, '
           f'{cycle_s * 1e3:g} ms cycle, fake_rc8 in its own process'
           f'{", both SCHED_FIFO" if realtime else ", normal priority"}; '

@@ -19,7 +19,8 @@ def register(subparsers, bench) -> None:
     fake.set_defaults(func=_fake_rc8)
     driver = bench.add_parser('driver', help='8 ms slave-mode streaming to fake_rc8: cycle '
                               'period p50/p99/max and missed cycles vs. a sleep-paced baseline')
-    driver.add_argument('--seconds', type=float, default=10.0, help='streaming time [s]')
+    driver.add_argument('--seconds', type=float, default=10.0,
+                        help='streaming time [s] (1 s at least: the path is 0.8 m long)')
     driver.add_argument('--baseline-seconds', type=float, default=10.0,
                         help='streaming time of the baseline [s]')
     driver.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
