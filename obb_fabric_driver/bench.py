@@ -6,6 +6,8 @@ lock with the bridge) and paces its control cycle either on absolute deadlines (
 streams the same out-and-back trajectory to each in synchronous slave mode; the cycle period is
 measured where the bridge sees it (between slvMove replies) and the missed cycles from the
 controller's own timestamps (a gap of n cycles between two accepted poses = n - 1 missed).
+A deadline-paced cycle that fires late is followed by a short one (it keeps the grid), so its
+|period - cycle| counts each delay twice; the period's p1 shows those short cycles.
 """
 
 import os
@@ -65,7 +67,8 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str,
     return {
         'pacing': pacing, 'success': result.success, 'reason': result.reason,
         'poses': result.poses_sent, 'wall_s': wall,
-        'p50': np.percentile(periods, 50), 'p99': np.percentile(periods, 99),
+        'p1': np.percentile(periods, 1), 'p50': np.percentile(periods, 50),
+        'p99': np.percentile(periods, 99),
         'max': periods.max(), 'jitter_p99': np.percentile(np.abs(periods - cycle_s), 99),
         'turn_p99': np.percentile(turnarounds, 99), 'turn_max': turnarounds.max(),
         'late': int(np.sum(periods > 1.5 * cycle_s)),
@@ -77,7 +80,8 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str,
 def report(row: dict, cycle_s: float) -> str:
     """One line of the benchmark table [ms]."""
     return (f"{row['pacing']:>9}  poses {row['poses']:5d} in {row['wall_s']:6.2f} s  "
-            f"period p50 {row['p50'] * 1e3:6.3f}  p99 {row['p99'] * 1e3:6.3f}  "
+            f"period p1 {row['p1'] * 1e3:6.3f}  p50 {row['p50'] * 1e3:6.3f}  "
+            f"p99 {row['p99'] * 1e3:6.3f}  "
             f"max {row['max'] * 1e3:7.3f} ms  |period-{cycle_s * 1e3:g}| p99 "
             f"{row['jitter_p99'] * 1e3:6.3f} ms  late (>1.5 cycles) {row['late']:4d}  "
             f"missed cycles {row['missed']:4d}  bridge turnaround p99 "
