@@ -38,7 +38,7 @@ fabric_perception:
     # margin of the extraction region beyond the fabric envelope [m]
     region_margin: 0.03
     # margin removed around the clamp tool box [m]
-    clamp_margin: 0.006
+    clamp_margin: 0.003
     # margin removed around each detected obstacle box [m]
     obstacle_margin: 0.004
     # fewest fabric points for an OBB at all
@@ -51,3 +51,9 @@ fabric_perception:
     partial_width_fraction: 0.8
     # an OBB corner projecting closer than this to the image border: partial [px]
     border_margin_px: 2.0
+    # near end of the camera working range along its optical axis [m]
+    min_range: 0.5
+    # far end of the camera working range along its optical axis [m]
+    max_range: 1.45
+    # fabric points this close to either end of the working range: partial [m]
+    range_margin: 0.01

@@ -5,6 +5,7 @@ obstacle of Table III, the floor and a back wall in view: synthetic (RaycastingS
 varied swing and bow at varied endpoint positions) or the clouds of a recorded bag.
 """
 
+import os
 import time
 
 import numpy as np
@@ -31,33 +32,32 @@ def synthetic_frames(count: int, seed: int = 0) -> list:
 
 
 def recorded_frames(path, count: int) -> list:
-    """Return up to `count` usable frames of a recorded bag, as synthetic_frames does."""
+    """Return `count` usable frames spread over a recorded bag, as synthetic_frames does."""
     from obb_fabric_perception.offline import bag_frames, bag_obstacles
     boxes = [(o.min_corner(), o.max_corner()) for o in bag_obstacles(path)]
-    frames = []
-    for frame in bag_frames(path):
-        if frame.error is None and frame.endpoint is not None:
-            frames.append((np.array(frame.points), frame.pose, frame.endpoint, boxes))
-        if len(frames) >= count:
-            break
-    return frames
+    usable = [(frame.points, frame.pose, frame.endpoint, boxes) for frame in bag_frames(path)
+              if frame.error is None and frame.endpoint is not None]
+    picks = np.unique(np.linspace(0, len(usable) - 1, count).round().astype(int))
+    return [usable[i] for i in picks] if usable else []
 
 
 def _time(function, frames, repeats: int):
-    times, results = [], []
+    """Return wall and process CPU times [s] per call, and the first pass's results."""
+    times, cpu, results = [], [], []
     for _ in range(repeats):
         for cloud, pose, endpoint, boxes in frames:
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             results.append(function(cloud, pose, endpoint, FabricObbParams(), boxes))
             times.append(time.perf_counter() - start)
-    return np.array(times), results[:len(frames)]
+            cpu.append(time.process_time() - start_cpu)
+    return np.array(times), np.array(cpu), results[:len(frames)]
 
 
 def run_benchmark(frames: list, naive_frames: int, repeats: int = 5) -> dict:
     """Time both pipelines on `frames` (the naive one on the first `naive_frames`) [ms, mm]."""
     fabric_obb(*frames[0][:3], FabricObbParams(), frames[0][3])      # warm the imports
-    fast_times, fast = _time(fabric_obb, frames, repeats)
-    naive_times, naive = _time(fabric_obb_naive, frames[:naive_frames], 1)
+    fast_times, fast_cpu, fast = _time(fabric_obb, frames, repeats)
+    naive_times, naive_cpu, naive = _time(fabric_obb_naive, frames[:naive_frames], 1)
     center, size, theta = [], [], []
     for a, b in zip(fast, naive, strict=False):
         if a.state is None or b.state is None:
@@ -71,6 +71,11 @@ def run_benchmark(frames: list, naive_frames: int, repeats: int = 5) -> dict:
         'fast_p95_ms': 1e3 * float(np.percentile(fast_times, 95)),
         'naive_median_ms': 1e3 * float(np.median(naive_times)),
         'naive_p95_ms': 1e3 * float(np.percentile(naive_times, 95)),
+        # Process CPU time (all threads): what a machine shared with other work inflates less.
+        'fast_cpu_median_ms': 1e3 * float(np.median(fast_cpu)),
+        'naive_cpu_median_ms': 1e3 * float(np.median(naive_cpu)),
+        'load_average': os.getloadavg()[0],
+        'cpus': os.cpu_count(),
         'compared': len(center),
         'max_center_diff_mm': float(max(center, default=np.nan)),
         'max_size_diff_mm': float(max(size, default=np.nan)),

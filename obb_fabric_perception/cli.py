@@ -12,11 +12,12 @@ def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
     perceive = subparsers.add_parser(
         'perceive', help='fabric OBB of every camera frame of a bag (paper III-A)')
-    perceive.add_argument('bag', help='MCAP bag with /camera/points and /robot/endpoint')
+    perceive.add_argument('bags', nargs='+', metavar='BAG',
+                          help='MCAP bag(s) with /camera/points and /robot/endpoint')
     perceive.add_argument('--json', action='store_true', help='one JSON object per frame')
     perceive.add_argument('--truth', action='store_true',
                           help="compare with the twin's /sim/fabric_obb and /sim/obstacles "
-                          'and print the accuracy summary')
+                          'and print the accuracy summary over all the bags')
     perceive.add_argument('--obstacles', choices=('detect', 'truth', 'none'), default='detect',
                           help='obstacle boxes cut out of the fabric region: detected in the '
                           "first frames (as the running graph does), the bag's truth, or none")
@@ -47,27 +48,39 @@ def _obstacle_text(o) -> str:
 
 def _perceive(args) -> int:
     from obb_fabric_perception import offline
-    truth_obstacles = offline.bag_truth_obstacles(args.bag) if (
-        args.truth or args.obstacles == 'truth') else []
-    cut = {'detect': lambda: offline.bag_obstacles(args.bag), 'truth': lambda: truth_obstacles,
-           'none': list}[args.obstacles]()
-    frames = offline.perceive_bag(args.bag, obstacles=cut)
-    for frame in frames:
-        if args.json:
-            print(json.dumps(frame.as_dict()))
-        elif frame.state is None:
-            print(f'{frame.stamp:.3f}  no OBB: {frame.reason}')
-        else:
-            c, s, t = 1e3 * frame.state[:3], 1e3 * frame.state[3:6], frame.state[6]
-            print(f'{frame.stamp:.3f}  center ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) mm  size '
-                  f'({s[0]:.1f}, {s[1]:.1f}, {s[2]:.1f}) mm  theta {t:.4f} rad  '
-                  f'{frame.point_count} points{"  partial" if frame.partial else ""}')
+    all_frames, obstacle_rows = [], []
+    for bag in args.bags:
+        truth = offline.bag_truth_obstacles(bag) if (args.truth or args.obstacles == 'truth') \
+            else []
+        cut = {'detect': lambda b=bag: offline.bag_obstacles(b), 'truth': lambda t=truth: t,
+               'none': list}[args.obstacles]()
+        frames = offline.perceive_bag(bag, obstacles=cut)
+        all_frames += frames
+        if args.truth:
+            obstacle_rows += [dict(row, bag=bag) if row else {'bag': bag, 'missed': True}
+                              for row in offline.obstacle_accuracy(cut, truth)]
+        for frame in frames:
+            _print_frame(frame, bag if len(args.bags) > 1 else None, args.json)
     if args.truth:
-        summary = {'obb': offline.obb_accuracy(frames),
-                   'obstacles': offline.obstacle_accuracy(cut, truth_obstacles)}
+        summary = {'bags': len(args.bags), 'obb': offline.obb_accuracy(all_frames),
+                   'obstacles': obstacle_rows}
         print(json.dumps({'accuracy': summary}) if args.json
               else 'accuracy: ' + json.dumps(summary, indent=2))
     return 0
+
+
+def _print_frame(frame, bag, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(dict(frame.as_dict(), **({'bag': bag} if bag else {}))))
+        return
+    prefix = f'{bag}  ' if bag else ''
+    if frame.state is None:
+        print(f'{prefix}{frame.stamp:.3f}  no OBB: {frame.reason}')
+        return
+    c, s, t = 1e3 * frame.state[:3], 1e3 * frame.state[3:6], frame.state[6]
+    print(f'{prefix}{frame.stamp:.3f}  center ({c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}) mm  size '
+          f'({s[0]:.1f}, {s[1]:.1f}, {s[2]:.1f}) mm  theta {t:.4f} rad  '
+          f'{frame.point_count} points{"  partial" if frame.partial else ""}')
 
 
 def _obstacles(args) -> int:
@@ -99,6 +112,9 @@ def _bench(args) -> int:
           f'{summary["fast_p95_ms"]:8.1f} ms  ({summary["fast_runs"]} runs)')
     print(f'  paper order       median {summary["naive_median_ms"]:8.1f} ms  p95 '
           f'{summary["naive_p95_ms"]:8.1f} ms  ({summary["naive_runs"]} runs)')
+    print(f'  CPU time median: cropped {summary["fast_cpu_median_ms"]:.1f} ms, paper order '
+          f'{summary["naive_cpu_median_ms"]:.1f} ms; load average {summary["load_average"]:.1f} '
+          f'on {summary["cpus"]} CPUs')
     print(f'  ratio {summary["ratio"]:.0f}x; largest OBB difference over '
           f'{summary["compared"]} frames: center {summary["max_center_diff_mm"]:.4f} mm, size '
           f'{summary["max_size_diff_mm"]:.4f} mm, theta {summary["max_theta_diff_deg"]:.5f} deg')

@@ -39,8 +39,12 @@ def voxel_grid_planar(planar: np.ndarray, voxel_size: float) -> np.ndarray:
     planar = np.ascontiguousarray(planar, dtype=np.float64)
     if planar.shape[1] == 0:
         return np.empty((0, 3))
-    cells = [np.floor((planar[i] - VOXEL_ANCHOR[i]) / voxel_size).astype(np.int64)
-             for i in range(3)]
+    cells = []
+    for i in range(3):
+        # Open3D's double arithmetic, in place: floor((p - anchor) / size).
+        scaled = planar[i] - VOXEL_ANCHOR[i]
+        scaled /= voxel_size
+        cells.append(np.floor(scaled, out=scaled).astype(np.int64))
     low = [c.min() for c in cells]
     dims = [int(c.max()) - lo + 1 for c, lo in zip(cells, low, strict=True)]
     size = dims[0] * dims[1] * dims[2]

@@ -60,7 +60,7 @@ class FabricObbParams:
     clamp_offset: tuple = tuple(CLAMP_TOOL_OFFSET)
     clamp_size: tuple = tuple(CLAMP_TOOL_SIZE)
     #: Margin removed around the clamp tool box (its surface noise and edge pixels).
-    clamp_margin: float = 0.006
+    clamp_margin: float = 0.003
     #: Margin removed around each known obstacle box (points of the obstacle, not the fabric).
     obstacle_margin: float = 0.004
     #: Fewest fabric points for an OBB at all; below `partial_min_points` it is partial.
@@ -72,6 +72,11 @@ class FabricObbParams:
     partial_width_fraction: float = 0.8
     #: Partial when an OBB corner projects closer than this to the image border [px].
     border_margin_px: float = 2.0
+    #: The camera's working range along its optical axis (a MotionCam-3D M+'s): partial when
+    #: fabric points come within `range_margin` of either end (the rest is out of range).
+    min_range: float = 0.5
+    max_range: float = 1.45
+    range_margin: float = 0.01
 
     def crop_dilation(self) -> float:
         """Return how far the crop must reach beyond the extraction region for equality [m].
@@ -116,7 +121,12 @@ def extraction_region(endpoint, params: FabricObbParams) -> tuple[np.ndarray, np
 
 
 def _in_box(points: np.ndarray, lower, upper) -> np.ndarray:
-    return np.all((points >= lower) & (points <= upper), axis=1)
+    # Column by column: a reduction along the rows of an (N, 3) array is several times slower.
+    mask = (points[:, 0] >= lower[0]) & (points[:, 0] <= upper[0])
+    for i in (1, 2):
+        mask &= points[:, i] >= lower[i]
+        mask &= points[:, i] <= upper[i]
+    return mask
 
 
 def _crop_mask(planar: np.ndarray, pose: np.ndarray, lower, upper) -> np.ndarray:
@@ -196,10 +206,16 @@ def _finish(fabric: np.ndarray, params: FabricObbParams, camera_pose, pinhole) -
         reasons.append(f'longest extent {longest:.3f} m is short of the fabric height')
     if second < params.partial_width_fraction * params.fabric_width:
         reasons.append(f'second extent {second:.3f} m is short of the fabric width')
+    to_camera = np.linalg.inv(camera_pose)
     if pinhole is not None:
-        corners = transform_points(np.linalg.inv(camera_pose), obb_corners_3d(state))
-        if not pinhole.inside(corners, params.border_margin_px):
+        if not pinhole.inside(transform_points(to_camera, obb_corners_3d(state)),
+                              params.border_margin_px):
             reasons.append('the box leaves the image')
+    depth = transform_points(to_camera, fabric)[:, 2]
+    if depth.max() > params.max_range - params.range_margin:
+        reasons.append(f'fabric reaches the far end of the working range ({depth.max():.3f} m)')
+    if depth.min() < params.min_range + params.range_margin:
+        reasons.append(f'fabric reaches the near end of the working range ({depth.min():.3f} m)')
     return FabricObbResult(state, count, bool(reasons), tuple(reasons), points=fabric)
 
 

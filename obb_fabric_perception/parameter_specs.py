@@ -45,6 +45,9 @@ FABRIC_DESCRIPTIONS = {
                               'partial [1]',
     'border_margin_px': 'an OBB corner projecting closer than this to the image border: '
                         'partial [px]',
+    'min_range': 'near end of the camera working range along its optical axis [m]',
+    'max_range': 'far end of the camera working range along its optical axis [m]',
+    'range_margin': 'fabric points this close to either end of the working range: partial [m]',
 }
 
 OBSTACLE_DESCRIPTIONS = {

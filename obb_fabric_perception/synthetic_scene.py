@@ -28,9 +28,10 @@ FRAME_WIDTH, FRAME_HEIGHT = 1120, 800
 #: Horizontal field of view of the synthetic camera [rad] (the twin's camera model's; square
 #: pixels, so the vertical one follows from the aspect).
 HORIZONTAL_FOV = np.radians(56.0)
-#: Floor height and back-wall position of the synthetic cell [m, base_link].
+#: Floor height of the synthetic cell [m, base_link], and the distance in x from the camera to
+#: a back wall across the cell (on the side the camera looks to) [m].
 FLOOR_Z = PAPER_CASES[0].z_floor
-WALL_X = 1.30
+WALL_DISTANCE_X = 2.4
 
 
 @dataclass(frozen=True)
@@ -109,13 +110,14 @@ class SyntheticCamera:
                                 _grid_triangles(*grid.shape[:2]))
         clamp_center = np.asarray(sheet.endpoint if sheet else START) + CLAMP_TOOL_OFFSET
         clamp_half = 0.5 * CLAMP_TOOL_SIZE
+        pose = np.asarray(self.pose)
+        wall_x = pose[0, 3] + np.sign(pose[0, 2]) * WALL_DISTANCE_X
         for lower, upper in [(clamp_center - clamp_half, clamp_center + clamp_half),
                              ((-3.0, -3.0, FLOOR_Z - 0.01), (3.0, 3.0, FLOOR_Z)),
-                             ((WALL_X, -3.0, -3.0), (WALL_X + 0.01, 3.0, 1.0))]:
+                             ((wall_x - 0.005, -3.0, -3.0), (wall_x + 0.005, 3.0, 1.0))]:
             scene.add_triangles(_box_mesh(lower, upper))
         if obstacle is not None:
             scene.add_triangles(_box_mesh(*obstacle))
-        pose = np.asarray(self.pose)
         f = self.focal()
         v, u = np.mgrid[0:self.height, 0:self.width].astype(np.float32)
         rays_camera = np.stack([(u - 0.5 * (self.width - 1)) / f,

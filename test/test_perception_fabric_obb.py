@@ -107,7 +107,8 @@ def test_known_sheet_gives_its_obb(tilt_deg, bow):
 
 def test_noise_and_dropouts_keep_the_obb():
     sheet = SheetPose(tilt=np.radians(15.0))
-    noisy = SyntheticCamera(width=560, height=400, noise=0.0015)
+    # The worst structured-light noise of the cell (0.5 mm), 5 % dropouts, flying pixels.
+    noisy = SyntheticCamera(width=560, height=400, noise=0.0005)
     cloud = noisy.render(sheet, seed=5)
     drop = np.random.default_rng(5).random(cloud.shape[:2]) < 0.05
     cloud[drop] = np.nan
@@ -155,6 +156,18 @@ def test_fabric_leaving_the_image_is_partial():
     assert result.state is not None and result.partial
     assert 'the box leaves the image' in result.partial_reasons
     assert not fabric_obb(cloud, POSE, START, PARAMS).partial
+
+
+def test_fabric_beyond_the_working_range_is_partial():
+    sheet = SheetPose()
+    cloud = CAMERA.render(sheet)
+    depth_middle = np.nanmedian(cloud[..., 2][fabric_mask(
+        transform_points(POSE, cloud.reshape(-1, 3)), START, PARAMS).reshape(cloud.shape[:2])])
+    cloud[cloud[..., 2] > depth_middle] = np.nan           # what a working range would do
+    params = FabricObbParams(max_range=float(depth_middle))
+    result = fabric_obb(cloud, POSE, START, params)
+    assert result.partial
+    assert any('far end of the working range' in r for r in result.partial_reasons)
 
 
 def test_occluded_lower_part_is_partial():
