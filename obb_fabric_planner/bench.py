@@ -3,13 +3,17 @@
 A whole plan = sampling the candidates, predicting the fabric along all of them, the Shapely
 clearance and the selection (planner.plan_transport), for the paper's 25 candidates and for a
 grid ten times finer per axis (41 x 41 = 1681), against Fig. 10's obstacle. Times are wall-clock
-medians [s] in this process (whatever cores it is given).
+medians [s] in this process (whatever cores it is given). The per-candidate loop over the fine
+grid is timed on an evenly spaced sample of `LOOP_SAMPLE` candidates and scaled to all of them
+(each candidate costs the same), so that a learned model's loop does not take minutes.
 """
 
 import os
 import statistics
 import sys
 import time
+
+import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, SEARCH_DX, SEARCH_DZ, START
 from obb_fabric_planner.candidates import grid_candidates
@@ -18,21 +22,26 @@ from obb_fabric_planner.planner import PlannerSettings, plan_transport
 
 #: Target latency of a 25-candidate plan on 2 cores [s] (issue 6).
 TARGET_25 = 0.050
+#: Candidates the per-candidate loop is timed on when a grid is larger [count].
+LOOP_SAMPLE = 50
 
 
-def _median_time(function, repeats: int) -> float:
-    """Return the median wall time [s] of `repeats` calls after one warm-up call."""
-    function()
+def _median_time(function, repeats: int) -> tuple:
+    """Return the median wall time [s] of `repeats` calls after a warm-up, and the last result."""
+    result = function()
     samples = []
     for _ in range(repeats):
         begin = time.perf_counter()
-        function()
+        result = function()
         samples.append(time.perf_counter() - begin)
-    return statistics.median(samples)
+    return statistics.median(samples), result
 
 
-def bench_planner(predictor, repeats: int = 5) -> list:
-    """Return one dict per grid: candidates, batched and loop medians [s], their ratio."""
+def bench_planner(predictor, repeats: int = 5, report=None) -> list:
+    """Return one dict per grid: candidates, batched and loop medians [s], their ratio.
+
+    report(row): called as soon as a grid's row is measured.
+    """
     case = next(c for c in PAPER_CASES if c.name == 'fig10')
     obstacles = [BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor)]
     rows = []
@@ -43,24 +52,39 @@ def bench_planner(predictor, repeats: int = 5) -> list:
             return plan_transport(predictor, START, GOAL, controls, obstacles,
                                   settings=PlannerSettings(batch_size=batch_size))
 
-        batched = _median_time(lambda: run(0), repeats)
-        loop = _median_time(lambda: run(1), repeats if refine == 1 else 1)
-        plan = run(0)
+        # The fine grid is timed once: with a learned model one plan takes seconds.
+        times = repeats if refine == 1 else 1
+        batched, plan = _median_time(lambda run=run: run(0), times)
+        sample = controls[np.linspace(0, len(controls) - 1, min(LOOP_SAMPLE, len(controls)))
+                          .round().astype(int)]
+        loop, _ = _median_time(lambda run=run, sample=sample: run(1, sample), times)
+        loop *= len(controls) / len(sample)
         rows.append({'grid': name, 'candidates': len(controls), 'batched_s': batched,
-                     'loop_s': loop, 'speedup': loop / batched,
-                     'safe': int(plan.safe.sum()), 'success': plan.success})
+                     'loop_s': loop, 'loop_sampled': len(sample) < len(controls),
+                     'speedup': loop / batched, 'safe': int(plan.safe.sum()),
+                     'success': plan.success})
+        if report is not None:
+            report(rows[-1])
     return rows
 
 
-def print_bench(rows, model: str) -> None:
-    """Print the benchmark table and the 25-candidate target."""
+def print_header(model: str) -> None:
+    """Print the benchmark's set-up and table header."""
     print(f'planner latency, model {model}, {os.cpu_count()} CPUs visible, '
-          f'torch threads {_torch_threads()}')
+          f'torch threads {_torch_threads()}, load average {os.getloadavg()[0]:.1f}')
     print(f'{"grid":10s} {"cands":>6s} {"batched ms":>11s} {"loop ms":>10s} {"loop/batched":>13s}'
-          f' {"safe":>5s}')
-    for row in rows:
-        print(f'{row["grid"]:10s} {row["candidates"]:6d} {row["batched_s"] * 1e3:11.1f} '
-              f'{row["loop_s"] * 1e3:10.1f} {row["speedup"]:13.1f} {row["safe"]:5d}')
+          f' {"safe":>5s}', flush=True)
+
+
+def print_row(row) -> None:
+    """Print one grid's row (loop times marked ~ when scaled from a sample)."""
+    mark = '~' if row['loop_sampled'] else ' '
+    print(f'{row["grid"]:10s} {row["candidates"]:6d} {row["batched_s"] * 1e3:11.1f} '
+          f'{mark}{row["loop_s"] * 1e3:9.1f} {row["speedup"]:13.1f} {row["safe"]:5d}', flush=True)
+
+
+def print_verdict(rows) -> None:
+    """Print the 25-candidate latency against its target."""
     first = rows[0]['batched_s']
     verdict = 'meets' if first <= TARGET_25 else 'MISSES'
     print(f'25 candidates batched: {first * 1e3:.1f} ms, {verdict} the {TARGET_25 * 1e3:.0f} ms '

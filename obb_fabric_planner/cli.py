@@ -40,6 +40,8 @@ def register(subparsers, bench) -> None:
     planner.add_argument('--model', default='rigid', metavar='CKPT|rigid',
                          help='predictor (default rigid)')
     planner.add_argument('--repeats', type=int, default=5, help='timed runs per case')
+    planner.add_argument('--threads', type=int, default=2,
+                         help='torch CPU threads of a learned model (default 2)')
     planner.set_defaults(func=_bench)
 
 
@@ -138,8 +140,13 @@ def _print_summary(summary: dict) -> None:
 
 
 def _bench(args) -> int:
-    from obb_fabric_planner.bench import bench_planner, print_bench
+    import sys
+
+    from obb_fabric_planner.bench import bench_planner, print_header, print_row, print_verdict
     from obb_fabric_planner.predictor_source import load_model
     predictor, model = load_model(args.model)
-    print_bench(bench_planner(predictor, args.repeats), model)
+    if 'torch' in sys.modules:
+        sys.modules['torch'].set_num_threads(args.threads)
+    print_header(model)
+    print_verdict(bench_planner(predictor, args.repeats, report=print_row))
     return 0

@@ -2,15 +2,11 @@
 
 import json
 
-import numpy as np
+from test_planner_doubles import rigid_low_top
 
-from obb_fabric.cell_geometry import START
 from obb_fabric.cli import main
-from obb_fabric.obb import obb_corners_3d
-from obb_fabric_predictor.baselines import AT_REST
 
-#: An obstacle top 15 mm above the rigid fabric's lowest corner under the start [m].
-LOW_TOP = obb_corners_3d(AT_REST + np.r_[START, np.zeros(4)])[:, 2].min() + 0.015
+LOW_TOP = rigid_low_top()
 
 
 def run_json(capsys, *args):
@@ -19,7 +15,7 @@ def run_json(capsys, *args):
 
 
 def test_plan_json_reports_the_chosen_and_the_naive_path(capsys):
-    code, out = run_json(capsys, '--obstacle', f'0.1746,0.3821,{LOW_TOP}')
+    code, out = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}')
     assert code == 0 and out['success']
     assert out['candidates_total'] == 25 and len(out['candidates']) == 25
     chosen = out['candidates'][out['chosen']['index']]
@@ -39,7 +35,7 @@ def test_impossible_obstacle_exits_1_with_the_closest(capsys):
 
 def test_text_table_and_plot(capsys, tmp_path):
     figure = tmp_path / 'plan.png'
-    code = main(['plan', '--model', 'rigid', '--obstacle', f'0.1746,0.3821,{LOW_TOP}',
+    code = main(['plan', '--model', 'rigid', '--obstacle', f'0.0,0.2,{LOW_TOP}',
                  '--dx', '0.05', '--plot', str(figure)])
     text = capsys.readouterr().out
     assert code == 0

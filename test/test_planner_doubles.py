@@ -56,3 +56,14 @@ class SwingPredictor:
         out[..., 2] = attach[..., 2] - half * np.cos(tilt)
         out[..., 6] = np.pi / 2 + tilt
         return out
+
+
+def rigid_low_top(depth=0.015):
+    """Return an obstacle top [m] `depth` above the rigid at-rest fabric's lowest corner at p_s.
+
+    With the obstacle at x 0.0 .. 0.2 m the straight path collides and about half of the 25
+    candidates clear d*_min, whatever the twin's attach offset and at-rest box.
+    """
+    from obb_fabric.cell_geometry import START
+    from obb_fabric.obb import obb_corners_3d
+    return float(obb_corners_3d(AT_REST + np.r_[START, np.zeros(4)])[:, 2].min() + depth)

@@ -6,8 +6,8 @@ import sys
 import threading
 import time
 
-import numpy as np
 import pytest
+from test_planner_doubles import rigid_low_top
 
 os.environ['ROS_DOMAIN_ID'] = '91'
 
@@ -19,14 +19,9 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from obb_fabric.cell_geometry import START  # noqa: E402
-from obb_fabric.obb import obb_corners_3d  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS  # noqa: E402
-from obb_fabric_predictor.baselines import AT_REST  # noqa: E402
 
-#: An obstacle (Table III case 1's footprint) whose top is 15 mm above the lowest corner of the
-#: rigid baseline's fabric under the start: the straight path collides, lifted paths clear.
-LOW_TOP = obb_corners_3d(AT_REST + np.r_[START, np.zeros(4)])[:, 2].min() + 0.015
+LOW_TOP = rigid_low_top()
 
 
 def obstacle(x_min, x_max, z_max):
@@ -118,7 +113,7 @@ def test_impossible_obstacle_fails_and_publishes_no_plan(client):
 
 
 def test_plan_with_obstacles_from_the_topic(client):
-    client.obstacles.publish(ObstacleArray(obstacles=[obstacle(0.1746, 0.3821, LOW_TOP)]))
+    client.obstacles.publish(ObstacleArray(obstacles=[obstacle(0.0, 0.2, LOW_TOP)]))
     time.sleep(0.5)
     result, _ = client.plan(PlanTransport.Goal())
     assert result.success, result.message
@@ -126,6 +121,7 @@ def test_plan_with_obstacles_from_the_topic(client):
     assert plan.predicted_min_distance > plan.clearance_threshold == pytest.approx(0.0156)
     assert plan.start.x == pytest.approx(0.35) and plan.goal.x == pytest.approx(-0.25)
     assert 0.6 < plan.path_length < 0.66
+    assert 0 < result.candidates_safe < 25
     assert len(plan.predicted.boxes) > 20
     assert wait_for(lambda: client.received['trajectory'] and client.received['path'])
     latched = client.received['trajectory'][-1]
@@ -136,7 +132,7 @@ def test_plan_with_obstacles_from_the_topic(client):
 
 
 def test_goal_threshold_overrides_the_default(client):
-    goal = PlanTransport.Goal(obstacles=[obstacle(0.1746, 0.3821, LOW_TOP)],
+    goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)],
                               clearance_threshold=0.5)
     result, _ = client.plan(goal)
     assert not result.success
@@ -173,7 +169,7 @@ def test_service_predictor_mode(client):
     try:
         action = ActionClient(client.node, PlanTransport, 'plan_by_service')
         assert action.wait_for_server(timeout_sec=60)
-        goal = PlanTransport.Goal(obstacles=[obstacle(0.1746, 0.3821, LOW_TOP)])
+        goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)])
         handle = wait(action.send_goal_async(goal), 30)
         result = wait(handle.get_result_async(), 60).result
         assert result.success, result.message
