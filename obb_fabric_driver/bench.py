@@ -64,12 +64,16 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str,
     turnarounds = result.turnarounds()
     # The fake's timestamps count real cycles: a gap of n between two poses = n - 1 missed.
     ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
+    # Phase: how far each reply lies from its point on the controller's ideal 8 ms grid.
+    phase = np.asarray(result.reply_times) - np.asarray(result.controller_times)
+    phase = np.abs(phase - np.median(phase))
     return {
         'pacing': pacing, 'success': result.success, 'reason': result.reason,
         'poses': result.poses_sent, 'wall_s': wall,
         'p1': np.percentile(periods, 1), 'p50': np.percentile(periods, 50),
         'p99': np.percentile(periods, 99),
         'max': periods.max(), 'jitter_p99': np.percentile(np.abs(periods - cycle_s), 99),
+        'phase_p99': np.percentile(phase, 99),
         'turn_p99': np.percentile(turnarounds, 99), 'turn_max': turnarounds.max(),
         'late': int(np.sum(periods > 1.5 * cycle_s)),
         'missed': int(np.sum(np.maximum(ticks - 1, 0))),
@@ -83,7 +87,8 @@ def report(row: dict, cycle_s: float) -> str:
             f"period p1 {row['p1'] * 1e3:6.3f}  p50 {row['p50'] * 1e3:6.3f}  "
             f"p99 {row['p99'] * 1e3:6.3f}  "
             f"max {row['max'] * 1e3:7.3f} ms  |period-{cycle_s * 1e3:g}| p99 "
-            f"{row['jitter_p99'] * 1e3:6.3f} ms  late (>1.5 cycles) {row['late']:4d}  "
+            f"{row['jitter_p99'] * 1e3:6.3f} ms  phase p99 {row['phase_p99'] * 1e3:6.3f} ms  "
+            f"late (>1.5 cycles) {row['late']:4d}  "
             f"missed cycles {row['missed']:4d}  bridge turnaround p99 "
             f"{row['turn_p99'] * 1e3:6.3f} max {row['turn_max'] * 1e3:6.3f} ms  {row['reason']}")
 
@@ -112,9 +117,16 @@ def run_bench(args) -> int:
               + (f' and {more} more events' if more > 0 else ''))
     ours, naive = rows
     drift = (naive['p50'] - cycle_s) / max(abs(ours['p50'] - cycle_s), 1e-6)
-    print(f"baseline / deadline: p99 jitter x{naive['jitter_p99'] / ours['jitter_p99']:.1f}, "
-          f"median period error x{drift:.1f}, missed cycles {naive['missed']} vs "
-          f"{ours['missed']}")
-    target = ours['jitter_p99'] <= 1e-3 and ours['missed'] == 0
-    print(f"target (p99 jitter <= 1 ms, no missed cycle): {'met' if target else 'NOT met'}")
+    print(f"baseline / deadline: |period-{cycle_s * 1e3:g}| p99 "
+          f"x{naive['jitter_p99'] / ours['jitter_p99']:.1f}, phase p99 "
+          f"x{naive['phase_p99'] / ours['phase_p99']:.1f}, median period error x{drift:.1f}, "
+          f"missed cycles {naive['missed']} vs {ours['missed']}")
+    over = ours['p99'] - cycle_s
+
+    def verdict(ok):
+        return 'met' if ok else 'not met'
+    print(f"target p99 jitter <= 1 ms: period p99 - {cycle_s * 1e3:g} ms = {over * 1e3:.3f} ms "
+          f"({verdict(over <= 1e-3)}), |period-{cycle_s * 1e3:g}| p99 = "
+          f"{ours['jitter_p99'] * 1e3:.3f} ms ({verdict(ours['jitter_p99'] <= 1e-3)}); "
+          f"no missed cycle: {verdict(ours['missed'] == 0)}")
     return 0 if ours['success'] and naive['success'] else 1

@@ -7,7 +7,8 @@ def test_bench_driver_prints_both_pacings_and_the_ratio(capsys):
     assert main(['bench', 'driver', '--seconds', '1.2', '--baseline-seconds', '1.2']) == 0
     out = capsys.readouterr().out
     assert 'deadline  poses   154' in out and 'sleep  poses   154' in out
-    assert 'baseline / deadline: p99 jitter x' in out and 'missed cycles' in out
+    assert 'baseline / deadline: |period-8| p99 x' in out and 'phase p99' in out
+    assert 'no missed cycle:' in out
 
 
 def test_bench_driver_reports_a_stream_it_could_not_run(capsys):
