@@ -23,6 +23,10 @@ class EndpointBuffer:
     def __len__(self) -> int:
         return len(self._times)
 
+    def newest(self) -> float | None:
+        """Return the stamp [s] of the newest state, or None when empty."""
+        return self._times[-1] if self._times else None
+
     def add(self, stamp: float, position, velocity=(0.0, 0.0, 0.0)) -> None:
         """Record the state at `stamp` [s]; an out-of-order state is inserted in place."""
         state = (np.asarray(position, float), np.asarray(velocity, float))

@@ -1,10 +1,13 @@
 """Node fabric_perception: /camera/points + /robot/endpoint -> /fabric/obb, /fabric/points.
 
 Thin wiring around `fabric_obb.fabric_obb`: each cloud is matched by its capture stamp to the
-endpoint position (interpolated from a short buffer), the OBB keeps the capture stamp, and a
-frame that cannot give an OBB gives a throttled warning instead. Obstacles latched on
+endpoint position (interpolated from a short buffer; a cloud that arrives before the endpoint
+state of its own time waits for it, at most `endpoint_wait`), the OBB keeps the capture stamp,
+and a frame that cannot give an OBB gives a throttled warning instead. Obstacles latched on
 /obstacles are cut out of the fabric's region.
 """
+
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -32,6 +35,8 @@ NODE_SPECS = {
     'endpoint_horizon': (2.0, 'how long endpoint states are kept to match clouds [s]'),
     'endpoint_tolerance': (0.1, 'largest gap between a capture stamp and the nearest endpoint '
                            'state when the stamp is not bracketed by two states [s]'),
+    'endpoint_wait': (0.05, 'longest a cloud waits for an endpoint state at or after its '
+                      'capture stamp, to interpolate rather than extrapolate (0: never) [s]'),
     'use_obstacles': (True, 'cut the boxes latched on /obstacles out of the fabric region'),
     'wait_for_obstacles': (False, 'publish no OBB before /obstacles has been received (an '
                            'obstacle beside the fabric would otherwise join it)'),
@@ -49,6 +54,8 @@ class FabricPerceptionNode(Node):
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
         self.obstacles = None
+        self.pending = None
+        self.pending_since = 0.0
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.obb_pub = self.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)
@@ -57,15 +64,30 @@ class FabricPerceptionNode(Node):
         self.create_subscription(PointCloud2, '/camera/points', self.on_cloud, SENSOR_QOS)
         if self.cfg.use_obstacles:
             self.create_subscription(ObstacleArray, '/obstacles', self.on_obstacles, LATCHED_QOS)
+        if self.cfg.endpoint_wait > 0.0:
+            self.create_timer(0.5 * self.cfg.endpoint_wait, self.on_wait_timer)
 
     def warn(self, text: str) -> None:
         """Log a warning, at most once per warn_period for the same call site."""
         self.get_logger().warning(text, throttle_duration_sec=self.cfg.warn_period)
 
     def on_endpoint(self, msg) -> None:
-        """Buffer one endpoint state."""
+        """Buffer one endpoint state; run the waiting cloud once its time is bracketed."""
         p, v = msg.position, msg.velocity
-        self.endpoints.add(stamp_seconds(msg.header.stamp), (p.x, p.y, p.z), (v.x, v.y, v.z))
+        stamp = stamp_seconds(msg.header.stamp)
+        self.endpoints.add(stamp, (p.x, p.y, p.z), (v.x, v.y, v.z))
+        if self.pending is not None and stamp >= stamp_seconds(self.pending.header.stamp):
+            self._run_pending()
+
+    def on_wait_timer(self) -> None:
+        """Run a waiting cloud whose endpoint state has not come within endpoint_wait."""
+        if self.pending is not None and \
+                time.monotonic() - self.pending_since >= self.cfg.endpoint_wait:
+            self._run_pending()
+
+    def _run_pending(self) -> None:
+        msg, self.pending = self.pending, None
+        self.process(msg)
 
     def on_obstacles(self, msg) -> None:
         """Keep the latest obstacle boxes [m, base_link]."""
@@ -74,6 +96,17 @@ class FabricPerceptionNode(Node):
                           for o in msg.obstacles]
 
     def on_cloud(self, msg) -> None:
+        """Process a cloud now, or hold it until the endpoint state of its time arrives."""
+        if self.pending is not None:
+            self._run_pending()
+        newest = self.endpoints.newest()
+        if self.cfg.endpoint_wait > 0.0 and newest is not None and \
+                newest < stamp_seconds(msg.header.stamp):
+            self.pending, self.pending_since = msg, time.monotonic()
+            return
+        self.process(msg)
+
+    def process(self, msg) -> None:
         """Compute and publish the fabric OBB of one cloud, or warn why not."""
         if not len(self.endpoints):
             self.warn('no endpoint state received yet on /robot/endpoint; cloud dropped')

@@ -21,13 +21,14 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, Obstacle, ObstacleArray  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 
-from obb_fabric.bag import BagWriter  # noqa: E402
+from obb_fabric.bag import BagReader, BagWriter  # noqa: E402
 from obb_fabric.bag_player_node import BagPlayerNode  # noqa: E402
 from obb_fabric.cell_geometry import PAPER_CASES, START  # noqa: E402
 from obb_fabric.cli import main as cli_main  # noqa: E402
 from obb_fabric.obb import obb_from_msg, obb_to_msg  # noqa: E402
+from obb_fabric.paths import bags_dir  # noqa: E402
 from obb_fabric.pointcloud import make_cloud  # noqa: E402
-from obb_fabric.qos import RELIABLE_QOS  # noqa: E402
+from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS  # noqa: E402
 from obb_fabric_perception import offline  # noqa: E402
 from obb_fabric_perception.fabric_obb import obb_from_points  # noqa: E402
 from obb_fabric_perception.fabric_perception_node import FabricPerceptionNode  # noqa: E402
@@ -116,10 +117,18 @@ def test_cli_perceive_and_obstacles_print_one_line_per_frame(bag, capsys):
     assert found['x_min'] == pytest.approx(CASE.x_min, abs=0.03)
 
 
-def test_bag_player_through_the_node_gives_the_expected_obb_stream(bag):
-    expected = {round(f.stamp, 4): f for f in offline.perceive_bag(bag)}
-    rclpy.init(args=['--ros-args', '-p', f'bag_player:bag_path:={bag}',
-                     '-p', 'bag_player:rate:=0.5', '-p', 'bag_player:topics:=' +
+def _shipped_bag():
+    bags = sorted(bags_dir().glob('*.mcap'), key=lambda p: p.stat().st_size)
+    return bags[0] if bags else None
+
+
+def _node_stream(path, rate: float, obstacles=None) -> list:
+    """Play `path` through bag_player -> fabric_perception over DDS; return the OBB messages.
+
+    `obstacles`, an ObstacleArray, is latched on /obstacles first (as obstacle_detector would).
+    """
+    rclpy.init(args=['--ros-args', '-p', f'bag_player:bag_path:={path}',
+                     '-p', f'bag_player:rate:={rate}', '-p', 'bag_player:topics:=' +
                      '["/camera/points", "/robot/endpoint"]'])
     executor = MultiThreadedExecutor(num_threads=3)
     perception = FabricPerceptionNode()
@@ -129,22 +138,49 @@ def test_bag_player_through_the_node_gives_the_expected_obb_stream(bag):
     executor.add_node(perception)
     executor.add_node(probe)
     threading.Thread(target=executor.spin, daemon=True).start()
+    if obstacles is not None:
+        probe.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS).publish(obstacles)
+        end = time.monotonic() + 5.0
+        while perception.obstacles is None and time.monotonic() < end:
+            time.sleep(0.05)
     time.sleep(1.0)
     player = BagPlayerNode()
     executor.add_node(player)
     try:
-        assert player.finished.wait(20.0)
-        end = time.monotonic() + 5.0
-        while len(received) < FRAMES and time.monotonic() < end:
-            time.sleep(0.05)
+        assert player.finished.wait(120.0)
+        time.sleep(2.0)
     finally:
         executor.shutdown()
         for node in (player, perception, probe):
             node.destroy_node()
         rclpy.shutdown()
-    # Best-effort clouds may drop one on a loaded machine; every OBB that came is exact.
-    assert len(received) >= FRAMES - 1
+    return received
+
+
+def _check_stream(received, expected, tolerance):
     for msg in received:
         frame = expected[round(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, 4)]
-        np.testing.assert_allclose(obb_from_msg(msg), frame.state, atol=1e-6)
+        assert msg.header.frame_id == 'base_link'
+        np.testing.assert_allclose(obb_from_msg(msg), frame.state, atol=tolerance)
         assert msg.point_count == frame.point_count and msg.partial == frame.partial
+
+
+def test_bag_player_through_the_node_gives_the_expected_obb_stream(bag):
+    expected = {round(f.stamp, 4): f for f in offline.perceive_bag(bag)}
+    received = _node_stream(bag, rate=0.5)
+    # Best-effort clouds may drop one on a loaded machine; every OBB that came is exact.
+    assert len(received) >= FRAMES - 1
+    _check_stream(received, expected, 1e-6)
+
+
+@pytest.mark.skipif(_shipped_bag() is None, reason='no shipped bag in bags/ yet')
+def test_shipped_bag_through_the_node_matches_the_offline_stream():
+    path = _shipped_bag()
+    frames = offline.perceive_bag(path, obstacles=offline.bag_truth_obstacles(path))
+    expected = {round(f.stamp, 4): f for f in frames if f.state is not None}
+    latched = [m for _, m, _ in BagReader(path).messages([offline.TRUTH_OBSTACLES_TOPIC])]
+    received = _node_stream(path, rate=1.0, obstacles=latched[-1] if latched else None)
+    assert len(received) >= 0.8 * len(expected)
+    # The node waits for the endpoint state after each capture stamp and interpolates, as
+    # offline; a cloud whose state came late is extrapolated a few ms (well under 1 mm).
+    _check_stream(received, expected, 1e-3)
