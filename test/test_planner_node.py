@@ -181,3 +181,32 @@ def test_service_predictor_mode(client):
         except subprocess.TimeoutExpired:
             process.kill()
             print(process.communicate()[0])
+
+
+def test_observed_boxes_seed_the_prediction(client):
+    from obb_fabric_msgs.msg import EndpointState, FabricObb
+
+    from obb_fabric.cell_geometry import START
+    from obb_fabric.obb import obb_corners_3d, obb_to_msg
+    from obb_fabric_predictor.baselines import AT_REST
+
+    # The observed fabric hangs 0.1 m shorter than the at-rest box: the straight path clears.
+    box = AT_REST.copy()
+    box[:3] += START
+    box[2] += 0.05
+    box[3] -= 0.1
+    boxes = client.node.create_publisher(FabricObb, '/fabric/obb', 10)
+    endpoints = client.node.create_publisher(EndpointState, '/robot/endpoint', 10)
+    time.sleep(0.5)
+    endpoint = EndpointState()
+    endpoint.position.x, endpoint.position.y, endpoint.position.z = (float(v) for v in START)
+    endpoints.publish(endpoint)
+    boxes.publish(obb_to_msg(box, client.node.get_clock().now().to_msg()))
+    time.sleep(0.5)
+    goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)])
+    result, feedback = client.plan(goal)
+    assert 'observed' in feedback[0].feedback.stage
+    assert result.success and result.candidates_safe == 25
+    assert result.trajectory.path_length == pytest.approx(0.6)
+    lowest = obb_corners_3d(box)[:, 2].min()
+    assert result.trajectory.predicted_min_distance == pytest.approx(lowest - LOW_TOP, abs=1e-6)
