@@ -83,6 +83,9 @@ class TrialResult:
     min_distance: float
     contact: bool
     variation: dict = field(default_factory=dict)
+    #: d_min of the true OBBs at the camera frames against the obstacles, computed like the
+    #: planner's predicted d_min (obb_fabric_planner.clearance) [m] (+inf without obstacle).
+    obb_min_distance: float = float('inf')
 
 
 class SimCell:
@@ -301,4 +304,31 @@ def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
         seed=cell.seed, fabric=cell.fabric.name, frames=frames, endpoint_times=endpoint_times,
         endpoint_positions=positions, endpoint_velocities=velocities,
         min_distance=cell.min_distance_seen, contact=bool(cell.contact_seen),
-        variation=cell.variation.summary())
+        variation=cell.variation.summary(), obb_min_distance=_obb_clearance(frames, cell.boxes))
+
+
+def _obb_clearance(frames, boxes) -> float:
+    """Planner-style d_min of the frames' true OBBs against the boxes [m]."""
+    if not boxes:
+        return float('inf')
+    from obb_fabric_planner.clearance import BoxObstacle, clearance
+    obstacles = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in boxes]
+    return float(clearance(np.array([[f.obb for f in frames]]), obstacles).d_min[0])
+
+
+def nominal_rollout(times, positions, fabric='A', orientation='across') -> np.ndarray:
+    """Return the true OBBs (T, 7) of the nominal fabric (no variation, still air) on a path.
+
+    times (T,) [s, increasing] and endpoint positions (T, 3) [m, base_link]: the fabric starts
+    at rest under positions[0] at times[0] and its box is taken at every time. This is the
+    twin's physics as a predictor (the paper's mass-spring-damper baseline).
+    """
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float)
+    cell = SimCell(fabric, None, 0, 0.0, orientation, None, endpoint=positions[0])
+    cell.time = float(times[0])
+    states = []
+    for t, p in zip(times, positions, strict=True):
+        cell.step_to(t, p)
+        states.append(cell.true_obb())
+    return np.array(states)

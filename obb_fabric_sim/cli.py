@@ -20,7 +20,7 @@ def register(subparsers, bench) -> None:
         'collect', help='record trajectories of the paper protocol as MCAP bags',
         description='p_c uniform in ABCD (or the T-shirt box with --3d), fixed p_s, p_g, '
         'v_c^x = -0.8 m/s; 0.5 s at rest before, 0.5 s after; one bag per trajectory.')
-    collect.add_argument('--out', required=True, help='output folder (trial_NNNN.mcap)')
+    collect.add_argument('--out', required=True, help='output folder')
     collect.add_argument('--trajectories', type=int, default=10, help='number of trajectories')
     collect.add_argument('--seed', type=int, default=0, help='seed of the whole collection')
     collect.add_argument('--fabric', default='A',
@@ -35,7 +35,12 @@ def register(subparsers, bench) -> None:
     collect.add_argument('--variation', type=float, default=1.0,
                          help='scale of airflow and fabric variation (1 calibrated, 0 none)')
     collect.add_argument('--workers', type=int, default=2, help='processes')
+    collect.add_argument('--prefix', default='trial', help='bag names: PREFIX_NNNN.mcap')
     collect.set_defaults(func=_collect)
+    figures = verbs.add_parser('figures', help='the plots and numbers of docs/digital-twin.md')
+    figures.add_argument('--out', default='docs/img', help='folder for twin_*.png')
+    figures.add_argument('--repeats', type=int, default=20, help='trials per trajectory')
+    figures.set_defaults(func=_figures)
     speed = bench.add_parser('sim', help='twin speed: simulated seconds per wall second')
     speed.add_argument('--resolution', type=_resolution, default=(280, 200))
     speed.set_defaults(func=_bench)
@@ -47,9 +52,19 @@ def _collect(args) -> int:
 
     parse_obstacle(None if args.three_d else args.obstacle)  # fail before starting workers
     summaries = collect(args.out, args.trajectories, args.seed, args.fabric, args.obstacle,
-                        args.three_d, *args.resolution, args.variation, args.workers)
+                        args.three_d, *args.resolution, args.variation, args.workers,
+                        prefix=args.prefix)
     contacts = sum(s['contact'] for s in summaries)
     print(f'{len(summaries)} bags in {args.out}; {contacts} with fabric-obstacle contact')
+    return 0
+
+
+def _figures(args) -> int:
+    import json
+
+    from obb_fabric_sim.figures import make_figures
+
+    print(json.dumps(make_figures(args.out, args.repeats), indent=2))
     return 0
 
 

@@ -13,7 +13,8 @@ camera frames) before the motion and SETTLE_TIME after it. Bags hold
     /sim/clearance      std_msgs/Float64 per camera frame: true clearance [m] (inf: no obstacle)
     /sim/obstacles      obb_fabric_msgs/ObstacleArray, latched: the true boxes
     /sim/trial          std_msgs/String, latched: JSON with seed, fabric, p_s, p_c, p_g, the
-                        drawn factors, the trial's true d_min and contact
+                        drawn factors, the trial's true d_min (mesh and OBB; null without
+                        obstacle) and contact
 
 Stamps start at BASE_STAMP_NS, so the same seed gives the same messages at the same times.
 """
@@ -149,7 +150,11 @@ def record_trial(job: CollectJob) -> dict:
         'settle_time': SETTLE_TIME, 'motion_duration': trajectory.duration,
         'camera': {'width': job.width, 'height': job.height, 'rate': camera.rate},
         'variation_scale': job.variation, 'variation': result.variation,
-        'min_distance': result.min_distance, 'contact': result.contact,
+        # Strict JSON has no infinity: null when there is no obstacle.
+        'min_distance': result.min_distance if np.isfinite(result.min_distance) else None,
+        'obb_min_distance': (result.obb_min_distance if np.isfinite(result.obb_min_distance)
+                             else None),
+        'contact': result.contact,
         'orientation': cell.orientation,
     }
     events = [(t, 'endpoint', i) for i, t in enumerate(result.endpoint_times)]
@@ -181,8 +186,9 @@ def record_trial(job: CollectJob) -> dict:
 
 
 def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_d=False,
-            width=280, height=200, variation=1.0, workers=2, progress=True) -> list[dict]:
-    """Record `trajectories` bags into `out` (trial_NNNN.mcap) on `workers` processes."""
+            width=280, height=200, variation=1.0, workers=2, progress=True,
+            prefix='trial') -> list[dict]:
+    """Record `trajectories` bags into `out` (PREFIX_NNNN.mcap) on `workers` processes."""
     import multiprocessing
 
     from tqdm import tqdm
@@ -190,7 +196,7 @@ def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     controls = draw_controls(trajectories, seed, three_d)
-    jobs = [CollectJob(str(out / f'trial_{i:04d}.mcap'), trajectory_seed(seed, i), fabric,
+    jobs = [CollectJob(str(out / f'{prefix}_{i:04d}.mcap'), trajectory_seed(seed, i), fabric,
                        obstacle, tuple(map(float, controls[i])), three_d, width, height,
                        variation) for i in range(trajectories)]
     summaries = []

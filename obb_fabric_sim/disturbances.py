@@ -11,17 +11,17 @@ from dataclasses import dataclass
 import numpy as np
 
 #: Calibrated standard deviations at variation = 1.0 (see docs/digital-twin.md).
-AIR_SPEED_STD = 0.04            # ambient air, per horizontal axis [m/s]
+AIR_SPEED_STD = 0.065           # ambient air, per horizontal axis [m/s]
 AIR_VERTICAL_RATIO = 0.3        # vertical air speed relative to horizontal
 AIR_BAND_HZ = (0.1, 0.8)        # frequency band of the slow airflow [Hz]
 AIR_COMPONENTS = 3              # sinusoids per axis
-MASS_STD = 0.05                 # relative, whole piece (cut, humidity)
-NODE_MASS_STD = 0.05            # relative, per node (non-uniform fabric)
-BENDING_LOG_STD = 0.25          # log-normal, bending rigidity
-STIFFNESS_LOG_STD = 0.2         # log-normal, in-plane stiffness
-DRAG_STD = 0.05                 # relative, normal-force coefficient
-ATTACH_STD = np.array([0.0015, 0.0015, 0.001])  # where the clamp grips the fabric [m]
-ATTACH_YAW_STD = np.radians(1.5)               # how straight it grips [rad]
+MASS_STD = 0.08                 # relative, whole piece (cut, humidity)
+NODE_MASS_STD = 0.08            # relative, per node (non-uniform fabric)
+BENDING_LOG_STD = 0.4           # log-normal, bending rigidity
+STIFFNESS_LOG_STD = 0.32        # log-normal, in-plane stiffness
+DRAG_STD = 0.08                 # relative, normal-force coefficient
+ATTACH_STD = np.array([0.0024, 0.0024, 0.0016])  # where the clamp grips the fabric [m]
+ATTACH_YAW_STD = np.radians(0.8)                # how straight it grips [rad]
 
 
 class Airflow:

@@ -1,0 +1,77 @@
+"""The sim_cell node over DDS: live topics, a PlannedTrajectory executed, the fake RC8 path."""
+
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = '70'
+
+import rclpy  # noqa: E402
+from obb_fabric_msgs.msg import EndpointState, FabricObb, PlannedTrajectory  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import PointCloud2  # noqa: E402
+
+from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START  # noqa: E402
+from obb_fabric.pointcloud import read_points  # noqa: E402
+from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
+from obb_fabric_planner.trajectory import TransportTrajectory  # noqa: E402
+from obb_fabric_planner.trajectory_msg import trajectory_to_msg  # noqa: E402
+from obb_fabric_sim.sim_cell_node import SimCellNode  # noqa: E402
+
+PARAMS = {'camera_width': 56, 'camera_height': 40, 'real_time_factor': 1.0,
+          'obstacle': 'case1'}
+
+
+@pytest.fixture
+def graph():
+    args = ['--ros-args'] + [a for k, v in PARAMS.items() for a in ('-p', f'{k}:={v}')]
+    rclpy.init(args=args)
+    executor = MultiThreadedExecutor(num_threads=3)
+    nodes = []
+    threading.Thread(target=executor.spin, daemon=True).start()
+    yield executor, nodes
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _wait(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        time.sleep(0.05)
+    return predicate()
+
+
+def test_sim_cell_publishes_and_executes_a_planned_trajectory(graph):
+    executor, nodes = graph
+    sim = SimCellNode()
+    client = rclpy.create_node('sim_client')
+    nodes += [sim, client]
+    executor.add_node(sim)
+    executor.add_node(client)
+    endpoints, clouds, boxes = [], [], []
+    client.create_subscription(EndpointState, '/robot/endpoint', endpoints.append, RELIABLE_QOS)
+    client.create_subscription(PointCloud2, '/camera/points', clouds.append, SENSOR_QOS)
+    client.create_subscription(FabricObb, '/sim/fabric_obb', boxes.append, RELIABLE_QOS)
+    assert _wait(lambda: len(clouds) >= 3 and len(boxes) >= 3, 20.0)
+    cloud = read_points(clouds[-1], organized=True)
+    assert cloud.shape == (40, 56, 3) and clouds[-1].header.frame_id == 'camera'
+    assert abs(boxes[-1].theta - np.pi / 2) < np.radians(3)
+    trajectory = TransportTrajectory(START, (0.25, START[1], -0.92), GOAL)
+    plans = client.create_publisher(PlannedTrajectory, '/planner/trajectory', LATCHED_QOS)
+    plans.publish(trajectory_to_msg(trajectory, client.get_clock().now().to_msg()))
+
+    def at_goal():
+        p = endpoints[-1].position
+        return np.linalg.norm([p.x - GOAL[0], p.y - GOAL[1], p.z - GOAL[2]]) < 1e-6
+
+    assert _wait(at_goal, 40.0)
+    xs = np.array([m.position.x for m in endpoints])
+    assert xs.max() == pytest.approx(START[0]) and np.all(np.diff(xs) <= 1e-9)
+    tilts = [abs(b.theta - np.pi / 2) for b in boxes]
+    assert max(tilts) > np.radians(20)                  # it swung on the way
+    assert sim.cell.obstacle_cases == [PAPER_CASES[0]]
