@@ -30,5 +30,7 @@ sim_cell:
     # address and b-CAP port of the in-process fake RC8 (endpoint_source fake_rc8)
     fake_rc8_host: '127.0.0.1'
     fake_rc8_port: 5007
+    # control cycles without a pose the fake RC8 tolerates while moving (0: a strict RC8)
+    fake_rc8_max_empty_cycles: 2
     # publish the /sim/ ground-truth topics
     publish_truth: true

@@ -31,7 +31,9 @@ PARAMETERS = {
     'trajectory_topic': ('/planner/trajectory', 'PlannedTrajectory to execute (latched)'),
     'start_tolerance': (0.005, 'largest distance of a trajectory start from the endpoint [m]'),
     'fake_rc8_host': ('127.0.0.1', 'address the in-process fake RC8 listens on'),
-    'fake_rc8_port': (5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP)'),
+    'fake_rc8_port': (5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP; 0: any)'),
+    'fake_rc8_max_empty_cycles': (2, 'control cycles without a pose the fake RC8 tolerates '
+                                  'while moving (0: a strict RC8)'),
     'publish_truth': (True, 'publish the /sim/ ground-truth topics'),
 }
 
@@ -57,8 +59,8 @@ class TrajectoryFollower:
 class SimCellNode(Node):
     """The twin's robot, fabric and camera as ROS topics."""
 
-    def __init__(self):
-        super().__init__('sim_cell')
+    def __init__(self, **node_options):
+        super().__init__('sim_cell', **node_options)
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray, PlannedTrajectory
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import PointCloud2
@@ -89,7 +91,8 @@ class SimCellNode(Node):
         if p.endpoint_source == 'fake_rc8':
             from obb_fabric_driver.fake_rc8 import FakeRc8
             self.fake_rc8 = FakeRc8(host=p.fake_rc8_host, port=p.fake_rc8_port,
-                                    initial_position_m=START).start()
+                                    initial_position_m=START,
+                                    max_empty_cycles=p.fake_rc8_max_empty_cycles).start()
             self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
         elif p.endpoint_source == 'trajectory':
             self.create_subscription(PlannedTrajectory, p.trajectory_topic, self.on_trajectory,

@@ -12,6 +12,7 @@ os.environ['ROS_DOMAIN_ID'] = '70'
 import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, PlannedTrajectory  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START  # noqa: E402
@@ -33,9 +34,10 @@ def graph():
     nodes = []
     threading.Thread(target=executor.spin, daemon=True).start()
     yield executor, nodes
-    executor.shutdown()
     for node in nodes:
+        executor.remove_node(node)
         node.destroy_node()
+    executor.shutdown()
     rclpy.try_shutdown()
 
 
@@ -75,3 +77,24 @@ def test_sim_cell_publishes_and_executes_a_planned_trajectory(graph):
     tilts = [abs(b.theta - np.pi / 2) for b in boxes]
     assert max(tilts) > np.radians(20)                  # it swung on the way
     assert sim.cell.obstacle_cases == [PAPER_CASES[0]]
+
+
+def test_sim_cell_follows_the_in_process_fake_rc8(graph):
+    from obb_fabric_driver.demo_trajectory import rest_to_rest
+    from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
+    from obb_fabric_driver.trajectory_check import MotionLimits
+
+    executor, nodes = graph
+    overrides = [Parameter('endpoint_source', value='fake_rc8'),
+                 Parameter('fake_rc8_port', value=0),
+                 Parameter('fake_rc8_max_empty_cycles', value=10)]
+    sim = SimCellNode(parameter_overrides=overrides)
+    nodes.append(sim)
+    executor.add_node(sim)
+    goal = START + np.array([-0.08, 0.0, 0.04])
+    config = SessionConfig(connection=f'tcp:127.0.0.1:{sim.fake_rc8.port}', timeout_s=1.0,
+                           cycle_timeout_s=0.3)
+    with DensoSession(config) as session:
+        result = run_trajectory(session, rest_to_rest(START, goal, 1.0), MotionLimits())
+    assert result.success, result.reason
+    assert _wait(lambda: np.allclose(sim.cell.endpoint, goal, atol=1e-9), 10.0)
