@@ -116,3 +116,9 @@ class DepthCamera:
         depth += m.depth_noise_at_1m * depth**2 * rng.standard_normal(depth.shape)
         cloud = self._rays_optical * depth.reshape(m.height, m.width, 1)
         return cloud.astype(np.float32)
+
+
+#: The camera of the T-shirt scenario (paper V-C4; the paper gives no pose): behind and above
+#: its start (450, 250, -880) mm, looking at (200, 350, -1100) mm [m, quaternion x, y, z, w].
+TSHIRT_CAMERA = CameraModel(position=(1.2, 0.85, -0.65),
+                            quaternion=(0.43566, 0.70491, -0.47614, -0.29427))

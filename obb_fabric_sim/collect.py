@@ -21,12 +21,12 @@ Stamps start at BASE_STAMP_NS, so the same seed gives the same messages at the s
 
 import json
 import pathlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, SEARCH_X, SEARCH_Z, START
-from obb_fabric_sim.camera import CameraModel
+from obb_fabric_sim.camera import TSHIRT_CAMERA, CameraModel
 
 #: Rest before and settle after the motion [s] (REST_TIME holds 7 camera frames at 13 Hz).
 REST_TIME = 0.5
@@ -136,7 +136,8 @@ def record_trial(job: CollectJob) -> dict:
     from obb_fabric_sim.cell import SimCell, run_trial
 
     trajectory = make_trajectory(job.control, job.three_d)
-    camera = CameraModel(width=job.width, height=job.height)
+    camera = replace(TSHIRT_CAMERA if job.three_d else CameraModel(), width=job.width,
+                     height=job.height)
     fabric = 'tshirt' if job.three_d and job.fabric == 'A' else job.fabric
     cell = SimCell(fabric, scenario_obstacles(job.obstacle, job.three_d), job.seed,
                    job.variation, camera=camera, endpoint=trajectory.start)
@@ -148,7 +149,9 @@ def record_trial(job: CollectJob) -> dict:
         'control': list(map(float, job.control)), 'goal': trajectory.goal.tolist(),
         'control_velocity_x': trajectory.control_velocity_x, 'rest_time': REST_TIME,
         'settle_time': SETTLE_TIME, 'motion_duration': trajectory.duration,
-        'camera': {'width': job.width, 'height': job.height, 'rate': camera.rate},
+        'camera': {'width': job.width, 'height': job.height, 'rate': camera.rate,
+                   'horizontal_fov': camera.horizontal_fov, 'position': list(camera.position),
+                   'quaternion': list(camera.quaternion)},
         'variation_scale': job.variation, 'variation': result.variation,
         # Strict JSON has no infinity: null when there is no obstacle.
         'min_distance': result.min_distance if np.isfinite(result.min_distance) else None,
