@@ -77,3 +77,14 @@ def test_obstacle_pushes_the_fabric_out():
     result = run_trial(trajectory, 'case1', seed=1, camera=None, render=False)
     # Nodes are pushed out; between nodes the box's sharp edge may poke a few mm into a cell.
     assert result.min_distance > -0.006
+
+
+def test_fabric_moved_edge_first_barely_swings():
+    # The other reading of the paper: the face in the x-z plane, moving edge-first.
+    trajectory = TransportTrajectory(START, CASE1.paper_control, GOAL)
+    result = run_trial(trajectory, None, seed=0, variation=0.0, orientation='along',
+                       camera=None, render=False)
+    theta = np.array([f.obb[6] for f in result.frames])
+    assert np.degrees(np.abs(theta - np.pi / 2).max()) < 10.0
+    assert result.frames[0].obb[3] == pytest.approx(0.394, abs=0.01)   # still hangs 394 mm
+    assert result.frames[0].obb[4] < 0.01                             # thin along y now
