@@ -43,6 +43,10 @@ fabric_perception:
     clamp_margin: 0.003
     # margin removed around each detected obstacle box [m]
     obstacle_margin: 0.004
+    # keep the points connected to the clamp through cells of this size (0: off) [m]
+    connect_distance: 0.02
+    # the seed of that connection: points this far below the clamp lip [m]
+    attach_band: 0.04
     # fewest fabric points for an OBB at all
     min_points: 30
     # fewer fabric points than this: the OBB is partial

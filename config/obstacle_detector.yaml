@@ -14,6 +14,8 @@ obstacle_detector:
     # --- node
     # frames whose detections are combined (median) into one result
     frames_to_average: 5
+    # after a detection that found nothing, keep detecting on the next frames and publish as soon as an obstacle is found (its top may be hidden behind the fabric at first)
+    retry_when_none: true
     # set true to detect again from the next frames (reset to false once the new result is published)
     redetect: false
     # --- detection

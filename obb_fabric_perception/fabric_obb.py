@@ -63,6 +63,11 @@ class FabricObbParams:
     clamp_margin: float = 0.003
     #: Margin removed around each known obstacle box (points of the obstacle, not the fabric).
     obstacle_margin: float = 0.004
+    #: Keep only what hangs from the clamp: points connected to the top band of the region
+    #: (the `attach_band` below the clamp's lower lip) through cells of this size; an obstacle
+    #: not (yet) detected stays out while it is this far from the fabric. 0: off.
+    connect_distance: float = 0.02
+    attach_band: float = 0.04
     #: Fewest fabric points for an OBB at all; below `partial_min_points` it is partial.
     min_points: int = 30
     partial_min_points: int = 400
@@ -108,15 +113,16 @@ def extraction_region(endpoint, params: FabricObbParams) -> tuple[np.ndarray, np
     """Return the box (lower, upper) [m, base_link] in which the fabric can be.
 
     Centred in y on the attachment point, reaching the fabric's swing either way in x, down by
-    the fabric height and up to the top of the clamp tool: everything above that is the robot.
+    the fabric height and up to the clamp tool's lower lip, from which the fabric hangs:
+    everything above it is the tool and the robot (its flange and wrist).
     """
     attach = np.asarray(endpoint, float) + np.asarray(params.attach_offset)
     reach_x = params.fabric_height * np.sin(params.max_swing) + params.region_margin
     half_y = 0.5 * params.fabric_width + params.region_margin
-    clamp_top = endpoint[2] + params.clamp_offset[2] + 0.5 * params.clamp_size[2]
+    lip = endpoint[2] + params.clamp_offset[2] - 0.5 * params.clamp_size[2]
     lower = np.array([attach[0] - reach_x, attach[1] - half_y,
                       attach[2] - params.fabric_height - params.region_margin])
-    upper = np.array([attach[0] + reach_x, attach[1] + half_y, clamp_top])
+    upper = np.array([attach[0] + reach_x, attach[1] + half_y, lip])
     return lower, upper
 
 
@@ -165,6 +171,25 @@ def fabric_mask(points_base: np.ndarray, endpoint, params: FabricObbParams,
         keep &= ~_in_box(points_base, np.asarray(lower) - params.obstacle_margin,
                          np.asarray(upper) + params.obstacle_margin)
     return keep
+
+
+def attached_mask(points: np.ndarray, endpoint, params: FabricObbParams) -> np.ndarray:
+    """Return which fabric points (N, 3) [m, base_link] hang from the clamp (step 2).
+
+    Points are binned into cells of `connect_distance`; the cells 26-connected to a cell that
+    holds a point within `attach_band` below the clamp's lower lip are kept.
+    """
+    if params.connect_distance <= 0.0 or len(points) == 0:
+        return np.ones(len(points), dtype=bool)
+    from scipy import ndimage
+    cells = np.floor((points - points.min(axis=0)) / params.connect_distance).astype(np.int64)
+    grid = np.zeros(tuple(cells.max(axis=0) + 1), dtype=bool)
+    grid[tuple(cells.T)] = True
+    labels, _ = ndimage.label(grid, structure=np.ones((3, 3, 3)))
+    point_labels = labels[tuple(cells.T)]
+    lip = endpoint[2] + params.clamp_offset[2] - 0.5 * params.clamp_size[2]
+    seeds = np.unique(point_labels[points[:, 2] >= lip - params.attach_band])
+    return np.isin(point_labels, seeds)
 
 
 def obb_from_points(points: np.ndarray) -> np.ndarray:
@@ -295,6 +320,7 @@ def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
     keep = radius_outlier_mask(voxels, params.outlier_radius, params.outlier_min_neighbors,
                                voxels[candidates], params.voxel_size)
     fabric = voxels_base[candidates][keep]
+    fabric = fabric[attached_mask(fabric, endpoint, params)]
     return _finish(fabric, params, camera_pose, pinhole)
 
 
@@ -318,4 +344,5 @@ def fabric_obb_naive(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
     voxels = radius_outlier_open3d(voxels, params.outlier_radius, params.outlier_min_neighbors)
     voxels = transform_points(camera_pose, voxels)
     fabric = voxels[fabric_mask(voxels, endpoint, params, obstacles)]
+    fabric = fabric[attached_mask(fabric, endpoint, params)]
     return _finish(fabric, params, camera_pose, pinhole)

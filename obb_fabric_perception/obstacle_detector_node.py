@@ -1,9 +1,11 @@
 """Node obstacle_detector: /camera/points -> /obstacles ObstacleArray (latched).
 
-Detects the obstacles in the first `frames_to_average` usable frames, publishes their median
-once (transient local, so late subscribers get it) and then ignores clouds until the
-`redetect` parameter is set true, which starts a fresh detection with the detection
-parameters as they are then (and resets itself).
+Detects the obstacles in the first `frames_to_average` usable frames and publishes their
+median (transient local, so late subscribers get it). When that finds nothing and
+`retry_when_none` is set, the empty result is published once and detection goes on, frames
+after frames, until an obstacle is found (its top may be hidden behind the hanging fabric at
+first). Then clouds are ignored until the `redetect` parameter is set true, which starts a
+fresh detection with the detection parameters as they are then (and resets itself).
 """
 
 import dataclasses
@@ -25,6 +27,9 @@ from obb_fabric_perception.parameter_specs import (
 
 NODE_SPECS = {
     'frames_to_average': (5, 'frames whose detections are combined (median) into one result'),
+    'retry_when_none': (True, 'after a detection that found nothing, keep detecting on the '
+                        'next frames and publish as soon as an obstacle is found (its top may '
+                        'be hidden behind the fabric at first)'),
     'redetect': (False, 'set true to detect again from the next frames (reset to false once '
                  'the new result is published)'),
 }
@@ -58,6 +63,7 @@ class ObstacleDetectorNode(Node):
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.frames = []
         self.done = False
+        self.published_empty = False
         from obb_fabric_msgs.msg import ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.pub = self.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS)
@@ -68,7 +74,7 @@ class ObstacleDetectorNode(Node):
         """Start a fresh detection when `redetect` is set true."""
         for parameter in parameters:
             if parameter.name == 'redetect' and parameter.value:
-                self.frames, self.done = [], False
+                self.frames, self.done, self.published_empty = [], False, False
                 self.get_logger().info('re-detecting obstacles')
         return SetParametersResult(successful=True)
 
@@ -94,8 +100,11 @@ class ObstacleDetectorNode(Node):
         if len(self.frames) < self.cfg.frames_to_average:
             return
         obstacles = average_obstacles(self.frames)
-        self.done = True
-        self.pub.publish(obstacle_array_msg(obstacles, msg.header.stamp))
+        self.frames = []
+        self.done = bool(obstacles) or not self.cfg.retry_when_none
+        if obstacles or not self.published_empty:
+            self.pub.publish(obstacle_array_msg(obstacles, msg.header.stamp))
+            self.published_empty = not obstacles
         if self.get_parameter('redetect').value:
             self.set_parameters([Parameter('redetect', Parameter.Type.BOOL, False)])
         self.get_logger().info(

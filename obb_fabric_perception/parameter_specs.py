@@ -37,6 +37,9 @@ FABRIC_DESCRIPTIONS = {
     'clamp_size': 'clamp tool box size along base_link x, y, z [m]',
     'clamp_margin': 'margin removed around the clamp tool box [m]',
     'obstacle_margin': 'margin removed around each detected obstacle box [m]',
+    'connect_distance': 'keep the points connected to the clamp through cells of this size '
+                        '(0: off) [m]',
+    'attach_band': 'the seed of that connection: points this far below the clamp lip [m]',
     'min_points': 'fewest fabric points for an OBB at all',
     'partial_min_points': 'fewer fabric points than this: the OBB is partial',
     'partial_length_fraction': 'longest OBB extent below this fraction of the fabric height: '

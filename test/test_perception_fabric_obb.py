@@ -133,8 +133,11 @@ def test_cropped_path_equals_the_papers_order_with_an_obstacle_in_view():
     assert fast.point_count == naive.point_count
     np.testing.assert_allclose(fast.state, naive.state, atol=1e-9)
     np.testing.assert_allclose(sorted_rows(fast.points), sorted_rows(naive.points), atol=1e-9)
-    # Without cutting the obstacle out, its top would join the fabric.
-    assert fabric_obb(cloud, POSE, sheet.endpoint, PARAMS).point_count > fast.point_count
+    # Not cut out, the obstacle stays out while it is not connected to the fabric; without
+    # the connection test its top would join the fabric.
+    assert fabric_obb(cloud, POSE, sheet.endpoint, PARAMS).point_count == fast.point_count
+    unconnected = FabricObbParams(connect_distance=0.0)
+    assert fabric_obb(cloud, POSE, sheet.endpoint, unconnected).point_count > fast.point_count
 
 
 def test_unorganized_cloud_gives_the_same_obb():
