@@ -61,45 +61,43 @@ class RigidPredictor:
 
 
 class PhysicsPredictor:
-    """The twin's cloth physics with nominal parameters (obb_fabric_sim.cell.SimCell).
+    """The twin's cloth physics with nominal parameters (obb_fabric_sim.cell.nominal_rollout).
 
-    Each candidate runs in its own nominal cell (variation 0: the nominal fabric in still air,
-    no camera) whose fabric hangs settled at the last observed endpoint position; the endpoint
-    then follows the candidate, cubic-Hermite interpolated from its (p, v) samples at
-    `substeps` points per camera period. The box of the simulated mesh (eqs 1-6) is taken at
-    each camera frame and shifted by the difference between the last observed box and the
-    simulated one at the start (the camera sees less of the fabric than the mesh holds).
-    Assumes the fabric is at rest at the start, as every transport here starts. Slow (the
-    twin runs at about real time): for evaluation, not planning.
+    Each candidate runs in its own nominal cell (the nominal fabric in still air, no camera)
+    whose fabric hangs settled at the last observed endpoint position; the endpoint then follows
+    the candidate, cubic-Hermite interpolated from its (p, v) samples at `substeps` points per
+    camera period. The box of the simulated mesh (eqs 1-6) is taken at each camera frame and
+    shifted by the difference between the last observed box and the simulated one at the start
+    (the camera sees less of the fabric than the mesh holds). Assumes the fabric is at rest at
+    the start, as every transport here starts. Slow (the twin runs at about real time): for
+    evaluation, not planning.
     """
 
     window = 1
 
     def __init__(self, fabric: str = 'A', substeps: int = 8):
-        from obb_fabric_sim.cell import SimCell
-        self._cell_class = SimCell
+        from obb_fabric_sim.cell import nominal_rollout
+        self._nominal_rollout = nominal_rollout
         self.fabric = fabric
         self.substeps = substeps
+
+    def _path(self, start, future):
+        """Return times (1 + T * substeps,) [s] and Hermite-interpolated positions [m]."""
+        u = np.arange(1, self.substeps + 1)[:, None] / self.substeps
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        previous = np.vstack([start, future[:-1]])
+        segments = [h00 * a[:3] + h10 * CAMERA_PERIOD * a[3:] + h01 * b[:3]
+                    + h11 * CAMERA_PERIOD * b[3:] for a, b in zip(previous, future, strict=True)]
+        times = CAMERA_PERIOD * np.arange(len(future) * self.substeps + 1) / self.substeps
+        return times, np.vstack([start[None, :3], *segments])
 
     def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
         """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout."""
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         out = np.empty(future_pv.shape[:2] + (7,))
-        u = np.arange(1, self.substeps + 1) / self.substeps
-        # Cubic Hermite basis over one camera period.
-        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
         for b, future in enumerate(future_pv):
-            cell = self._cell_class(self.fabric, variation=0.0, camera=None,
-                                    endpoint=observed_pv[-1, :3])
-            offset = observed_s[-1] - cell.true_obb()
-            previous = observed_pv[-1]
-            for k, current in enumerate(future):
-                for j in range(self.substeps):
-                    position = (h00[j] * previous[:3] + h10[j] * CAMERA_PERIOD * previous[3:]
-                                + h01[j] * current[:3] + h11[j] * CAMERA_PERIOD * current[3:])
-                    cell.step_to((k + u[j]) * CAMERA_PERIOD, position)
-                out[b, k] = cell.true_obb() + offset
-                previous = current
+            states = self._nominal_rollout(*self._path(observed_pv[-1], future), self.fabric)
+            out[b] = states[self.substeps::self.substeps] + (observed_s[-1] - states[0])
         return out

@@ -55,7 +55,9 @@ def _train(args) -> int:
     train_config = TrainConfig(seed=args.seed, max_seconds=60 * args.max_minutes,
                                **{k: v for k, v in (('max_epochs', args.epochs),
                                                     ('patience', args.patience),
-                                                    ('learning_rate', args.lr))
+                                                    ('learning_rate', args.lr),
+                                                    ('batch_size', args.batch_size),
+                                                    ('num_threads', args.threads))
                                   if v is not None})
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
     meta = {'data': str(args.data), 'data_summary': dataset.summary(),
@@ -149,6 +151,8 @@ def register(subparsers, bench) -> None:
     train.add_argument('--epochs', type=int, help='maximum epochs (default 2000)')
     train.add_argument('--patience', type=int, help='early-stopping patience [epochs]')
     train.add_argument('--lr', type=float, help='Adam learning rate')
+    train.add_argument('--batch-size', type=int, help='windows per Adam step (paper: 512)')
+    train.add_argument('--threads', type=int, help='torch CPU threads (default 2)')
     train.add_argument('--max-minutes', type=float, default=0.0,
                        help='wall-time limit [min] (0: none)')
     train.add_argument('--seed', type=int, default=0)

@@ -31,6 +31,14 @@ PV_DIM = 6
 TOKEN_DIM = STATE_DIM + PV_DIM
 
 
+#: Floor of the standard deviation of each box feature [m or rad]. The loss is the MSE of the
+#: standardised boxes, so without a floor a feature that barely varies (the width l_y, the
+#: noisy thickness l_z: std < 1 mm) would weigh as much as the center and theta, and its
+#: unpredictable sensor noise would dominate the loss. Errors well below 10 mm / 0.01 rad in
+#: such features then count for little, as they should.
+STATE_STD_FLOOR = 0.01
+
+
 class Normalizer(nn.Module):
     """Per-feature standardisation of S, (p, v) and the per-step change of S (buffers)."""
 
@@ -46,7 +54,8 @@ class Normalizer(nn.Module):
             x = torch.as_tensor(x, dtype=torch.float32).reshape(-1, x.shape[-1])
             getattr(self, f'{name}_mean').copy_(x.mean(0))
             # A feature that never varies (e.g. y at 2D) must not blow up.
-            getattr(self, f'{name}_std').copy_(x.std(0).clamp_min(1e-4))
+            floor = STATE_STD_FLOOR if name == 's' else 1e-4
+            getattr(self, f'{name}_std').copy_(x.std(0).clamp_min(floor))
 
     def norm(self, name: str, x):
         """Standardise x with the statistics of `name` ('s', 'pv' or 'ds')."""

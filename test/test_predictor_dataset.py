@@ -92,3 +92,27 @@ def test_interpolation_is_linear():
     stamps = np.array([0.0, 1.0])
     pv = interpolate_endpoint(stamps, np.array([[0, 0, 0], [1, 2, 3.0]]), np.zeros((2, 3)), 0.25)
     np.testing.assert_allclose(pv, [0.25, 0.5, 0.75, 0, 0, 0])
+
+
+def test_shipped_bag_builds_a_trajectory_that_tracks_the_twin():
+    from obb_fabric.bag import BagReader
+    from obb_fabric.obb import obb_from_msg
+    from obb_fabric.paths import bags_dir
+    from obb_fabric_predictor.baselines import AT_REST
+    bag = bags_dir() / 'twin_A_none_s1_0000.mcap'
+    dataset = build_dataset([bag], val_fraction=0, progress=False)
+    assert list(dataset.traj_name) == ['twin_A_none_s1_0000']
+    assert len(dataset.segments()) == 1 and len(dataset.state) >= 25
+    # At rest (the first 5 frames), the box hangs under the endpoint as AT_REST says.
+    rest = dataset.state[:5].copy()
+    rest[:, :3] -= dataset.pv[:5, :3]
+    np.testing.assert_allclose(rest[:, [0, 2, 3, 4]], np.tile(AT_REST[[0, 2, 3, 4]], (5, 1)),
+                               atol=0.008)  # airflow sways it by a few mm
+    # The perceived swing follows the twin's true box (read here only to check, never to build).
+    truth = {m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec: obb_from_msg(m)[6]
+             for _, m, _ in BagReader(bag).messages(['/sim/fabric_obb'])}
+    t0 = min(truth)
+    true_theta = np.array([truth[min(truth, key=lambda s: abs(s - t0 - t))]
+                           for t in dataset.time])
+    assert np.degrees(np.abs(dataset.state[:, 6] - true_theta)).max() < 3.0
+    assert np.degrees(dataset.state[:, 6].max() - np.pi / 2) > 15  # it does swing
