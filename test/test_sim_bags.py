@@ -92,3 +92,14 @@ def test_same_seed_same_bag_different_seed_different_bag(bags):
         [m for t, m, _ in c if t == '/camera/points']
     assert [m for t, m, _ in a if t == '/sim/fabric_obb'] != \
         [m for t, m, _ in c if t == '/sim/fabric_obb']
+
+
+def test_two_workers_give_the_same_bags_as_one(bags, tmp_path):
+    collect(tmp_path, 2, 5, obstacle='case1', width=WIDTH, height=HEIGHT, workers=2,
+            progress=False)
+    first = [(t, m) for t, m, _ in BagReader(tmp_path / 'trial_0000.mcap').messages()]
+    assert first == [(t, m) for t, m, _ in BagReader(bags['a']).messages()]
+    trials = [json.loads(next(m for _, m, _ in BagReader(tmp_path / f'trial_000{i}.mcap')
+                              .messages(['/sim/trial'])).data) for i in (0, 1)]
+    assert trials[0]['control'] != trials[1]['control']
+    assert trials[0]['seed'] != trials[1]['seed']
