@@ -10,11 +10,16 @@ clock; with `publish_clock` it is published on /clock and stamps every message, 
 stamps are the node clock's.
 """
 
+import time
+
 import numpy as np
 from rclpy.node import Node
 
 from obb_fabric.cell_geometry import START
 from obb_fabric.ros_node import declare_parameters, run
+
+#: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
+MAX_STEP = 0.1
 
 PARAMETERS = {
     'fabric': ('A', 'fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or tshirt'),
@@ -106,6 +111,7 @@ class SimCellNode(Node):
         self.sim_time = 0.0
         self.previous = self.cell.endpoint.copy()
         self._contact_steps = self.cell.contact_steps
+        self._last_wall = time.monotonic()
         self.create_timer(self.period / p.real_time_factor, self.tick)
 
     def _stamp(self):
@@ -143,23 +149,33 @@ class SimCellNode(Node):
         return self.cell.endpoint
 
     def tick(self) -> None:
-        """Advance one endpoint period; publish the endpoint and, when due, a camera frame."""
+        """Advance the twin; publish the endpoint and, when due, a camera frame.
+
+        The step is the wall time since the last tick times real_time_factor (at most
+        MAX_STEP): a late timer makes a longer step rather than slowing simulated time down.
+        """
         from obb_fabric.obb import obb_to_msg
         from obb_fabric.pointcloud import make_cloud
         from obb_fabric_sim.collect import endpoint_state
 
-        self.sim_time += self.period
+        now = time.monotonic()
+        step = min((now - self._last_wall) * self.params.real_time_factor, MAX_STEP)
+        self._last_wall = now
+        if step <= 0.0:
+            return
+        self.sim_time += step
         target = self._target()
         self.cell.step_to(self.sim_time, target)
         if self.clock_pub is not None:
             self.clock_pub.publish(self._Clock(clock=self._stamp()))
         stamp = self._stamp()
-        velocity = (target - self.previous) / self.period
+        velocity = (target - self.previous) / step
         self.previous = target.copy()
         self.endpoint_pub.publish(endpoint_state(target, velocity, stamp))
         if self.sim_time + 1e-9 < self.next_frame:
             return
-        self.next_frame += self.frame_period
+        while self.next_frame <= self.sim_time + 1e-9:   # frames missed under load are skipped
+            self.next_frame += self.frame_period
         self.cloud_pub.publish(make_cloud(self.cell.render_cloud(), 'camera', stamp))
         if self.params.publish_truth:
             cell = self.cell
