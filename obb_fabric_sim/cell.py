@@ -317,18 +317,37 @@ def _obb_clearance(frames, boxes) -> float:
 
 
 def nominal_rollout(times, positions, fabric='A', orientation='across') -> np.ndarray:
-    """Return the true OBBs (T, 7) of the nominal fabric (no variation, still air) on a path.
+    """Return the true OBBs of the nominal fabric (no variation, still air) along paths.
 
-    times (T,) [s, increasing] and endpoint positions (T, 3) [m, base_link]: the fabric starts
-    at rest under positions[0] at times[0] and its box is taken at every time. This is the
-    twin's physics as a predictor (the paper's mass-spring-damper baseline).
+    times (T,) [s, increasing]; endpoint positions (T, 3) or a batch (B, T, 3) [m, base_link].
+    Each fabric settles at rest under its first position, then its box is taken at every time:
+    (T, 7) or (B, T, 7). The batch runs as one vectorized sheet (25 paths cost about 10 times
+    one, against 25 times one by one). This is the twin's physics as a predictor (the paper's
+    mass-spring-damper baseline).
+    Give samples at 125 Hz or more: the endpoint moves linearly between them.
     """
     times = np.asarray(times, dtype=float)
-    positions = np.asarray(positions, dtype=float)
-    cell = SimCell(fabric, None, 0, 0.0, orientation, None, endpoint=positions[0])
-    cell.time = float(times[0])
-    states = []
-    for t, p in zip(times, positions, strict=True):
-        cell.step_to(t, p)
-        states.append(cell.true_obb())
-    return np.array(states)
+    attach = np.asarray(positions, dtype=float) + FABRIC_ATTACH_OFFSET
+    spec = fabric if isinstance(fabric, FabricSpec) else fabric_by_name(fabric)
+    sheet = ClothSheet(spec, attach[..., 0, :], WIDTH_AXES[orientation])
+    still = np.zeros(3)
+    clamp = sheet.clamp_positions(attach[..., 0, :])
+    for _ in range(int(round(SETTLE_TIME / sheet.dt))):
+        sheet.substep(clamp, still)
+    states = [_sheet_obbs(sheet)]
+    for k in range(1, len(times)):
+        steps = int(np.ceil((times[k] - times[k - 1]) / sheet.dt - 1e-6))
+        begin, end = attach[..., k - 1, :], attach[..., k, :]
+        for j in range(1, steps + 1):
+            sheet.substep(sheet.clamp_positions(begin + (j / steps) * (end - begin)), still)
+        states.append(_sheet_obbs(sheet))
+    return np.stack(states, axis=-2)
+
+
+def _sheet_obbs(sheet: ClothSheet) -> np.ndarray:
+    """OBBs (..., 7) of the visible rows of a (batched) sheet."""
+    visible = sheet.x[..., 1:, :, :]
+    points = visible.reshape(visible.shape[:-3] + (-1, 3))
+    if points.ndim == 2:
+        return obb_from_points(points)
+    return np.array([obb_from_points(p) for p in points])

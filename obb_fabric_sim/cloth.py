@@ -114,7 +114,7 @@ class ClothSheet:
         down = (1 - np.arange(ny)) * self.hy
         #: Rest shape relative to the attach point (row 1, middle) [m]: (ny, nx, 3).
         self.rest = across[None, :, None] * width_axis + down[:, None, None] * np.array([0, 0, 1.0])
-        self.x = self.rest + np.asarray(attach_point, dtype=float)
+        self.x = self.rest + np.asarray(attach_point, dtype=float)[..., None, None, :]
         self.v = np.zeros_like(self.x)
         self.mass = self._lumped_masses(mass_factors)
         self.inv_mass = np.zeros((ny, nx))
@@ -158,7 +158,9 @@ class ClothSheet:
         for sa, sb, rest, stiffness in sets:
             wa, wb = self.inv_mass[sa], self.inv_mass[sb]
             alpha = 1.0 / (stiffness * self.dt**2)
-            built.append((sa, sb, rest, 1.0 / (wa + wb + alpha), wa[..., None], wb[..., None]))
+            # Indexed from the right, so that a leading batch axis passes through.
+            ia, ib = (Ellipsis, *sa, slice(None)), (Ellipsis, *sb, slice(None))
+            built.append((ia, ib, rest, 1.0 / (wa + wb + alpha), wa[..., None], wb[..., None]))
         return built
 
     def clamp_positions(self, attach_point, yaw=0.0) -> np.ndarray:
@@ -167,20 +169,21 @@ class ClothSheet:
         if yaw:
             c, s = np.cos(yaw), np.sin(yaw)
             rest = rest @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1.0]])
-        return rest + np.asarray(attach_point, dtype=float)
+        return rest + np.asarray(attach_point, dtype=float)[..., None, None, :]
 
     def forces(self, air_velocity) -> np.ndarray:
         """Total external and bending force on every node (ny, nx, 3) [N]."""
-        force = self._weight.copy()
+        force = np.broadcast_to(self._weight, self.x.shape).copy()
         self._add_aerodynamics(force, air_velocity)
         self._add_bending(force)
         return force
 
     def _add_aerodynamics(self, force, air_velocity) -> None:
         """Per-triangle normal pressure and skin friction against the relative air velocity."""
-        x, v = self.x[1:], self.v[1:]
-        a, b, c, d = x[:-1, :-1], x[:-1, 1:], x[1:, :-1], x[1:, 1:]
-        va, vb, vc, vd = v[:-1, :-1], v[:-1, 1:], v[1:, :-1], v[1:, 1:]
+        x, v = self.x[..., 1:, :, :], self.v[..., 1:, :, :]
+        a, b, c, d = x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]
+        va, vb = v[..., :-1, :-1, :], v[..., :-1, 1:, :]
+        vc, vd = v[..., 1:, :-1, :], v[..., 1:, 1:, :]
         # Two triangles per quad: (a, b, c) and (d, c, b); stacked on a new leading axis.
         cross = np.stack((_cross(b - a, c - a), _cross(c - d, b - d)))
         twice_area = np.sqrt(_dot(cross, cross))[..., None]
@@ -192,23 +195,23 @@ class ClothSheet:
         q = 0.25 * self.aero.air_density * twice_area / 3.0  # 0.5 rho A, shared by 3 nodes
         share = q * (self.aero.normal * np.abs(v_normal) * v_normal * normal
                      + self.aero.tangential * speed_t * tangential)
-        f = force[1:]
-        f[:-1, :-1] += share[0]
-        f[:-1, 1:] += share[0] + share[1]
-        f[1:, :-1] += share[0] + share[1]
-        f[1:, 1:] += share[1]
+        f = force[..., 1:, :, :]
+        f[..., :-1, :-1, :] += share[0]
+        f[..., :-1, 1:, :] += share[0] + share[1]
+        f[..., 1:, :-1, :] += share[0] + share[1]
+        f[..., 1:, 1:, :] += share[1]
 
     def _add_bending(self, force) -> None:
         """Linear isometric bending: minus the gradient of k |second difference|^2 / 2."""
         x = self.x
-        rows = self._bend_rows * (x[:, :-2] - 2.0 * x[:, 1:-1] + x[:, 2:])
-        force[:, :-2] -= rows
-        force[:, 1:-1] += 2.0 * rows
-        force[:, 2:] -= rows
-        cols = self._bend_cols * (x[:-2] - 2.0 * x[1:-1] + x[2:])
-        force[:-2] -= cols
-        force[1:-1] += 2.0 * cols
-        force[2:] -= cols
+        rows = self._bend_rows * (x[..., :-2, :] - 2.0 * x[..., 1:-1, :] + x[..., 2:, :])
+        force[..., :-2, :] -= rows
+        force[..., 1:-1, :] += 2.0 * rows
+        force[..., 2:, :] -= rows
+        cols = self._bend_cols * (x[..., :-2, :, :] - 2.0 * x[..., 1:-1, :, :] + x[..., 2:, :, :])
+        force[..., :-2, :, :] -= cols
+        force[..., 1:-1, :, :] += 2.0 * cols
+        force[..., 2:, :, :] -= cols
 
     def substep(self, clamp_rows, air_velocity) -> None:
         """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
@@ -216,7 +219,7 @@ class ClothSheet:
         self.v += dt * self.forces(air_velocity) * self.inv_mass[..., None]
         self.v *= 1.0 - self.damping * dt
         p = self.x + dt * self.v
-        p[:2] = clamp_rows
+        p[..., :2, :, :] = clamp_rows
         for sa, sb, rest, scale, wa, wb in self._constraints:
             a, b = p[sa], p[sb]
             d = b - a
@@ -225,10 +228,10 @@ class ClothSheet:
             a += wa * correction
             b -= wb * correction
         if self.obstacles:
-            free = p[2:].reshape(-1, 3)
+            free = p[..., 2:, :, :].reshape(-1, 3)
             for box in self.obstacles:
                 box.push_out(free, self.contact_margin)
-            p[2:] = free.reshape(self.ny - 2, self.nx, 3)
+            p[..., 2:, :, :] = free.reshape(p[..., 2:, :, :].shape)
         self.v = (p - self.x) / dt
         self.x = p
 
@@ -238,10 +241,10 @@ class ClothSheet:
         Spacing half the grid's (about 10 mm), so a distance is overestimated by under 1 mm
         for clearances of 15 mm and more.
         """
-        x = self.x[1:]
-        mid_rows = 0.5 * (x[:, :-1] + x[:, 1:])
-        mid_cols = 0.5 * (x[:-1] + x[1:])
-        centres = 0.5 * (mid_rows[:-1] + mid_rows[1:])
+        x = self.x[..., 1:, :, :]
+        mid_rows = 0.5 * (x[..., :, :-1, :] + x[..., :, 1:, :])
+        mid_cols = 0.5 * (x[..., :-1, :, :] + x[..., 1:, :, :])
+        centres = 0.5 * (mid_rows[..., :-1, :, :] + mid_rows[..., 1:, :, :])
         return np.concatenate([a.reshape(-1, 3) for a in (x, mid_rows, mid_cols, centres)])
 
     def triangles(self) -> np.ndarray:

@@ -88,3 +88,16 @@ def test_fabric_moved_edge_first_barely_swings():
     assert np.degrees(np.abs(theta - np.pi / 2).max()) < 10.0
     assert result.frames[0].obb[3] == pytest.approx(0.394, abs=0.01)   # still hangs 394 mm
     assert result.frames[0].obb[4] < 0.01                             # thin along y now
+
+
+def test_nominal_rollout_batch_equals_one_by_one():
+    from obb_fabric_sim.cell import nominal_rollout
+    times = np.arange(0.0, 0.4, 1 / 125)
+    controls = np.array([[0.25, START[1], -0.92], [-0.15, START[1], -1.0]])
+    positions = TransportTrajectory(START, controls, GOAL).sample(times)[0]
+    batch = nominal_rollout(times, positions)
+    assert batch.shape == (2, len(times), 7)
+    for b in range(2):
+        np.testing.assert_allclose(batch[b], nominal_rollout(times, positions[b]), atol=1e-12)
+    assert abs(batch[0, 0, 6] - np.pi / 2) < np.radians(1)      # starts at rest
+    assert batch[0, -1, 6] > batch[0, 0, 6] + np.radians(3)      # swings as it moves off
