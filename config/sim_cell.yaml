@@ -34,3 +34,6 @@ sim_cell:
     fake_rc8_max_empty_cycles: 2
     # publish the /sim/ ground-truth topics
     publish_truth: true
+    # publish /robot/endpoint (false when denso_bridge publishes it from the fake RC8's replies,
+    # so that the topic has exactly one source)
+    publish_endpoint: true

@@ -40,6 +40,8 @@ PARAMETERS = {
     'fake_rc8_max_empty_cycles': (2, 'control cycles without a pose the fake RC8 tolerates '
                                   'while moving (0: a strict RC8)'),
     'publish_truth': (True, 'publish the /sim/ ground-truth topics'),
+    'publish_endpoint': (True, 'publish /robot/endpoint (false when denso_bridge publishes it '
+                         'from the fake RC8, so that the topic has one source)'),
 }
 
 
@@ -171,7 +173,8 @@ class SimCellNode(Node):
         stamp = self._stamp()
         velocity = (target - self.previous) / step
         self.previous = target.copy()
-        self.endpoint_pub.publish(endpoint_state(target, velocity, stamp))
+        if self.params.publish_endpoint:
+            self.endpoint_pub.publish(endpoint_state(target, velocity, stamp))
         if self.sim_time + 1e-9 < self.next_frame:
             return
         while self.next_frame <= self.sim_time + 1e-9:   # frames missed under load are skipped
