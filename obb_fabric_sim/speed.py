@@ -6,6 +6,7 @@ import numpy as np
 
 from obb_fabric.cell_geometry import PAPER_CASES
 from obb_fabric_sim.camera import CameraModel
+from obb_fabric_sim.cell import SETTLE_TIME as SETTLE_BEFORE
 from obb_fabric_sim.cell import SimCell, run_trial
 from obb_fabric_sim.collect import REST_TIME, SETTLE_TIME, make_trajectory
 
@@ -25,8 +26,9 @@ def measure_speed(width=280, height=200, repeats=2):
             walls.append(time.perf_counter() - begin)
         wall = float(np.median(walls))
         what = f'physics + camera {width}x{height}' if render else 'physics only'
-        yield (f'{what}: {simulated:.2f} s simulated in {wall:.2f} s wall '
-               f'({simulated / wall:.2f} simulated s per wall s)')
+        yield (f'{what}: a {simulated:.2f} s trial (+ {SETTLE_BEFORE:.1f} s settling) in '
+               f'{wall:.2f} s wall ({(simulated + SETTLE_BEFORE) / wall:.2f} simulated s per '
+               'wall s)')
     begin = time.perf_counter()
     frames = 10
     for _ in range(frames):
