@@ -37,6 +37,16 @@ def register(subparsers, bench) -> None:
     collect.add_argument('--workers', type=int, default=2, help='processes')
     collect.add_argument('--prefix', default='trial', help='bag names: PREFIX_NNNN.mcap')
     collect.set_defaults(func=_collect)
+    trial = verbs.add_parser('trial', help='execute one transport N times; print d_min')
+    trial.add_argument('--control', required=True,
+                       help='p_c as X,Z [m] (y = p_s^y) or X,Y,Z')
+    trial.add_argument('--obstacle', default='case1', help='as for collect')
+    trial.add_argument('--fabric', default='A', help='as for collect')
+    trial.add_argument('--repeats', type=int, default=20, help='trials, seeds SEED.. SEED+N-1')
+    trial.add_argument('--seed', type=int, default=1000, help='first seed')
+    trial.add_argument('--variation', type=float, default=1.0, help='as for collect')
+    trial.add_argument('--json', action='store_true', help='print JSON')
+    trial.set_defaults(func=_trial)
     figures = verbs.add_parser('figures', help='the plots and numbers of docs/digital-twin.md')
     figures.add_argument('--out', default='docs/img', help='folder for twin_*.png')
     figures.add_argument('--repeats', type=int, default=20, help='trials per trajectory')
@@ -56,6 +66,37 @@ def _collect(args) -> int:
                         prefix=args.prefix)
     contacts = sum(s['contact'] for s in summaries)
     print(f'{len(summaries)} bags in {args.out}; {contacts} with fabric-obstacle contact')
+    return 0
+
+
+def _trial(args) -> int:
+    import json
+
+    import numpy as np
+
+    from obb_fabric.cell_geometry import START
+    from obb_fabric_sim.cell import SimCell, run_trial
+    from obb_fabric_sim.collect import make_trajectory
+
+    values = [float(v) for v in args.control.split(',')]
+    control = (values[0], float(START[1]), values[1]) if len(values) == 2 else tuple(values)
+    trajectory = make_trajectory(control)
+    cell = SimCell(args.fabric, args.obstacle, args.seed, args.variation, camera=None,
+                   endpoint=trajectory.start)
+    results = [run_trial(trajectory, seed=args.seed + k, cell=cell, render=False)
+               for k in range(args.repeats)]
+    d = np.array([r.min_distance for r in results])
+    obb = np.array([r.obb_min_distance for r in results])
+    summary = {'control': control, 'obstacle': args.obstacle, 'fabric': args.fabric,
+               'd_min': d.tolist(), 'obb_d_min': obb.tolist(),
+               'contacts': int(sum(r.contact for r in results))}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f'{args.repeats} trials of p_c = {control} past {args.obstacle}: true d_min '
+              f'{d.mean() * 1e3:.1f} +- {d.std() * 1e3:.1f} mm (min {d.min() * 1e3:.1f}), OBB '
+              f'd_min {obb.mean() * 1e3:.1f} +- {obb.std() * 1e3:.1f} mm, '
+              f'{summary["contacts"]} with contact')
     return 0
 
 
