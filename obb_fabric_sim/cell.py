@@ -105,7 +105,6 @@ class SimCell:
         self.orientation = orientation
         self.grid = (nx, ny)
         self.dt = dt
-        self._camera_model = camera
         self.camera = DepthCamera(camera) if camera is not None else None
         self.reset(seed, fabric, obstacles, endpoint)
 
