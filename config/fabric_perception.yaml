@@ -17,7 +17,9 @@ fabric_perception:
     # largest gap between a capture stamp and the nearest endpoint state when the stamp is not bracketed by two states [s]
     endpoint_tolerance: 0.1
     # longest a cloud waits for an endpoint state at or after its capture stamp, to interpolate rather than extrapolate (0: never) [s]
-    endpoint_wait: 0.05
+    endpoint_wait: 1.0
+    # clouds held while waiting for endpoint states; when full, the oldest is processed at once
+    max_waiting_clouds: 4
     # cut the boxes latched on /obstacles out of the fabric region
     use_obstacles: true
     # publish no OBB before /obstacles has been received (an obstacle beside the fabric would otherwise join it)

@@ -56,7 +56,7 @@ def _perceive(args) -> int:
                'none': list}[args.obstacles]()
         frames = offline.perceive_bag(bag, obstacles=cut)
         all_frames += frames
-        if args.truth:
+        if args.truth and args.obstacles == 'detect':
             obstacle_rows += [dict(row, bag=bag) if row else {'bag': bag, 'missed': True}
                               for row in offline.obstacle_accuracy(cut, truth)]
         for frame in frames:

@@ -36,28 +36,41 @@ def voxel_grid_planar(planar: np.ndarray, voxel_size: float) -> np.ndarray:
     when that is small (a crop around the fabric: ~1e6 cells), which avoids sorting; else by
     sorting cell keys.
     """
-    planar = np.ascontiguousarray(planar, dtype=np.float64)
+    planar = np.asarray(planar)
     if planar.shape[1] == 0:
         return np.empty((0, 3))
-    cells = []
+    floors = []
     for i in range(3):
-        # Open3D's double arithmetic, in place: floor((p - anchor) / size).
+        # Open3D's double arithmetic (a float32 coordinate minus a float64 anchor is computed in
+        # float64), in place: floor((p - anchor) / size), an exact integer in float64.
         scaled = planar[i] - VOXEL_ANCHOR[i]
         scaled /= voxel_size
-        cells.append(np.floor(scaled, out=scaled).astype(np.int64))
-    low = [c.min() for c in cells]
-    dims = [int(c.max()) - lo + 1 for c, lo in zip(cells, low, strict=True)]
+        floors.append(np.floor(scaled, out=scaled))
+    low = [float(f.min()) for f in floors]
+    dims = [int(f.max() - lo) + 1 for f, lo in zip(floors, low, strict=True)]
     size = dims[0] * dims[1] * dims[2]
     if size <= DENSE_CELLS:
-        index = ((cells[0] - low[0]) * dims[1] + (cells[1] - low[1])) * dims[2] + cells[2] - low[2]
+        # The cell's linear index, still exact in float64, converted once.
+        linear = floors[0] - low[0]
+        linear *= dims[1]
+        linear += floors[1]
+        linear -= low[1]
+        linear *= dims[2]
+        linear += floors[2]
+        linear -= low[2]
+        index = linear.astype(np.int64)
         counts = np.bincount(index, minlength=size)
         occupied = np.flatnonzero(counts)
-        counts = counts[occupied]
+        # Renumber the occupied cells 0..M-1, so the sums below run over M bins, not `size`.
+        renumber = np.empty(size, dtype=np.int64)
+        renumber[occupied] = np.arange(len(occupied))
+        index, counts = renumber[index], counts[occupied]
     else:
+        cells = [f.astype(np.int64) for f in floors]
         keys = (cells[0] << (2 * _CELL_BITS)) | (cells[1] << _CELL_BITS) | cells[2]
         _, index, counts = np.unique(keys, return_inverse=True, return_counts=True)
-        index, size, occupied = index.ravel(), len(counts), slice(None)
-    sums = np.stack([np.bincount(index, weights=planar[i], minlength=size)[occupied]
+        index = index.ravel()
+    sums = np.stack([np.bincount(index, weights=planar[i], minlength=len(counts))
                      for i in range(3)], axis=1)
     return sums / counts[:, None]
 
@@ -103,12 +116,15 @@ def _neighbour_cells(centroids: np.ndarray, queries: np.ndarray, voxel_size: flo
     occupied = np.zeros(tuple(dims), dtype=bool)
     occupied[tuple(cells - low[:, None])] = True
     i, j, k = asked - low[:, None]
+    # One flat index, then each neighbour cell is a constant offset from it.
+    flat = (i * dims[1] + j) * dims[2] + k
+    occupied = occupied.ravel()
     counts = np.zeros(len(queries), dtype=np.int64)
     for di in (-1, 0, 1):
         for dj in (-1, 0, 1):
             for dk in (-1, 0, 1):
                 if di or dj or dk:
-                    counts += occupied[i + di, j + dj, k + dk]
+                    counts += occupied[flat + ((di * dims[1] + dj) * dims[2] + dk)]
     return counts
 
 

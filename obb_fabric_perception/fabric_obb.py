@@ -254,7 +254,7 @@ def _check_cloud(cloud: np.ndarray) -> str | None:
 
 
 def _narrow_window(window: np.ndarray, camera_pose, endpoint, params: FabricObbParams,
-                   obstacles, pinhole, far_depth: float):
+                   pinhole, far_depth: float):
     """Return the part (rows, cols) of a pixel window that can hold fabric voxels, or None.
 
     The fabric is found on a coarse pixel grid (about one sample per voxel footprint at the
@@ -266,12 +266,13 @@ def _narrow_window(window: np.ndarray, camera_pose, endpoint, params: FabricObbP
     if stride < 2:
         return None
     coarse = window[::stride, ::stride]
-    points = coarse.reshape(-1, 3)
-    hits = fabric_mask(rotate(camera_pose[:3, :3], points, camera_pose[:3, 3]), endpoint, params,
-                       obstacles)
+    planar = np.ascontiguousarray(np.moveaxis(coarse, -1, 0).reshape(3, -1))
+    # The region alone (no tool or obstacle cut): a superset of the fabric, so still safe.
+    hits = _crop_mask(planar, camera_pose, *extraction_region(np.asarray(endpoint, float),
+                                                              params))
     if not hits.any():
         return None
-    near_depth = points[hits, 2].min() - params.crop_dilation()
+    near_depth = planar[2, hits].min() - params.crop_dilation()
     if near_depth <= 1e-3:
         return None
     hits = hits.reshape(coarse.shape[:2])
@@ -302,7 +303,7 @@ def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
         window = pinhole.window(corners)
         if window is not None:
             cloud = cloud[window[0], window[1]]
-            narrow = _narrow_window(cloud, camera_pose, endpoint, params, obstacles, pinhole,
+            narrow = _narrow_window(cloud, camera_pose, endpoint, params, pinhole,
                                     corners[:, 2].max())
             if narrow is not None:
                 cloud = cloud[narrow]

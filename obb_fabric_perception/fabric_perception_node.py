@@ -2,15 +2,18 @@
 
 Thin wiring around `fabric_obb.fabric_obb`: each cloud is matched by its capture stamp to the
 endpoint position (interpolated from a short buffer; a cloud that arrives before the endpoint
-state of its own time waits for it, at most `endpoint_wait`), the OBB keeps the capture stamp,
+state of its own time waits for it, at most `endpoint_wait`, in order), the OBB keeps the
+capture stamp,
 and a frame that cannot give an OBB gives a throttled warning instead. Obstacles latched on
 /obstacles are cut out of the fabric's region.
 """
 
 import time
+from collections import deque
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from obb_fabric.obb import obb_to_msg
 from obb_fabric.pointcloud import make_cloud
@@ -31,12 +34,17 @@ from obb_fabric_perception.parameter_specs import (
     fabric_specs,
 )
 
+#: Endpoint states the subscription queues while a frame is processed (2 s at 125 Hz).
+ENDPOINT_QUEUE = 250
+
 NODE_SPECS = {
     'endpoint_horizon': (2.0, 'how long endpoint states are kept to match clouds [s]'),
     'endpoint_tolerance': (0.1, 'largest gap between a capture stamp and the nearest endpoint '
                            'state when the stamp is not bracketed by two states [s]'),
-    'endpoint_wait': (0.05, 'longest a cloud waits for an endpoint state at or after its '
+    'endpoint_wait': (1.0, 'longest a cloud waits for an endpoint state at or after its '
                       'capture stamp, to interpolate rather than extrapolate (0: never) [s]'),
+    'max_waiting_clouds': (4, 'clouds held while waiting for endpoint states; when full, the '
+                           'oldest is processed at once'),
     'use_obstacles': (True, 'cut the boxes latched on /obstacles out of the fabric region'),
     'wait_for_obstacles': (False, 'publish no OBB before /obstacles has been received (an '
                            'obstacle beside the fabric would otherwise join it)'),
@@ -54,13 +62,17 @@ class FabricPerceptionNode(Node):
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
         self.obstacles = None
-        self.pending = None
-        self.pending_since = 0.0
+        # Clouds waiting for the endpoint state of their capture time: (msg, arrival time).
+        self.pending = deque(maxlen=self.cfg.max_waiting_clouds)
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.obb_pub = self.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)
         self.points_pub = self.create_publisher(PointCloud2, '/fabric/points', SENSOR_QOS)
-        self.create_subscription(EndpointState, '/robot/endpoint', self.on_endpoint, RELIABLE_QOS)
+        # Reliable like every state stream, but deep: at 125 Hz, a frame's processing on a
+        # loaded machine outlasts depth 10, and a lost state widens the interpolation gap.
+        endpoint_qos = QoSProfile(depth=ENDPOINT_QUEUE, reliability=RELIABLE_QOS.reliability,
+                                  durability=RELIABLE_QOS.durability)
+        self.create_subscription(EndpointState, '/robot/endpoint', self.on_endpoint, endpoint_qos)
         self.create_subscription(PointCloud2, '/camera/points', self.on_cloud, SENSOR_QOS)
         if self.cfg.use_obstacles:
             self.create_subscription(ObstacleArray, '/obstacles', self.on_obstacles, LATCHED_QOS)
@@ -72,22 +84,18 @@ class FabricPerceptionNode(Node):
         self.get_logger().warning(text, throttle_duration_sec=self.cfg.warn_period)
 
     def on_endpoint(self, msg) -> None:
-        """Buffer one endpoint state; run the waiting cloud once its time is bracketed."""
+        """Buffer one endpoint state; run the waiting clouds whose time it reaches."""
         p, v = msg.position, msg.velocity
         stamp = stamp_seconds(msg.header.stamp)
         self.endpoints.add(stamp, (p.x, p.y, p.z), (v.x, v.y, v.z))
-        if self.pending is not None and stamp >= stamp_seconds(self.pending.header.stamp):
-            self._run_pending()
+        while self.pending and stamp >= stamp_seconds(self.pending[0][0].header.stamp):
+            self.process(self.pending.popleft()[0])
 
     def on_wait_timer(self) -> None:
-        """Run a waiting cloud whose endpoint state has not come within endpoint_wait."""
-        if self.pending is not None and \
-                time.monotonic() - self.pending_since >= self.cfg.endpoint_wait:
-            self._run_pending()
-
-    def _run_pending(self) -> None:
-        msg, self.pending = self.pending, None
-        self.process(msg)
+        """Run the waiting clouds whose endpoint state has not come within endpoint_wait."""
+        now = time.monotonic()
+        while self.pending and now - self.pending[0][1] >= self.cfg.endpoint_wait:
+            self.process(self.pending.popleft()[0])
 
     def on_obstacles(self, msg) -> None:
         """Keep the latest obstacle boxes [m, base_link]."""
@@ -97,12 +105,12 @@ class FabricPerceptionNode(Node):
 
     def on_cloud(self, msg) -> None:
         """Process a cloud now, or hold it until the endpoint state of its time arrives."""
-        if self.pending is not None:
-            self._run_pending()
         newest = self.endpoints.newest()
         if self.cfg.endpoint_wait > 0.0 and newest is not None and \
                 newest < stamp_seconds(msg.header.stamp):
-            self.pending, self.pending_since = msg, time.monotonic()
+            if len(self.pending) == self.pending.maxlen:
+                self.process(self.pending.popleft()[0])
+            self.pending.append((msg, time.monotonic()))
             return
         self.process(msg)
 
