@@ -151,8 +151,11 @@ def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
 
 def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     perception, detector, pubs, received, _ = graph
-    # It has already seen (and answered) the first test's quarter-resolution frames: ask
-    # again, at full pixel density for these half-resolution ones.
+    # The first test's frames hold no obstacle: one empty result, published once, and the
+    # detector goes on looking (retry_when_none).
+    assert len(received['obstacles']) == 1 and not received['obstacles'][0].obstacles
+    assert not detector.done
+    # Ask again, with full pixel density for these half-resolution frames.
     detector.set_parameters([Parameter('pixel_stride', Parameter.Type.INTEGER, 1),
                              Parameter('redetect', Parameter.Type.BOOL, True)])
     received['obstacles'].clear()
