@@ -17,10 +17,6 @@ from scipy.spatial import cKDTree
 VOXEL_ANCHOR = np.array([-100.0, -100.0, -100.0])
 #: The grid's opposite bound (Open3D's trace down-sampling needs both) [m].
 VOXEL_BOUND = np.array([100.0, 100.0, 100.0])
-#: Largest dense cell array `voxel_grid` counts in (32 MB per float64 sum).
-DENSE_CELLS = 1 << 22
-# Cells per axis are below 2**21 for any voxel above 0.1 mm, so one int64 holds a cell index.
-_CELL_BITS = 21
 
 
 def voxel_grid(points: np.ndarray, voxel_size: float) -> np.ndarray:
@@ -32,12 +28,14 @@ def voxel_grid_planar(planar: np.ndarray, voxel_size: float) -> np.ndarray:
     """Return the voxel centroids (M, 3) float64 of finite points given as planar (3, N) [m].
 
     Planar, because NumPy's loops over an (N, 3) array run 3 elements at a time and are
-    several times slower. Cells are counted in a dense array over the points' bounding cells
-    when that is small (a crop around the fabric: ~1e6 cells), which avoids sorting; else by
-    sorting cell keys.
+    several times slower. Each point's key is its cell's linear index (over the points'
+    bounding cells) with the point's own index in the low bits: one SIMD sort of these keys
+    groups the cells, keeps each cell's points in their input order, and gives the permutation
+    without an argsort.
     """
     planar = np.asarray(planar)
-    if planar.shape[1] == 0:
+    count = planar.shape[1]
+    if count == 0:
         return np.empty((0, 3))
     floors = []
     for i in range(3):
@@ -48,29 +46,27 @@ def voxel_grid_planar(planar: np.ndarray, voxel_size: float) -> np.ndarray:
         floors.append(np.floor(scaled, out=scaled))
     low = [float(f.min()) for f in floors]
     dims = [int(f.max() - lo) + 1 for f, lo in zip(floors, low, strict=True)]
-    size = dims[0] * dims[1] * dims[2]
-    if size <= DENSE_CELLS:
-        # The cell's linear index, still exact in float64, converted once.
-        linear = floors[0] - low[0]
-        linear *= dims[1]
-        linear += floors[1]
-        linear -= low[1]
-        linear *= dims[2]
-        linear += floors[2]
-        linear -= low[2]
-        index = linear.astype(np.int64)
-        counts = np.bincount(index, minlength=size)
-        occupied = np.flatnonzero(counts)
-        # Renumber the occupied cells 0..M-1, so the sums below run over M bins, not `size`.
-        renumber = np.empty(size, dtype=np.int64)
-        renumber[occupied] = np.arange(len(occupied))
-        index, counts = renumber[index], counts[occupied]
-    else:
-        cells = [f.astype(np.int64) for f in floors]
-        keys = (cells[0] << (2 * _CELL_BITS)) | (cells[1] << _CELL_BITS) | cells[2]
-        _, index, counts = np.unique(keys, return_inverse=True, return_counts=True)
-        index = index.ravel()
-    sums = np.stack([np.bincount(index, weights=planar[i], minlength=len(counts))
+    bits = max(int(count - 1).bit_length(), 1)
+    if dims[0] * dims[1] * dims[2] >= 1 << (62 - bits):
+        raise ValueError(f'cloud spans {dims} voxels of {voxel_size} m: too many to index')
+    # The cell's linear index, still exact in float64, converted once.
+    linear = floors[0] - low[0]
+    linear *= dims[1]
+    linear += floors[1]
+    linear -= low[1]
+    linear *= dims[2]
+    linear += floors[2]
+    linear -= low[2]
+    keys = linear.astype(np.int64)
+    keys <<= bits
+    keys |= np.arange(count, dtype=np.int64)
+    keys.sort()
+    order = keys & ((1 << bits) - 1)
+    keys >>= bits
+    starts = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+    starts = np.concatenate(([0], starts))
+    counts = np.diff(starts, append=count)
+    sums = np.stack([np.add.reduceat(planar[i][order], starts, dtype=np.float64)
                      for i in range(3)], axis=1)
     return sums / counts[:, None]
 
