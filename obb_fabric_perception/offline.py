@@ -47,7 +47,7 @@ class FrameOBB:
     truth_partial: bool | None = None
 
     def as_dict(self) -> dict:
-        """Return a JSON-ready dict (mm where printed to a person is not the point: SI)."""
+        """Return a JSON-ready dict, SI units."""
         out = {'stamp': self.stamp, 'point_count': self.point_count, 'partial': self.partial}
         if self.state is None:
             out['reason'] = self.reason
