@@ -40,6 +40,9 @@ transport_planner:
     settle_time: 0.5
     # Candidates per predictor call, 0 = all at once (feedback comes per call) [count].
     batch_size: 0
+    # Evaluate the candidates shortest first and stop after the first chunk (batch_size, or 5)
+    # holding a safe one: the same plan with fewer predictions; the paper evaluates all.
+    early_stop: false
     # Sample rate of the published plan [Hz] (the RC8's 8 ms slave-mode cycle).
     command_rate: 125.0
     # Refuse to plan when no obstacle is known (the goal gives none, /obstacles has none).

@@ -5,7 +5,9 @@ clearance and the selection (planner.plan_transport), for the paper's 25 candida
 grid ten times finer per axis (41 x 41 = 1681), against Fig. 10's obstacle. Times are wall-clock
 medians [s] in this process (whatever cores it is given). The per-candidate loop over the fine
 grid is timed on an evenly spaced sample of `LOOP_SAMPLE` candidates and scaled to all of them
-(each candidate costs the same), so that a learned model's loop does not take minutes.
+(each candidate costs the same), so that a learned model's loop does not take minutes. The
+early-stop column is the batched plan evaluated shortest first in chunks
+(planner.PlannerSettings.early_stop), with the number of candidates it evaluated.
 """
 
 import os
@@ -48,9 +50,10 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
     for name, refine in (('paper', 1), ('10x finer', 10)):
         controls = grid_candidates(dx=SEARCH_DX / refine, dz=SEARCH_DZ / refine)
 
-        def run(batch_size, controls=controls):
+        def run(batch_size, controls=controls, early_stop=False):
             return plan_transport(predictor, START, GOAL, controls, obstacles,
-                                  settings=PlannerSettings(batch_size=batch_size))
+                                  settings=PlannerSettings(batch_size=batch_size,
+                                                           early_stop=early_stop))
 
         # The fine grid is timed once: with a learned model one plan takes seconds.
         times = repeats if refine == 1 else 1
@@ -59,10 +62,12 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
                           .round().astype(int)]
         loop, _ = _median_time(lambda run=run, sample=sample: run(1, sample), times)
         loop *= len(controls) / len(sample)
+        lazy, lazy_plan = _median_time(lambda run=run: run(0, early_stop=True), times)
         rows.append({'grid': name, 'candidates': len(controls), 'batched_s': batched,
                      'loop_s': loop, 'loop_sampled': len(sample) < len(controls),
                      'speedup': loop / batched, 'safe': int(plan.safe.sum()),
-                     'success': plan.success})
+                     'success': plan.success, 'early_stop_s': lazy,
+                     'early_stop_evaluated': int((~np.isnan(lazy_plan.clearance.d_min)).sum())})
         if report is not None:
             report(rows[-1])
     return rows
@@ -73,14 +78,15 @@ def print_header(model: str) -> None:
     print(f'planner latency, model {model}, {os.cpu_count()} CPUs visible, '
           f'torch threads {_torch_threads()}, load average {os.getloadavg()[0]:.1f}')
     print(f'{"grid":10s} {"cands":>6s} {"batched ms":>11s} {"loop ms":>10s} {"loop/batched":>13s}'
-          f' {"safe":>5s}', flush=True)
+          f' {"safe":>5s} {"early-stop ms (evaluated)":>26s}', flush=True)
 
 
 def print_row(row) -> None:
     """Print one grid's row (loop times marked ~ when scaled from a sample)."""
     mark = '~' if row['loop_sampled'] else ' '
     print(f'{row["grid"]:10s} {row["candidates"]:6d} {row["batched_s"] * 1e3:11.1f} '
-          f'{mark}{row["loop_s"] * 1e3:9.1f} {row["speedup"]:13.1f} {row["safe"]:5d}', flush=True)
+          f'{mark}{row["loop_s"] * 1e3:9.1f} {row["speedup"]:13.1f} {row["safe"]:5d} '
+          f'{row["early_stop_s"] * 1e3:18.1f} ({row["early_stop_evaluated"]:4d})', flush=True)
 
 
 def print_verdict(rows) -> None:

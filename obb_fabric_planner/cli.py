@@ -31,6 +31,9 @@ def register(subparsers, bench) -> None:
                       help=f'grid step along x [m] (default {SEARCH_DX})')
     plan.add_argument('--dz', type=float, default=SEARCH_DZ, metavar='M',
                       help=f'grid step along z [m] (default {SEARCH_DZ})')
+    plan.add_argument('--early-stop', action='store_true',
+                      help='evaluate shortest first, stop at the first safe chunk (same plan, '
+                      'fewer predictions; the rest of the table stays empty)')
     plan.add_argument('--json', action='store_true', help='print the result as JSON')
     plan.add_argument('--plot', metavar='FILE', help='write a figure like Figs 6 and 11')
     plan.set_defaults(func=_plan)
@@ -85,7 +88,8 @@ def _plan(args) -> int:
         start, goal = START, GOAL
         controls = grid_candidates(dx=args.dx, dz=args.dz)
         observed = at_rest_observation(start, window)
-    settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d)
+    settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d,
+                               early_stop=args.early_stop)
     plan = plan_transport(predictor, start, goal, controls, obstacles, observed, settings)
     naive = naive_transport(start, goal, obstacles, observed[0][-1], args.clearance)
     summary = _summary(plan, naive, model)
@@ -135,8 +139,9 @@ def _print_summary(summary: dict) -> None:
     print(f'{"#":>4s}  {"p_c x, y, z [mm]":^27s} {"path mm":>8s} {"d_min mm":>9s}  safe')
     for row in summary['candidates']:
         mark = '*' if row['index'] == chosen['index'] else ' '
+        d_min = '-' if row['d_min'] is None else f'{row["d_min"] * 1000:.1f}'
         print(f'{row["index"]:4d}{mark} ({_mm(row["control"])}) {row["path_length"] * 1000:8.1f} '
-              f'{row["d_min"] * 1000:9.1f}  {"yes" if row["safe"] else "no"}')
+              f'{d_min:>9s}  {"yes" if row["safe"] else "no"}')
 
 
 def _bench(args) -> int:

@@ -26,14 +26,18 @@ from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Time the prediction runs on after the robot stops at the goal [s].
 SETTLE_TIME = 0.5
+#: Candidates per predictor call with early_stop and no batch_size [count].
+EARLY_STOP_CHUNK = 5
 
 
 @dataclass(frozen=True)
 class PlannerSettings:
     """Planner parameters: v_c^x [m/s], d*_min [m], prediction period and settle time [s].
 
-    batch_size: candidates per predictor call (0: all at once; 1: a per-candidate loop).
-    planar: enforce eq. 9 in full (2D); False for the 3D scenario.
+    batch_size: candidates per predictor call (0: all at once, or EARLY_STOP_CHUNK with
+    early_stop; 1: a per-candidate loop). early_stop: evaluate the candidates shortest first
+    and stop after the first chunk with a safe one (the same plan, fewer predictions; the
+    others' d_min stay NaN). planar: enforce eq. 9 in full (2D); False for the 3D scenario.
     """
 
     control_velocity_x: float = CONTROL_VELOCITY_X
@@ -41,6 +45,7 @@ class PlannerSettings:
     prediction_period: float = CAMERA_PERIOD
     settle_time: float = SETTLE_TIME
     batch_size: int = 0
+    early_stop: bool = False
     planar: bool = True
 
 
@@ -76,11 +81,16 @@ class Plan:
         return float(self.clearance.d_min[self.chosen])
 
     def table(self) -> list:
-        """Return one dict per candidate: p_c [m], path length [m], height [m], d_min [m], safe."""
+        """Return one dict per candidate: p_c [m], path length [m], height [m], d_min [m], safe.
+
+        d_min is None for a candidate that early_stop left unevaluated.
+        """
+        d_min = self.clearance.d_min
         return [{'index': i, 'control': self.candidates.control[i].tolist(),
                  'path_length': float(self.path_lengths[i]),
                  'max_height': float(self.max_heights[i]),
-                 'd_min': float(self.clearance.d_min[i]), 'safe': bool(self.safe[i])}
+                 'd_min': None if np.isnan(d_min[i]) else float(d_min[i]),
+                 'safe': bool(self.safe[i])}
                 for i in range(len(self.candidates))]
 
 
@@ -96,24 +106,34 @@ def future_endpoint(candidates: TransportTrajectory, times) -> np.ndarray:
     return np.concatenate([positions, velocities], axis=-1)
 
 
-def _predict(predictor, observed_s, observed_pv, future_pv, batch_size, progress):
-    """Run the predictor over all candidates in chunks of `batch_size` (0: one call)."""
-    total = len(future_pv)
-    size = total if batch_size <= 0 else batch_size
-    chunks = []
+def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progress):
+    """Predict and check the candidates in `order`, in chunks; returns (predicted, Clearance).
+
+    With settings.early_stop the loop ends after the first chunk holding a safe candidate;
+    the candidates left out keep NaN boxes and d_min (and closest_step -1).
+    """
+    observed_s, observed_pv = observed
+    total, steps = future_pv.shape[:2]
+    size = settings.batch_size if settings.batch_size > 0 else (
+        EARLY_STOP_CHUNK if settings.early_stop else total)
+    predicted = np.full((total, steps + 1, 7), np.nan)
+    d_min = np.full(total, np.nan)
+    collides = np.zeros(total, bool)
+    closest_step = np.full(total, -1)
+    closest_obstacle = np.full(total, -1)
     for begin in range(0, total, size):
-        chunks.append(predictor.rollout(observed_s, observed_pv, future_pv[begin:begin + size]))
+        chunk = order[begin:begin + size]
+        boxes = predictor.rollout(observed_s, observed_pv, future_pv[chunk])
+        predicted[chunk, 0] = observed_s[-1]
+        predicted[chunk, 1:] = boxes
+        part = clearance(predicted[chunk], obstacles)
+        d_min[chunk], collides[chunk] = part.d_min, part.collides
+        closest_step[chunk], closest_obstacle[chunk] = part.closest_step, part.closest_obstacle
         if progress is not None:
             progress(min(begin + size, total), total)
-    return np.concatenate(chunks)
-
-
-def _clearance(states, obstacles, batch_size) -> Clearance:
-    """Clearance of all candidates, in chunks of `batch_size` like the prediction."""
-    size = len(states) if batch_size <= 0 else batch_size
-    parts = [clearance(states[i:i + size], obstacles) for i in range(0, len(states), size)]
-    return Clearance(*(np.concatenate(values) for values in zip(*(
-        (p.d_min, p.collides, p.closest_step, p.closest_obstacle) for p in parts), strict=True)))
+        if settings.early_stop and np.any(part.d_min > settings.clearance_threshold):
+            break
+    return predicted, Clearance(d_min, collides, closest_step, closest_obstacle)
 
 
 def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
@@ -130,25 +150,26 @@ def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
                                      settings.control_velocity_x, settings.planar)
     if observed is None:
         observed = at_rest_observation(candidates.start, window=max(predictor.window, 1))
-    observed_s, observed_pv = (np.asarray(a, dtype=float) for a in observed)
+    observed = tuple(np.asarray(a, dtype=float) for a in observed)
     times = prediction_times(candidates.duration, settings.prediction_period,
                              settings.settle_time)
-    predicted = _predict(predictor, observed_s, observed_pv, future_endpoint(candidates, times),
-                         settings.batch_size, progress)
-    first = np.broadcast_to(observed_s[-1], (len(predicted), 1, 7))
-    predicted = np.concatenate([first, predicted], axis=1)
-    result = _clearance(predicted, obstacles, settings.batch_size)
     lengths = candidates.path_length()
     heights = candidates.max_height()
-    safe = result.d_min > settings.clearance_threshold
+    # Shortest (then lowest) first: with early_stop, every candidate left out is no better.
+    order = np.lexsort((heights, lengths)) if settings.early_stop else np.arange(len(lengths))
+    predicted, result = _evaluate(predictor, observed, future_endpoint(candidates, times), order,
+                                  obstacles, settings, progress)
+    evaluated = ~np.isnan(result.d_min)
+    safe = evaluated & (np.nan_to_num(result.d_min, nan=-np.inf) > settings.clearance_threshold)
     threshold_mm = settings.clearance_threshold * 1000
+    count = f'{int(evaluated.sum())} evaluated' if settings.early_stop else f'{len(safe)}'
     if safe.any():
         order = np.lexsort((heights, np.where(safe, lengths, np.inf)))
         chosen = int(order[0])
-        message = (f'{int(safe.sum())} of {len(safe)} candidates clear d*_min = '
+        message = (f'{int(safe.sum())} of {count} candidates clear d*_min = '
                    f'{threshold_mm:.1f} mm; the shortest path is {lengths[chosen] * 1000:.1f} mm')
     else:
-        chosen = int(np.argmax(result.d_min))
+        chosen = int(np.nanargmax(result.d_min))
         message = (f'no candidate clears d*_min = {threshold_mm:.1f} mm: the closest, p_c = '
                    f'{_mm(candidates.control[chosen])} mm, has d_min = '
                    f'{result.d_min[chosen] * 1000:.1f} mm')

@@ -92,6 +92,8 @@ class TransportPlannerNode(Node):
             'clearance_threshold': (CLEARANCE_THRESHOLD, 'default safety margin d*_min [m]'),
             'settle_time': (SETTLE_TIME, 'prediction time after the goal is reached [s]'),
             'batch_size': (0, 'candidates per predictor call (0 = all at once) [count]'),
+            'early_stop': (False, 'evaluate candidates shortest first and stop at the first '
+                                  'chunk with a safe one (same plan, fewer predictions)'),
             'command_rate': (COMMAND_RATE_HZ, 'sample rate of the published plan [Hz]'),
             'require_obstacles': (True, 'refuse to plan with no obstacle known (else plan the '
                                         'straight path)'),
@@ -199,7 +201,8 @@ class TransportPlannerNode(Node):
             else self.params.clearance_threshold
         settings = PlannerSettings(self.params.control_velocity_x, threshold,
                                    settle_time=self.params.settle_time,
-                                   batch_size=self.params.batch_size)
+                                   batch_size=self.params.batch_size,
+                                   early_stop=self.params.early_stop)
         observed, source = self._observed(start)
         try:
             controls = grid_candidates(start, end,

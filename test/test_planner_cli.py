@@ -33,6 +33,13 @@ def test_impossible_obstacle_exits_1_with_the_closest(capsys):
     assert out['chosen']['d_min'] == max(c['d_min'] for c in out['candidates'])
 
 
+def test_early_stop_json_leaves_the_rest_empty(capsys):
+    code, out = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}', '--early-stop')
+    _, full = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}')
+    assert code == 0 and out['chosen'] == full['chosen']
+    assert 0 < sum(c['d_min'] is None for c in out['candidates']) < 25
+
+
 def test_text_table_and_plot(capsys, tmp_path):
     figure = tmp_path / 'plan.png'
     code = main(['plan', '--model', 'rigid', '--obstacle', f'0.0,0.2,{LOW_TOP}',

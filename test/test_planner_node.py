@@ -50,11 +50,7 @@ class Client:
 
     def plan(self, goal, timeout=60.0):
         """Send a goal; return its result and the feedback messages."""
-        feedback = []
-        sent = self.action.send_goal_async(goal, feedback_callback=feedback.append)
-        handle = wait(sent, timeout)
-        assert handle.accepted
-        return wait(handle.get_result_async(), timeout).result, feedback
+        return send_goal(self.action, goal, timeout)
 
     def close(self):
         """Stop spinning and destroy the node."""
@@ -68,6 +64,35 @@ def wait(future, timeout):
         assert time.monotonic() < deadline, 'timed out'
         time.sleep(0.01)
     return future.result()
+
+
+def send_goal(action, goal, timeout=60.0, tries=3):
+    """Send a goal and return (result, feedback messages).
+
+    A goal request sent right after discovery is sometimes lost by DDS (the server has not yet
+    matched the client): it is resent when not answered within 10 s.
+    """
+    for attempt in range(tries):
+        feedback = []
+        sent = action.send_goal_async(goal, feedback_callback=feedback.append)
+        try:
+            handle = wait(sent, 10.0)
+            break
+        except AssertionError:
+            if attempt == tries - 1:
+                raise
+    assert handle.accepted
+    return wait(handle.get_result_async(), timeout).result, feedback
+
+
+def stop(process):
+    """Stop a node process: SIGTERM, then SIGKILL if it has not exited within 10 s."""
+    process.terminate()
+    try:
+        return process.communicate(timeout=10)[0]
+    except subprocess.TimeoutExpired:
+        process.kill()
+        return process.communicate()[0] + '\n(killed: no exit within 10 s of SIGTERM)'
 
 
 def wait_for(predicate, timeout=10.0):
@@ -87,13 +112,12 @@ def client():
     test_client = Client()
     try:
         assert test_client.action.wait_for_server(timeout_sec=60), 'planner did not come up'
+        time.sleep(1.0)    # let the server match the client's topics too
         yield test_client
     finally:
         test_client.close()
         rclpy.shutdown()
-        process.terminate()
-        output, _ = process.communicate(timeout=20)
-        print(output)
+        print(stop(process))
 
 
 def test_impossible_obstacle_fails_and_publishes_no_plan(client):
@@ -169,18 +193,13 @@ def test_service_predictor_mode(client):
     try:
         action = ActionClient(client.node, PlanTransport, 'plan_by_service')
         assert action.wait_for_server(timeout_sec=60)
+        time.sleep(1.0)
         goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)])
-        handle = wait(action.send_goal_async(goal), 30)
-        result = wait(handle.get_result_async(), 60).result
+        result, _ = send_goal(action, goal)
         assert result.success, result.message
-        assert len(calls) == 25 and len(set(calls)) == 1
+        assert len(calls) % 25 == 0 and len(calls) > 0 and len(set(calls)) == 1  # per goal sent
     finally:
-        process.terminate()
-        try:
-            print(process.communicate(timeout=5)[0])
-        except subprocess.TimeoutExpired:
-            process.kill()
-            print(process.communicate()[0])
+        print(stop(process))
 
 
 def test_observed_boxes_seed_the_prediction(client):

@@ -147,3 +147,26 @@ def test_3d_tshirt_scenario_plans_with_a_pluggable_predictor():
     assert plan.path_lengths[plan.chosen] < naive.path_length
     # The shortest safe path turns in y halfway, like the paper's p_c^y = 0.35 m.
     assert plan.trajectory.control[1] == pytest.approx(0.35)
+
+
+@pytest.mark.parametrize('case', PAPER_CASES, ids=lambda case: case.name)
+def test_early_stop_gives_the_same_plan_with_fewer_predictions(case):
+    obstacles = [case_obstacle(case)]
+    full = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), obstacles)
+    calls = []
+    lazy = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), obstacles,
+                          settings=PlannerSettings(early_stop=True),
+                          progress=lambda done, total: calls.append(done))
+    assert lazy.success and lazy.chosen == full.chosen
+    assert lazy.d_min == full.d_min
+    evaluated = ~np.isnan(lazy.clearance.d_min)
+    assert evaluated.sum() == calls[-1] < 25
+    np.testing.assert_array_equal(lazy.clearance.d_min[evaluated], full.clearance.d_min[evaluated])
+    assert all(row['d_min'] is None for row in lazy.table() if not evaluated[row['index']])
+
+
+def test_early_stop_without_a_safe_candidate_evaluates_all():
+    wall = [BoxObstacle(x_min=0.0, x_max=0.1, z_max=-1.05)]
+    plan = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), wall,
+                          settings=PlannerSettings(early_stop=True))
+    assert not plan.success and not np.isnan(plan.clearance.d_min).any()
