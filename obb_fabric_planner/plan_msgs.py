@@ -17,14 +17,11 @@ from visualization_msgs.msg import Marker, MarkerArray
 from obb_fabric.obb import obb_axes
 from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import Plan
+from obb_fabric_planner.plot import DISPLAY_DEPTH, DISPLAY_HALF_Y
 
 #: Endpoint orientation during transport (paper II-A: Sigma_e's y and z axes opposite to
 #: Sigma_b's): a half turn about x, as quaternion (x, y, z, w).
 ENDPOINT_ORIENTATION = Quaternion(x=1.0, y=0.0, z=0.0, w=0.0)
-#: Display size of a 2D obstacle, infinite along y and downwards: half width in y around the
-#: start and depth below its top [m].
-DISPLAY_HALF_Y = 0.3
-DISPLAY_DEPTH = 0.3
 
 
 def obstacles_from_msgs(obstacles, planar: bool = True) -> list:

@@ -11,18 +11,26 @@ from obb_fabric.obb import obb_corners_xz
 from obb_fabric_planner.planner import NaiveTransport, Plan
 
 MM = 1000.0
+#: Display size of a 2D obstacle, unbounded along y and downwards: half width in y around the
+#: start and depth below its top [m] (here and in the RViz markers).
+DISPLAY_HALF_Y = 0.3
+DISPLAY_DEPTH = 0.3
 
 
-def _obstacle_patches(axis, obstacles, plane, top_margin):
-    """Draw the obstacles on `axis` in the 'xz' or 'xy' plane [mm]."""
+def _obstacle_patches(axis, obstacles, plane, y_center):
+    """Draw the obstacles on `axis` in the 'xz' or 'xy' plane [mm].
+
+    Unbounded extents (a 2D obstacle's y, its depth) are drawn DISPLAY_HALF_Y around
+    `y_center` [m] and DISPLAY_DEPTH below the top, as in the markers.
+    """
     from matplotlib.patches import Rectangle
     for obstacle in obstacles:
         if plane == 'xz':
-            low = max(obstacle.bottom, obstacle.z_max - top_margin)
+            low = max(obstacle.bottom, obstacle.z_max - DISPLAY_DEPTH)
             xy, height = (obstacle.x_min * MM, low * MM), (obstacle.z_max - low) * MM
         else:
             y_min, y_max = (obstacle.y_min, obstacle.y_max) if np.isfinite(obstacle.y_min) \
-                else (-1.0, 2.0)
+                else (y_center - DISPLAY_HALF_Y, y_center + DISPLAY_HALF_Y)
             xy, height = (obstacle.x_min * MM, y_min * MM), (y_max - y_min) * MM
         axis.add_patch(Rectangle(xy, (obstacle.x_max - obstacle.x_min) * MM, height,
                                  color='dimgray', alpha=0.8, label='obstacle'))
@@ -41,8 +49,7 @@ def plot_plan(plan: Plan, obstacles, naive: NaiveTransport | None, path, title: 
     chosen = plan.chosen
     views = (('xz', 2, 'z'), ('xy', 1, 'y')) if three_d else (('xz', 2, 'z'),)
     for axis, (plane, column, name) in zip(axes[0], views, strict=True):
-        obstacle_list = list(obstacles)
-        _obstacle_patches(axis, obstacle_list, plane, top_margin=0.25)
+        _obstacle_patches(axis, obstacles, plane, float(plan.candidates.start[1]))
         for i in range(len(plan.candidates)):
             color = 'yellowgreen' if plan.safe[i] else 'silver'
             axis.plot(positions[i, :, 0] * MM, positions[i, :, column] * MM, color=color, lw=0.7)
