@@ -32,6 +32,9 @@ transport_planner:
     search_lift: 0.08
     search_dx: 0.1
     search_dz: 0.02
+    # 3D (start and goal at different y or z): y step between p_s^y and p_g^y [m]; x range,
+    # lift and the other steps as above.
+    search_dy: 0.05
     # Endpoint x velocity at the control point v_c^x [m/s] (negative: towards the goal).
     control_velocity_x: -0.8
     # Safety margin d*_min [m] (the paper: 15.6 mm, twice the largest std of observed d_min).

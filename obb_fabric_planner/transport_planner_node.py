@@ -1,7 +1,8 @@
 """Node `transport_planner`: the action `plan_transport` and the plan's topics (paper IV-B).
 
 - action `plan_transport` (obb_fabric_msgs/action/PlanTransport): plans from the goal's start to
-  its goal (both all zero: the paper's p_s and p_g) over the grid of control points; feedback
+  its goal (both all zero: the paper's p_s and p_g) over the grid of control points (start and
+  goal at different y or z: the 3D variant over a box, obstacles as 3D boxes); feedback
   per predictor call; the result holds the plan, or with success = false the closest candidate;
   with `execute`, a plan is then sent to the driver's `execute_trajectory` action;
 - publishes a plan (and only a plan: nothing when no candidate is safe) on
@@ -43,7 +44,7 @@ from obb_fabric.cell_geometry import (
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
-from obb_fabric_planner.candidates import grid_candidates
+from obb_fabric_planner.candidates import Box3, box_candidates, grid_candidates
 from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
 from obb_fabric_planner.planner import SETTLE_TIME, PlannerSettings, plan_transport
 from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
@@ -88,6 +89,8 @@ class TransportPlannerNode(Node):
                                                        'point above p_s^z [m] (eq. 10b)'),
             'search_dx': (SEARCH_DX, 'grid step of the control points along x [m]'),
             'search_dz': (SEARCH_DZ, 'grid step of the control points along z [m]'),
+            'search_dy': (0.05, '3D only: grid step of the control points along y, between '
+                                'p_s^y and p_g^y [m]'),
             'control_velocity_x': (CONTROL_VELOCITY_X, 'endpoint x velocity at p_c, < 0 [m/s]'),
             'clearance_threshold': (CLEARANCE_THRESHOLD, 'default safety margin d*_min [m]'),
             'settle_time': (SETTLE_TIME, 'prediction time after the goal is reached [s]'),
@@ -192,7 +195,9 @@ class TransportPlannerNode(Node):
         start, end = _point(goal.start), _point(goal.goal)
         if not start.any() and not end.any():
             start, end = START.copy(), GOAL.copy()
-        obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles)
+        # Start and goal in one x-z plane: the paper's 2D planning; else the 3D variant.
+        planar = bool(np.allclose(start[1:], end[1:], atol=1e-6))
+        obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles, planar)
         if not obstacles and self.params.require_obstacles:
             result.message = 'no obstacles in the goal and none received on ' \
                              f'{self.params.obstacles_topic}'
@@ -202,13 +207,10 @@ class TransportPlannerNode(Node):
         settings = PlannerSettings(self.params.control_velocity_x, threshold,
                                    settle_time=self.params.settle_time,
                                    batch_size=self.params.batch_size,
-                                   early_stop=self.params.early_stop)
+                                   early_stop=self.params.early_stop, planar=planar)
         observed, source = self._observed(start)
         try:
-            controls = grid_candidates(start, end,
-                                       (self.params.search_x_min, self.params.search_x_max),
-                                       start[2] + self.params.search_lift,
-                                       self.params.search_dx, self.params.search_dz)
+            controls = self._controls(start, end, planar)
             report(f'predicting from {source}', 0, len(controls))
             plan = plan_transport(self.predictor, start, end, controls, obstacles, observed,
                                   settings, progress=lambda done, total:
@@ -237,6 +239,17 @@ class TransportPlannerNode(Node):
                 result.success, message = self._send_to_driver(result.trajectory)
                 result.message = f'{plan.message}; {message}'
         return result
+
+    def _controls(self, start, end, planar: bool) -> np.ndarray:
+        """Return the control-point grid: ABCD (eq. 10) in 2D, a box in 3D [m]."""
+        p = self.params
+        if planar:
+            return grid_candidates(start, end, (p.search_x_min, p.search_x_max),
+                                   start[2] + p.search_lift, p.search_dx, p.search_dz)
+        low_z = max(start[2], end[2])
+        search = Box3((p.search_x_min, min(start[1], end[1]), low_z),
+                      (p.search_x_max, max(start[1], end[1]), low_z + p.search_lift))
+        return box_candidates(start, end, search, (p.search_dx, p.search_dy, p.search_dz))
 
     def _send_to_driver(self, trajectory) -> tuple:
         """Send the plan to the driver's ExecuteTrajectory action; return (ok, message)."""

@@ -229,3 +229,20 @@ def test_observed_boxes_seed_the_prediction(client):
     assert result.trajectory.path_length == pytest.approx(0.6)
     lowest = obb_corners_3d(box)[:, 2].min()
     assert result.trajectory.predicted_min_distance == pytest.approx(lowest - LOW_TOP, abs=1e-6)
+
+
+def test_3d_goal_plans_over_a_box_of_control_points(client):
+    from geometry_msgs.msg import Point
+
+    box = obstacle(0.0, 0.2, LOW_TOP)
+    box.min_corner = Point(x=0.0, y=0.3, z=LOW_TOP - 0.5)
+    box.max_corner = Point(x=0.2, y=0.6, z=LOW_TOP)
+    goal = PlanTransport.Goal(start=Point(x=0.35, y=0.35, z=-1.0),
+                              goal=Point(x=-0.25, y=0.45, z=-1.0), obstacles=[box])
+    result, _ = client.plan(goal)
+    assert result.success, result.message
+    assert result.candidates_total == 5 * 3 * 5          # x, y (0.35 .. 0.45), z
+    plan = result.trajectory
+    assert plan.positions[0].y == pytest.approx(0.35)
+    assert plan.positions[-1].y == pytest.approx(0.45)
+    assert plan.predicted_min_distance > plan.clearance_threshold
