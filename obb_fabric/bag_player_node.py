@@ -26,6 +26,7 @@ class BagPlayerNode(Node):
             'rate': (1.0, 'playback rate factor (1.0 = recorded timing) [-]'),
             'loop': (False, 'start again from the beginning when the bag ends'),
             'start_offset': (0.0, 'skip the first seconds of the bag [s]'),
+            'delay': (0.0, 'wait this long before playing, e.g. for subscribers to match [s]'),
             'topics': ([''], 'topics to replay; [""] = all'),
             'publish_clock': (True, 'publish rosgraph_msgs/Clock at the bag time on /clock'),
         })
@@ -73,6 +74,8 @@ class BagPlayerNode(Node):
             self.finished.set()
 
     def _play_loop(self):
+        if self._stop.wait(self.params.delay):
+            return
         clock = self._publish_clock if self._clock_publisher is not None else None
         while not self._stop.is_set():
             count, error = play(self._reader, self._options, self._publish, clock,

@@ -25,12 +25,14 @@ NODE_CLASSES = {
     'denso_bridge': 'obb_fabric_driver.denso_bridge_node:DensoBridgeNode',
 }
 _PIPELINE = ['fabric_perception', 'obstacle_detector', 'fabric_predictor', 'transport_planner']
-#: Mode -> the nodes it starts. `sim`: the digital twin drives the camera and, through the fake
-#: RC8 inside sim_cell, the robot; `bag`: a recorded bag replaces camera and robot; `live`: a
-#: real camera driver and the RC8 are outside this graph.
+#: Mode -> the nodes it starts, in start order: consumers before the source of the data, so
+#: that nothing the source publishes first is lost, and the bridge after the twin's fake RC8.
+#: `sim`: the digital twin drives the camera and, through the fake RC8 inside sim_cell, the
+#: robot; `bag`: a recorded bag replaces camera and robot; `live`: a real camera driver and
+#: the RC8 are outside this graph.
 MODES = {
-    'sim': ['sim_cell', *_PIPELINE, 'denso_bridge'],
-    'bag': ['bag_player', *_PIPELINE],
+    'sim': [*_PIPELINE, 'sim_cell', 'denso_bridge'],
+    'bag': [*_PIPELINE, 'bag_player'],
     'live': [*_PIPELINE, 'denso_bridge'],
 }
 

@@ -19,6 +19,15 @@ import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, START
 
+#: The robot is at rest at the start within these [m], [m/s].
+REST_TOLERANCE = 0.005
+REST_SPEED = 0.002
+#: Boxes in a row at rest, with the obstacle known, before the goal is sent (the model's L).
+REST_BOXES = 5
+#: Bag mode: the bag loops at this rate: its first pass shows the obstacle, and in the next the
+#: bag's short rest phase (about seven frames) gives the L boxes at rest to plan from.
+BAG_RATE = 0.5
+
 
 @dataclasses.dataclass
 class DemoReport:
@@ -71,7 +80,7 @@ class DemoClient:
     def __init__(self, execute: bool):
         """Create the client node with its subscriptions and the action client."""
         from obb_fabric_msgs.action import PlanTransport
-        from obb_fabric_msgs.msg import FabricObb, ObstacleArray
+        from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from rclpy.action import ActionClient
         from rclpy.node import Node
         from std_msgs.msg import Bool, Float64
@@ -81,7 +90,10 @@ class DemoClient:
         self.execute = execute
         self.obstacles = None
         self.boxes, self.truth = [], []
-        self.clean_boxes = 0   # boxes published after the obstacle was known (cut out of them)
+        # Boxes seen in a row with the obstacle known (so cut out of them) and the robot at rest
+        # at the start: the planner's window of L observed boxes.
+        self.rest_boxes = 0
+        self.endpoint = None
         self.clearances, self.contacts = [], []
         self.watching = False
         self.feedback = ''
@@ -89,6 +101,8 @@ class DemoClient:
         node = self.node
         node.create_subscription(ObstacleArray, '/obstacles', self._on_obstacles, LATCHED_QOS)
         node.create_subscription(FabricObb, '/fabric/obb', self._on_box, RELIABLE_QOS)
+        node.create_subscription(EndpointState, '/robot/endpoint', self._on_endpoint,
+                                 RELIABLE_QOS)
         node.create_subscription(FabricObb, '/sim/fabric_obb', self._on_truth, RELIABLE_QOS)
         node.create_subscription(Float64, '/sim/clearance', self._on_clearance, RELIABLE_QOS)
         node.create_subscription(Bool, '/sim/contact', self._on_contact, RELIABLE_QOS)
@@ -99,9 +113,20 @@ class DemoClient:
         if msg.obstacles:
             self.obstacles = msg
 
+    def _on_endpoint(self, msg):
+        self.endpoint = msg
+
+    def _at_rest_at_start(self) -> bool:
+        if self.endpoint is None:
+            return False
+        p, v = self.endpoint.position, self.endpoint.velocity
+        gap = np.linalg.norm(np.array([p.x, p.y, p.z]) - START)
+        return gap < REST_TOLERANCE and np.linalg.norm([v.x, v.y, v.z]) < REST_SPEED
+
     def _on_box(self, msg):
         self.boxes.append(msg)
-        self.clean_boxes += self.obstacles is not None
+        at_rest = self.obstacles is not None and self._at_rest_at_start() and not msg.partial
+        self.rest_boxes = self.rest_boxes + 1 if at_rest else 0
 
     def _on_truth(self, msg):
         if self.watching:
@@ -119,13 +144,13 @@ class DemoClient:
         """Wait until an obstacle is detected and the fabric has been seen at rest."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            # The planner's window of L boxes must all be free of obstacle points.
-            if self.clean_boxes >= 8:
+            if self.rest_boxes >= REST_BOXES:
                 return
             time.sleep(0.1)
         raise TimeoutError(f'after {timeout:.0f} s: obstacles '
                            f'{"detected" if self.obstacles else "not detected"}, '
-                           f'{len(self.boxes)} fabric OBBs seen')
+                           f'{len(self.boxes)} fabric OBBs seen, {self.rest_boxes} in a row '
+                           'at rest at the start')
 
     def plan(self, timeout: float, say=print):
         """Send the PlanTransport goal (executing it in sim mode); return the result."""
@@ -236,13 +261,17 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
     mode = 'bag' if bag else 'sim'
     overrides = [f'{node}:model:={model}' for node in ('transport_planner', 'fabric_predictor')
                  if model]
+    # An obstacle beside the fabric would join its box before the obstacle is known.
+    overrides.append('fabric_perception:wait_for_obstacles:=true')
     if mode == 'sim':
         port = free_port()
         overrides += [f'sim_cell:obstacle:={obstacle}', f'sim_cell:seed:={seed}',
                       'sim_cell:endpoint_source:=fake_rc8', f'sim_cell:fake_rc8_port:={port}',
+                      'sim_cell:publish_endpoint:=false',  # the bridge is its one source
                       f'denso_bridge:controller:=tcp:127.0.0.1:{port}']
     else:
-        overrides += [f'bag_player:bag_path:={bag}']
+        overrides += [f'bag_player:bag_path:={bag}', f'bag_player:rate:={BAG_RATE}',
+                      'bag_player:loop:=true']
     extra = []
     for item in overrides:
         extra += ['-p', item]
@@ -250,14 +279,14 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
     executor = MultiThreadedExecutor(num_threads=8)
     nodes = []
     try:
-        for name in MODES[mode]:
-            say(f'starting {name}')
-            nodes.append(node_class(name)())
-            executor.add_node(nodes[-1])
         client = DemoClient(execute=mode == 'sim')
         executor.add_node(client.node)
         nodes.append(client.node)
         threading.Thread(target=executor.spin, daemon=True).start()
+        for name in MODES[mode]:
+            say(f'starting {name}')
+            nodes.append(node_class(name)())
+            executor.add_node(nodes[-1])
         say('waiting for the obstacle and the fabric at rest ...')
         client.wait_for_scene(timeout / 2)
         say('planning' + (' and executing through denso_bridge -> b-CAP -> fake RC8 ...'

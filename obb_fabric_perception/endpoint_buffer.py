@@ -28,8 +28,15 @@ class EndpointBuffer:
         return self._times[-1] if self._times else None
 
     def add(self, stamp: float, position, velocity=(0.0, 0.0, 0.0)) -> None:
-        """Record the state at `stamp` [s]; an out-of-order state is inserted in place."""
+        """Record the state at `stamp` [s]; an out-of-order state is inserted in place.
+
+        A state older than the whole history is a jump back in time (a bag that loops, a
+        restarted simulation): the history is cleared, as tf2 buffers do.
+        """
         state = (np.asarray(position, float), np.asarray(velocity, float))
+        if self._times and stamp < self._times[-1] - self.horizon:
+            self._times.clear()
+            self._states.clear()
         if self._times and stamp < self._times[-1]:
             index = bisect.bisect(self._times, stamp)
             self._times.insert(index, stamp)

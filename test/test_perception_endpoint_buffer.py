@@ -26,3 +26,12 @@ def test_out_of_order_states_and_horizon():
     buffer.add(0.8, (0.8, 0.0, 0.0))
     assert len(buffer) == 3          # 0.3, 0.4, 0.8 are within 0.5 s of the newest
     assert buffer.at(0.2) is None
+
+
+def test_a_jump_back_in_time_clears_the_history():
+    buffer = EndpointBuffer(horizon=2.0)
+    for k in range(30):
+        buffer.add(0.1 * k, (0.1 * k, 0.0, 0.0))
+    buffer.add(0.0, (5.0, 0.0, 0.0))        # the bag started again from its beginning
+    assert len(buffer) == 1
+    np.testing.assert_allclose(buffer.at(0.0), (5.0, 0.0, 0.0))
