@@ -88,17 +88,23 @@ def observe_at_rest(case, fabric: str, seed: int):
     from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_sim.cell import SimCell
 
-    cell = SimCell(fabric, case, seed, endpoint=START)
+    # The obstacle is surveyed with the robot parked at the goal, as a cell is set up: from the
+    # start, the hanging fabric hides a narrow obstacle's top (docs/perception.md).
+    cell = SimCell(fabric, case, seed, endpoint=GOAL)
     pose = default_camera_pose()
     period = 1.0 / cell.camera.model.rate
-    clouds, detections = [], []
+    detections = []
+    for k in range(OBSERVED_FRAMES):
+        cell.step_to((k + 1) * period, GOAL)
+        detections.append(detect_obstacles(cell.render_cloud(), pose))
+    detected = average_obstacles(detections)
+    if case is not None and not detected:
+        raise RuntimeError('the obstacle is not detected with the robot at the goal')
+    cell.reset(seed, endpoint=START)
+    clouds = []
     for k in range(OBSERVED_FRAMES):
         cell.step_to((k + 1) * period, START)
         clouds.append(cell.render_cloud())
-        detections.append(detect_obstacles(clouds[-1], pose))
-    detected = average_obstacles(detections)
-    if case is not None and not detected:
-        raise RuntimeError('the obstacle is not detected in the rest frames')
     # As the perception node does: the detected boxes are cut out of the fabric's region.
     boxes = [(o.min_corner(), o.max_corner()) for o in detected]
     states = []
