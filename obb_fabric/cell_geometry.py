@@ -21,6 +21,8 @@ SEARCH_DX = 0.100
 SEARCH_DZ = 0.020
 #: Safety margin d*_min [m] (paper V-C3: twice the largest std of the observed d_min).
 CLEARANCE_THRESHOLD = 0.0156
+#: Fabric sizes of the paper (V-A, V-C3), width x height including the clamped part [m].
+FABRIC_SIZES = {'M': (0.280, 0.415), 'L': (0.280, 0.440), 'S': (0.280, 0.390)}
 #: Footprints of the paper's obstacles, x by y [m], and their height above the floor [m].
 OBSTACLE_A_SIZE = (0.200, 0.200)
 OBSTACLE_B_SIZE = (0.100, 0.100)
@@ -69,4 +71,6 @@ FABRIC_ATTACH_OFFSET = np.array([0.060, 0.000, 0.000])
 #: from the robot, looking at (0.15, 0.45, -1.25): it sees the fabric's face and the
 #: obstacle's top obliquely, and the fabric near the goal leaves its working range.
 CAMERA_POSITION = np.array([1.100, 0.900, -0.800])
+#: The depth camera's working range along its optical axis [m] (a MotionCam-3D M+'s).
+CAMERA_DEPTH_RANGE = (0.5, 1.45)
 CAMERA_QUATERNION = np.array([0.44637, 0.70535, -0.46532, -0.29447])

@@ -18,7 +18,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from obb_fabric.cell_geometry import CLAMP_TOOL_OFFSET, CLAMP_TOOL_SIZE, FABRIC_ATTACH_OFFSET
+from obb_fabric.cell_geometry import (
+    CAMERA_DEPTH_RANGE,
+    CLAMP_TOOL_OFFSET,
+    CLAMP_TOOL_SIZE,
+    FABRIC_ATTACH_OFFSET,
+    FABRIC_SIZES,
+)
 from obb_fabric.obb import obb_axes, obb_corners_3d
 from obb_fabric_perception.camera_model import (
     box_corners,
@@ -34,7 +40,7 @@ from obb_fabric_perception.cloud_filters import (
 )
 
 #: Fabric A, size M (paper V-A): width x height incl. the clamped part [m].
-FABRIC_A_SIZE = (0.280, 0.415)
+FABRIC_A_SIZE = FABRIC_SIZES['M']
 
 
 @dataclass(frozen=True)
@@ -79,8 +85,8 @@ class FabricObbParams:
     border_margin_px: float = 2.0
     #: The camera's working range along its optical axis (a MotionCam-3D M+'s): partial when
     #: fabric points come within `range_margin` of either end (the rest is out of range).
-    min_range: float = 0.5
-    max_range: float = 1.45
+    min_range: float = CAMERA_DEPTH_RANGE[0]
+    max_range: float = CAMERA_DEPTH_RANGE[1]
     range_margin: float = 0.01
 
     def crop_dilation(self) -> float:

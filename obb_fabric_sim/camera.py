@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from obb_fabric.cell_geometry import CAMERA_POSITION, CAMERA_QUATERNION
+from obb_fabric.cell_geometry import CAMERA_DEPTH_RANGE, CAMERA_POSITION, CAMERA_QUATERNION
 
 #: Full sensor resolution of the MotionCam-3D M+ (width, height) [px].
 FULL_RESOLUTION = (1120, 800)
@@ -41,8 +41,8 @@ class CameraModel:
     position: tuple = tuple(CAMERA_POSITION)
     quaternion: tuple = tuple(CAMERA_QUATERNION)
     #: Working range along the optical axis [m]: the fabric near the goal leaves it.
-    min_depth: float = 0.5
-    max_depth: float = 1.45
+    min_depth: float = CAMERA_DEPTH_RANGE[0]
+    max_depth: float = CAMERA_DEPTH_RANGE[1]
     #: Depth noise: sigma = depth_noise_at_1m * (depth / 1 m)^2 [m].
     depth_noise_at_1m: float = 0.0003
     #: Incidence angles [rad] where dropouts start and where no return is left.

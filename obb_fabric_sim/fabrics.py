@@ -10,8 +10,8 @@ stiff in the warp and weft and soft in shear; the knitted D stretches more).
 
 from dataclasses import dataclass, replace
 
-#: Fabric sizes of the paper, width x height including the clamped part [m].
-SIZES = {'M': (0.280, 0.415), 'L': (0.280, 0.440), 'S': (0.280, 0.390)}
+from obb_fabric.cell_geometry import FABRIC_SIZES as SIZES
+
 #: The T-shirt front panel (fabric D) of the 3D experiment, width x height [m] (V-C4).
 TSHIRT_SIZE = (0.335, 0.450)
 
