@@ -45,17 +45,26 @@ def declare_parameters(node, specs: dict) -> SimpleNamespace:
 def run(node_class, args: list[str] | None = None, multithreaded: bool = False) -> int:
     """Init rclpy with the default parameters, spin one node until shutdown, clean up."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import (
+        ExternalShutdownException,
+        MultiThreadedExecutor,
+        SingleThreadedExecutor,
+    )
 
     rclpy.init(args=ros_args_with_defaults(args))
     node = None
+    executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
     try:
         node = node_class()
-        executor = MultiThreadedExecutor() if multithreaded else None
-        rclpy.spin(node, executor=executor)
+        executor.add_node(node)
+        # Spin in short slices rather than `spin()`: a multithreaded executor idle in its wait
+        # did not always notice the shutdown that SIGTERM requests.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown(timeout_sec=2.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
