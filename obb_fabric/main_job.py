@@ -277,12 +277,13 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
         extra += ['-p', item]
     rclpy.init(args=ros_args_with_defaults(['obb-fabric-demo'], extra))
     executor = MultiThreadedExecutor(num_threads=8)
-    nodes = []
+    nodes, spinner = [], None
     try:
         client = DemoClient(execute=mode == 'sim')
         executor.add_node(client.node)
         nodes.append(client.node)
-        threading.Thread(target=executor.spin, daemon=True).start()
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
         for name in MODES[mode]:
             say(f'starting {name}')
             nodes.append(node_class(name)())
@@ -301,6 +302,8 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
         return report
     finally:
         executor.shutdown(timeout_sec=2.0)
+        if spinner is not None:
+            spinner.join(timeout=2.0)
         for node in reversed(nodes):     # the bridge lets go of the RC8 before the twin stops
             node.destroy_node()
         rclpy.try_shutdown()

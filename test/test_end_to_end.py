@@ -1,0 +1,45 @@
+"""End to end over DDS, the whole node graph in one process.
+
+A shipped bag through the running nodes gives a published plan, and a short closed loop in
+the twin runs through denso_bridge -> b-CAP -> fake RC8.
+"""
+
+import os
+import pathlib
+
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = '43'
+
+from obb_fabric.main_job import run_demo  # noqa: E402
+
+BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
+
+
+def test_shipped_bag_through_the_nodes_yields_a_plan(tmp_path):
+    # Obstacle B is hidden behind the fabric at the start: the looping replay finds it after
+    # the fabric has passed, and plans from the rest frames of the next pass.
+    report = run_demo(bag=str(BAGS / 'twin_B_case3_s3_0000.mcap'), model='rigid',
+                      plot=str(tmp_path / 'bag.png'), timeout=120, say=lambda line: None)
+    assert report.success, report.message
+    assert report.contact is None                      # a bag is planned, never executed
+    (x_min, x_max, z_max), = report.obstacles
+    assert abs(x_min - 0.1981) < 0.01 and abs(x_max - 0.2989) < 0.01 and abs(z_max + 1.348) < 0.005
+    assert report.predicted_d_min > 0.0156
+    assert report.path_length < report.naive_path_length
+    assert (tmp_path / 'bag.png').stat().st_size > 10_000
+
+
+def test_closed_loop_in_the_twin_completes_through_bcap(tmp_path):
+    report = run_demo(obstacle='0.17,0.38,-1.45', model='rigid', plot=str(tmp_path / 'sim.png'),
+                      timeout=150, say=lambda line: None)
+    assert report.success, report.message
+    assert report.contact is False                     # the plan ran and touched nothing
+    assert 0.0156 < report.observed_d_min < 0.2        # measured by the twin along the motion
+    assert report.path_length < report.naive_path_length
+
+
+def test_a_missing_model_stops_the_job_with_a_clear_error():
+    with pytest.raises(SystemExit, match='checkpoint not found: nonexistent.pt'):
+        run_demo(obstacle='case1', model='nonexistent.pt', plot=None, timeout=20,
+                 say=lambda line: None)
