@@ -57,14 +57,17 @@ def _train(args) -> int:
                                                     ('patience', args.patience),
                                                     ('learning_rate', args.lr),
                                                     ('batch_size', args.batch_size),
-                                                    ('num_threads', args.threads))
+                                                    ('num_threads', args.threads),
+                                                    ('rollout_windows', args.rollout_windows))
                                   if v is not None})
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
     meta = {'data': str(args.data), 'data_summary': dataset.summary(),
             'init': str(args.init) if args.init else None, 'epochs': len(history),
             'best_val_loss': min(h['val_loss'] for h in history),
             'train_seconds': history[-1]['seconds'], 'parameters': parameter_count(model),
-            'command': 'obb-fabric ' + ' '.join(sys.argv[1:])}
+            'command': 'obb-fabric ' + ' '.join(sys.argv[1:]),
+            'history': [{k: h[k] for k in ('epoch', 'train_loss', 'val_loss', 'seconds')}
+                        for h in history]}
     if len(dataset.trajectory_ids('val')):
         from obb_fabric_predictor.checkpoint import LearnedPredictor
         meta['val_metrics'] = evaluate(LearnedPredictor(model.cpu()), dataset, 'val')
@@ -153,6 +156,9 @@ def register(subparsers, bench) -> None:
     train.add_argument('--lr', type=float, help='Adam learning rate')
     train.add_argument('--batch-size', type=int, help='windows per Adam step (paper: 512)')
     train.add_argument('--threads', type=int, help='torch CPU threads (default 2)')
+    train.add_argument('--rollout-windows', type=int,
+                       help='windows predicted in a row per sample, on own predictions '
+                            '(default 1)')
     train.add_argument('--max-minutes', type=float, default=0.0,
                        help='wall-time limit [min] (0: none)')
     train.add_argument('--seed', type=int, default=0)

@@ -56,6 +56,9 @@ class TrainConfig:
     patience: int = 30
     #: Stop after this much wall time [s] (0: no limit), to fit a CPU budget.
     max_seconds: float = 0.0
+    #: Windows predicted in a row per training sample, each on the previous predictions (1 =
+    #: the paper's one-window training; more trains the rollout the planner runs).
+    rollout_windows: int = 1
     seed: int = 0
     #: CPU threads torch may use (the machine has 2 cores).
     num_threads: int = 2

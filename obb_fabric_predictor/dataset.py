@@ -28,13 +28,13 @@ GAP_PERIODS = 1.5
 
 @dataclass
 class Windows:
-    """L-step windows: past (N, L, 7) / (N, L, 6), next endpoint (N, L, 6), target (N, L, 7)."""
+    """Windows: past (N, L, 7) / (N, L, 6), next endpoint (N, H, 6), target (N, H, 7), H = k L."""
 
     past_s: np.ndarray
     past_pv: np.ndarray
     next_pv: np.ndarray
     next_s: np.ndarray
-    #: Index of each target frame into the dataset's rows (N, L), for the point metrics.
+    #: Index of each target frame into the dataset's rows (N, H), for the point metrics.
     rows: np.ndarray
 
     def __len__(self) -> int:
@@ -111,11 +111,12 @@ class FabricDataset:
             out.extend(r for r in np.split(rows, breaks) if len(r))
         return out
 
-    def windows(self, split: str | None, window: int) -> Windows:
-        """Every L-step window (L observed, then L predicted frames) of `split`'s segments."""
-        idx = [seg[i:i + 2 * window] for seg in self.segments(split)
-               for i in range(len(seg) - 2 * window + 1)]
-        idx = np.array(idx, dtype=np.int64).reshape(-1, 2 * window)
+    def windows(self, split: str | None, window: int, horizon: int = 1) -> Windows:
+        """Every window of `split`'s segments: L observed, then `horizon` * L predicted frames."""
+        span = (1 + horizon) * window
+        idx = [seg[i:i + span] for seg in self.segments(split)
+               for i in range(len(seg) - span + 1)]
+        idx = np.array(idx, dtype=np.int64).reshape(-1, span)
         past, nxt = idx[:, :window], idx[:, window:]
         return Windows(self.state[past], self.pv[past], self.pv[nxt], self.state[nxt], nxt)
 

@@ -20,10 +20,12 @@ def plot_rollouts(predictors: dict, dataset, path, split: str = 'test', segment:
 
     seg = dataset.segments(split)[segment]
     future = seg[WINDOW:]
-    fig, axes = plt.subplots(1, len(predictors), figsize=(4.2 * len(predictors), 4.6),
-                             sharex=True, sharey=True, squeeze=False)
+    cols = min(2, len(predictors))
+    rows = -(-len(predictors) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.0 * cols, 3.4 * rows), sharex=True,
+                             sharey=True, squeeze=False)
     colours = plt.cm.viridis(np.linspace(0.1, 0.9, len(future)))
-    for ax, (name, predictor) in zip(axes[0], predictors.items(), strict=True):
+    for ax, (name, predictor) in zip(axes.flat, predictors.items(), strict=False):
         predicted = predictor.rollout(dataset.state[seg[:WINDOW]], dataset.pv[seg[:WINDOW]],
                                       dataset.pv[future][None])[0]
         for k in range(0, len(future), every):
@@ -37,10 +39,12 @@ def plot_rollouts(predictors: dict, dataset, path, split: str = 'test', segment:
                 ax.plot(corners[:, 0], corners[:, 1], **style)
         ax.plot(1000 * dataset.pv[seg, 0], 1000 * dataset.pv[seg, 2], 'k-', lw=0.8)
         ax.set_title(name)
-        ax.set_xlabel('x [mm]')
         ax.set_aspect('equal')
         ax.invert_xaxis()  # the transport runs towards -x: left to right on the page
-    axes[0, 0].set_ylabel('z [mm]')
+    for ax in axes[:, 0]:
+        ax.set_ylabel('z [mm]')
+    for ax in axes[-1]:
+        ax.set_xlabel('x [mm]')
     fig.suptitle(f'{dataset.traj_name[dataset.traj[seg[0]]]}: observed (grey, dashed) vs '
                  'predicted (colour: early -> late)', fontsize=9)
     fig.tight_layout()

@@ -32,11 +32,21 @@ def fit_normalizer(model, dataset: FabricDataset) -> None:
 
 
 def window_loss(model, batch) -> torch.Tensor:
-    """MSE of the predicted boxes against the targets, in standardised units."""
+    """MSE of the predicted boxes against the targets, in standardised units.
+
+    Targets longer than one window (TrainConfig.rollout_windows > 1) are predicted window by
+    window on the model's own predictions, as in a rollout, and the loss covers them all.
+    """
     past_s, past_pv, next_pv, next_s = batch
-    predicted = model(past_s, past_pv, next_pv)
+    window = model.cfg.window
+    predicted = []
+    for k in range(0, next_pv.shape[1], window):
+        chunk = next_pv[:, k:k + window]
+        past_s = model(past_s, past_pv, chunk)
+        past_pv = chunk
+        predicted.append(past_s)
     std = model.normalizer.s_std
-    return torch.mean(((predicted - next_s) / std) ** 2)
+    return torch.mean(((torch.cat(predicted, 1) - next_s) / std) ** 2)
 
 
 @torch.no_grad()
@@ -71,10 +81,11 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
         fit_normalizer(model, dataset)
     model.to(device)
     window = model.cfg.window
-    train_t = _tensors(dataset.windows('train', window), device)
+    horizon = train_config.rollout_windows
+    train_t = _tensors(dataset.windows('train', window, horizon), device)
     if len(train_t[0]) == 0:
-        raise ValueError(f'no training window of {2 * window} consecutive frames')
-    val_windows = dataset.windows('val', window)
+        raise ValueError(f'no training window of {(1 + horizon) * window} consecutive frames')
+    val_windows = dataset.windows('val', window, horizon)
     val_t = _tensors(val_windows, device) if len(val_windows) else None
     optimizer = torch.optim.Adam(model.parameters(), lr=train_config.learning_rate)
     best, best_loss, stale, history = None, float('inf'), 0, []

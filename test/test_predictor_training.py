@@ -119,3 +119,19 @@ def test_validation_loss_matches_manual_mse(data):
         pred = model(*tensors[:3]).numpy()
     manual = np.mean(((pred - w.next_s) / model.normalizer.s_std.numpy()) ** 2)
     assert evaluate_loss(model, tensors, 7) == pytest.approx(manual, rel=1e-4)
+
+
+def test_rollout_loss_is_the_error_of_the_rollout(data):
+    model = build_model(TINY['lstm'])
+    from obb_fabric_predictor.train import _tensors, fit_normalizer, window_loss
+    fit_normalizer(model, data)
+    model.eval()
+    w = data.windows('val', 5, horizon=2)
+    assert w.next_s.shape[1:] == (10, 7) and w.past_s.shape[1:] == (5, 7)
+    with torch.no_grad():
+        loss = window_loss(model, _tensors(w, 'cpu')).item()
+    predictor = LearnedPredictor(model)
+    rolled = np.stack([predictor.rollout(s, pv, nxt[None])[0]
+                       for s, pv, nxt in zip(w.past_s, w.past_pv, w.next_pv, strict=True)])
+    manual = np.mean(((rolled - w.next_s) / model.normalizer.s_std.numpy()) ** 2)
+    assert loss == pytest.approx(manual, rel=1e-4)
