@@ -1,6 +1,6 @@
 """Pure-Python bring-up of the node graph, for installs without `ros2 launch`.
 
-Starts the nodes of one mode either in this process on a MultiThreadedExecutor or as
+Starts the nodes of one mode either in this process (an executor and a thread per node) or as
 separate OS processes (one console script each), with the same config/*.yaml as
 launch/obb_fabric.launch.py. Parameter overrides are given as `node:param:=value`.
 """
@@ -37,41 +37,90 @@ MODES = {
 }
 
 
+#: Parameter overrides of mode `sim`. The twin's fake RC8 runs its 8 ms cycle in the same
+#: Python process as the cloth physics and the ray casting, which can hold it up for tens of
+#: ms on a loaded machine (a real RC8 cycles in hardware): the fake tolerates that many empty
+#: cycles and the bridge waits that long for a reply, instead of the real RC8's strict 8 ms
+#: and 50 ms. Only the twin is relaxed; config/denso_bridge.yaml keeps the real limits.
+SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoint:=false',
+                 'sim_cell:fake_rc8_max_empty_cycles:=30', 'denso_bridge:cycle_timeout:=0.25']
+
+
+#: Nodes that block in a callback on another callback of theirs (an action or service call).
+MULTITHREADED = {'transport_planner', 'denso_bridge'}
+
+
 def node_class(name: str):
     """Import and return the node class of node `name`."""
     module, cls = NODE_CLASSES[name].split(':')
     return getattr(importlib.import_module(module), cls)
 
 
-def _override_args(overrides: list[str]) -> list[str]:
+def override_args(overrides) -> list[str]:
+    """Return ROS arguments `-p NODE:NAME:=VALUE ...` for overrides 'NODE:NAME:=VALUE'."""
     args = []
     for item in overrides:
         args += ['-p', item]
     return args
 
 
+class NodeThreads:
+    """Spin each node on its own executor and thread, in this process.
+
+    One shared MultiThreadedExecutor starved the twin's 125 Hz timer whenever another node
+    in the pool had work (rclpy 7.1: the sim fell to a fifth of real time with a single
+    subscriber beside it); an executor per node keeps every node's callbacks on its own
+    thread, as separate processes would, while DDS still carries all traffic. A node that
+    waits on an action or service inside a callback gets a two-thread executor (its own
+    MultiThreadedExecutor costs the rest a fifth of their rate, so only those get one).
+    """
+
+    def __init__(self):
+        """Start with no node."""
+        self.nodes, self._executors, self._threads = [], [], []
+
+    def add(self, node, multithreaded: bool = False):
+        """Start spinning `node`; return it."""
+        import threading
+
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+        executor = MultiThreadedExecutor(num_threads=2) if multithreaded else \
+            SingleThreadedExecutor()
+        executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True, name=node.get_name())
+        thread.start()
+        self.nodes.append(node)
+        self._executors.append(executor)
+        self._threads.append(thread)
+        return node
+
+    def stop(self):
+        """Stop the executors, then destroy the nodes, the last started first."""
+        for executor in self._executors:
+            executor.shutdown(timeout_sec=2.0)
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+        for node in reversed(self.nodes):   # e.g. the bridge lets go of the RC8 before the twin
+            node.destroy_node()
+        self.nodes, self._executors, self._threads = [], [], []
+
+
 def run_in_process(nodes: list[str], overrides: list[str] = (), duration: float | None = None):
     """Run `nodes` in this process until Ctrl-C (or `duration` seconds); return 0."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
-    rclpy.init(args=ros_args_with_defaults(['obb-fabric'], _override_args(overrides)))
-    executor = MultiThreadedExecutor(num_threads=max(4, len(nodes)))
-    started = []
+    rclpy.init(args=ros_args_with_defaults(['obb-fabric'], override_args(overrides)))
+    threads = NodeThreads()
     try:
         for name in nodes:
-            started.append(node_class(name)())
-            executor.add_node(started[-1])
+            threads.add(node_class(name)(), name in MULTITHREADED)
         end = None if duration is None else time.monotonic() + duration
         while rclpy.ok() and (end is None or time.monotonic() < end):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+            time.sleep(0.1)
+    except KeyboardInterrupt:
         pass
     finally:
-        for node in started:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        threads.stop()
         rclpy.try_shutdown()
     return 0
 
@@ -82,7 +131,7 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
     processes = []
     for name in nodes:
         own = [o for o in overrides if o.startswith(name + ':')]
-        params = _override_args(o.split(':', 1)[1] for o in own)
+        params = override_args(o.split(':', 1)[1] for o in own)
         cmd = [str(bindir / name)] + (['--ros-args', *params] if params else [])
         processes.append(subprocess.Popen(cmd))
     end = None if duration is None else time.monotonic() + duration

@@ -58,9 +58,9 @@ def _demo(args) -> int:
 
 
 def _bringup(args) -> int:
-    from obb_fabric.bringup import MODES, run_in_process, run_processes
+    from obb_fabric.bringup import MODES, SIM_OVERRIDES, run_in_process, run_processes
     mode = 'sim' if args.sim else 'live' if args.live else 'bag'
-    overrides = list(args.param)
+    overrides = (SIM_OVERRIDES if mode == 'sim' else []) + list(args.param)
     if args.bag:
         overrides.insert(0, f'bag_player:bag_path:={args.bag}')
     runner = run_processes if args.processes else run_in_process

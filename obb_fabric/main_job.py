@@ -1,6 +1,6 @@
 """The main job (`obb-fabric demo`): the whole node graph on the digital twin, end to end.
 
-Sim mode starts, in this process on one MultiThreadedExecutor (real DDS between the nodes):
+Sim mode starts, in this process (a thread per node, real DDS between the nodes):
 sim_cell (fabric physics, depth camera, obstacle, and an in-process fake RC8 that moves the
 simulated endpoint), fabric_perception, obstacle_detector, fabric_predictor, transport_planner
 and denso_bridge. The obstacle is detected from the camera, a PlanTransport goal with
@@ -254,9 +254,15 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
              say=print) -> DemoReport:
     """Run the main job; return its report (also printed through `say`)."""
     import rclpy
-    from rclpy.executors import MultiThreadedExecutor
 
-    from obb_fabric.bringup import MODES, node_class
+    from obb_fabric.bringup import (
+        MODES,
+        MULTITHREADED,
+        SIM_OVERRIDES,
+        NodeThreads,
+        node_class,
+        override_args,
+    )
     from obb_fabric.ros_node import ros_args_with_defaults
     mode = 'bag' if bag else 'sim'
     overrides = [f'{node}:model:={model}' for node in ('transport_planner', 'fabric_predictor')
@@ -265,29 +271,20 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
     overrides.append('fabric_perception:wait_for_obstacles:=true')
     if mode == 'sim':
         port = free_port()
-        overrides += [f'sim_cell:obstacle:={obstacle}', f'sim_cell:seed:={seed}',
-                      'sim_cell:endpoint_source:=fake_rc8', f'sim_cell:fake_rc8_port:={port}',
-                      'sim_cell:publish_endpoint:=false',  # the bridge is its one source
-                      f'denso_bridge:controller:=tcp:127.0.0.1:{port}']
+        overrides += SIM_OVERRIDES + [
+            f'sim_cell:obstacle:={obstacle}', f'sim_cell:seed:={seed}',
+            f'sim_cell:fake_rc8_port:={port}', f'denso_bridge:controller:=tcp:127.0.0.1:{port}']
     else:
         overrides += [f'bag_player:bag_path:={bag}', f'bag_player:rate:={BAG_RATE}',
                       'bag_player:loop:=true']
-    extra = []
-    for item in overrides:
-        extra += ['-p', item]
-    rclpy.init(args=ros_args_with_defaults(['obb-fabric-demo'], extra))
-    executor = MultiThreadedExecutor(num_threads=8)
-    nodes, spinner = [], None
+    rclpy.init(args=ros_args_with_defaults(['obb-fabric-demo'], override_args(overrides)))
+    threads = NodeThreads()
     try:
         client = DemoClient(execute=mode == 'sim')
-        executor.add_node(client.node)
-        nodes.append(client.node)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
+        threads.add(client.node)
         for name in MODES[mode]:
             say(f'starting {name}')
-            nodes.append(node_class(name)())
-            executor.add_node(nodes[-1])
+            threads.add(node_class(name)(), name in MULTITHREADED)
         say('waiting for the obstacle and the fabric at rest ...')
         client.wait_for_scene(timeout / 2)
         say('planning' + (' and executing through denso_bridge -> b-CAP -> fake RC8 ...'
@@ -301,10 +298,5 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
             say(f'plot written to {plot}')
         return report
     finally:
-        executor.shutdown(timeout_sec=2.0)
-        if spinner is not None:
-            spinner.join(timeout=2.0)
-        for node in reversed(nodes):     # the bridge lets go of the RC8 before the twin stops
-            node.destroy_node()
+        threads.stop()
         rclpy.try_shutdown()
-

@@ -97,9 +97,13 @@ class SimCellNode(Node):
         self._last_plan_stamp = None
         if p.endpoint_source == 'fake_rc8':
             from obb_fabric_driver.fake_rc8 import FakeRc8
+            # The fake RC8 runs its control cycle on the simulation clock (one cycle per tick,
+            # see tick()): sharing this process with the physics, a wall-clock cycle thread
+            # was starved, and the twin saw the motion slowed down.
             self.fake_rc8 = FakeRc8(host=p.fake_rc8_host, port=p.fake_rc8_port,
-                                    initial_position_m=START,
-                                    max_empty_cycles=p.fake_rc8_max_empty_cycles).start()
+                                    cycle_s=1.0 / p.endpoint_rate, initial_position_m=START,
+                                    max_empty_cycles=p.fake_rc8_max_empty_cycles,
+                                    self_paced=False).start()
             self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
         elif p.endpoint_source == 'trajectory':
             self.create_subscription(PlannedTrajectory, p.trajectory_topic, self.on_trajectory,
@@ -153,7 +157,8 @@ class SimCellNode(Node):
     def tick(self) -> None:
         """Advance the twin; publish the endpoint and, when due, a camera frame.
 
-        The step is the wall time since the last tick times real_time_factor (at most
+        With the fake RC8, one controller cycle per tick; otherwise the step is the wall time
+        since the last tick times real_time_factor (at most
         MAX_STEP): a late timer makes a longer step rather than slowing simulated time down.
         """
         from obb_fabric.obb import obb_to_msg
@@ -163,9 +168,15 @@ class SimCellNode(Node):
         now = time.monotonic()
         step = min((now - self._last_wall) * self.params.real_time_factor, MAX_STEP)
         self._last_wall = now
+        if self.fake_rc8 is not None:
+            # Exactly one controller cycle per tick: every commanded pose holds for 8 ms of
+            # simulated time, however late the tick (the twin then runs behind the wall clock).
+            step = self.period
         if step <= 0.0:
             return
         self.sim_time += step
+        if self.fake_rc8 is not None:
+            self.fake_rc8.run_cycle(self.sim_time)
         target = self._target()
         self.cell.step_to(self.sim_time, target)
         if self.clock_pub is not None:

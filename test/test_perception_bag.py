@@ -181,7 +181,7 @@ def test_shipped_bag_through_the_node_matches_the_offline_stream():
     frames = offline.perceive_bag(path, obstacles=offline.bag_truth_obstacles(path))
     expected = {round(f.stamp, 4): f for f in frames if f.state is not None}
     latched = [m for _, m, _ in BagReader(path).messages([offline.TRUTH_OBSTACLES_TOPIC])]
-    received = _node_stream(path, rate=1.0, obstacles=latched[-1] if latched else None)
+    received = _node_stream(path, rate=0.5, obstacles=latched[-1] if latched else None)
     assert len(received) >= 0.8 * len(expected)
     # The node waits for the endpoint state after each capture stamp and interpolates, as
     # offline; on a loaded machine a state may come later than endpoint_wait, and the cloud

@@ -1,7 +1,6 @@
 """The sim_cell node over DDS: live topics, a PlannedTrajectory executed, the fake RC8 path."""
 
 import os
-import threading
 import time
 
 import numpy as np
@@ -11,10 +10,10 @@ os.environ['ROS_DOMAIN_ID'] = '70'
 
 import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, PlannedTrajectory  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
+from obb_fabric.bringup import NodeThreads  # noqa: E402
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START  # noqa: E402
 from obb_fabric.pointcloud import read_points  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
@@ -30,14 +29,9 @@ PARAMS = {'camera_width': 56, 'camera_height': 40, 'real_time_factor': 1.0,
 def graph():
     args = ['--ros-args'] + [a for k, v in PARAMS.items() for a in ('-p', f'{k}:={v}')]
     rclpy.init(args=args)
-    executor = MultiThreadedExecutor(num_threads=3)
-    nodes = []
-    threading.Thread(target=executor.spin, daemon=True).start()
-    yield executor, nodes
-    for node in nodes:
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
+    threads = NodeThreads()      # an executor per node: a shared one starves the sim's timer
+    yield threads
+    threads.stop()
     rclpy.try_shutdown()
 
 
@@ -49,12 +43,8 @@ def _wait(predicate, timeout):
 
 
 def test_sim_cell_publishes_and_executes_a_planned_trajectory(graph):
-    executor, nodes = graph
-    sim = SimCellNode()
-    client = rclpy.create_node('sim_client')
-    nodes += [sim, client]
-    executor.add_node(sim)
-    executor.add_node(client)
+    sim = graph.add(SimCellNode())
+    client = graph.add(rclpy.create_node('sim_client'))
     endpoints, clouds, boxes = [], [], []
     client.create_subscription(EndpointState, '/robot/endpoint', endpoints.append, RELIABLE_QOS)
     client.create_subscription(PointCloud2, '/camera/points', clouds.append, SENSOR_QOS)
@@ -84,13 +74,10 @@ def test_sim_cell_follows_the_in_process_fake_rc8(graph):
     from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
     from obb_fabric_driver.trajectory_check import MotionLimits
 
-    executor, nodes = graph
     overrides = [Parameter('endpoint_source', value='fake_rc8'),
                  Parameter('fake_rc8_port', value=0),
                  Parameter('fake_rc8_max_empty_cycles', value=10)]
-    sim = SimCellNode(parameter_overrides=overrides)
-    nodes.append(sim)
-    executor.add_node(sim)
+    sim = graph.add(SimCellNode(parameter_overrides=overrides))
     goal = START + np.array([-0.08, 0.0, 0.04])
     config = SessionConfig(connection=f'tcp:127.0.0.1:{sim.fake_rc8.port}', timeout_s=1.0,
                            cycle_timeout_s=0.3)
