@@ -41,9 +41,10 @@ MODES = {
 #: Python process as the cloth physics and the ray casting, which can hold it up for tens of
 #: ms on a loaded machine (a real RC8 cycles in hardware): the fake tolerates that many empty
 #: cycles and the bridge waits that long for a reply, instead of the real RC8's strict 8 ms
-#: and 50 ms. Only the twin is relaxed; config/denso_bridge.yaml keeps the real limits.
+#: and 50 ms. Only the twin is relaxed (its fake RC8 cycles on simulation time, so a pause only
+#: pauses the simulated cell); config/denso_bridge.yaml keeps the real limits.
 SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoint:=false',
-                 'sim_cell:fake_rc8_max_empty_cycles:=30', 'denso_bridge:cycle_timeout:=0.25']
+                 'sim_cell:fake_rc8_max_empty_cycles:=30', 'denso_bridge:cycle_timeout:=1.0']
 
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).

@@ -8,7 +8,6 @@ by `obb-fabric perceive BAG --truth` (docs/results.md).
 
 import json
 import os
-import threading
 import time
 
 import numpy as np
@@ -19,10 +18,10 @@ os.environ['ROS_DOMAIN_ID'] = '81'
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, Obstacle, ObstacleArray  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 
 from obb_fabric.bag import BagReader, BagWriter  # noqa: E402
 from obb_fabric.bag_player_node import BagPlayerNode  # noqa: E402
+from obb_fabric.bringup import NodeThreads  # noqa: E402
 from obb_fabric.cell_geometry import PAPER_CASES, START  # noqa: E402
 from obb_fabric.cli import main as cli_main  # noqa: E402
 from obb_fabric.obb import obb_from_msg, obb_to_msg  # noqa: E402
@@ -130,29 +129,23 @@ def _node_stream(path, rate: float, obstacles=None) -> list:
     rclpy.init(args=['--ros-args', '-p', f'bag_player:bag_path:={path}',
                      '-p', f'bag_player:rate:={rate}', '-p', 'bag_player:topics:=' +
                      '["/camera/points", "/robot/endpoint"]'])
-    executor = MultiThreadedExecutor(num_threads=3)
-    perception = FabricPerceptionNode()
-    probe = rclpy.create_node('bag_probe')
+    threads = NodeThreads()      # an executor per node, as separate processes would have
+    perception = threads.add(FabricPerceptionNode())
+    probe = threads.add(rclpy.create_node('bag_probe'))
     received = []
     probe.create_subscription(FabricObb, '/fabric/obb', received.append, RELIABLE_QOS)
-    executor.add_node(perception)
-    executor.add_node(probe)
-    threading.Thread(target=executor.spin, daemon=True).start()
     if obstacles is not None:
         probe.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS).publish(obstacles)
         end = time.monotonic() + 5.0
         while perception.obstacles is None and time.monotonic() < end:
             time.sleep(0.05)
     time.sleep(1.0)
-    player = BagPlayerNode()
-    executor.add_node(player)
+    player = threads.add(BagPlayerNode())
     try:
         assert player.finished.wait(120.0)
         time.sleep(2.0)
     finally:
-        executor.shutdown()
-        for node in (player, perception, probe):
-            node.destroy_node()
+        threads.stop()
         rclpy.shutdown()
     return received
 
