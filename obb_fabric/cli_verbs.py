@@ -11,7 +11,7 @@ def register(subparsers, bench) -> None:
     demo.add_argument('--model', default='',
                       help="planner predictor: checkpoint, 'rigid' or 'physics' (default: shipped)")
     demo.add_argument('--seed', type=int, default=0, help="seed of the twin's random factors")
-    demo.add_argument('--plot', default='demo.png', help='where to write the plot (PNG)')
+    demo.add_argument('--plot', default='out/demo.png', help='where to write the plot (PNG)')
     demo.add_argument('--json', metavar='FILE', help='also write the report as JSON')
     demo.add_argument('--timeout', type=float, default=300.0, help='give up after S seconds')
     demo.set_defaults(func=_demo)

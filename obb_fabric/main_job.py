@@ -11,6 +11,7 @@ through the pipeline instead and plans without executing.
 """
 
 import dataclasses
+import pathlib
 import socket
 import threading
 import time
@@ -250,7 +251,7 @@ def plot_demo(result, client: DemoClient, report: DemoReport, path) -> None:
 
 
 def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
-             plot: str | None = 'demo.png', seed: int = 0, timeout: float = 240.0,
+             plot: str | None = 'out/demo.png', seed: int = 0, timeout: float = 240.0,
              say=print) -> DemoReport:
     """Run the main job; return its report (also printed through `say`)."""
     import rclpy
@@ -294,6 +295,7 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
         for line in report.lines():
             say(line)
         if plot and result.trajectory.positions:
+            pathlib.Path(plot).parent.mkdir(parents=True, exist_ok=True)
             plot_demo(result, client, report, plot)
             say(f'plot written to {plot}')
         return report
