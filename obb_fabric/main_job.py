@@ -187,12 +187,10 @@ def _wait_future(future, timeout: float, message: str):
 
 
 def _report(result, client: DemoClient) -> DemoReport:
-    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric_planner.plan_msgs import obstacles_from_msgs
     from obb_fabric_planner.planner import naive_transport
     traj = result.trajectory
-    obstacles = [BoxObstacle.from_corners((o.min_corner.x, o.min_corner.y, o.min_corner.z),
-                                          (o.max_corner.x, o.max_corner.y, o.max_corner.z))
-                 for o in client.obstacles.obstacles]
+    obstacles = obstacles_from_msgs(client.obstacles.obstacles)
     naive = naive_transport(START, GOAL, obstacles, client.rest_box)
     report = DemoReport(
         success=result.success, message=result.message,
