@@ -32,6 +32,9 @@ sim_cell:
     fake_rc8_port: 5007
     # control cycles without a pose the fake RC8 tolerates while moving (0: a strict RC8)
     fake_rc8_max_empty_cycles: 2
+    # longest wall time a tick waits for the bridge's next pose in synchronous slave mode, so
+    # that the simulated controller cycles in lockstep with the bridge [s] (0: no wait)
+    fake_rc8_lockstep_timeout: 0.0
     # publish the /sim/ ground-truth topics
     publish_truth: true
     # publish /robot/endpoint (false when denso_bridge publishes it from the fake RC8's replies,

@@ -37,14 +37,17 @@ MODES = {
 }
 
 
-#: Parameter overrides of mode `sim`. The twin's fake RC8 runs its 8 ms cycle in the same
-#: Python process as the cloth physics and the ray casting, which can hold it up for tens of
-#: ms on a loaded machine (a real RC8 cycles in hardware): the fake tolerates that many empty
-#: cycles and the bridge waits that long for a reply, instead of the real RC8's strict 8 ms
-#: and 50 ms. Only the twin is relaxed (its fake RC8 cycles on simulation time, so a pause only
-#: pauses the simulated cell); config/denso_bridge.yaml keeps the real limits.
+#: Parameter overrides of mode `sim`. The twin's fake RC8 runs its 8 ms cycle on simulation
+#: time in the same Python process as the cloth physics, the ray casting and the other nodes
+#: (a real RC8 cycles in hardware, beside a real-time host). On 2 loaded cores one physics step
+#: can take hundreds of ms and the bridge's thread can be held up as long. So in the twin the
+#: controller cycles in lockstep with the bridge (each tick waits up to 1 s for its pose), the
+#: fake tolerates 30 empty cycles, and the bridge waits 5 s for a reply instead of the real
+#: RC8's strict 8 ms and 50 ms: a pause only pauses the simulated cell, never the motion in it.
+#: config/denso_bridge.yaml keeps the real limits.
 SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoint:=false',
-                 'sim_cell:fake_rc8_max_empty_cycles:=30', 'denso_bridge:cycle_timeout:=1.0']
+                 'sim_cell:fake_rc8_max_empty_cycles:=30',
+                 'sim_cell:fake_rc8_lockstep_timeout:=1.0', 'denso_bridge:cycle_timeout:=5.0']
 
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).

@@ -226,6 +226,7 @@ class FakeRc8:
         self._max_empty = max_empty_cycles
         self._empty_run = 0
         self._lock = threading.RLock()
+        self._pose_arrived = threading.Condition(self._lock)
         self._pose = np.array([*np.asarray(initial_position_m, float) * MM_PER_M, *orientation])
         self._servo = False
         self._arm_owner = None
@@ -337,6 +338,7 @@ class FakeRc8:
                 if self._mode and self._moving:
                     self._set_error(bp.E_BUF_EMPTY)
                 self._mode, self._arm_owner, self._moving = 0, None, False
+                self._pose_arrived.notify_all()
         if conn.sock is not None:
             conn.sock.close()
 
@@ -508,8 +510,9 @@ class FakeRc8:
 
     # --- commands ----------------------------------------------------------------------------
     def _set_error(self, code: int) -> None:
-        """Enter an error state: the robot stops where it is."""
+        """Enter an error state (lock held): the robot stops where it is."""
         self._error = code
+        self._pose_arrived.notify_all()
         self._error_text = ERROR_TEXT.get(code, f'Controller error {bp.hresult_name(code)}.')
         self._moving = False
         LOG.info('fake_rc8 error 0x%08X: %s', code, self._error_text)
@@ -536,6 +539,7 @@ class FakeRc8:
             if command == 'slvGetMode':
                 return _Reply(value=self._mode)
             if command == 'slvChangeMode':
+                self._pose_arrived.notify_all()  # an owner in lockstep stops waiting
                 return self._change_mode(conn, int(param))
             if self._mode:
                 raise bp.BcapError(bp.E_SLAVE_MODE_FORBIDDEN)
@@ -611,6 +615,7 @@ class FakeRc8:
             if self._sync_waiter is not None:
                 raise bp.BcapError(bp.E_BUF_FULL)
             self._sync_waiter = _Pending(pose, conn, packet, _Reply(**extra))
+            self._pose_arrived.notify_all()
             return _Reply(deferred=True)
         if timing == ASYNC:
             self._latest = pose
@@ -654,6 +659,19 @@ class FakeRc8:
             waiter.conn.finish(waiter.packet, waiter.reply)
         if applied is not None and self.on_pose is not None:
             self.on_pose(t_s, applied)
+
+    def wait_for_sync_pose(self, timeout_s: float) -> bool:
+        """Wait up to `timeout_s` [s, wall] for the client's next pose in synchronous mode.
+
+        For an owner that runs the cycles on simulated time (`self_paced=False`): it calls this
+        before `run_cycle` so that the simulated controller cycles in lockstep with the client
+        and a client held up by the host's load does not starve the stream. Returns at once
+        outside synchronous slave mode or with an error; False when the pose did not come.
+        """
+        with self._pose_arrived:
+            return self._pose_arrived.wait_for(
+                lambda: (self._sync_waiter is not None or self._error
+                         or (self._mode & ~0xFF) != SYNC), timeout_s)
 
     def _cycle(self, sync_pose, t: float):
         """One control cycle in slave mode (lock held); returns the position taken [m] or None."""

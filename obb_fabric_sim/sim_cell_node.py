@@ -39,6 +39,9 @@ PARAMETERS = {
     'fake_rc8_port': (5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP; 0: any)'),
     'fake_rc8_max_empty_cycles': (2, 'control cycles without a pose the fake RC8 tolerates '
                                   'while moving (0: a strict RC8)'),
+    'fake_rc8_lockstep_timeout': (0.0, 'longest wall time a tick waits for the next pose of the '
+                                  'bridge in synchronous slave mode, so that the simulated '
+                                  'controller cycles in lockstep with it [s] (0: no wait)'),
     'publish_truth': (True, 'publish the /sim/ ground-truth topics'),
     'publish_endpoint': (True, 'publish /robot/endpoint (false when denso_bridge publishes it '
                          'from the fake RC8, so that the topic has one source)'),
@@ -176,6 +179,8 @@ class SimCellNode(Node):
             return
         self.sim_time += step
         if self.fake_rc8 is not None:
+            if self.params.fake_rc8_lockstep_timeout > 0.0:
+                self.fake_rc8.wait_for_sync_pose(self.params.fake_rc8_lockstep_timeout)
             self.fake_rc8.run_cycle(self.sim_time)
         target = self._target()
         self.cell.step_to(self.sim_time, target)

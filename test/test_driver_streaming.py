@@ -185,6 +185,33 @@ def test_an_externally_clocked_fake_follows_its_owner_clock():
     np.testing.assert_allclose(seen[-1][1], result.planned[-1], atol=1e-12)
 
 
+def test_a_lockstep_owner_never_starves_a_strict_controller():
+    # The twin waits for each pose before its cycle: even a clock far faster than the client
+    # (no sleep at all) gives a strict controller (no empty cycle tolerated) a pose every cycle.
+    with FakeRc8(port=0, self_paced=False, max_empty_cycles=0) as fake:
+        running, waits = True, []
+
+        def clock():
+            k = 0
+            while running:
+                waits.append(fake.wait_for_sync_pose(1.0))
+                k += 1
+                fake.run_cycle(k * 0.008)
+
+        thread = threading.Thread(target=clock, daemon=True)
+        thread.start()
+        try:
+            result = stream(fake, duration=0.5)
+        finally:
+            running = False
+            thread.join()
+        assert result.success, result.reason
+        assert fake.missed_cycles == 0 and fake.error_code == 0
+        steps = np.round(np.diff(result.controller_times) / 0.008)
+        assert set(steps) == {1.0}                     # one pose per simulated cycle
+        assert all(waits)                              # outside slave mode it never waits
+
+
 def test_controller_timestamps_are_unwrapped_across_the_i4_wrap(fake):
     fake._tick = 2**31 // 8000 - 20  # 20 cycles before the signed microsecond stamp wraps
     result = stream(fake, duration=0.5)
