@@ -1,6 +1,6 @@
 """Verbs of obb_fabric_perception for the `obb-fabric` CLI.
 
-obb-fabric perceive BAG [--json] [--truth] [--obstacles detect|truth|none]
+obb-fabric perceive BAG [--json] [--truth] [--obstacles detect|truth|none] [--fabric NAME]
 obb-fabric obstacles BAG [--json] [--frames N]
 obb-fabric bench perception [--frames N] [--naive-frames N] [--bag BAG] [--json]
 """
@@ -21,6 +21,9 @@ def register(subparsers, bench) -> None:
     perceive.add_argument('--obstacles', choices=('detect', 'truth', 'none'), default='detect',
                           help='obstacle boxes cut out of the fabric region: detected in the '
                           "first frames (as the running graph does), the bag's truth, or none")
+    perceive.add_argument('--fabric', default='A',
+                          help="the fabric's size for the extraction region and the partial "
+                          'test: A..D (Table I, optional size -M/-L/-S) or tshirt (default A)')
     perceive.set_defaults(func=_perceive)
     obstacles = subparsers.add_parser(
         'obstacles', help='obstacles detected from their top surface in a bag (paper V-C3)')
@@ -48,13 +51,17 @@ def _obstacle_text(o) -> str:
 
 def _perceive(args) -> int:
     from obb_fabric_perception import offline
+    from obb_fabric_perception.fabric_obb import FabricObbParams
+    from obb_fabric_sim.fabrics import fabric_by_name
+    spec = fabric_by_name(args.fabric)
+    params = FabricObbParams(fabric_width=spec.width, fabric_height=spec.height)
     all_frames, obstacle_rows = [], []
     for bag in args.bags:
         truth = offline.bag_truth_obstacles(bag) if (args.truth or args.obstacles == 'truth') \
             else []
         cut = {'detect': lambda b=bag: offline.bag_obstacles(b), 'truth': lambda t=truth: t,
                'none': list}[args.obstacles]()
-        frames = offline.perceive_bag(bag, obstacles=cut)
+        frames = offline.perceive_bag(bag, params, obstacles=cut)
         all_frames += frames
         if args.truth and args.obstacles == 'detect':
             obstacle_rows += [dict(row, bag=bag) if row else {'bag': bag, 'missed': True}

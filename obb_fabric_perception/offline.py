@@ -6,9 +6,12 @@ clouds are processed, so each capture stamp is bracketed by two states whenever 
 was streaming (the node sees the same states, up to those that arrive after their cloud).
 
 Ground truth (written by the twin): /sim/fabric_obb FabricObb of the true mesh at each capture
-stamp, /sim/obstacles ObstacleArray of the true boxes.
+stamp, /sim/obstacles ObstacleArray of the true boxes. The twin's /sim/trial summary also
+records the camera the bag was rendered with (`recorded_camera_pose`); its pose replaces the
+configured one, so that bags of another camera (the T-shirt scenario's) are perceived right.
 """
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +34,7 @@ CLOUD_TOPIC = '/camera/points'
 ENDPOINT_TOPIC = '/robot/endpoint'
 TRUTH_OBB_TOPIC = '/sim/fabric_obb'
 TRUTH_OBSTACLES_TOPIC = '/sim/obstacles'
+TRIAL_TOPIC = '/sim/trial'
 
 
 @dataclass
@@ -65,6 +69,27 @@ def default_camera_pose() -> np.ndarray:
     return pose_matrix(CAMERA_POSITION, CAMERA_QUATERNION)
 
 
+def recorded_camera_pose(path) -> np.ndarray | None:
+    """Return T_base_camera (4, 4) [m, base_link] recorded in the bag, or None.
+
+    `obb-fabric sim collect` writes its camera under 'camera' in the /sim/trial summary
+    (position [m] and quaternion (x, y, z, w) of the optical frame in base_link); a bag without
+    it (a real cell's) gives None, and the configured pose applies.
+    """
+    for _, msg, _ in BagReader(path).messages([TRIAL_TOPIC]):
+        camera = json.loads(msg.data).get('camera') or {}
+        if {'position', 'quaternion'} <= camera.keys():
+            return pose_matrix(camera['position'], camera['quaternion'])
+        break
+    return None
+
+
+def bag_camera_pose(path) -> np.ndarray:
+    """Return the bag's recorded camera pose, else the configured default (T_base_camera)."""
+    pose = recorded_camera_pose(path)
+    return default_camera_pose() if pose is None else pose
+
+
 def _obstacle_from_msg(msg) -> DetectedObstacle:
     return DetectedObstacle(msg.x_min, msg.x_max, msg.min_corner.y, msg.max_corner.y, msg.z_max,
                             msg.min_corner.z, msg.point_count)
@@ -80,8 +105,11 @@ def bag_truth_obstacles(path) -> list[DetectedObstacle]:
 
 def bag_obstacles(path, params: ObstacleParams | None = None, frames: int = 5,
                   camera_frame: str = 'camera', camera_pose=None) -> list[DetectedObstacle]:
-    """Detect the obstacles in the bag's first `frames` clouds, as obstacle_detector does."""
-    camera_pose = default_camera_pose() if camera_pose is None else camera_pose
+    """Detect the obstacles in the bag's first `frames` clouds, as obstacle_detector does.
+
+    `camera_pose` None: the pose recorded in the bag, else the default (`bag_camera_pose`).
+    """
+    camera_pose = bag_camera_pose(path) if camera_pose is None else camera_pose
     params = params or ObstacleParams()
     detections = []
     for _, msg, _ in BagReader(path).messages([CLOUD_TOPIC]):
@@ -112,8 +140,11 @@ class BagFrame:
 
 def bag_frames(path, camera_frame: str = 'camera', camera_pose=None,
                endpoint_tolerance: float = 0.1):
-    """Yield a BagFrame per cloud of the bag, its endpoint and ground truth matched by stamp."""
-    camera_pose = default_camera_pose() if camera_pose is None else camera_pose
+    """Yield a BagFrame per cloud of the bag, its endpoint and ground truth matched by stamp.
+
+    `camera_pose` None: the pose recorded in the bag, else the default (`bag_camera_pose`).
+    """
+    camera_pose = bag_camera_pose(path) if camera_pose is None else camera_pose
     endpoints = EndpointBuffer(horizon=np.inf, tolerance=endpoint_tolerance)
     truth = {}
     reader = BagReader(path)

@@ -3,10 +3,12 @@
 Built from MCAP bags (`obb-fabric sim collect`, or a real `ros2 bag record`) through the same
 perception code the `fabric_perception` node runs (never the twin's ground truth): each
 /camera/points frame becomes a box S at the cloud's capture stamp, with the endpoint position and
-velocity interpolated linearly from /robot/endpoint to that stamp. Frames flagged partial (fabric
-not fully in view) and frames without a box are dropped, as in the paper (V-C1); a trajectory is
-cut into contiguous segments where a frame is missing. Each kept frame also keeps up to
-`n_points` of its fabric points (NaN-padded) for the point-coverage metrics.
+velocity interpolated linearly from /robot/endpoint to that stamp. The camera pose is the one
+the bag records (`obb_fabric_perception.offline.recorded_camera_pose`: the twin's /sim/trial
+summary names its camera, e.g. the T-shirt scenario's), else the configured one. Frames
+flagged partial (fabric not fully in view) and frames without a box are dropped, as in the paper
+(V-C1); a trajectory is cut into contiguous segments where a frame is missing. Each kept frame
+also keeps up to `n_points` of its fabric points (NaN-padded) for the point-coverage metrics.
 
 On disk (`save` / `load`, npz): state (N, 7), pv (N, 6), time (N,) [s since the bag's first
 frame], traj (N,) index into the per-trajectory arrays traj_name, traj_split ('train' | 'val' |
@@ -212,13 +214,14 @@ def frames_from_bag(path, perceive, n_points: int = 256, cloud_topic: str = '/ca
                                                                            n_points)
 
 
-def perception_step(fabric_size=None):
+def perception_step(fabric_size=None, camera_pose=None):
     """Return the `fabric_perception` node's own cloud -> box step as a `perceive` callable.
 
     Same functions (cloud_input.cloud_points, fabric_obb.fabric_obb) and same parameters: the
     declared defaults overlaid with config/fabric_perception.yaml, as the node gets them;
-    `fabric_size` (width, height) [m] overrides the fabric's size for another fabric. Bags of
-    the training protocol hold no obstacle, so none is cut out.
+    `fabric_size` (width, height) [m] overrides the fabric's size for another fabric and
+    `camera_pose` (T_base_camera (4, 4) [m]) the configured camera pose. Bags of the training
+    protocol hold no obstacle, so none is cut out.
     """
     import yaml
 
@@ -238,7 +241,8 @@ def perception_step(fabric_size=None):
     if fabric_size is not None:
         values['fabric_width'], values['fabric_height'] = map(float, fabric_size)
     params = dataclass_from_values(FabricObbParams, values)
-    camera_pose = pose_matrix(values['camera_position'], values['camera_quaternion'])
+    if camera_pose is None:
+        camera_pose = pose_matrix(values['camera_position'], values['camera_quaternion'])
 
     def perceive(cloud, endpoint):
         points, pose = cloud_points(cloud, values['camera_frame'], camera_pose)
@@ -253,14 +257,17 @@ def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: flo
                   progress: bool = True, fabric_size=None) -> FabricDataset:
     """Build a dataset from bags (one trajectory each), split by trajectory with `seed`.
 
-    `perceive` defaults to `perception_step(fabric_size)`.
+    `perceive` defaults to `perception_step(fabric_size, pose)` with each bag's recorded camera
+    pose (None, the configured one, for a bag without it).
     """
     from tqdm import tqdm
-    perceive = perceive or perception_step(fabric_size)
+
+    from obb_fabric_perception.offline import recorded_camera_pose
     bag_paths = [pathlib.Path(p) for p in bag_paths]
     rows = []
     for k, path in enumerate(tqdm(bag_paths, desc='bags', disable=not progress)):
-        frames = list(frames_from_bag(path, perceive, n_points))
+        step = perceive or perception_step(fabric_size, recorded_camera_pose(path))
+        frames = list(frames_from_bag(path, step, n_points))
         t0 = frames[0][0] if frames else 0.0
         rows.extend((k, t - t0, s, pv, pts) for t, s, pv, pts in frames)
     if not rows:

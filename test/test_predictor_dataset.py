@@ -1,5 +1,7 @@
 """Dataset building from an MCAP bag through the perception code, windows, splits, save/load."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,7 @@ from obb_fabric_predictor.dataset import (
     FabricDataset,
     assign_splits,
     build_dataset,
+    frames_from_bag,
     interpolate_endpoint,
 )
 from obb_fabric_predictor.fabric_predictor_node import seconds_stamp
@@ -24,15 +27,18 @@ def endpoint_at(t):
     return np.array([0.35 + SPEED * (t - T0), 0.45, -1.0])
 
 
-@pytest.fixture(scope='module')
-def sheet_bag(tmp_path_factory):
-    """Write a bag of a sheet of known tilt moving along x: 125 Hz endpoint, 13 Hz camera."""
-    from obb_fabric_msgs.msg import EndpointState
+def write_sheet_bag(path, camera, trial=None):
+    """Write a bag of a sheet of known tilt moving along x: 125 Hz endpoint, 13 Hz camera.
 
-    from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera
-    camera = SyntheticCamera(width=400, height=300)
-    path = tmp_path_factory.mktemp('bag') / 'sheet.mcap'
+    `camera` is a SyntheticCamera; `trial` a dict written as the twin's /sim/trial summary.
+    """
+    from obb_fabric_msgs.msg import EndpointState
+    from std_msgs.msg import String
+
+    from obb_fabric_perception.synthetic_scene import SheetPose
     with BagWriter(path) as bag:
+        if trial is not None:
+            bag.write('/sim/trial', String(data=json.dumps(trial)), int(T0 * 1e9), 'latched')
         for t in T0 + np.arange(0, len(TILTS) * CAMERA_PERIOD + 0.05, 1 / 125):
             msg = EndpointState()
             msg.header.stamp = seconds_stamp(t)
@@ -46,6 +52,14 @@ def sheet_bag(tmp_path_factory):
             cloud = make_cloud(camera.render(sheet, seed=k), 'camera', seconds_stamp(t))
             bag.write('/camera/points', cloud, int(t * 1e9), qos='sensor')
     return path
+
+
+@pytest.fixture(scope='module')
+def sheet_bag(tmp_path_factory):
+    """Write the sheet bag seen by the default camera, without a /sim/trial summary."""
+    from obb_fabric_perception.synthetic_scene import SyntheticCamera
+    return write_sheet_bag(tmp_path_factory.mktemp('bag') / 'sheet.mcap',
+                           SyntheticCamera(width=400, height=300))
 
 
 def test_bag_to_dataset_through_perception(sheet_bag, tmp_path):
@@ -116,3 +130,27 @@ def test_shipped_bag_builds_a_trajectory_that_tracks_the_twin():
                            for t in dataset.time])
     assert np.degrees(np.abs(dataset.state[:, 6] - true_theta)).max() < 3.0
     assert np.degrees(dataset.state[:, 6].max() - np.pi / 2) > 15  # it does swing
+
+
+def test_camera_pose_recorded_in_the_bag_is_used(sheet_bag, tmp_path):
+    """A bag rendered from the T-shirt scenario's camera is perceived with that camera's pose."""
+    from obb_fabric_perception.camera_model import pose_matrix
+    from obb_fabric_perception.offline import recorded_camera_pose
+    from obb_fabric_perception.synthetic_scene import SyntheticCamera
+    from obb_fabric_predictor.dataset import perception_step
+    from obb_fabric_sim.camera import TSHIRT_CAMERA
+    pose = pose_matrix(TSHIRT_CAMERA.position, TSHIRT_CAMERA.quaternion)
+    camera = SyntheticCamera(width=400, height=300, pose=tuple(map(tuple, pose)))
+    trial = {'camera': {'position': list(TSHIRT_CAMERA.position),
+                        'quaternion': list(TSHIRT_CAMERA.quaternion)}}
+    bag = write_sheet_bag(tmp_path / 'tshirt_camera.mcap', camera, trial)
+    np.testing.assert_allclose(recorded_camera_pose(bag), pose)
+    assert recorded_camera_pose(sheet_bag) is None  # no /sim/trial: the configured pose
+    dataset = build_dataset([bag], val_fraction=0, n_points=64, progress=False)
+    # From this viewpoint the two largest tilts are flagged partial (dropped).
+    frame = np.round(dataset.time / CAMERA_PERIOD).astype(int)
+    assert len(frame) >= len(TILTS) - 2
+    np.testing.assert_allclose(dataset.state[:, 6], np.pi / 2 + TILTS[frame],
+                               atol=np.radians(1.0))
+    # The same clouds read with the configured (2D cell's) camera pose give no box at all.
+    assert not list(frames_from_bag(bag, perception_step(), 64))
