@@ -7,6 +7,8 @@ fabric_predictor:
     device: cpu
     # torch CPU threads [count].
     threads: 2
+    # layers of a learned model: float32 or bfloat16 (several times faster with AMX).
+    precision: float32
     obb_topic: /fabric/obb
     endpoint_topic: /robot/endpoint
     predicted_topic: /fabric/predicted

@@ -10,6 +10,8 @@ transport_planner:
     device: cpu
     # torch CPU threads of an in-process model [count].
     threads: 2
+    # layers of an in-process model: float32 or bfloat16 (several times faster with AMX).
+    precision: float32
     service_name: predict_fabric_motion
     # Observed boxes the service's predictor needs (L) [count] and per-request timeout [s].
     service_window: 5

@@ -25,6 +25,8 @@ def register(subparsers, bench) -> None:
     plan.add_argument('--model', default='', metavar='CKPT|rigid',
                       help='predictor: a checkpoint, rigid or physics (default: the shipped '
                       'models/obb_transformer.pt, else rigid)')
+    plan.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+                      help='layers of a learned model in float32 or bfloat16 (faster with AMX)')
     plan.add_argument('--clearance', type=float, default=CLEARANCE_THRESHOLD, metavar='M',
                       help=f'safety margin d*_min [m] (default {CLEARANCE_THRESHOLD})')
     plan.add_argument('--dx', type=float, default=SEARCH_DX, metavar='M',
@@ -42,6 +44,8 @@ def register(subparsers, bench) -> None:
         'planner', help='latency of a whole plan, 25 and 1681 candidates, batched vs loop')
     planner.add_argument('--model', default='rigid', metavar='CKPT|rigid',
                          help='predictor (default rigid)')
+    planner.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+                         help='layers of a learned model in float32 or bfloat16')
     planner.add_argument('--repeats', type=int, default=5, help='timed runs per case')
     planner.add_argument('--threads', type=int, default=2,
                          help='torch CPU threads of a learned model (default 2)')
@@ -72,7 +76,7 @@ def _plan(args) -> int:
     if args.case:
         case = next(c for c in PAPER_CASES if c.name == args.case)
         obstacles.append(BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor))
-    predictor, model = load_model(args.model)
+    predictor, model = load_model(args.model, precision=args.precision)
     window = max(predictor.window, 1)
     if args.three_d:
         scenario = TSHIRT_SCENARIO
@@ -149,7 +153,7 @@ def _bench(args) -> int:
 
     from obb_fabric_planner.bench import bench_planner, print_header, print_row, print_verdict
     from obb_fabric_planner.predictor_source import load_model
-    predictor, model = load_model(args.model)
+    predictor, model = load_model(args.model, precision=args.precision)
     if 'torch' in sys.modules:
         sys.modules['torch'].set_num_threads(args.threads)
     print_header(model)

@@ -23,8 +23,11 @@ def resolve_model(spec: str = '') -> str:
     return str(path)
 
 
-def load_model(spec: str = '', device: str = 'cpu'):
-    """Load the predictor named by `spec` (see resolve_model); returns (predictor, spec used)."""
+def load_model(spec: str = '', device: str = 'cpu', precision: str = 'float32'):
+    """Load the predictor named by `spec` (see resolve_model); returns (predictor, spec used).
+
+    device and precision apply to a learned model (obb_fabric_predictor.rollout.load_predictor).
+    """
     from obb_fabric_predictor.rollout import load_predictor
     resolved = resolve_model(spec)
-    return load_predictor(resolved, device=device), resolved
+    return load_predictor(resolved, device=device, precision=precision), resolved

@@ -70,6 +70,8 @@ class TransportPlannerNode(Node):
                           'empty = the shipped models/obb_transformer.pt, else rigid'),
             'device': ('cpu', "torch device of an in-process model: 'cpu', 'cuda' or 'auto'"),
             'threads': (2, 'torch CPU threads of an in-process model [count]'),
+            'precision': ('float32', "layers of an in-process model: 'float32' or 'bfloat16' "
+                                     '(several times faster on CPUs with AMX)'),
             'service_name': ('predict_fabric_motion', 'PredictFabricMotion service name'),
             'service_window': (WINDOW, 'observed boxes the service predictor needs [count]'),
             'service_timeout': (10.0, 'timeout of one prediction request [s]'),
@@ -140,7 +142,8 @@ class TransportPlannerNode(Node):
                              f"'service', got {self.params.predictor_mode!r}")
         from obb_fabric_planner.predictor_source import load_model
         try:
-            predictor, self.predictor_name = load_model(self.params.model, self.params.device)
+            predictor, self.predictor_name = load_model(self.params.model, self.params.device,
+                                                         self.params.precision)
         except (FileNotFoundError, ValueError, NotImplementedError) as exc:
             self.get_logger().fatal(f'cannot load the predictor: {exc}')
             raise SystemExit(f'transport_planner: cannot load the predictor: {exc}') from exc

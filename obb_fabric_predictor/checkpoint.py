@@ -71,23 +71,39 @@ def resolve_device(device: str) -> str:
     return device
 
 
-class LearnedPredictor(WindowedPredictor):
-    """A trained model as a batched rollout `Predictor` (numpy in, numpy out)."""
+#: Precisions of a learned predictor's matrix products.
+PRECISIONS = ('float32', 'bfloat16')
 
-    def __init__(self, model, device: str = 'cpu'):
+
+class LearnedPredictor(WindowedPredictor):
+    """A trained model as a batched rollout `Predictor` (numpy in, numpy out).
+
+    precision: 'float32', or 'bfloat16' = the matrix products under torch's bfloat16 autocast
+    (several times faster on CPUs with AMX). Weights, layer norms, the residual stream and the
+    boxes stay float32: casting the layers themselves to bfloat16 moved the paper-size
+    Transformer's boxes by 24 mm, autocast by about 0.5 mm (docs/results.md).
+    """
+
+    def __init__(self, model, device: str = 'cpu', precision: str = 'float32'):
+        if precision not in PRECISIONS:
+            raise ValueError(f'precision must be one of {PRECISIONS}, got {precision!r}')
         self.model = model
         self.device = device
+        self.precision = precision
         super().__init__(self._step, window=model.cfg.window)
 
     @torch.inference_mode()
     def _step(self, past_s, past_pv, next_pv) -> np.ndarray:
         tensors = [torch.as_tensor(np.array(a, dtype=np.float32), device=self.device)
                    for a in (past_s, past_pv, next_pv)]
-        return self.model(*tensors).double().cpu().numpy()
+        with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
+                            enabled=self.precision == 'bfloat16'):
+            return self.model(*tensors).double().cpu().numpy()
 
 
-def load_learned_predictor(path, device: str = 'cpu') -> LearnedPredictor:
+def load_learned_predictor(path, device: str = 'cpu',
+                           precision: str = 'float32') -> LearnedPredictor:
     """Load a checkpoint as a rollout predictor (see load_checkpoint for the errors)."""
     device = resolve_device(device)
     model, _ = load_checkpoint(path, device)
-    return LearnedPredictor(model, device)
+    return LearnedPredictor(model, device, precision)

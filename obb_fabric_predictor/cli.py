@@ -50,7 +50,9 @@ def _train(args) -> int:
     overrides = {k: v for k, v in (('conditioning', args.conditioning),
                                    ('lstm_hidden', args.lstm_hidden), ('d_model', args.d_model),
                                    ('d_feedforward', args.d_feedforward),
-                                   ('residual', args.residual)) if v is not None}
+                                   ('residual', args.residual),
+                                   ('norm_first', args.norm_first),
+                                   ('frame', args.frame)) if v is not None}
     model_config = ModelConfig(kind=args.model, **overrides)
     train_config = TrainConfig(seed=args.seed, max_seconds=60 * args.max_minutes,
                                **{k: v for k, v in (('max_epochs', args.epochs),
@@ -58,7 +60,9 @@ def _train(args) -> int:
                                                     ('learning_rate', args.lr),
                                                     ('batch_size', args.batch_size),
                                                     ('num_threads', args.threads),
-                                                    ('rollout_windows', args.rollout_windows))
+                                                    ('rollout_windows', args.rollout_windows),
+                                                    ('warmup_steps', args.warmup_steps),
+                                                    ('grad_clip', args.grad_clip))
                                   if v is not None})
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
     meta = {'data': str(args.data), 'data_summary': dataset.summary(),
@@ -83,7 +87,8 @@ def _evaluate(args) -> int:
     from obb_fabric_predictor.evaluate import evaluate
     from obb_fabric_predictor.rollout import load_predictor
     dataset = FabricDataset.load(args.data)
-    predictors = {name: load_predictor(name, args.device) for name in args.model}
+    predictors = {name: load_predictor(name, args.device, args.precision)
+                  for name in args.model}
     results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
     if args.plot:
         from obb_fabric_predictor.figures import plot_rollouts
@@ -112,7 +117,8 @@ def _bench(args) -> int:
     from obb_fabric_predictor.rollout import load_predictor
     torch.set_num_threads(args.threads)
     model = args.model or str(shipped_checkpoint())
-    rows = bench_rollout(load_predictor(model, args.device), sizes=args.candidates,
+    rows = bench_rollout(load_predictor(model, args.device, args.precision),
+                         sizes=args.candidates,
                          repeats=args.repeats)
     if args.json:
         print(json.dumps({'model': model, 'threads': args.threads, 'rows': rows}))
@@ -166,6 +172,14 @@ def register(subparsers, bench) -> None:
                        help='how the future endpoint motion enters the decoder')
     train.add_argument('--residual', action='store_true', default=None,
                        help='Transformer predicts a change to the rigidly carried last box')
+    train.add_argument('--frame', choices=('base_link', 'endpoint'),
+                       help='positions in base_link (paper) or relative to the last observed '
+                            'endpoint position')
+    train.add_argument('--norm-first', action='store_true', default=None,
+                       help='Transformer with pre-LN sub-layers (layer norm first)')
+    train.add_argument('--warmup-steps', type=int,
+                       help='steps of linear learning-rate warm-up (default 0)')
+    train.add_argument('--grad-clip', type=float, help='largest gradient norm (default 0: none)')
     train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
     train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')
     train.add_argument('--d-feedforward', type=int, help='Transformer FF width (paper: 2048)')
@@ -180,6 +194,8 @@ def register(subparsers, bench) -> None:
     evaluate.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     evaluate.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     evaluate.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
+    evaluate.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+                          help='layers of a learned model in float32 or bfloat16')
     evaluate.add_argument('--json', action='store_true', help='print one JSON object per model')
     evaluate.add_argument('--plot', type=pathlib.Path,
                           help='write a Fig. 8-like figure of the first trajectory (PNG)')
@@ -192,5 +208,7 @@ def register(subparsers, bench) -> None:
     predictor.add_argument('--repeats', type=int, default=5)
     predictor.add_argument('--threads', type=int, default=2, help='torch CPU threads')
     predictor.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
+    predictor.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+                           help='layers of a learned model in float32 or bfloat16')
     predictor.add_argument('--json', action='store_true')
     predictor.set_defaults(func=_bench)

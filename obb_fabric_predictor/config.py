@@ -12,6 +12,8 @@ MODEL_KINDS = ('transformer', 'lstm')
 #: silent; docs/predictor.md): 'future' = decoder token k is (p, v) at t+k concatenated with a
 #: box state; 'none' = the decoder sees only the observed past (the ablation).
 CONDITIONINGS = ('future', 'none')
+#: Position coordinates a model works in (ModelConfig.frame).
+FRAMES = ('base_link', 'endpoint')
 
 
 @dataclass
@@ -29,6 +31,14 @@ class ModelConfig:
     n_decoder_layers: int = 2
     d_feedforward: int = 2048
     dropout: float = 0.1
+    #: Layer norm before each sub-layer (pre-LN) instead of after it (post-LN, PyTorch's and
+    #: the original Transformer's default): pre-LN trains stably at a higher learning rate
+    #: without a long warm-up, which matters in a CPU budget of a few thousand steps.
+    norm_first: bool = False
+    #: Coordinates of the positions the model sees: 'base_link' (the paper) or 'endpoint' =
+    #: box centers and endpoint positions relative to the last observed endpoint position,
+    #: which makes the prediction invariant to where in the cell the window lies.
+    frame: str = 'base_link'
     #: Transformer output: False = S directly (the paper); True = a learned change added to
     #: the last box carried rigidly with the endpoint (the rigid baseline's prediction).
     residual: bool = False
@@ -39,6 +49,8 @@ class ModelConfig:
         """Reject unknown kinds and conditionings early, naming the choices."""
         if self.kind not in MODEL_KINDS:
             raise ValueError(f'model kind must be one of {MODEL_KINDS}, got {self.kind!r}')
+        if self.frame not in FRAMES:
+            raise ValueError(f'frame must be one of {FRAMES}, got {self.frame!r}')
         if self.conditioning not in CONDITIONINGS:
             raise ValueError(f'conditioning must be one of {CONDITIONINGS}, '
                              f'got {self.conditioning!r}')
@@ -52,6 +64,10 @@ class TrainConfig:
     max_epochs: int = 2000
     #: Adam learning rate (not in the paper; this project's choice).
     learning_rate: float = 3e-4
+    #: Steps of linear learning-rate warm-up from 0 (not in the paper; 0: none).
+    warmup_steps: int = 0
+    #: Largest gradient norm per step (not in the paper; 0: no clipping).
+    grad_clip: float = 0.0
     #: Stop after this many epochs without a better validation loss (not in the paper).
     patience: int = 30
     #: Stop after this much wall time [s] (0: no limit), to fit a CPU budget.

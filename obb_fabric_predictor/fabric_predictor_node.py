@@ -62,6 +62,8 @@ class FabricPredictorNode(Node):
                           'shipped models/obb_transformer.pt'),
             'device': ('cpu', "torch device: 'cpu', 'cuda' or 'auto'"),
             'threads': (2, 'torch CPU threads [count]'),
+            'precision': ('float32', "layers of a learned model: 'float32' or 'bfloat16' "
+                                     '(several times faster on CPUs with AMX)'),
             'obb_topic': ('/fabric/obb', 'observed fabric boxes (FabricObb)'),
             'endpoint_topic': ('/robot/endpoint', 'endpoint states (EndpointState)'),
             'predicted_topic': ('/fabric/predicted', 'rolling prediction (FabricObbSeries)'),
@@ -91,7 +93,7 @@ class FabricPredictorNode(Node):
             from obb_fabric_predictor.cli import shipped_checkpoint
             self.model_name = str(shipped_checkpoint())
         try:
-            return load_predictor(self.model_name, self.params.device)
+            return load_predictor(self.model_name, self.params.device, self.params.precision)
         except (FileNotFoundError, ValueError, NotImplementedError) as exc:
             self.get_logger().fatal(f'cannot load the predictor: {exc}')
             raise SystemExit(f'fabric_predictor: cannot load the predictor: {exc}') from exc

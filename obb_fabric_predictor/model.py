@@ -66,6 +66,21 @@ class Normalizer(nn.Module):
         return x * getattr(self, f'{name}_std') + getattr(self, f'{name}_mean')
 
 
+def endpoint_frame(past_s, past_pv, next_pv):
+    """Shift every position to the last observed endpoint position (ModelConfig.frame).
+
+    Returns (past_s, past_pv, next_pv, origin (B, 1, 3)) [m]; add origin to predicted centers.
+    """
+    origin = past_pv[:, -1:, :3]
+    shift = [torch.cat([x[..., :3] - origin, x[..., 3:]], -1) for x in (past_s, past_pv, next_pv)]
+    return (*shift, origin)
+
+
+def with_center_offset(s, origin):
+    """Return boxes s (B, T, 7) with `origin` (B, 1, 3) added to their centers [m]."""
+    return torch.cat([s[..., :3] + origin, s[..., 3:]], -1)
+
+
 class OBBTransformer(nn.Module):
     """Encoder-decoder Transformer over aligned (p, v, S) tokens (paper Fig. 5)."""
 
@@ -78,13 +93,19 @@ class OBBTransformer(nn.Module):
         self.transformer = nn.Transformer(
             d_model=cfg.d_model, nhead=cfg.n_heads, num_encoder_layers=cfg.n_encoder_layers,
             num_decoder_layers=cfg.n_decoder_layers, dim_feedforward=cfg.d_feedforward,
-            dropout=cfg.dropout, batch_first=True)
+            dropout=cfg.dropout, batch_first=True, norm_first=cfg.norm_first)
         self.head = nn.Linear(cfg.d_model, STATE_DIM)
         mask = nn.Transformer.generate_square_subsequent_mask(cfg.window)
         self.register_buffer('causal_mask', mask, persistent=False)
 
     def forward(self, past_s, past_pv, next_pv):
         """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
+        if self.cfg.frame == 'endpoint':
+            past_s, past_pv, next_pv, origin = endpoint_frame(past_s, past_pv, next_pv)
+            return with_center_offset(self._predict(past_s, past_pv, next_pv), origin)
+        return self._predict(past_s, past_pv, next_pv)
+
+    def _predict(self, past_s, past_pv, next_pv):
         n = self.normalizer
         s, pv = n.norm('s', past_s), n.norm('pv', past_pv)
         past = torch.cat([pv, s], -1)
@@ -96,7 +117,7 @@ class OBBTransformer(nn.Module):
         length = target.shape[1]
         out = self.transformer(self.encoder_in(past), self.decoder_in(target),
                                tgt_mask=self.causal_mask[:length, :length], tgt_is_causal=True)
-        out = self.head(out)
+        out = self.head(out).float()  # float32 also under bfloat16 autocast
         if self.cfg.residual:  # a change from the last box carried rigidly by the endpoint
             carried = past_s[:, -1:].expand(-1, length, -1).clone()
             carried[..., :3] += next_pv[..., :3] - past_pv[:, -1:, :3]
@@ -122,6 +143,12 @@ class OBBLSTM(nn.Module):
 
     def forward(self, past_s, past_pv, next_pv):
         """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
+        if self.cfg.frame == 'endpoint':
+            past_s, past_pv, next_pv, origin = endpoint_frame(past_s, past_pv, next_pv)
+            return with_center_offset(self._predict(past_s, past_pv, next_pv), origin)
+        return self._predict(past_s, past_pv, next_pv)
+
+    def _predict(self, past_s, past_pv, next_pv):
         n = self.normalizer
         s, pv = n.norm('s', past_s), n.norm('pv', past_pv)
         state = None
@@ -134,7 +161,7 @@ class OBBLSTM(nn.Module):
         out = []
         for k in range(next_pv.shape[1]):
             state = self.cell(torch.cat([future_pv[:, k], n.norm('s', box)], -1), state)
-            box = box + n.denorm('ds', self.head(state[0]))
+            box = box + n.denorm('ds', self.head(state[0]).float())  # float32 under autocast
             out.append(box)
         return torch.stack(out, 1)
 

@@ -96,13 +96,14 @@ class WindowedPredictor:
         return out[:, :horizon]
 
 
-def load_predictor(spec: str, device: str = 'cpu') -> Predictor:
+def load_predictor(spec: str, device: str = 'cpu', precision: str = 'float32') -> Predictor:
     """Return the predictor named by `spec`.
 
     'rigid': the fabric hanging rigidly from the endpoint (baselines.RigidPredictor);
     'physics' or 'physics:FABRIC' (B, C, D, 'B-L', ...; default A): the digital twin's cloth
     physics with nominal parameters;
-    anything else: the path of a checkpoint written by `obb-fabric train`.
+    anything else: the path of a checkpoint written by `obb-fabric train`, its layers run in
+    `precision` ('float32' or 'bfloat16', see checkpoint.LearnedPredictor).
     Raises FileNotFoundError or ValueError with a clear message for a missing or incompatible
     checkpoint.
     """
@@ -113,4 +114,4 @@ def load_predictor(spec: str, device: str = 'cpu') -> Predictor:
         from obb_fabric_predictor.baselines import PhysicsPredictor
         return PhysicsPredictor(spec.partition(':')[2] or 'A')
     from obb_fabric_predictor.checkpoint import load_learned_predictor
-    return load_learned_predictor(spec, device=device)
+    return load_learned_predictor(spec, device=device, precision=precision)

@@ -23,12 +23,23 @@ def _tensors(windows: Windows, device) -> list[torch.Tensor]:
 
 
 def fit_normalizer(model, dataset: FabricDataset) -> None:
-    """Set the model's input statistics from the training split's frames."""
-    train = dataset.trajectory_ids('train')
-    rows = np.isin(dataset.traj, train)
+    """Set the model's input statistics from the training split's frames.
+
+    A model in the endpoint frame gets the statistics of its windows' relative positions.
+    """
     deltas = [np.diff(dataset.state[seg], axis=0) for seg in dataset.segments('train')]
-    model.normalizer.fit(dataset.state[rows], dataset.pv[rows],
-                         np.concatenate(deltas) if deltas else np.zeros((1, 7)))
+    deltas = np.concatenate(deltas) if deltas else np.zeros((1, 7))
+    if model.cfg.frame == 'endpoint':
+        w = dataset.windows('train', model.cfg.window)
+        origin = w.past_pv[:, -1:, :3]
+        states = np.concatenate([w.past_s, w.next_s], 1)
+        pvs = np.concatenate([w.past_pv, w.next_pv], 1)
+        states[..., :3] -= origin
+        pvs[..., :3] -= origin
+        model.normalizer.fit(states, pvs, deltas)
+        return
+    rows = np.isin(dataset.traj, dataset.trajectory_ids('train'))
+    model.normalizer.fit(dataset.state[rows], dataset.pv[rows], deltas)
 
 
 def window_loss(model, batch) -> torch.Tensor:
@@ -88,6 +99,9 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
     val_windows = dataset.windows('val', window, horizon)
     val_t = _tensors(val_windows, device) if len(val_windows) else None
     optimizer = torch.optim.Adam(model.parameters(), lr=train_config.learning_rate)
+    warmup = max(train_config.warmup_steps, 1)
+    schedule = torch.optim.lr_scheduler.LambdaLR(optimizer,
+                                                 lambda step: min(1.0, (step + 1) / warmup))
     best, best_loss, stale, history = None, float('inf'), 0, []
     started = time.monotonic()
     bar = tqdm(range(train_config.max_epochs), desc=f'train {model.cfg.kind}',
@@ -101,7 +115,10 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
             loss = window_loss(model, batch)
             optimizer.zero_grad()
             loss.backward()
+            if train_config.grad_clip:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), train_config.grad_clip)
             optimizer.step()
+            schedule.step()
             total += loss.item() * len(batch[0])
         train_loss = total / len(order)
         val_loss = (evaluate_loss(model, val_t, train_config.batch_size) if val_t is not None

@@ -135,3 +135,58 @@ def test_rollout_loss_is_the_error_of_the_rollout(data):
                        for s, pv, nxt in zip(w.past_s, w.past_pv, w.next_pv, strict=True)])
     manual = np.mean(((rolled - w.next_s) / model.normalizer.s_std.numpy()) ** 2)
     assert loss == pytest.approx(manual, rel=1e-4)
+
+
+@pytest.mark.parametrize('kind', ['transformer', 'lstm'])
+def test_the_endpoint_frame_makes_a_prediction_move_with_the_cell(data, kind):
+    # In the endpoint frame the same window shifted across the cell gives the same boxes,
+    # shifted; in base_link (the paper) it does not.
+    from dataclasses import replace
+
+    from obb_fabric_predictor.train import _tensors
+    w = data.windows('val', 5)
+    past_s, past_pv, next_pv, _ = _tensors(w, 'cpu')
+    shift = torch.tensor([0.12, -0.05, 0.07])
+
+    def moved(x):
+        return torch.cat([x[..., :3] + shift, x[..., 3:]], -1)
+
+    for frame, invariant in (('endpoint', True), ('base_link', False)):
+        torch.manual_seed(0)
+        model, _ = train(data, replace(TINY[kind], frame=frame),
+                         TrainConfig(max_epochs=2, batch_size=64, num_threads=1),
+                         progress=False)
+        with torch.no_grad():
+            here = model(past_s, past_pv, next_pv)
+            there = model(moved(past_s), moved(past_pv), moved(next_pv))
+        gap = (there - moved(here)).abs().max().item()
+        assert (gap < 1e-5) == invariant, (frame, gap)
+
+
+@pytest.mark.parametrize('kind', ['transformer', 'lstm'])
+def test_bfloat16_products_move_the_boxes_far_less_than_the_model_errs(data, kind):
+    # Both output a change (ΔS, or the residual to the carried box) that stays float32 when
+    # added; a Transformer outputting S directly would round its centers to millimetres.
+    from dataclasses import replace
+    model, _ = train(data, replace(TINY[kind], residual=True),
+                     TrainConfig(max_epochs=3, batch_size=64, num_threads=1), progress=False)
+    seg = data.segments('test')[0]
+    args = data.state[seg[:5]], data.pv[seg[:5]], data.pv[seg[5:]][None]
+    exact = LearnedPredictor(model).rollout(*args)
+    boxes = LearnedPredictor(model, precision='bfloat16').rollout(*args)
+    assert boxes.dtype == np.float64
+    change = np.abs(boxes - exact)[..., :3].max()
+    error = np.abs(exact[0] - data.state[seg[5:]])[..., :3].max()
+    assert 0 < change < 0.2 * error, (change, error)
+    with pytest.raises(ValueError, match='precision must be one of'):
+        LearnedPredictor(model, precision='int4')
+
+
+def test_warm_up_and_clipping_train_a_pre_ln_transformer(data):
+    from dataclasses import replace
+    cfg = TrainConfig(max_epochs=15, learning_rate=3e-3, batch_size=64, num_threads=1,
+                      warmup_steps=5, grad_clip=1.0)
+    model, history = train(data, replace(TINY['transformer'], norm_first=True), cfg,
+                           progress=False)
+    assert model.transformer.encoder.layers[0].norm_first
+    assert history[-1]['train_loss'] < 0.6 * history[0]['train_loss']
