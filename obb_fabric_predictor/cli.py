@@ -62,6 +62,7 @@ def _train(args) -> int:
                                                     ('num_threads', args.threads),
                                                     ('rollout_windows', args.rollout_windows),
                                                     ('warmup_steps', args.warmup_steps),
+                                                    ('lr_schedule', args.lr_schedule),
                                                     ('grad_clip', args.grad_clip))
                                   if v is not None})
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
@@ -179,6 +180,8 @@ def register(subparsers, bench) -> None:
                        help='Transformer with pre-LN sub-layers (layer norm first)')
     train.add_argument('--warmup-steps', type=int,
                        help='steps of linear learning-rate warm-up (default 0)')
+    train.add_argument('--lr-schedule', choices=('constant', 'cosine'),
+                       help='after the warm-up: constant, or cosine decay to 0 at --epochs')
     train.add_argument('--grad-clip', type=float, help='largest gradient norm (default 0: none)')
     train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
     train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')

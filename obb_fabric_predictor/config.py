@@ -12,6 +12,8 @@ MODEL_KINDS = ('transformer', 'lstm')
 #: silent; docs/predictor.md): 'future' = decoder token k is (p, v) at t+k concatenated with a
 #: box state; 'none' = the decoder sees only the observed past (the ablation).
 CONDITIONINGS = ('future', 'none')
+#: Learning-rate schedules after the warm-up (TrainConfig.lr_schedule).
+LR_SCHEDULES = ('constant', 'cosine')
 #: Position coordinates a model works in (ModelConfig.frame).
 FRAMES = ('base_link', 'endpoint')
 
@@ -66,6 +68,8 @@ class TrainConfig:
     learning_rate: float = 3e-4
     #: Steps of linear learning-rate warm-up from 0 (not in the paper; 0: none).
     warmup_steps: int = 0
+    #: After the warm-up: 'constant', or 'cosine' decay to 0 at max_epochs (not in the paper).
+    lr_schedule: str = 'constant'
     #: Largest gradient norm per step (not in the paper; 0: no clipping).
     grad_clip: float = 0.0
     #: Stop after this many epochs without a better validation loss (not in the paper).
@@ -78,6 +82,12 @@ class TrainConfig:
     seed: int = 0
     #: CPU threads torch may use (the machine has 2 cores).
     num_threads: int = 2
+
+    def __post_init__(self):
+        """Reject an unknown learning-rate schedule early."""
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f'lr_schedule must be one of {LR_SCHEDULES}, '
+                             f'got {self.lr_schedule!r}')
 
 
 def from_dict(cls, values: dict):

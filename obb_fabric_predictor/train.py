@@ -7,6 +7,7 @@ architecture and normalisation are kept, only the weights move.
 """
 
 import copy
+import math
 import time
 
 import numpy as np
@@ -40,6 +41,15 @@ def fit_normalizer(model, dataset: FabricDataset) -> None:
         return
     rows = np.isin(dataset.traj, dataset.trajectory_ids('train'))
     model.normalizer.fit(dataset.state[rows], dataset.pv[rows], deltas)
+
+
+def lr_factor(step: int, warmup: int, total: int, schedule: str) -> float:
+    """Learning-rate multiplier at optimiser step `step` (TrainConfig.lr_schedule)."""
+    if step < warmup:
+        return (step + 1) / warmup
+    if schedule == 'cosine':
+        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (step - warmup) / max(total - warmup, 1))))
+    return 1.0
 
 
 def window_loss(model, batch) -> torch.Tensor:
@@ -99,9 +109,10 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
     val_windows = dataset.windows('val', window, horizon)
     val_t = _tensors(val_windows, device) if len(val_windows) else None
     optimizer = torch.optim.Adam(model.parameters(), lr=train_config.learning_rate)
-    warmup = max(train_config.warmup_steps, 1)
-    schedule = torch.optim.lr_scheduler.LambdaLR(optimizer,
-                                                 lambda step: min(1.0, (step + 1) / warmup))
+    steps = train_config.max_epochs * -(-len(train_t[0]) // train_config.batch_size)
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda step: lr_factor(step, train_config.warmup_steps, steps,
+                                          train_config.lr_schedule))
     best, best_loss, stale, history = None, float('inf'), 0, []
     started = time.monotonic()
     bar = tqdm(range(train_config.max_epochs), desc=f'train {model.cfg.kind}',

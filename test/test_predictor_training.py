@@ -190,3 +190,13 @@ def test_warm_up_and_clipping_train_a_pre_ln_transformer(data):
                            progress=False)
     assert model.transformer.encoder.layers[0].norm_first
     assert history[-1]['train_loss'] < 0.6 * history[0]['train_loss']
+
+
+def test_learning_rate_warms_up_then_decays_to_zero_on_a_cosine():
+    from obb_fabric_predictor.train import lr_factor
+    assert [lr_factor(s, 10, 110, 'cosine') for s in (0, 9)] == pytest.approx([0.1, 1.0])
+    assert lr_factor(60, 10, 110, 'cosine') == pytest.approx(0.5)
+    assert lr_factor(110, 10, 110, 'cosine') == pytest.approx(0.0, abs=1e-12)
+    assert lr_factor(500, 10, 110, 'constant') == 1.0
+    with pytest.raises(ValueError, match='lr_schedule must be one of'):
+        TrainConfig(lr_schedule='step')
