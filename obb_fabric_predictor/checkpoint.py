@@ -6,6 +6,7 @@ A checkpoint is a `torch.save` dict: `format` (CHECKPOINT_FORMAT), `model_config
 normalisation buffers stay fp32), and `meta` (data, metrics, command: free-form).
 """
 
+import copy
 import pathlib
 from dataclasses import asdict
 
@@ -13,7 +14,7 @@ import numpy as np
 import torch
 
 from obb_fabric_predictor.config import ModelConfig, TrainConfig, from_dict
-from obb_fabric_predictor.model import build_model
+from obb_fabric_predictor.model import bfloat16_matrices, build_model
 from obb_fabric_predictor.rollout import WindowedPredictor
 
 CHECKPOINT_FORMAT = 'obb_fabric_predictor/1'
@@ -78,27 +79,38 @@ PRECISIONS = ('float32', 'bfloat16')
 class LearnedPredictor(WindowedPredictor):
     """A trained model as a batched rollout `Predictor` (numpy in, numpy out).
 
-    precision: 'float32', or 'bfloat16' = the matrix products under torch's bfloat16 autocast
-    (several times faster on CPUs with AMX). Weights, layer norms, the residual stream and the
-    boxes stay float32: casting the layers themselves to bfloat16 moved the paper-size
-    Transformer's boxes by 24 mm, autocast by about 0.5 mm (docs/results.md).
+    precision: 'float32', or 'bfloat16' = the matrix products in bfloat16 (several times faster
+    on CPUs with AMX): a copy with bfloat16 weight matrices (model.bfloat16_matrices) runs under
+    torch's autocast, so layer norms, the residual stream and the boxes stay float32. Casting
+    the whole network to bfloat16 moved the paper-size Transformer's boxes by 24 mm; this moves
+    them by under 1 mm (docs/results.md).
     """
 
     def __init__(self, model, device: str = 'cpu', precision: str = 'float32'):
         if precision not in PRECISIONS:
             raise ValueError(f'precision must be one of {PRECISIONS}, got {precision!r}')
+        if precision == 'bfloat16':
+            model = bfloat16_matrices(copy.deepcopy(model))
         self.model = model
         self.device = device
         self.precision = precision
         super().__init__(self._step, window=model.cfg.window)
 
     @torch.inference_mode()
+    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
+        """Predict (B, T, 7) OBBs (WindowedPredictor.rollout) at the chosen precision.
+
+        Under bfloat16 the weights are already bfloat16 (autocast would otherwise copy every
+        weight on every call, which cost more than the faster products saved).
+        """
+        with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
+                            enabled=self.precision == 'bfloat16'):
+            return super().rollout(observed_s, observed_pv, future_pv)
+
     def _step(self, past_s, past_pv, next_pv) -> np.ndarray:
         tensors = [torch.as_tensor(np.array(a, dtype=np.float32), device=self.device)
                    for a in (past_s, past_pv, next_pv)]
-        with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
-                            enabled=self.precision == 'bfloat16'):
-            return self.model(*tensors).double().cpu().numpy()
+        return self.model(*tensors).double().cpu().numpy()
 
 
 def load_learned_predictor(path, device: str = 'cpu',

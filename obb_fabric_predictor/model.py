@@ -166,6 +166,22 @@ class OBBLSTM(nn.Module):
         return torch.stack(out, 1)
 
 
+def bfloat16_matrices(model: nn.Module) -> nn.Module:
+    """Store the weight matrices of linear and attention layers as bfloat16 (in place).
+
+    For inference under bfloat16 autocast: the products then use these weights without a copy
+    per call. Layer norms, the normaliser and the causal mask stay float32 (casting them too
+    moved the boxes by centimetres).
+    """
+    for module in model.modules():
+        if isinstance(module, nn.Linear):
+            module.to(torch.bfloat16)
+        elif isinstance(module, nn.MultiheadAttention) and module.in_proj_weight is not None:
+            module.in_proj_weight.data = module.in_proj_weight.data.to(torch.bfloat16)
+            module.in_proj_bias.data = module.in_proj_bias.data.to(torch.bfloat16)
+    return model
+
+
 def build_model(cfg: ModelConfig) -> nn.Module:
     """Return an untrained OBBTransformer or OBBLSTM for `cfg`."""
     return OBBTransformer(cfg) if cfg.kind == 'transformer' else OBBLSTM(cfg)
