@@ -97,20 +97,12 @@ class LearnedPredictor(WindowedPredictor):
         super().__init__(self._step, window=model.cfg.window)
 
     @torch.inference_mode()
-    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
-        """Predict (B, T, 7) OBBs (WindowedPredictor.rollout) at the chosen precision.
-
-        Under bfloat16 the weights are already bfloat16 (autocast would otherwise copy every
-        weight on every call, which cost more than the faster products saved).
-        """
-        with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
-                            enabled=self.precision == 'bfloat16'):
-            return super().rollout(observed_s, observed_pv, future_pv)
-
     def _step(self, past_s, past_pv, next_pv) -> np.ndarray:
         tensors = [torch.as_tensor(np.array(a, dtype=np.float32), device=self.device)
                    for a in (past_s, past_pv, next_pv)]
-        return self.model(*tensors).double().cpu().numpy()
+        with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
+                            enabled=self.precision == 'bfloat16'):
+            return self.model(*tensors).double().cpu().numpy()
 
 
 def load_learned_predictor(path, device: str = 'cpu',
