@@ -63,6 +63,7 @@ def _train(args) -> int:
                                                     ('rollout_windows', args.rollout_windows),
                                                     ('warmup_steps', args.warmup_steps),
                                                     ('lr_schedule', args.lr_schedule),
+                                                    ('input_noise', args.input_noise),
                                                     ('grad_clip', args.grad_clip))
                                   if v is not None})
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
@@ -182,6 +183,8 @@ def register(subparsers, bench) -> None:
                        help='steps of linear learning-rate warm-up (default 0)')
     train.add_argument('--lr-schedule', choices=('constant', 'cosine'),
                        help='after the warm-up: constant, or cosine decay to 0 at --epochs')
+    train.add_argument('--input-noise', type=float,
+                       help='noise on the observed boxes while training [box std] (default 0)')
     train.add_argument('--grad-clip', type=float, help='largest gradient norm (default 0: none)')
     train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
     train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')

@@ -72,6 +72,10 @@ class TrainConfig:
     lr_schedule: str = 'constant'
     #: Largest gradient norm per step (not in the paper; 0: no clipping).
     grad_clip: float = 0.0
+    #: Standard deviation of Gaussian noise added to the observed boxes of each training
+    #: sample, in units of the model's box standard deviation (not in the paper; 0: none): a
+    #: rollout feeds the model its own imperfect predictions, noise teaches it to expect them.
+    input_noise: float = 0.0
     #: Stop after this many epochs without a better validation loss (not in the paper).
     patience: int = 30
     #: Stop after this much wall time [s] (0: no limit), to fit a CPU budget.

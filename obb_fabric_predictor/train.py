@@ -123,6 +123,9 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
         total = 0.0
         for i in range(0, len(order), train_config.batch_size):
             batch = [t[order[i:i + train_config.batch_size]] for t in train_t]
+            if train_config.input_noise:
+                noise = torch.randn_like(batch[0]) * train_config.input_noise
+                batch[0] = batch[0] + noise * model.normalizer.s_std
             loss = window_loss(model, batch)
             optimizer.zero_grad()
             loss.backward()

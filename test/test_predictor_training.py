@@ -200,3 +200,17 @@ def test_learning_rate_warms_up_then_decays_to_zero_on_a_cosine():
     assert lr_factor(500, 10, 110, 'constant') == 1.0
     with pytest.raises(ValueError, match='lr_schedule must be one of'):
         TrainConfig(lr_schedule='step')
+
+
+def test_input_noise_changes_training_but_not_the_validation_loss(data):
+    cfg = TrainConfig(max_epochs=2, batch_size=64, seed=5, num_threads=1)
+    _, clean_history = train(data, TINY['lstm'], cfg, progress=False)
+    noisy, noisy_history = train(data, TINY['lstm'], TrainConfig(**{**cfg.__dict__,
+                                                                    'input_noise': 0.5}),
+                                 progress=False)
+    assert noisy_history[0]['train_loss'] != clean_history[0]['train_loss']
+    from obb_fabric_predictor.train import _tensors
+    tensors = _tensors(data.windows('val', 5), 'cpu')
+    # The kept (best) model's validation loss is measured on clean windows.
+    assert min(h['val_loss'] for h in noisy_history) == pytest.approx(
+        evaluate_loss(noisy, tensors, 64))
