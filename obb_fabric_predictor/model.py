@@ -21,6 +21,8 @@ and sequential"; a linear projection of the 13 input features to d_model is stil
 not an embedding table). Order within the decoder comes from its causal mask.
 """
 
+import warnings
+
 import torch
 from torch import nn
 
@@ -90,10 +92,13 @@ class OBBTransformer(nn.Module):
         self.normalizer = Normalizer()
         self.encoder_in = nn.Linear(TOKEN_DIM, cfg.d_model)
         self.decoder_in = nn.Linear(TOKEN_DIM, cfg.d_model)
-        self.transformer = nn.Transformer(
-            d_model=cfg.d_model, nhead=cfg.n_heads, num_encoder_layers=cfg.n_encoder_layers,
-            num_decoder_layers=cfg.n_decoder_layers, dim_feedforward=cfg.d_feedforward,
-            dropout=cfg.dropout, batch_first=True, norm_first=cfg.norm_first)
+        with warnings.catch_warnings():
+            # nn.Transformer asks for nested tensors, which pre-LN layers cannot use; harmless.
+            warnings.filterwarnings('ignore', message='enable_nested_tensor is True')
+            self.transformer = nn.Transformer(
+                d_model=cfg.d_model, nhead=cfg.n_heads, num_encoder_layers=cfg.n_encoder_layers,
+                num_decoder_layers=cfg.n_decoder_layers, dim_feedforward=cfg.d_feedforward,
+                dropout=cfg.dropout, batch_first=True, norm_first=cfg.norm_first)
         self.head = nn.Linear(cfg.d_model, STATE_DIM)
         mask = nn.Transformer.generate_square_subsequent_mask(cfg.window)
         self.register_buffer('causal_mask', mask, persistent=False)

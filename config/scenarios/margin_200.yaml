@@ -6,4 +6,4 @@ fabric: A
 predictor: models/obb_transformer.pt
 trials: 40
 seed: 5000
-margins: [0.0208]
+margins: [0.0179]
