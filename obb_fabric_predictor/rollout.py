@@ -64,10 +64,12 @@ def check_rollout_inputs(observed_s, observed_pv, future_pv, window: int):
 class WindowedPredictor:
     """Batched rollout by iterating L-step windows, for any `step` model.
 
-    `step(past_s (B, L, 7), past_pv (B, L, 6), next_pv (B, L, 6)) -> (B, L, 7)` predicts the
-    next L boxes from the last L boxes and endpoint states and the next L endpoint states. The
-    predicted boxes feed the next window; the final window is padded with the last endpoint
-    state (the robot holds still at the goal) and cut to T.
+    `step(past_s (B, L, 7), past_pv (B, L, 6), next_pv (B, n, 6)) -> (B, n, 7)` predicts the
+    next n <= L boxes from the last L boxes and endpoint states and the next n endpoint states.
+    The predicted boxes feed the next window. The final window holds only the steps left
+    (n = T mod L when L does not divide T): both models predict a window's steps in causal
+    order, so its first n boxes do not depend on the steps after them, and padding the window
+    would only cost a forward pass over states that are cut away.
     """
 
     def __init__(self, step, window: int = WINDOW):
@@ -79,21 +81,16 @@ class WindowedPredictor:
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         n_batch, horizon, _ = future_pv.shape
-        n_windows = -(-horizon // self.window)
-        pad = n_windows * self.window - horizon
-        if pad:
-            future_pv = np.concatenate(
-                [future_pv, np.repeat(future_pv[:, -1:], pad, axis=1)], axis=1)
         past_s = np.broadcast_to(observed_s, (n_batch, self.window, STATE_DIM))
         past_pv = np.broadcast_to(observed_pv, (n_batch, self.window, PV_DIM))
-        out = np.empty((n_batch, n_windows * self.window, STATE_DIM))
-        for w in range(n_windows):
-            window = slice(w * self.window, (w + 1) * self.window)
+        out = np.empty((n_batch, horizon, STATE_DIM))
+        for begin in range(0, horizon, self.window):
+            window = slice(begin, min(begin + self.window, horizon))
             next_pv = future_pv[:, window]
             past_s = self.step(past_s, past_pv, next_pv)
             past_pv = next_pv
             out[:, window] = past_s
-        return out[:, :horizon]
+        return out
 
 
 def load_predictor(spec: str, device: str = 'cpu', precision: str = 'float32') -> Predictor:

@@ -39,19 +39,19 @@ def test_rollout_rejects_bad_shapes():
         RigidPredictor().rollout(s, pv, np.full((1, 3, 6), np.nan))
 
 
-def test_windowed_rollout_feeds_predictions_forward_and_cuts_to_horizon():
+def test_windowed_rollout_feeds_predictions_forward_and_ends_with_a_short_window():
     calls = []
 
     def step(past_s, past_pv, next_pv):
-        calls.append(past_s[:, -1, 0].copy())
-        return past_s + 1.0  # each window adds one to every box
+        calls.append(len(next_pv[0]))
+        return past_s[:, -1:].repeat(len(next_pv[0]), 1) + 1.0  # one more per window
 
     s, pv = at_rest_observation([0.0, 0.0, 0.0])
     out = WindowedPredictor(step).rollout(s, pv, np.zeros((4, 2 * WINDOW + 1, 6)))
     assert out.shape == (4, 2 * WINDOW + 1, 7)
     np.testing.assert_allclose(out[:, :WINDOW, 0], AT_REST[0] + 1)
     np.testing.assert_allclose(out[:, -1, 0], AT_REST[0] + 3)
-    assert len(calls) == 3
+    assert calls == [WINDOW, WINDOW, 1]               # the last window is one step long
 
 
 def test_physics_starts_at_the_observed_box_and_swings_back_against_the_motion():

@@ -214,3 +214,17 @@ def test_input_noise_changes_training_but_not_the_validation_loss(data):
     # The kept (best) model's validation loss is measured on clean windows.
     assert min(h['val_loss'] for h in noisy_history) == pytest.approx(
         evaluate_loss(noisy, tensors, 64))
+
+
+@pytest.mark.parametrize('kind', ['transformer', 'lstm'])
+def test_a_short_last_window_predicts_what_a_padded_one_does(data, kind):
+    # Causal decoding: the boxes of a window's first steps do not depend on the later steps.
+    model, _ = train(data, TINY[kind], TrainConfig(max_epochs=1, batch_size=64, num_threads=1),
+                     progress=False)
+    seg = data.segments('test')[0]
+    future = data.pv[seg[5:16]][None]                  # 11 steps: windows of 5, 5 and 1
+    padded = np.concatenate([future, np.repeat(future[:, -1:], 4, axis=1)], axis=1)
+    predictor = LearnedPredictor(model)
+    short = predictor.rollout(data.state[seg[:5]], data.pv[seg[:5]], future)
+    full = predictor.rollout(data.state[seg[:5]], data.pv[seg[:5]], padded)
+    np.testing.assert_allclose(short, full[:, :11], atol=1e-6)
