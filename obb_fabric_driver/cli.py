@@ -20,9 +20,10 @@ def register(subparsers, bench) -> None:
     driver = bench.add_parser('driver', help='8 ms slave-mode streaming to fake_rc8: cycle '
                               'period p50/p99/max and missed cycles vs. a sleep-paced baseline')
     driver.add_argument('--seconds', type=float, default=10.0,
-                        help='streaming time [s] (1 s at least: the path is 0.8 m long)')
+                        help='streaming time [s] (2 s at least: the 0.8 m out-and-back path '
+                        'must stay under the 1.5 m/s limit)')
     driver.add_argument('--baseline-seconds', type=float, default=10.0,
-                        help='streaming time of the baseline [s]')
+                        help='streaming time of the baseline [s] (2 s at least, as --seconds)')
     driver.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
     driver.add_argument('--transport', choices=('tcp', 'udp'), default='tcp')
     driver.add_argument('--realtime', action='store_true',
