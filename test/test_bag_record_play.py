@@ -42,9 +42,9 @@ def _start(params: dict):
 
 
 def _stop(executor, *nodes):
+    executor.shutdown(timeout_sec=2.0)   # first: a spinning executor must not see nodes go
     for node in nodes:
         node.destroy_node()
-    executor.shutdown()
     rclpy.shutdown()
 
 
