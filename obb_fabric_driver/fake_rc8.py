@@ -539,7 +539,6 @@ class FakeRc8:
             if command == 'slvGetMode':
                 return _Reply(value=self._mode)
             if command == 'slvChangeMode':
-                self._pose_arrived.notify_all()  # an owner in lockstep stops waiting
                 return self._change_mode(conn, int(param))
             if self._mode:
                 raise bp.BcapError(bp.E_SLAVE_MODE_FORBIDDEN)
@@ -568,6 +567,7 @@ class FakeRc8:
             return _Reply()
 
     def _change_mode(self, conn, mode: int) -> _Reply:
+        self._pose_arrived.notify_all()  # an owner in lockstep re-checks the mode
         if self._arm_owner not in (None, conn):
             raise bp.BcapError(bp.E_ACCESSDENIED)  # another client holds the arm
         if mode == 0:

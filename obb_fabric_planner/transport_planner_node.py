@@ -49,6 +49,7 @@ from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_
 from obb_fabric_planner.planner import SETTLE_TIME, PlannerSettings, plan_transport
 from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
 from obb_fabric_predictor.baselines import at_rest_observation
+from obb_fabric_predictor.config import RUNTIME_PARAMETERS
 from obb_fabric_predictor.rollout import WINDOW
 
 
@@ -68,10 +69,7 @@ class TransportPlannerNode(Node):
             'predictor_mode': ('in_process', "'in_process' (the model parameter) or 'service'"),
             'model': ('', "in-process predictor: a checkpoint path, 'rigid' or 'physics'; "
                           'empty = the shipped models/obb_transformer.pt, else rigid'),
-            'device': ('cpu', "torch device of an in-process model: 'cpu', 'cuda' or 'auto'"),
-            'threads': (2, 'torch CPU threads of an in-process model [count]'),
-            'precision': ('float32', "layers of an in-process model: 'float32' or 'bfloat16' "
-                                     '(several times faster on CPUs with AMX)'),
+            **RUNTIME_PARAMETERS,
             'service_name': ('predict_fabric_motion', 'PredictFabricMotion service name'),
             'service_window': (WINDOW, 'observed boxes the service predictor needs [count]'),
             'service_timeout': (10.0, 'timeout of one prediction request [s]'),

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from obb_fabric.obb import obb_from_msg, obb_to_msg
 from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric_predictor.config import RUNTIME_PARAMETERS
 from obb_fabric_predictor.dataset import interpolate_endpoint
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, load_predictor
 
@@ -60,10 +61,7 @@ class FabricPredictorNode(Node):
         self.params = declare_parameters(self, {
             'model': ('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
                           'shipped models/obb_transformer.pt'),
-            'device': ('cpu', "torch device: 'cpu', 'cuda' or 'auto'"),
-            'threads': (2, 'torch CPU threads [count]'),
-            'precision': ('float32', "layers of a learned model: 'float32' or 'bfloat16' "
-                                     '(several times faster on CPUs with AMX)'),
+            **RUNTIME_PARAMETERS,
             'obb_topic': ('/fabric/obb', 'observed fabric boxes (FabricObb)'),
             'endpoint_topic': ('/robot/endpoint', 'endpoint states (EndpointState)'),
             'predicted_topic': ('/fabric/predicted', 'rolling prediction (FabricObbSeries)'),

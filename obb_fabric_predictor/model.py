@@ -83,7 +83,21 @@ def with_center_offset(s, origin):
     return torch.cat([s[..., :3] + origin, s[..., 3:]], -1)
 
 
-class OBBTransformer(nn.Module):
+class WindowModel(nn.Module):
+    """What both models share: the window interface in base_link or the endpoint frame.
+
+    Subclasses implement `_predict` in the model's own frame (ModelConfig.frame).
+    """
+
+    def forward(self, past_s, past_pv, next_pv):
+        """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
+        if self.cfg.frame == 'endpoint':
+            past_s, past_pv, next_pv, origin = endpoint_frame(past_s, past_pv, next_pv)
+            return with_center_offset(self._predict(past_s, past_pv, next_pv), origin)
+        return self._predict(past_s, past_pv, next_pv)
+
+
+class OBBTransformer(WindowModel):
     """Encoder-decoder Transformer over aligned (p, v, S) tokens (paper Fig. 5)."""
 
     def __init__(self, cfg: ModelConfig):
@@ -102,13 +116,6 @@ class OBBTransformer(nn.Module):
         self.head = nn.Linear(cfg.d_model, STATE_DIM)
         mask = nn.Transformer.generate_square_subsequent_mask(cfg.window)
         self.register_buffer('causal_mask', mask, persistent=False)
-
-    def forward(self, past_s, past_pv, next_pv):
-        """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
-        if self.cfg.frame == 'endpoint':
-            past_s, past_pv, next_pv, origin = endpoint_frame(past_s, past_pv, next_pv)
-            return with_center_offset(self._predict(past_s, past_pv, next_pv), origin)
-        return self._predict(past_s, past_pv, next_pv)
 
     def _predict(self, past_s, past_pv, next_pv):
         n = self.normalizer
@@ -130,7 +137,7 @@ class OBBTransformer(nn.Module):
         return n.denorm('s', out)
 
 
-class OBBLSTM(nn.Module):
+class OBBLSTM(WindowModel):
     """LSTM over the observed tokens, then stepping the future predicting ΔS (paper Fig. 4).
 
     One LSTM cell runs over the L observed tokens (p, v, S)_{t-L+1..t} and then on over the L
@@ -145,13 +152,6 @@ class OBBLSTM(nn.Module):
         self.normalizer = Normalizer()
         self.cell = nn.LSTMCell(TOKEN_DIM, cfg.lstm_hidden)
         self.head = nn.Linear(cfg.lstm_hidden, STATE_DIM)
-
-    def forward(self, past_s, past_pv, next_pv):
-        """Predict the next L boxes (B, L, 7) [SI]; see the module docstring."""
-        if self.cfg.frame == 'endpoint':
-            past_s, past_pv, next_pv, origin = endpoint_frame(past_s, past_pv, next_pv)
-            return with_center_offset(self._predict(past_s, past_pv, next_pv), origin)
-        return self._predict(past_s, past_pv, next_pv)
 
     def _predict(self, past_s, past_pv, next_pv):
         n = self.normalizer

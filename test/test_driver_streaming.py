@@ -157,27 +157,32 @@ def test_cancel_stops_along_the_path_within_the_deceleration_limit(fake):
     assert_stopped(fake)
 
 
+def stream_on_owner_clock(fake, before_cycle):
+    """Stream 0.5 s while a thread runs the fake's cycles, calling before_cycle() before each."""
+    running = True
+
+    def clock():
+        k = 0
+        while running:
+            before_cycle()
+            k += 1
+            fake.run_cycle(k * 0.008)
+
+    thread = threading.Thread(target=clock, daemon=True)
+    thread.start()
+    try:
+        return stream(fake, duration=0.5)
+    finally:
+        running = False
+        thread.join()
+
+
 def test_an_externally_clocked_fake_follows_its_owner_clock():
     # The digital twin runs the controller cycle on its simulation clock.
     seen = []
     with FakeRc8(port=0, self_paced=False, max_empty_cycles=EMPTY_CYCLES,
                  on_pose=lambda t, p: seen.append((t, p))) as fake:
-        running = True
-
-        def clock():
-            k = 0
-            while running:
-                time.sleep(0.01)  # a twin slower than real time
-                k += 1
-                fake.run_cycle(k * 0.008)
-
-        thread = threading.Thread(target=clock, daemon=True)
-        thread.start()
-        try:
-            result = stream(fake, duration=0.5)
-        finally:
-            running = False
-            thread.join()
+        result = stream_on_owner_clock(fake, lambda: time.sleep(0.01))  # slower than real time
     assert result.success, result.reason
     cycles = np.diff([t for t, _ in seen]) / 0.008  # poses only on the owner's cycles
     np.testing.assert_allclose(cycles, np.round(cycles), atol=1e-9)
@@ -189,22 +194,8 @@ def test_a_lockstep_owner_never_starves_a_strict_controller():
     # The twin waits for each pose before its cycle: even a clock far faster than the client
     # (no sleep at all) gives a strict controller (no empty cycle tolerated) a pose every cycle.
     with FakeRc8(port=0, self_paced=False, max_empty_cycles=0) as fake:
-        running, waits = True, []
-
-        def clock():
-            k = 0
-            while running:
-                waits.append(fake.wait_for_sync_pose(1.0))
-                k += 1
-                fake.run_cycle(k * 0.008)
-
-        thread = threading.Thread(target=clock, daemon=True)
-        thread.start()
-        try:
-            result = stream(fake, duration=0.5)
-        finally:
-            running = False
-            thread.join()
+        waits = []
+        result = stream_on_owner_clock(fake, lambda: waits.append(fake.wait_for_sync_pose(1.0)))
         assert result.success, result.reason
         assert fake.missed_cycles == 0 and fake.error_code == 0
         steps = np.round(np.diff(result.controller_times) / 0.008)
