@@ -14,7 +14,8 @@ import numpy as np
 import torch
 
 from obb_fabric_predictor.config import ModelConfig, TrainConfig, from_dict
-from obb_fabric_predictor.model import bfloat16_matrices, build_model
+from obb_fabric_predictor.model import OBBTransformer, bfloat16_matrices, build_model
+from obb_fabric_predictor.packed_transformer import PackedTransformer
 from obb_fabric_predictor.rollout import WindowedPredictor
 
 CHECKPOINT_FORMAT = 'obb_fabric_predictor/1'
@@ -80,17 +81,23 @@ class LearnedPredictor(WindowedPredictor):
     """A trained model as a batched rollout `Predictor` (numpy in, numpy out).
 
     precision: 'float32', or 'bfloat16' = the matrix products in bfloat16 (several times faster
-    on CPUs with AMX): a copy with bfloat16 weight matrices (model.bfloat16_matrices) runs under
-    torch's autocast, so layer norms, the residual stream and the boxes stay float32. Casting
-    the whole network to bfloat16 moved the paper-size Transformer's boxes by 24 mm; this moves
-    them by under 1 mm (docs/results.md).
+    on CPUs with AMX); layer norms, the residual stream and the boxes stay float32. Casting the
+    whole network to bfloat16 moved the paper-size Transformer's boxes by 24 mm; this moves
+    them by under 2 mm (docs/results.md). On the CPU a Transformer's layers run as a
+    PackedTransformer (its weight matrices packed once for oneDNN, in `precision`); otherwise a
+    copy with bfloat16 weight matrices (model.bfloat16_matrices) runs under torch's autocast.
     """
 
     def __init__(self, model, device: str = 'cpu', precision: str = 'float32'):
         if precision not in PRECISIONS:
             raise ValueError(f'precision must be one of {PRECISIONS}, got {precision!r}')
-        if precision == 'bfloat16':
-            model = bfloat16_matrices(copy.deepcopy(model))
+        model = copy.deepcopy(model)
+        packed = isinstance(model, OBBTransformer) and torch.device(device).type == 'cpu'
+        if packed:  # its own precision; the small input and output layers stay float32
+            model.transformer = PackedTransformer(model.transformer, _DTYPES[precision])
+        elif precision == 'bfloat16':
+            model = bfloat16_matrices(model)
+        self.autocast = precision == 'bfloat16' and not packed
         self.model = model
         self.device = device
         self.precision = precision
@@ -101,7 +108,7 @@ class LearnedPredictor(WindowedPredictor):
         tensors = [torch.as_tensor(np.array(a, dtype=np.float32), device=self.device)
                    for a in (past_s, past_pv, next_pv)]
         with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
-                            enabled=self.precision == 'bfloat16'):
+                            enabled=self.autocast):
             return self.model(*tensors).double().cpu().numpy()
 
 

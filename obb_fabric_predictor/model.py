@@ -4,6 +4,8 @@ Both map one window to the next:
 
     forward(past_s (B, L, 7), past_pv (B, L, 6), next_pv (B, L, 6)) -> next_s (B, L, 7)
 
+(past_s and past_pv may have batch 1: one observation shared by all B candidates)
+
 in SI units, base_link: the last L observed (or predicted) boxes S and endpoint states
 (p, v), and the endpoint states of the next L camera frames along the candidate trajectory, give
 the boxes of those next L frames. Inputs are standardised inside the model by the dataset's mean
@@ -121,17 +123,20 @@ class OBBTransformer(WindowModel):
         n = self.normalizer
         s, pv = n.norm('s', past_s), n.norm('pv', past_pv)
         past = torch.cat([pv, s], -1)
+        batch, length = next_pv.shape[:2]
         if self.cfg.conditioning == 'future':
-            last = s[:, -1:].expand(-1, next_pv.shape[1], -1)
+            last = s[:, -1:].expand(batch, length, -1)
             target = torch.cat([n.norm('pv', next_pv), last], -1)
         else:
-            target = past
-        length = target.shape[1]
-        out = self.transformer(self.encoder_in(past), self.decoder_in(target),
-                               tgt_mask=self.causal_mask[:length, :length], tgt_is_causal=True)
+            target = past.expand(batch, -1, -1)
+        # A past of batch 1 (shared by every candidate) is encoded once.
+        memory = self.transformer.encoder(self.encoder_in(past)).expand(batch, -1, -1)
+        out = self.transformer.decoder(self.decoder_in(target), memory,
+                                       tgt_mask=self.causal_mask[:length, :length],
+                                       tgt_is_causal=True)
         out = self.head(out).float()  # float32 also under bfloat16 autocast
         if self.cfg.residual:  # a change from the last box carried rigidly by the endpoint
-            carried = past_s[:, -1:].expand(-1, length, -1).clone()
+            carried = past_s[:, -1:].expand(batch, length, -1).clone()
             carried[..., :3] += next_pv[..., :3] - past_pv[:, -1:, :3]
             out = out + n.norm('s', carried)
         return n.denorm('s', out)
@@ -159,6 +164,8 @@ class OBBLSTM(WindowModel):
         state = None
         for k in range(s.shape[1]):
             state = self.cell(torch.cat([pv[:, k], s[:, k]], -1), state)
+        # A past of batch 1 (shared by every candidate) is run once.
+        state = tuple(h.expand(len(next_pv), -1) for h in state)
         future_pv = n.norm('pv', next_pv)
         if self.cfg.conditioning == 'none':
             future_pv = torch.zeros_like(future_pv)

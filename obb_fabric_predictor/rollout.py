@@ -66,10 +66,12 @@ class WindowedPredictor:
 
     `step(past_s (B, L, 7), past_pv (B, L, 6), next_pv (B, n, 6)) -> (B, n, 7)` predicts the
     next n <= L boxes from the last L boxes and endpoint states and the next n endpoint states.
-    The predicted boxes feed the next window. The final window holds only the steps left
-    (n = T mod L when L does not divide T): both models predict a window's steps in causal
-    order, so its first n boxes do not depend on the steps after them, and padding the window
-    would only cost a forward pass over states that are cut away.
+    The predicted boxes feed the next window. The first window's past has batch 1: every
+    candidate starts from the same observation, which a model then encodes once. The final
+    window holds only the steps left (n = T mod L when L does not divide T): both models
+    predict a window's steps in causal order, so its first n boxes do not depend on the steps
+    after them, and padding the window would only cost a forward pass over states that are cut
+    away.
     """
 
     def __init__(self, step, window: int = WINDOW):
@@ -81,8 +83,7 @@ class WindowedPredictor:
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         n_batch, horizon, _ = future_pv.shape
-        past_s = np.broadcast_to(observed_s, (n_batch, self.window, STATE_DIM))
-        past_pv = np.broadcast_to(observed_pv, (n_batch, self.window, PV_DIM))
+        past_s, past_pv = observed_s[None], observed_pv[None]
         out = np.empty((n_batch, horizon, STATE_DIM))
         for begin in range(0, horizon, self.window):
             window = slice(begin, min(begin + self.window, horizon))
