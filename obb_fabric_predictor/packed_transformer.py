@@ -19,7 +19,7 @@ from torch import nn
 
 
 def _packing_available() -> bool:
-    """True when torch has the oneDNN packed linear operators (x86 CPU builds)."""
+    """Return True when torch has the oneDNN packed linear operators (x86 CPU builds)."""
     return (torch.backends.mkldnn.is_available()
             and hasattr(torch.ops.mkldnn, '_reorder_linear_weight')
             and hasattr(torch.ops.mkldnn, '_linear_pointwise'))
@@ -132,7 +132,7 @@ class PackedTransformer(nn.Module):
         return x + block(norm(x)) if self.norm_first else norm(x + block(x))
 
     def encoder(self, src):
-        """Memory (B, S, E) of the encoder tokens src (B, S, E)."""
+        """Return the memory (B, S, E) of the encoder tokens src (B, S, E)."""
         x = src.float()
         for attention, feed_forward, norm1, norm2 in self.encoder_layers:
             x = self._sublayer(x, norm1, attention.self_attention)
@@ -140,7 +140,11 @@ class PackedTransformer(nn.Module):
         return self.encoder_norm(x)
 
     def decoder(self, tgt, memory, tgt_mask=None, tgt_is_causal=False):
-        """Decoder output (B, T, E) for tokens tgt (B, T, E); tgt_mask (T, T) additive float."""
+        """Return the decoder output (B, T, E) for tokens tgt (B, T, E) over memory.
+
+        tgt_mask (T, T): additive float mask; tgt_is_causal: accepted for nn.TransformerDecoder's
+        signature (the mask alone sets the order).
+        """
         if memory.stride(0) == 0:  # expanded from one shared observation: project it once
             memory = memory[:1]
         x = tgt.float()

@@ -17,7 +17,7 @@ PACKINGS = [False, True] if _packing_available() else [False]
 
 
 def _trained_looking(cfg):
-    """An untrained model with weights scaled up so that every sub-layer matters."""
+    """Return an untrained model with weights scaled up so that every sub-layer matters."""
     torch.manual_seed(3)
     model = build_model(cfg)
     with torch.no_grad():
