@@ -45,6 +45,9 @@ transport_planner:
     settle_time: 0.5
     # Candidates per predictor call, 0 = all at once (feedback comes per call) [count].
     batch_size: 0
+    # Stop predicting a candidate once its predicted d_min is at or below d*_min (more steps can
+    # only lower it): the same plan with fewer predictions; its d_min is then an upper bound.
+    prune: true
     # Evaluate the candidates shortest first and stop after the first chunk (batch_size, or 5)
     # holding a safe one: the same plan with fewer predictions; the paper evaluates all.
     early_stop: false

@@ -2,7 +2,9 @@
 
 A whole plan = sampling the candidates, predicting the fabric along all of them, the Shapely
 clearance and the selection (planner.plan_transport), for the paper's 25 candidates and for a
-grid ten times finer per axis (41 x 41 = 1681), against Fig. 10's obstacle. Times are wall-clock
+grid ten times finer per axis (41 x 41 = 1681), against Fig. 10's obstacle, with the planner's
+defaults (pruning on: planner.PlannerSettings.prune); the unpruned column is the same batched
+plan predicting every candidate to the end. Times are wall-clock
 medians [s] in this process (whatever cores it is given). The per-candidate loop over the fine
 grid is timed on an evenly spaced sample of `LOOP_SAMPLE` candidates and scaled to all of them
 (each candidate costs the same), so that a learned model's loop does not take minutes. The
@@ -50,9 +52,9 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
     for name, refine in (('paper', 1), ('10x finer', 10)):
         controls = grid_candidates(dx=SEARCH_DX / refine, dz=SEARCH_DZ / refine)
 
-        def run(batch_size, controls=controls, early_stop=False):
+        def run(batch_size, controls=controls, early_stop=False, prune=True):
             return plan_transport(predictor, START, GOAL, controls, obstacles,
-                                  settings=PlannerSettings(batch_size=batch_size,
+                                  settings=PlannerSettings(batch_size=batch_size, prune=prune,
                                                            early_stop=early_stop))
 
         # The fine grid is timed once: with a learned model one plan takes seconds.
@@ -62,10 +64,12 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
                           .round().astype(int)]
         loop, _ = _median_time(lambda run=run, sample=sample: run(1, sample), times)
         loop *= len(controls) / len(sample)
+        unpruned, _ = _median_time(lambda run=run: run(0, prune=False), times)
         lazy, lazy_plan = _median_time(lambda run=run: run(0, early_stop=True), times)
         rows.append({'grid': name, 'candidates': len(controls), 'batched_s': batched,
                      'loop_s': loop, 'loop_sampled': len(sample) < len(controls),
-                     'speedup': loop / batched, 'safe': int(plan.safe.sum()),
+                     'speedup': loop / batched, 'unpruned_s': unpruned,
+                     'safe': int(plan.safe.sum()),
                      'success': plan.success, 'early_stop_s': lazy,
                      'early_stop_evaluated': int((~np.isnan(lazy_plan.clearance.d_min)).sum())})
         if report is not None:
@@ -78,23 +82,24 @@ def print_header(model: str) -> None:
     print(f'planner latency, model {model}, {os.cpu_count()} CPUs visible, '
           f'torch threads {_torch_threads()}, load average {os.getloadavg()[0]:.1f}')
     print(f'{"grid":10s} {"cands":>6s} {"batched ms":>11s} {"loop ms":>10s} {"loop/batched":>13s}'
-          f' {"safe":>5s} {"early-stop ms (evaluated)":>26s}', flush=True)
+          f' {"unpruned ms":>12s} {"safe":>5s} {"early-stop ms (evaluated)":>26s}', flush=True)
 
 
 def print_row(row) -> None:
     """Print one grid's row (loop times marked ~ when scaled from a sample)."""
     mark = '~' if row['loop_sampled'] else ' '
     print(f'{row["grid"]:10s} {row["candidates"]:6d} {row["batched_s"] * 1e3:11.1f} '
-          f'{mark}{row["loop_s"] * 1e3:9.1f} {row["speedup"]:13.1f} {row["safe"]:5d} '
+          f'{mark}{row["loop_s"] * 1e3:9.1f} {row["speedup"]:13.1f} '
+          f'{row["unpruned_s"] * 1e3:12.1f} {row["safe"]:5d} '
           f'{row["early_stop_s"] * 1e3:18.1f} ({row["early_stop_evaluated"]:4d})', flush=True)
 
 
 def print_verdict(rows) -> None:
     """Print the 25-candidate latency against its target."""
-    first = rows[0]['batched_s']
+    first, unpruned = rows[0]['batched_s'], rows[0]['unpruned_s']
     verdict = 'meets' if first <= TARGET_25 else 'MISSES'
-    print(f'25 candidates batched: {first * 1e3:.1f} ms, {verdict} the {TARGET_25 * 1e3:.0f} ms '
-          f'target')
+    print(f'25 candidates batched: {first * 1e3:.1f} ms ({unpruned / first:.2f}x faster than '
+          f'unpruned), {verdict} the {TARGET_25 * 1e3:.0f} ms target')
 
 
 def _torch_threads():

@@ -68,13 +68,16 @@ class Clearance:
     """Predicted clearance of B candidates: signed d_min (B,) [m], collision flags (B,).
 
     closest_step (B,): index of the sweep step (between predicted boxes k and k + 1) where d_min
-    is reached; closest_obstacle (B,): which obstacle.
+    is reached; closest_obstacle (B,): which obstacle; complete (B,): d_min covers every step
+    (False for a candidate RunningClearance stopped: its d_min is that of the steps it saw, an
+    upper bound already at or below the threshold).
     """
 
     d_min: np.ndarray
     collides: np.ndarray
     closest_step: np.ndarray
     closest_obstacle: np.ndarray
+    complete: np.ndarray
 
 
 def sweep_hulls(states) -> tuple:
@@ -120,7 +123,7 @@ def clearance(states, obstacles) -> Clearance:
     n_batch = states.shape[0]
     if not obstacles:
         return Clearance(np.full(n_batch, np.inf), np.zeros(n_batch, bool),
-                         np.zeros(n_batch, int), np.zeros(n_batch, int))
+                         np.zeros(n_batch, int), np.zeros(n_batch, int), np.ones(n_batch, bool))
     hulls, y_intervals = sweep_hulls(states)
     distances = np.stack([_signed_distances(hulls, y_intervals, o) for o in obstacles])
     distances = distances.reshape(len(obstacles), n_batch, -1)        # (O, B, steps)
@@ -128,4 +131,51 @@ def clearance(states, obstacles) -> Clearance:
     step = per_step.argmin(axis=1)
     rows = np.arange(n_batch)
     d_min = per_step[rows, step]
-    return Clearance(d_min, d_min <= 0.0, step, distances[:, rows, step].argmin(axis=0))
+    return Clearance(d_min, d_min <= 0.0, step, distances[:, rows, step].argmin(axis=0),
+                     np.ones(n_batch, bool))
+
+
+class RunningClearance:
+    """The clearance of B box sequences that arrive a few steps at a time.
+
+    `update` is a rollout's `stop` (obb_fabric_predictor.rollout): it takes the next boxes of
+    the candidates still predicted, keeps each one's d_min over the sweep so far, and flags
+    those whose d_min is already at or below `threshold` [m] (more steps can only lower it),
+    so that the predictor stops predicting them. `result` gives the Clearance; for the
+    candidates never stopped it equals `clearance` over the whole sequences.
+    """
+
+    def __init__(self, first_box, count: int, obstacles, threshold: float):
+        self.obstacles, self.threshold = obstacles, threshold
+        self.last = np.tile(np.asarray(first_box, dtype=float), (count, 1))
+        self.seen = np.zeros(count, int)
+        self.d_min = np.full(count, np.inf)
+        self.closest_step = np.zeros(count, int)
+        self.closest_obstacle = np.zeros(count, int)
+
+    def update(self, alive, boxes):
+        """Add boxes (A, n, 7) of candidates `alive` (A,); returns (A,) True where unsafe."""
+        alive = np.asarray(alive)
+        part = clearance(np.concatenate([self.last[alive, None], boxes], axis=1),
+                         self.obstacles)
+        better = part.d_min < self.d_min[alive]
+        rows = alive[better]
+        self.d_min[rows] = part.d_min[better]
+        self.closest_step[rows] = part.closest_step[better] + self.seen[rows]
+        self.closest_obstacle[rows] = part.closest_obstacle[better]
+        self.last[alive] = boxes[:, -1]
+        self.seen[alive] += boxes.shape[1]
+        return self.d_min[alive] <= self.threshold
+
+    def result(self, boxes) -> Clearance:
+        """Return the Clearance given the rollout's boxes (B, T, 7) (NaN after a stop).
+
+        The steps `update` did not see (a predictor that ignores stop) are checked here.
+        """
+        steps = boxes.shape[1]
+        for seen in np.unique(self.seen[self.d_min > self.threshold]):
+            if seen < steps:
+                rows = np.flatnonzero((self.seen == seen) & (self.d_min > self.threshold))
+                self.update(rows, boxes[rows, seen:])
+        return Clearance(self.d_min.copy(), self.d_min <= 0.0, self.closest_step.copy(),
+                         self.closest_obstacle.copy(), self.seen == steps)

@@ -33,6 +33,9 @@ def register(subparsers, bench) -> None:
                       help=f'grid step along x [m] (default {SEARCH_DX})')
     plan.add_argument('--dz', type=float, default=SEARCH_DZ, metavar='M',
                       help=f'grid step along z [m] (default {SEARCH_DZ})')
+    plan.add_argument('--no-prune', dest='prune', action='store_false',
+                      help='predict every candidate to the end, unsafe ones too (exact d_min in '
+                      'the whole table; slower)')
     plan.add_argument('--early-stop', action='store_true',
                       help='evaluate shortest first, stop at the first safe chunk (same plan, '
                       'fewer predictions; the rest of the table stays empty)')
@@ -93,7 +96,7 @@ def _plan(args) -> int:
         controls = grid_candidates(dx=args.dx, dz=args.dz)
         observed = at_rest_observation(start, window)
     settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d,
-                               early_stop=args.early_stop)
+                               prune=args.prune, early_stop=args.early_stop)
     plan = plan_transport(predictor, start, goal, controls, obstacles, observed, settings)
     naive = naive_transport(start, goal, obstacles, observed[0][-1], args.clearance)
     summary = _summary(plan, naive, model)
@@ -143,7 +146,9 @@ def _print_summary(summary: dict) -> None:
     print(f'{"#":>4s}  {"p_c x, y, z [mm]":^27s} {"path mm":>8s} {"d_min mm":>9s}  safe')
     for row in summary['candidates']:
         mark = '*' if row['index'] == chosen['index'] else ' '
-        d_min = '-' if row['d_min'] is None else f'{row["d_min"] * 1000:.1f}'
+        # <= marks the d_min of a candidate whose prediction stopped once it was unsafe.
+        d_min = '-' if row['d_min'] is None else \
+            f'{"" if row["d_min_complete"] else "<="}{row["d_min"] * 1000:.1f}'
         print(f'{row["index"]:4d}{mark} ({_mm(row["control"])}) {row["path_length"] * 1000:8.1f} '
               f'{d_min:>9s}  {"yes" if row["safe"] else "no"}')
 

@@ -13,13 +13,13 @@ The predictor is any object with `window` (L) and `rollout(observed_S (L, 7), ob
 future_pv (B, T, 6)) -> (B, T, 7)` (obb_fabric_predictor.rollout). Units: SI, base_link.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, CONTROL_VELOCITY_X
 from obb_fabric.obb import obb_corners_3d
-from obb_fabric_planner.clearance import Clearance, clearance
+from obb_fabric_planner.clearance import Clearance, RunningClearance
 from obb_fabric_planner.trajectory import TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
@@ -35,9 +35,13 @@ class PlannerSettings:
     """Planner parameters: v_c^x [m/s], d*_min [m], prediction period and settle time [s].
 
     batch_size: candidates per predictor call (0: all at once, or EARLY_STOP_CHUNK with
-    early_stop; 1: a per-candidate loop). early_stop: evaluate the candidates shortest first
-    and stop after the first chunk with a safe one (the same plan, fewer predictions; the
-    others' d_min stay NaN). planar: enforce eq. 9 in full (2D); False for the 3D scenario.
+    early_stop; 1: a per-candidate loop). prune: stop predicting a candidate once its d_min
+    is at or below d*_min (the same plan, fewer predictions; an unsafe candidate's d_min is
+    then an upper bound, its later boxes NaN; when no candidate is safe they are all
+    predicted again in full, so the closest one is exact). early_stop: evaluate the
+    candidates shortest first and stop after the first chunk with a safe one (the same plan,
+    fewer predictions; the others' d_min stay NaN). planar: enforce eq. 9 in full (2D); False
+    for the 3D scenario.
     """
 
     control_velocity_x: float = CONTROL_VELOCITY_X
@@ -45,6 +49,7 @@ class PlannerSettings:
     prediction_period: float = CAMERA_PERIOD
     settle_time: float = SETTLE_TIME
     batch_size: int = 0
+    prune: bool = True
     early_stop: bool = False
     planar: bool = True
 
@@ -83,13 +88,15 @@ class Plan:
     def table(self) -> list:
         """Return one dict per candidate: p_c [m], path length [m], height [m], d_min [m], safe.
 
-        d_min is None for a candidate that early_stop left unevaluated.
+        d_min is None for a candidate that early_stop left unevaluated; d_min_complete is False
+        where pruning stopped the candidate's prediction (its d_min is then an upper bound).
         """
         d_min = self.clearance.d_min
         return [{'index': i, 'control': self.candidates.control[i].tolist(),
                  'path_length': float(self.path_lengths[i]),
                  'max_height': float(self.max_heights[i]),
                  'd_min': None if np.isnan(d_min[i]) else float(d_min[i]),
+                 'd_min_complete': bool(self.clearance.complete[i]),
                  'safe': bool(self.safe[i])}
                 for i in range(len(self.candidates))]
 
@@ -109,8 +116,10 @@ def future_endpoint(candidates: TransportTrajectory, times) -> np.ndarray:
 def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progress):
     """Predict and check the candidates in `order`, in chunks; returns (predicted, Clearance).
 
-    With settings.early_stop the loop ends after the first chunk holding a safe candidate;
-    the candidates left out keep NaN boxes and d_min (and closest_step -1).
+    With settings.prune a candidate is predicted no further once it is unsafe (its later boxes
+    stay NaN, its d_min is that of the steps before: clearance.RunningClearance). With
+    settings.early_stop the loop ends after the first chunk holding a safe candidate; the
+    candidates left out keep NaN boxes and d_min (and closest_step -1).
     """
     observed_s, observed_pv = observed
     total, steps = future_pv.shape[:2]
@@ -118,22 +127,25 @@ def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progre
         EARLY_STOP_CHUNK if settings.early_stop else total)
     predicted = np.full((total, steps + 1, 7), np.nan)
     d_min = np.full(total, np.nan)
-    collides = np.zeros(total, bool)
+    collides, complete = np.zeros(total, bool), np.zeros(total, bool)
     closest_step = np.full(total, -1)
     closest_obstacle = np.full(total, -1)
     for begin in range(0, total, size):
         chunk = order[begin:begin + size]
-        boxes = predictor.rollout(observed_s, observed_pv, future_pv[chunk])
+        running = RunningClearance(observed_s[-1], len(chunk), obstacles,
+                                   settings.clearance_threshold)
+        boxes = predictor.rollout(observed_s, observed_pv, future_pv[chunk],
+                                  stop=running.update if settings.prune else None)
         predicted[chunk, 0] = observed_s[-1]
         predicted[chunk, 1:] = boxes
-        part = clearance(predicted[chunk], obstacles)
-        d_min[chunk], collides[chunk] = part.d_min, part.collides
+        part = running.result(boxes)
+        d_min[chunk], collides[chunk], complete[chunk] = part.d_min, part.collides, part.complete
         closest_step[chunk], closest_obstacle[chunk] = part.closest_step, part.closest_obstacle
         if progress is not None:
             progress(min(begin + size, total), total)
         if settings.early_stop and np.any(part.d_min > settings.clearance_threshold):
             break
-    return predicted, Clearance(d_min, collides, closest_step, closest_obstacle)
+    return predicted, Clearance(d_min, collides, closest_step, closest_obstacle, complete)
 
 
 def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
@@ -157,10 +169,14 @@ def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
     heights = candidates.max_height()
     # Shortest (then lowest) first: with early_stop, every candidate left out is no better.
     order = np.lexsort((heights, lengths)) if settings.early_stop else np.arange(len(lengths))
-    predicted, result = _evaluate(predictor, observed, future_endpoint(candidates, times), order,
-                                  obstacles, settings, progress)
+    future_pv = future_endpoint(candidates, times)
+    predicted, result = _evaluate(predictor, observed, future_pv, order, obstacles, settings,
+                                  progress)
     evaluated = ~np.isnan(result.d_min)
     safe = evaluated & (np.nan_to_num(result.d_min, nan=-np.inf) > settings.clearance_threshold)
+    if not safe.any() and not result.complete.all():  # name the closest by its full d_min
+        predicted, result = _evaluate(predictor, observed, future_pv, order, obstacles,
+                                      replace(settings, prune=False), progress)
     threshold_mm = settings.clearance_threshold * 1000
     count = f'{int(evaluated.sum())} evaluated' if settings.early_stop else f'{len(safe)}'
     if safe.any():

@@ -37,8 +37,11 @@ class ServicePredictor:
         self.client, self.stamp, self.window = client, stamp, window
         self.timeout, self.period = timeout, period
 
-    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
-        """Predict (B, T, 7) boxes by one service call per candidate; raises on failure."""
+    def rollout(self, observed_s, observed_pv, future_pv, stop=None) -> np.ndarray:
+        """Predict (B, T, 7) boxes by one service call per candidate; raises on failure.
+
+        stop: not used (the service predicts whole trajectories).
+        """
         now = self.stamp()
         count = len(observed_s)
         request = PredictFabricMotion.Request()

@@ -95,6 +95,8 @@ class TransportPlannerNode(Node):
             'clearance_threshold': (CLEARANCE_THRESHOLD, 'default safety margin d*_min [m]'),
             'settle_time': (SETTLE_TIME, 'prediction time after the goal is reached [s]'),
             'batch_size': (0, 'candidates per predictor call (0 = all at once) [count]'),
+            'prune': (True, 'stop predicting a candidate once it is unsafe (same plan, fewer '
+                            'predictions)'),
             'early_stop': (False, 'evaluate candidates shortest first and stop at the first '
                                   'chunk with a safe one (same plan, fewer predictions)'),
             'command_rate': (COMMAND_RATE_HZ, 'sample rate of the published plan [Hz]'),
@@ -208,6 +210,7 @@ class TransportPlannerNode(Node):
         settings = PlannerSettings(self.params.control_velocity_x, threshold,
                                    settle_time=self.params.settle_time,
                                    batch_size=self.params.batch_size,
+                                   prune=self.params.prune,
                                    early_stop=self.params.early_stop, planar=planar)
         observed, source = self._observed(start)
         try:

@@ -50,8 +50,8 @@ class RigidPredictor:
 
     window = 1
 
-    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
-        """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout."""
+    def rollout(self, observed_s, observed_pv, future_pv, stop=None) -> np.ndarray:
+        """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout (stop: not used)."""
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         last = observed_s[-1]
@@ -92,8 +92,8 @@ class PhysicsPredictor:
         times = CAMERA_PERIOD * np.arange(len(future) * self.substeps + 1) / self.substeps
         return times, np.vstack([start[None, :3], *segments])
 
-    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
-        """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout."""
+    def rollout(self, observed_s, observed_pv, future_pv, stop=None) -> np.ndarray:
+        """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout (stop: not used)."""
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         out = np.empty(future_pv.shape[:2] + (7,))

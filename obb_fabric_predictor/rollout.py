@@ -10,6 +10,12 @@ All arrays are numpy float64, SI units, base_link. S = (cx, cy, cz, lx, ly, lz, 
 period `CAMERA_PERIOD`: observed_S[-1] holds at time t, future_pv[:, k] at t + (k + 1) *
 CAMERA_PERIOD. Every candidate starts from the same observed boxes; learned models iterate
 L-step windows to the end of the trajectory (`WindowedPredictor`).
+
+A rollout may also take `stop(alive (A,), boxes (A, n, 7)) -> (A,) bool`: called with the
+candidates still predicted and the n boxes just predicted for them; those it flags True are
+predicted no further, and their later boxes are NaN. A planner uses it to drop a candidate as
+soon as it is unsafe. A predictor that cannot stop early (rigid, physics, the service client)
+ignores it and predicts every step.
 """
 
 from typing import Protocol
@@ -32,7 +38,7 @@ class Predictor(Protocol):
     window: int
 
     def rollout(self, observed_s: np.ndarray, observed_pv: np.ndarray,
-                future_pv: np.ndarray) -> np.ndarray:
+                future_pv: np.ndarray, stop=None) -> np.ndarray:
         """Predict (B, T, 7) OBBs along B candidate endpoint trajectories (B, T, 6)."""
 
 
@@ -78,19 +84,25 @@ class WindowedPredictor:
         self.step = step
         self.window = window
 
-    def rollout(self, observed_s, observed_pv, future_pv) -> np.ndarray:
-        """Predict (B, T, 7) OBBs; see the module docstring."""
+    def rollout(self, observed_s, observed_pv, future_pv, stop=None) -> np.ndarray:
+        """Predict (B, T, 7) OBBs; `stop` is checked after each window (module docstring)."""
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         n_batch, horizon, _ = future_pv.shape
         past_s, past_pv = observed_s[None], observed_pv[None]
-        out = np.empty((n_batch, horizon, STATE_DIM))
+        out = np.full((n_batch, horizon, STATE_DIM), np.nan)
+        alive = np.arange(n_batch)
         for begin in range(0, horizon, self.window):
             window = slice(begin, min(begin + self.window, horizon))
-            next_pv = future_pv[:, window]
+            next_pv = future_pv[alive, window]
             past_s = self.step(past_s, past_pv, next_pv)
             past_pv = next_pv
-            out[:, window] = past_s
+            out[alive, window] = past_s
+            if stop is not None:
+                keep = ~np.asarray(stop(alive, out[alive, window]), dtype=bool)
+                if not keep.any():
+                    break
+                alive, past_s, past_pv = alive[keep], past_s[keep], past_pv[keep]
         return out
 
 

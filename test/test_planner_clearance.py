@@ -86,3 +86,33 @@ def test_3d_box_beside_the_obstacle_is_clear_by_the_y_gap():
 def test_no_obstacle_is_infinitely_clear():
     result = clearance(moving([0.0, 0.1]), [])
     assert np.isinf(result.d_min[0]) and not result.collides[0]
+
+
+def test_running_clearance_over_chunks_equals_the_whole_and_flags_the_unsafe():
+    from obb_fabric_planner.clearance import RunningClearance
+    clear = moving(np.linspace(-0.3, 0.05, 9))                     # stays 45 mm away
+    crossing = moving(np.linspace(-0.3, 0.5, 9), z_center=-1.2)    # dips 50 mm into it
+    states = np.concatenate([clear, crossing])
+    running = RunningClearance(states[0, 0], 2, [OBSTACLE], threshold=0.0156)
+    flags = [running.update(np.arange(2), states[:, 1:5]).tolist()]
+    flags.append(running.update(np.array([0]), states[:1, 5:]).tolist())
+    boxes = states[:, 1:].copy()
+    boxes[1, 4:] = np.nan                                           # as a rollout leaves them
+    result = running.result(boxes)
+    assert flags == [[False, True], [False]]
+    whole = clearance(states, [OBSTACLE])
+    assert result.complete.tolist() == [True, False]
+    assert result.d_min[0] == pytest.approx(whole.d_min[0])
+    assert result.closest_step[0] == whole.closest_step[0]
+    assert result.collides[1] and whole.d_min[1] <= result.d_min[1] <= 0
+
+
+def test_running_clearance_checks_what_a_predictor_that_ignores_stop_predicted():
+    from obb_fabric_planner.clearance import RunningClearance
+    states = np.concatenate([moving(np.linspace(-0.3, 0.05, 9)),
+                             moving(np.linspace(-0.3, 0.5, 9))])
+    running = RunningClearance(states[0, 0], 2, [OBSTACLE], threshold=0.0156)
+    result = running.result(states[:, 1:])
+    whole = clearance(states, [OBSTACLE])
+    np.testing.assert_allclose(result.d_min, whole.d_min)
+    assert result.complete.all() and result.collides.tolist() == whole.collides.tolist()

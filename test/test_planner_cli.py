@@ -63,4 +63,5 @@ def test_bench_prints_both_grids(capsys):
     from obb_fabric_predictor.baselines import RigidPredictor
     rows = bench_planner(RigidPredictor(), repeats=1)
     assert [row['candidates'] for row in rows] == [25, 1681]
-    assert all(row['batched_s'] > 0 and row['loop_s'] > 0 for row in rows)
+    assert all(row['batched_s'] > 0 and row['loop_s'] > 0 and row['unpruned_s'] > 0
+               for row in rows)

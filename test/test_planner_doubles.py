@@ -12,7 +12,7 @@ import numpy as np
 
 from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET
 from obb_fabric_predictor.baselines import AT_REST, FABRIC_A_HEIGHT, FABRIC_A_WIDTH
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, check_rollout_inputs
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, WindowedPredictor, check_rollout_inputs
 
 AIR_DENSITY = 1.2
 NORMAL_COEFFICIENT = 1.2
@@ -37,14 +37,25 @@ class SwingPredictor:
         self.time_constant = time_constant
         self.period = period
 
-    def rollout(self, observed_s, observed_pv, future_pv):
-        """Predict (B, T, 7) boxes along (B, T, 6) endpoint states."""
+    def rollout(self, observed_s, observed_pv, future_pv, stop=None):
+        """Predict (B, T, 7) boxes along (B, T, 6) endpoint states (stop: not used)."""
         _, _, future_pv = check_rollout_inputs(observed_s, observed_pv, future_pv, self.window)
+        return self.boxes(np.zeros(len(future_pv)), future_pv)
+
+    def windowed(self) -> WindowedPredictor:
+        """Return the same predictor stepping L-frame windows (it honours `stop`)."""
+        def step(past_s, past_pv, next_pv):
+            tilt = np.broadcast_to(past_s[:, -1, 6] - np.pi / 2, len(next_pv))
+            return self.boxes(tilt, next_pv)
+        return WindowedPredictor(step)
+
+    def boxes(self, tilt, future_pv):
+        """Return the boxes (B, T, 7) along future_pv (B, T, 6) from the tilts (B,) [rad]."""
         velocity_x = future_pv[..., 3]
         target = equilibrium_tilt(np.abs(velocity_x)) * np.sign(-velocity_x)
         gain = 1 - np.exp(-self.period / self.time_constant)
+        previous = np.asarray(tilt, dtype=float)
         tilt = np.zeros(target.shape)
-        previous = np.zeros(target.shape[0])
         for k in range(target.shape[1]):
             previous = previous + gain * (target[:, k] - previous)
             tilt[:, k] = previous

@@ -170,3 +170,37 @@ def test_early_stop_without_a_safe_candidate_evaluates_all():
     plan = plan_transport(SwingPredictor(), START, GOAL, grid_candidates(), wall,
                           settings=PlannerSettings(early_stop=True))
     assert not plan.success and not np.isnan(plan.clearance.d_min).any()
+
+
+@pytest.mark.parametrize('case', PAPER_CASES, ids=lambda case: case.name)
+def test_pruning_gives_the_same_plan_with_fewer_predictions(case):
+    obstacles = [case_obstacle(case)]
+    swing = SwingPredictor()
+    full = plan_transport(swing, START, GOAL, grid_candidates(), obstacles,
+                          settings=PlannerSettings(prune=False))
+    windowed = plan_transport(swing.windowed(), START, GOAL, grid_candidates(), obstacles,
+                              settings=PlannerSettings(prune=False))
+    np.testing.assert_allclose(windowed.predicted, full.predicted, atol=1e-12)
+    pruned = plan_transport(swing.windowed(), START, GOAL, grid_candidates(), obstacles)
+    assert pruned.success and pruned.chosen == full.chosen
+    assert pruned.d_min == pytest.approx(full.d_min, abs=1e-12)
+    stopped = ~pruned.clearance.complete
+    assert 0 < stopped.sum() < 25 and not pruned.safe[stopped].any()
+    assert np.isnan(pruned.predicted[stopped, -1]).all()
+    assert not np.isnan(pruned.predicted[~stopped]).any()
+    # A stopped candidate's d_min is that of its first steps: no lower than the full one.
+    assert np.all(pruned.clearance.d_min[stopped] >= full.clearance.d_min[stopped] - 1e-12)
+    assert np.all(pruned.clearance.d_min[stopped] <= CLEARANCE_THRESHOLD)
+    np.testing.assert_allclose(pruned.clearance.d_min[~stopped],
+                               full.clearance.d_min[~stopped], atol=1e-12)
+    assert [row['d_min_complete'] for row in pruned.table()] == (~stopped).tolist()
+
+
+def test_pruning_without_a_safe_candidate_predicts_all_again_in_full():
+    wall = [BoxObstacle(x_min=0.0, x_max=0.1, z_max=-1.05)]
+    swing = SwingPredictor()
+    full = plan_transport(swing, START, GOAL, grid_candidates(), wall)
+    pruned = plan_transport(swing.windowed(), START, GOAL, grid_candidates(), wall)
+    assert not pruned.success and pruned.clearance.complete.all()
+    assert pruned.chosen == full.chosen
+    np.testing.assert_allclose(pruned.clearance.d_min, full.clearance.d_min, atol=1e-12)
