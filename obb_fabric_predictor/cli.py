@@ -64,6 +64,7 @@ def _train(args) -> int:
                                                     ('warmup_steps', args.warmup_steps),
                                                     ('lr_schedule', args.lr_schedule),
                                                     ('input_noise', args.input_noise),
+                                                    ('loss', args.loss),
                                                     ('grad_clip', args.grad_clip))
                                   if v is not None})
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
@@ -185,6 +186,9 @@ def register(subparsers, bench) -> None:
                        help='after the warm-up: constant, or cosine decay to 0 at --epochs')
     train.add_argument('--input-noise', type=float,
                        help='noise on the observed boxes while training [box std] (default 0)')
+    train.add_argument('--loss', choices=('state', 'corners'),
+                       help='MSE of the standardised states (default, the paper) or of the '
+                            'box corners in cm')
     train.add_argument('--grad-clip', type=float, help='largest gradient norm (default 0: none)')
     train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
     train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')

@@ -22,6 +22,8 @@ RUNTIME_PARAMETERS = {
 }
 #: Learning-rate schedules after the warm-up (TrainConfig.lr_schedule).
 LR_SCHEDULES = ('constant', 'cosine')
+#: Training losses (TrainConfig.loss).
+LOSSES = ('state', 'corners')
 #: Position coordinates a model works in (ModelConfig.frame).
 FRAMES = ('base_link', 'endpoint')
 
@@ -84,6 +86,10 @@ class TrainConfig:
     #: sample, in units of the model's box standard deviation (not in the paper; 0: none): a
     #: rollout feeds the model its own imperfect predictions, noise teaches it to expect them.
     input_noise: float = 0.0
+    #: 'state': the MSE of the standardised box states (the paper's MSE); 'corners': the MSE of
+    #: the box's x-z corners and y extent in cm (not in the paper), which weighs center, size
+    #: and angle errors by how far they move the box's outline, as IoU and clearance see it.
+    loss: str = 'state'
     #: Stop after this many epochs without a better validation loss (not in the paper).
     patience: int = 30
     #: Stop after this much wall time [s] (0: no limit), to fit a CPU budget.
@@ -96,10 +102,12 @@ class TrainConfig:
     num_threads: int = 2
 
     def __post_init__(self):
-        """Reject an unknown learning-rate schedule early."""
+        """Reject an unknown learning-rate schedule or loss early."""
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f'lr_schedule must be one of {LR_SCHEDULES}, '
                              f'got {self.lr_schedule!r}')
+        if self.loss not in LOSSES:
+            raise ValueError(f'loss must be one of {LOSSES}, got {self.loss!r}')
 
 
 def from_dict(cls, values: dict):

@@ -52,9 +52,29 @@ def lr_factor(step: int, warmup: int, total: int, schedule: str) -> float:
     return 1.0
 
 
-def window_loss(model, batch) -> torch.Tensor:
-    """MSE of the predicted boxes against the targets, in standardised units.
+#: Unit of the corner loss [m]: its errors are in centimetres.
+CORNER_LOSS_UNIT = 0.01
 
+
+def box_outline(s) -> torch.Tensor:
+    """Return the x-z corners and the y interval of boxes s (..., 7) as (..., 10) [m].
+
+    The corners follow obb_fabric.obb.obb_corners_xz (any fixed order serves the loss).
+    """
+    cos, sin = torch.cos(s[..., 6]), torch.sin(s[..., 6])
+    half_x, half_z = 0.5 * s[..., 3], 0.5 * s[..., 5]
+    corners = []
+    for sign_x, sign_z in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+        corners.append(s[..., 0] + sign_x * half_x * cos + sign_z * half_z * sin)
+        corners.append(s[..., 2] + sign_x * half_x * sin - sign_z * half_z * cos)
+    half_y = 0.5 * s[..., 4]
+    return torch.stack(corners + [s[..., 1] - half_y, s[..., 1] + half_y], -1)
+
+
+def window_loss(model, batch, loss: str = 'state') -> torch.Tensor:
+    """MSE of the predicted boxes against the targets (TrainConfig.loss).
+
+    'state': in standardised units; 'corners': of the box outlines (box_outline) in cm.
     Targets longer than one window (TrainConfig.rollout_windows > 1) are predicted window by
     window on the model's own predictions, as in a rollout, and the loss covers them all.
     """
@@ -66,19 +86,22 @@ def window_loss(model, batch) -> torch.Tensor:
         past_s = model(past_s, past_pv, chunk)
         past_pv = chunk
         predicted.append(past_s)
-    std = model.normalizer.s_std
-    return torch.mean(((torch.cat(predicted, 1) - next_s) / std) ** 2)
+    predicted = torch.cat(predicted, 1)
+    if loss == 'corners':
+        return torch.mean(((box_outline(predicted) - box_outline(next_s))
+                           / CORNER_LOSS_UNIT) ** 2)
+    return torch.mean(((predicted - next_s) / model.normalizer.s_std) ** 2)
 
 
 @torch.no_grad()
-def evaluate_loss(model, tensors, batch_size: int) -> float:
+def evaluate_loss(model, tensors, batch_size: int, loss: str = 'state') -> float:
     """Mean window loss over all windows (eval mode, no dropout)."""
     model.eval()
     n = len(tensors[0])
     total = 0.0
     for i in range(0, n, batch_size):
         batch = [t[i:i + batch_size] for t in tensors]
-        total += window_loss(model, batch).item() * len(batch[0])
+        total += window_loss(model, batch, loss).item() * len(batch[0])
     return total / max(n, 1)
 
 
@@ -126,7 +149,7 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
             if train_config.input_noise:
                 noise = torch.randn_like(batch[0]) * train_config.input_noise
                 batch[0] = batch[0] + noise * model.normalizer.s_std
-            loss = window_loss(model, batch)
+            loss = window_loss(model, batch, train_config.loss)
             optimizer.zero_grad()
             loss.backward()
             if train_config.grad_clip:
@@ -135,8 +158,8 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
             schedule.step()
             total += loss.item() * len(batch[0])
         train_loss = total / len(order)
-        val_loss = (evaluate_loss(model, val_t, train_config.batch_size) if val_t is not None
-                    else train_loss)
+        val_loss = (evaluate_loss(model, val_t, train_config.batch_size, train_config.loss)
+                    if val_t is not None else train_loss)
         history.append({'epoch': epoch, 'train_loss': train_loss, 'val_loss': val_loss,
                         'seconds': time.monotonic() - started,
                         'val_split': val_t is not None})

@@ -228,3 +228,19 @@ def test_a_short_last_window_predicts_what_a_padded_one_does(data, kind):
     short = predictor.rollout(data.state[seg[:5]], data.pv[seg[:5]], future)
     full = predictor.rollout(data.state[seg[:5]], data.pv[seg[:5]], padded)
     np.testing.assert_allclose(short, full[:, :11], atol=1e-6)
+
+
+def test_corner_loss_measures_the_box_outline_and_trains(data):
+    from obb_fabric.obb import obb_corners_xz
+    from obb_fabric_predictor.train import box_outline
+    rng = np.random.default_rng(4)
+    boxes = np.abs(rng.normal(size=(6, 7)))
+    outline = box_outline(torch.as_tensor(boxes)).numpy()
+    np.testing.assert_allclose(outline[:, :8].reshape(6, 4, 2), obb_corners_xz(boxes))
+    np.testing.assert_allclose(outline[:, 8:], boxes[:, [1]] + np.outer(boxes[:, 4], [-.5, .5]))
+    cfg = TrainConfig(max_epochs=15, learning_rate=3e-3, batch_size=64, num_threads=1,
+                      loss='corners')
+    _, history = train(data, TINY['transformer'], cfg, progress=False)
+    assert history[-1]['train_loss'] < 0.6 * history[0]['train_loss']
+    with pytest.raises(ValueError, match='loss must be one of'):
+        TrainConfig(loss='l1')
