@@ -51,6 +51,7 @@ def _train(args) -> int:
                                    ('lstm_hidden', args.lstm_hidden), ('d_model', args.d_model),
                                    ('d_feedforward', args.d_feedforward),
                                    ('residual', args.residual),
+                                   ('residual_unit', args.residual_unit),
                                    ('norm_first', args.norm_first),
                                    ('frame', args.frame)) if v is not None}
     model_config = ModelConfig(kind=args.model, **overrides)
@@ -175,6 +176,9 @@ def register(subparsers, bench) -> None:
                        help='how the future endpoint motion enters the decoder')
     train.add_argument('--residual', action='store_true', default=None,
                        help='Transformer predicts a change to the rigidly carried last box')
+    train.add_argument('--residual-unit', choices=('state', 'delta'),
+                       help="unit of the residual: each feature's std (default) or the std of "
+                            'its frame-to-frame change')
     train.add_argument('--frame', choices=('base_link', 'endpoint'),
                        help='positions in base_link (paper) or relative to the last observed '
                             'endpoint position')

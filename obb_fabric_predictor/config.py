@@ -24,6 +24,8 @@ RUNTIME_PARAMETERS = {
 LR_SCHEDULES = ('constant', 'cosine')
 #: Training losses (TrainConfig.loss).
 LOSSES = ('state', 'corners')
+#: Units of the Transformer's residual output (ModelConfig.residual_unit).
+RESIDUAL_UNITS = ('state', 'delta')
 #: Position coordinates a model works in (ModelConfig.frame).
 FRAMES = ('base_link', 'endpoint')
 
@@ -54,6 +56,10 @@ class ModelConfig:
     #: Transformer output: False = S directly (the paper); True = a learned change added to
     #: the last box carried rigidly with the endpoint (the rigid baseline's prediction).
     residual: bool = False
+    #: Unit of that change: 'state' = the standard deviation of each box feature, 'delta' =
+    #: that of its change from one frame to the next (finer for the features that barely move
+    #: in a window: thickness, width, angle).
+    residual_unit: str = 'state'
     # OBB-LSTM (paper: hidden 8192, predicting the change of S per step).
     lstm_hidden: int = 8192
 
@@ -61,6 +67,9 @@ class ModelConfig:
         """Reject unknown kinds and conditionings early, naming the choices."""
         if self.kind not in MODEL_KINDS:
             raise ValueError(f'model kind must be one of {MODEL_KINDS}, got {self.kind!r}')
+        if self.residual_unit not in RESIDUAL_UNITS:
+            raise ValueError(f'residual_unit must be one of {RESIDUAL_UNITS}, '
+                             f'got {self.residual_unit!r}')
         if self.frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {self.frame!r}')
         if self.conditioning not in CONDITIONINGS:

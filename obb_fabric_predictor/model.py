@@ -138,7 +138,8 @@ class OBBTransformer(WindowModel):
         if self.cfg.residual:  # a change from the last box carried rigidly by the endpoint
             carried = past_s[:, -1:].expand(batch, length, -1).clone()
             carried[..., :3] += next_pv[..., :3] - past_pv[:, -1:, :3]
-            out = out + n.norm('s', carried)
+            unit = n.ds_std if self.cfg.residual_unit == 'delta' else n.s_std
+            return carried + out * unit
         return n.denorm('s', out)
 
 

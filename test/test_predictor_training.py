@@ -244,3 +244,26 @@ def test_corner_loss_measures_the_box_outline_and_trains(data):
     assert history[-1]['train_loss'] < 0.6 * history[0]['train_loss']
     with pytest.raises(ValueError, match='loss must be one of'):
         TrainConfig(loss='l1')
+
+
+@pytest.mark.parametrize('unit', ['state', 'delta'])
+def test_residual_output_is_a_change_in_its_unit_to_the_carried_box(data, unit):
+    from dataclasses import replace
+
+    from obb_fabric_predictor.train import fit_normalizer
+    model = build_model(replace(TINY['transformer'], residual=True, residual_unit=unit)).eval()
+    fit_normalizer(model, data)
+    torch.nn.init.zeros_(model.head.weight)
+    with torch.no_grad():
+        model.head.bias.copy_(torch.arange(7.0))
+    past_s, past_pv, next_pv = torch.zeros(1, 5, 7), torch.zeros(1, 5, 6), torch.zeros(1, 5, 6)
+    past_s[0, -1] = torch.tensor([0.1, 0.4, -1.2, 0.39, 0.28, 0.015, 1.5])
+    next_pv[0, :, 0] = torch.linspace(-0.01, -0.05, 5)
+    with torch.no_grad():
+        boxes = model(past_s, past_pv, next_pv)
+    carried = past_s[0, -1].repeat(5, 1)
+    carried[:, 0] += next_pv[0, :, 0]
+    std = model.normalizer.ds_std if unit == 'delta' else model.normalizer.s_std
+    torch.testing.assert_close(boxes[0], carried + torch.arange(7.0) * std)
+    with pytest.raises(ValueError, match='residual_unit must be one of'):
+        ModelConfig(residual_unit='metre')
