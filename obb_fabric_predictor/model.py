@@ -166,11 +166,12 @@ class OBBLSTM(WindowModel):
         for k in range(s.shape[1]):
             state = self.cell(torch.cat([pv[:, k], s[:, k]], -1), state)
         # A past of batch 1 (shared by every candidate) is run once.
-        state = tuple(h.expand(len(next_pv), -1) for h in state)
+        batch = len(next_pv)
+        state = tuple(h.expand(batch, -1) for h in state)
         future_pv = n.norm('pv', next_pv)
         if self.cfg.conditioning == 'none':
             future_pv = torch.zeros_like(future_pv)
-        box = past_s[:, -1]
+        box = past_s[:, -1].expand(batch, -1)
         out = []
         for k in range(next_pv.shape[1]):
             state = self.cell(torch.cat([future_pv[:, k], n.norm('s', box)], -1), state)

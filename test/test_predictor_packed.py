@@ -79,3 +79,16 @@ def test_learned_predictor_rollouts_match_the_unpacked_model(residual):
     np.testing.assert_allclose(got, want, atol=1e-4)
     bf16 = LearnedPredictor(model, precision='bfloat16').rollout(observed_s, observed_pv, future)
     assert 0 < np.abs(bf16 - want).max() < 0.05 * np.abs(want).max()
+
+
+@pytest.mark.parametrize('kind', ['transformer', 'lstm'])
+def test_a_batched_rollout_equals_one_candidate_at_a_time(kind):
+    cfg = TINY if kind == 'transformer' else ModelConfig(kind='lstm', lstm_hidden=16)
+    model = _trained_looking(cfg)
+    rng = np.random.default_rng(1)
+    observed_s, observed_pv = rng.normal(size=(5, 7)) * 0.1, rng.normal(size=(5, 6)) * 0.1
+    future = rng.normal(size=(4, 11, 6)) * 0.1
+    predictor = LearnedPredictor(model)
+    batched = predictor.rollout(observed_s, observed_pv, future)
+    single = np.concatenate([predictor.rollout(observed_s, observed_pv, f[None]) for f in future])
+    np.testing.assert_allclose(batched, single, atol=1e-5)
