@@ -39,11 +39,8 @@ transport_planner:
     search_dy: 0.05
     # Endpoint x velocity at the control point v_c^x [m/s] (negative: towards the goal).
     control_velocity_x: -0.8
-    # Safety margin d*_min [m]: 20.5 mm, what `obb-fabric trials` (paper_table3.yaml, rule
-    # 'error': twice the RMS error of the predicted d_min) measured for the shipped model in the
-    # twin; 0 collisions in 280 executions with it (margin_200.yaml). The paper's 15.6 mm (twice
-    # the largest std of the observed d_min) is the code's default. Re-measure for a new model.
-    clearance_threshold: 0.0205
+    # Safety margin d*_min [m] (the paper: 15.6 mm, twice the largest std of observed d_min).
+    clearance_threshold: 0.0156
     # Prediction continues this long after the robot stops at the goal [s].
     settle_time: 0.5
     # Candidates per predictor call, 0 = all at once (feedback comes per call) [count].

@@ -7,9 +7,7 @@ times in the twin with the hard-to-estimate factors (airflow, fabric properties)
 afresh; each trial's observed d_min is the true mesh's smallest clearance, and contact is the
 physics' own contact test. With `margins` = [0, 'auto'], the first pass (d*_min = 0) gives
 the observed spread, and the second uses twice its largest standard deviation, as the paper
-chose 15.6 mm. 'error' is this project's rule: twice the root-mean-square error of the
-predicted d_min against every observed one so far, which also covers a model that is
-optimistic on some paths (a spread alone does not: docs/results.md).
+chose 15.6 mm.
 """
 
 import concurrent.futures
@@ -154,36 +152,17 @@ def run_case(case_name: str, margin: float, scenario: Scenario, predictor,
                       naive.path_length, naive.height, detected)
 
 
-#: Margins computed from the executions before them (Scenario.margins).
-MARGIN_RULES = ('auto', 'error')
-
-
-def margin_from(rule: str, results) -> float:
-    """Return the margin [m] that `rule` gives after the executed `results` (CaseResult).
-
-    'auto' (the paper): 2 x the largest standard deviation of one plan's observed d_min;
-    'error': 2 x the RMS of (predicted - observed d_min) over every execution.
-    """
-    executed = [r for r in results if len(r.observed_d_min) > 1]
-    if not executed:
-        raise ValueError(f'margin {rule!r} needs an earlier margin with executed trials')
-    if rule == 'auto':
-        return 2.0 * float(max(np.std(r.observed_d_min) for r in executed))
-    if rule == 'error':
-        errors = np.concatenate([r.predicted_d_min - np.asarray(r.observed_d_min)
-                                 for r in executed])
-        return 2.0 * float(np.sqrt(np.mean(errors ** 2)))
-    raise ValueError(f'margin rule must be one of {MARGIN_RULES} or a number, got {rule!r}')
-
-
 def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
-    """Run every case for every margin (a number [m] or a rule of `margin_from`)."""
+    """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m]."""
     from obb_fabric_predictor.rollout import load_predictor
     predictor = load_predictor(str(_resolve(scenario.predictor)))
     results, margins_used = [], []
     for margin in scenario.margins:
-        if isinstance(margin, str):
-            margin = margin_from(margin, results)
+        if margin == 'auto':
+            stds = [np.std(r.observed_d_min) for r in results if len(r.observed_d_min) > 1]
+            if not stds:
+                raise ValueError("margin 'auto' needs an earlier margin with executed trials")
+            margin = 2.0 * float(max(stds))
         margins_used.append(float(margin))
         for name in scenario.cases:
             result = run_case(name, float(margin), scenario, predictor, workers)
