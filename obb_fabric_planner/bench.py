@@ -77,9 +77,9 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
     return rows
 
 
-def print_header(model: str) -> None:
+def print_header(model: str, precision: str = 'float32') -> None:
     """Print the benchmark's set-up and table header."""
-    print(f'planner latency, model {model}, {os.cpu_count()} CPUs visible, '
+    print(f'planner latency, model {model} ({precision}), {os.cpu_count()} CPUs visible, '
           f'torch threads {_torch_threads()}, load average {os.getloadavg()[0]:.1f}')
     print(f'{"grid":10s} {"cands":>6s} {"batched ms":>11s} {"loop ms":>10s} {"loop/batched":>13s}'
           f' {"unpruned ms":>12s} {"safe":>5s} {"early-stop ms (evaluated)":>26s}', flush=True)

@@ -45,8 +45,9 @@ def register(subparsers, bench) -> None:
 
     planner = bench.add_parser(
         'planner', help='latency of a whole plan, 25 and 1681 candidates, batched vs loop')
-    planner.add_argument('--model', default='rigid', metavar='CKPT|rigid',
-                         help='predictor (default rigid)')
+    planner.add_argument('--model', default='', metavar='CKPT|rigid',
+                         help='predictor (default: the shipped models/obb_transformer.pt, else '
+                         'rigid)')
     planner.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
                          help='layers of a learned model in float32 or bfloat16')
     planner.add_argument('--repeats', type=int, default=5, help='timed runs per case')
@@ -161,6 +162,6 @@ def _bench(args) -> int:
     predictor, model = load_model(args.model, precision=args.precision)
     if 'torch' in sys.modules:
         sys.modules['torch'].set_num_threads(args.threads)
-    print_header(model)
+    print_header(model, args.precision)
     print_verdict(bench_planner(predictor, args.repeats, report=print_row))
     return 0
