@@ -36,6 +36,8 @@ def register(subparsers, bench) -> None:
                         help='scenario YAML (default: config/scenarios/paper_table3.yaml)')
     trials.add_argument('--trials', type=int, help='executions per plan (overrides the file)')
     trials.add_argument('--predictor', help="'rigid', 'physics' or a checkpoint (overrides)")
+    trials.add_argument('--precision', choices=('float32', 'bfloat16'),
+                        help="a learned predictor's matrix products (overrides; default float32)")
     trials.add_argument('--json', metavar='FILE', help='write all results as JSON')
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
     trials.set_defaults(func=_trials)
@@ -75,7 +77,8 @@ def _trials(args) -> int:
     from obb_fabric.paths import config_dir
     from obb_fabric.trials import Scenario, run_scenario
     scenario = Scenario.load(args.scenario or config_dir() / 'scenarios' / 'paper_table3.yaml')
-    changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor)) if v}
+    changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor),
+                                 ('precision', args.precision)) if v}
     scenario = dataclasses.replace(scenario, **changes)
     report = run_scenario(scenario)
     print(f"{'case':8s} {'d*':>6s} {'p_c x,z [mm]':>14s} {'path':>7s} {'naive':>7s} "

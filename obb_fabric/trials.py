@@ -30,6 +30,8 @@ class Scenario:
     cases: tuple = ('case1', 'case2', 'case3', 'case4')
     fabric: str = 'A'
     predictor: str = 'models/obb_transformer.pt'
+    #: Matrix products of a learned predictor: 'float32' or 'bfloat16'.
+    precision: str = 'float32'
     trials: int = 20
     seed: int = 1000
     margins: tuple = (0.0, 'auto')
@@ -155,7 +157,7 @@ def run_case(case_name: str, margin: float, scenario: Scenario, predictor,
 def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
     """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m]."""
     from obb_fabric_predictor.rollout import load_predictor
-    predictor = load_predictor(str(_resolve(scenario.predictor)))
+    predictor = load_predictor(str(_resolve(scenario.predictor)), precision=scenario.precision)
     results, margins_used = [], []
     for margin in scenario.margins:
         if margin == 'auto':
