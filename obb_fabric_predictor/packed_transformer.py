@@ -54,17 +54,23 @@ class _Linear:
 
 
 class _Attention:
-    """Multi-head attention of one nn.MultiheadAttention (batch first, no bias_k/v)."""
+    """Multi-head attention of one nn.MultiheadAttention (batch first, no bias_k/v).
 
-    def __init__(self, mha: nn.MultiheadAttention, dtype, packed: bool):
+    cross: attention over another sequence (the decoder's over the memory), whose query and
+    key-value projections are then separate products.
+    """
+
+    def __init__(self, mha: nn.MultiheadAttention, dtype, packed: bool, cross: bool = False):
         if not mha._qkv_same_embed_dim or mha.bias_k is not None or not mha.batch_first:
             raise ValueError('packed attention needs batch-first, packed-projection attention')
         dim = mha.embed_dim
         w, b = mha.in_proj_weight, mha.in_proj_bias
         self.heads = mha.num_heads
-        self.qkv = _Linear(w, b, dtype, packed)
-        self.q = _Linear(w[:dim], b[:dim], dtype, packed)
-        self.kv = _Linear(w[dim:], b[dim:], dtype, packed)
+        if cross:
+            self.q = _Linear(w[:dim], b[:dim], dtype, packed)
+            self.kv = _Linear(w[dim:], b[dim:], dtype, packed)
+        else:
+            self.qkv = _Linear(w, b, dtype, packed)
         self.out = _Linear(mha.out_proj.weight, mha.out_proj.bias, dtype, packed)
 
     def _split(self, x):
@@ -120,8 +126,8 @@ class PackedTransformer(nn.Module):
             (_Attention(layer.self_attn, dtype, packed), _FeedForward(layer, dtype, packed),
              _norm(layer.norm1), _norm(layer.norm2)) for layer in transformer.encoder.layers]
         self.decoder_layers = [
-            (_Attention(layer.self_attn, dtype, packed), _Attention(layer.multihead_attn, dtype,
-                                                                    packed),
+            (_Attention(layer.self_attn, dtype, packed),
+             _Attention(layer.multihead_attn, dtype, packed, cross=True),
              _FeedForward(layer, dtype, packed), _norm(layer.norm1), _norm(layer.norm2),
              _norm(layer.norm3)) for layer in transformer.decoder.layers]
         self.encoder_norm = _norm(transformer.encoder.norm)
