@@ -1,5 +1,7 @@
 """Verbs of the shared package for the `obb-fabric` CLI: bring-up and bag inspection."""
 
+from obb_fabric_predictor.config import PRECISIONS
+
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
@@ -36,7 +38,7 @@ def register(subparsers, bench) -> None:
                         help='scenario YAML (default: config/scenarios/paper_table3.yaml)')
     trials.add_argument('--trials', type=int, help='executions per plan (overrides the file)')
     trials.add_argument('--predictor', help="'rigid', 'physics' or a checkpoint (overrides)")
-    trials.add_argument('--precision', choices=('float32', 'bfloat16'),
+    trials.add_argument('--precision', choices=PRECISIONS,
                         help="a learned predictor's matrix products (overrides; default float32)")
     trials.add_argument('--json', metavar='FILE', help='write all results as JSON')
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')

@@ -6,6 +6,7 @@ Arguments are in SI units (m); reports print mm like the paper.
 import argparse
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES, SEARCH_DX, SEARCH_DZ
+from obb_fabric_predictor.config import PRECISIONS
 
 
 def register(subparsers, bench) -> None:
@@ -25,7 +26,7 @@ def register(subparsers, bench) -> None:
     plan.add_argument('--model', default='', metavar='CKPT|rigid',
                       help='predictor: a checkpoint, rigid or physics (default: the shipped '
                       'models/obb_transformer.pt, else rigid)')
-    plan.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+    plan.add_argument('--precision', default='float32', choices=PRECISIONS,
                       help='layers of a learned model in float32 or bfloat16 (faster with AMX)')
     plan.add_argument('--clearance', type=float, default=CLEARANCE_THRESHOLD, metavar='M',
                       help=f'safety margin d*_min [m] (default {CLEARANCE_THRESHOLD})')
@@ -48,7 +49,7 @@ def register(subparsers, bench) -> None:
     planner.add_argument('--model', default='', metavar='CKPT|rigid',
                          help='predictor (default: the shipped models/obb_transformer.pt, else '
                          'rigid)')
-    planner.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+    planner.add_argument('--precision', default='float32', choices=PRECISIONS,
                          help='layers of a learned model in float32 or bfloat16')
     planner.add_argument('--repeats', type=int, default=5, help='timed runs per case')
     planner.add_argument('--threads', type=int, default=2,

@@ -13,7 +13,7 @@ from dataclasses import asdict
 import numpy as np
 import torch
 
-from obb_fabric_predictor.config import ModelConfig, TrainConfig, from_dict
+from obb_fabric_predictor.config import PRECISIONS, ModelConfig, TrainConfig, from_dict
 from obb_fabric_predictor.model import OBBTransformer, bfloat16_matrices, build_model
 from obb_fabric_predictor.packed_transformer import PackedTransformer
 from obb_fabric_predictor.rollout import WindowedPredictor
@@ -73,10 +73,6 @@ def resolve_device(device: str) -> str:
     return device
 
 
-#: Precisions of a learned predictor's matrix products.
-PRECISIONS = ('float32', 'bfloat16')
-
-
 class LearnedPredictor(WindowedPredictor):
     """A trained model as a batched rollout `Predictor` (numpy in, numpy out).
 
@@ -100,7 +96,6 @@ class LearnedPredictor(WindowedPredictor):
         self.autocast = precision == 'bfloat16' and not packed
         self.model = model
         self.device = device
-        self.precision = precision
         super().__init__(self._step, window=model.cfg.window)
 
     @torch.inference_mode()

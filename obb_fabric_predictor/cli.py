@@ -4,6 +4,16 @@ import json
 import pathlib
 import sys
 
+from obb_fabric_predictor.config import (
+    CONDITIONINGS,
+    FRAMES,
+    LOSSES,
+    LR_SCHEDULES,
+    MODEL_KINDS,
+    PRECISIONS,
+    RESIDUAL_UNITS,
+)
+
 #: File name of the shipped OBB-Transformer checkpoint in models/.
 SHIPPED_CHECKPOINT = 'obb_transformer.pt'
 
@@ -156,7 +166,7 @@ def register(subparsers, bench) -> None:
     build.set_defaults(func=_dataset_build)
 
     train = subparsers.add_parser('train', help='train OBB-Transformer or OBB-LSTM')
-    train.add_argument('--model', choices=('transformer', 'lstm'), default='transformer')
+    train.add_argument('--model', choices=MODEL_KINDS, default='transformer')
     train.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     train.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
     train.add_argument('--init', type=pathlib.Path, help='checkpoint to fine-tune from')
@@ -172,25 +182,25 @@ def register(subparsers, bench) -> None:
     train.add_argument('--max-minutes', type=float, default=0.0,
                        help='wall-time limit [min] (0: none)')
     train.add_argument('--seed', type=int, default=0)
-    train.add_argument('--conditioning', choices=('future', 'none'),
+    train.add_argument('--conditioning', choices=CONDITIONINGS,
                        help='how the future endpoint motion enters the decoder')
     train.add_argument('--residual', action='store_true', default=None,
                        help='Transformer predicts a change to the rigidly carried last box')
-    train.add_argument('--residual-unit', choices=('state', 'delta'),
+    train.add_argument('--residual-unit', choices=RESIDUAL_UNITS,
                        help="unit of the residual: each feature's std (default) or the std of "
                             'its frame-to-frame change')
-    train.add_argument('--frame', choices=('base_link', 'endpoint'),
+    train.add_argument('--frame', choices=FRAMES,
                        help='positions in base_link (paper) or relative to the last observed '
                             'endpoint position')
     train.add_argument('--norm-first', action='store_true', default=None,
                        help='Transformer with pre-LN sub-layers (layer norm first)')
     train.add_argument('--warmup-steps', type=int,
                        help='steps of linear learning-rate warm-up (default 0)')
-    train.add_argument('--lr-schedule', choices=('constant', 'cosine'),
+    train.add_argument('--lr-schedule', choices=LR_SCHEDULES,
                        help='after the warm-up: constant, or cosine decay to 0 at --epochs')
     train.add_argument('--input-noise', type=float,
                        help='noise on the observed boxes while training [box std] (default 0)')
-    train.add_argument('--loss', choices=('state', 'corners'),
+    train.add_argument('--loss', choices=LOSSES,
                        help='MSE of the standardised states (default, the paper) or of the '
                             'box corners in cm')
     train.add_argument('--grad-clip', type=float, help='largest gradient norm (default 0: none)')
@@ -208,7 +218,7 @@ def register(subparsers, bench) -> None:
     evaluate.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     evaluate.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     evaluate.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
-    evaluate.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+    evaluate.add_argument('--precision', default='float32', choices=PRECISIONS,
                           help='layers of a learned model in float32 or bfloat16')
     evaluate.add_argument('--json', action='store_true', help='print one JSON object per model')
     evaluate.add_argument('--plot', type=pathlib.Path,
@@ -222,7 +232,7 @@ def register(subparsers, bench) -> None:
     predictor.add_argument('--repeats', type=int, default=5)
     predictor.add_argument('--threads', type=int, default=2, help='torch CPU threads')
     predictor.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
-    predictor.add_argument('--precision', default='float32', choices=('float32', 'bfloat16'),
+    predictor.add_argument('--precision', default='float32', choices=PRECISIONS,
                            help='layers of a learned model in float32 or bfloat16')
     predictor.add_argument('--json', action='store_true')
     predictor.set_defaults(func=_bench)

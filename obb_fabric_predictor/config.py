@@ -20,6 +20,8 @@ RUNTIME_PARAMETERS = {
     'precision': ('float32', "matrix products of a learned model: 'float32' or 'bfloat16' "
                              '(several times faster on CPUs with AMX)'),
 }
+#: Precisions of a learned model's matrix products at inference (checkpoint.LearnedPredictor).
+PRECISIONS = ('float32', 'bfloat16')
 #: Learning-rate schedules after the warm-up (TrainConfig.lr_schedule).
 LR_SCHEDULES = ('constant', 'cosine')
 #: Training losses (TrainConfig.loss).
