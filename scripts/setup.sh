@@ -54,7 +54,25 @@ if ! done_for patch "$req_hash"; then
   mark patch "$req_hash"
 fi
 
-# 5. The interface package, built and installed into the venv prefix.
+# 5a. Standard interfaces no wheel ships (std_msg_defs/README.md), built the same way; skipped
+# when the venv already holds one that setup.sh did not build (a wheel of it, one day).
+for pkg in tf2_msgs control_msgs; do
+  src=std_msg_defs/$pkg
+  std_hash=$(hash_of "$src"/CMakeLists.txt "$src"/package.xml "$src"/*/* <<<"$req_hash")
+  if [ -d "$venv/share/$pkg" ] && [ ! -f "$stamps/std_$pkg" ]; then continue; fi
+  if ! done_for "std_$pkg" "$std_hash" || [ ! -d "$venv/share/$pkg" ]; then
+    log "building $pkg"
+    export AMENT_PREFIX_PATH=$venv CMAKE_PREFIX_PATH=$venv
+    rm -rf "build/$pkg"; mkdir -p build
+    { cmake -S "$src" -B "build/$pkg" -DCMAKE_INSTALL_PREFIX="$venv" \
+        -DPython3_EXECUTABLE="$vpy" -DBUILD_TESTING=OFF \
+      && cmake --build "build/$pkg" -j2 && cmake --install "build/$pkg"; } \
+      >"build/$pkg.log" 2>&1 || { log "building $pkg failed:"; tail -40 "build/$pkg.log"; exit 1; }
+    mark "std_$pkg" "$std_hash"
+  fi
+done
+
+# 5b. The interface package, built and installed into the venv prefix.
 msg_hash=$(hash_of msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/*/* <<<"$req_hash")
 if ! done_for msgs "$msg_hash" || [ ! -d "$venv/share/obb_fabric_msgs" ]; then
   log "building obb_fabric_msgs"

@@ -1,0 +1,5 @@
+
+string name
+float64 position
+float64 velocity
+float64 acceleration
