@@ -1,15 +1,17 @@
 """Node `bag_player`: replays an MCAP bag onto its topics with the recorded QoS and timing.
 
 Publishes each topic with the QoS recorded in the bag (a latched topic stays latched),
-serialized bytes as recorded (no re-encoding), and /clock at the bag's time. A truncated or
-corrupt bag is played up to its last readable message and the error is logged.
+serialized bytes as recorded (no re-encoding), and /clock at the bag's time. Topics go
+under the node's namespace (`/camera/points` of the bag -> `/cell1/camera/points`). A truncated or
+corrupt bag is played up to its last readable message and the error is logged; a topic
+whose type is not an allowed interface (`bag.INTERFACE_PACKAGES`) is not played, and logged.
 """
 
 import threading
 
 from rclpy.node import Node
 
-from obb_fabric.bag import BagError, BagReader, message_class
+from obb_fabric.bag import BagError, BagReader, UnknownTypeError, message_class
 from obb_fabric.playback import PlaybackOptions, play
 from obb_fabric.qos import PROFILES
 from obb_fabric.ros_node import declare_parameters, run
@@ -42,16 +44,34 @@ class BagPlayerNode(Node):
             self.get_logger().error(f'cannot play: {error}')
             self.finished.set()
             return
-        self._options = PlaybackOptions(
-            rate=self.params.rate, start_offset=self.params.start_offset,
-            topics=tuple(t for t in self.params.topics if t))
+        wanted = tuple(t for t in self.params.topics if t)
         if self.params.publish_clock:
             from rosgraph_msgs.msg import Clock
             self._clock_publisher = self.create_publisher(Clock, '/clock', 10)
         for topic, info in self._channels.items():
-            if not self._options.topics or topic in self._options.topics:
-                self._topic_publishers[topic] = self.create_publisher(
-                    message_class(info['type']), topic, PROFILES[info['qos']])
+            if wanted and topic not in wanted:
+                continue
+            try:
+                cls = message_class(info['type'])
+            except UnknownTypeError as error:
+                self.get_logger().error(f'not playing {topic}: {error}')
+                continue
+            # Relative to the node's namespace, so that `--namespace cell1` replays the bag
+            # into /cell1/... (the bag's names are absolute).
+            self._topic_publishers[topic] = self.create_publisher(cls, topic.lstrip('/'),
+                                                                  PROFILES[info['qos']])
+        try:
+            self._options = PlaybackOptions(rate=self.params.rate,
+                                            start_offset=self.params.start_offset,
+                                            topics=tuple(sorted(self._topic_publishers)))
+        except ValueError as error:
+            self.get_logger().error(f'cannot play: {error}')
+            self.finished.set()
+            return
+        if not self._topic_publishers:
+            self.get_logger().error(f'cannot play {self.params.bag_path}: no topic to play')
+            self.finished.set()
+            return
         self.get_logger().info(f'playing {self.params.bag_path}: {sorted(self._topic_publishers)}')
         self._thread = threading.Thread(target=self._play, daemon=True)
         self._thread.start()

@@ -4,6 +4,10 @@ Each package's `cli.py` has `register(subparsers, bench)`, which adds its verbs 
 and its benchmarks to `bench` (the verbs of `obb-fabric bench`); a parser sets
 `func(args) -> int`. Heavy imports (torch, open3d, rclpy) happen inside the verbs, so
 `obb-fabric --help` stays fast.
+
+Errors: a verb that fails prints one line, `obb-fabric VERB: error: ...`, and exits 1 (a bad
+argument: argparse's usage line and 2); `--debug` shows the traceback instead. A verb raises
+CliError for the errors it words itself.
 """
 
 import argparse
@@ -23,6 +27,10 @@ VERB_MODULES = (
 )
 
 
+class CliError(Exception):
+    """An error a verb reports as one line (a bad path, file or argument)."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every package's verbs."""
     parser = argparse.ArgumentParser(
@@ -31,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
         'planning, the DENSO bridge and the digital twin.',
     )
     parser.add_argument('--version', action='version', version=f'obb-fabric {__version__}')
+    parser.add_argument('--debug', action='store_true',
+                        help='show the traceback of an error instead of one line')
     subparsers = parser.add_subparsers(dest='verb', metavar='VERB')
     version = subparsers.add_parser('version', help='print the version and exit')
     version.set_defaults(func=lambda args: print(f'obb-fabric {__version__}') or 0)
@@ -53,6 +63,26 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except Exception as error:  # noqa: BLE001 (every failure becomes one line unless --debug)
+        if args.debug:
+            raise
+        print(f'obb-fabric {args.verb}: error: {error_text(error)}', file=sys.stderr)
+        return 1
+
+
+def error_text(error: BaseException) -> str:
+    """Return one line for `error`: its message, with the exception's name where it helps.
+
+    The project's own errors (BagError, CloudInputError, ...) and OSError already say what and
+    where; others get their type's name.
+    """
+    text = ' '.join(str(error).split())
+    ours = type(error).__module__.startswith('obb_fabric')
+    if (ours or isinstance(error, OSError)) and text:
+        return text
+    if isinstance(error, KeyError):
+        return f'missing entry {text}'
+    return f'{type(error).__name__}: {text}' if text else type(error).__name__
 
 
 if __name__ == '__main__':

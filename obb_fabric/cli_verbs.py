@@ -104,23 +104,16 @@ def _trials(args) -> int:
 def _bag_info(args) -> int:
     import collections
 
-    from obb_fabric.bag import BagError, BagReader
+    from obb_fabric.bag import BagReader
     reader = BagReader(args.bag)
     counts, first, last = collections.Counter(), {}, {}
-    error = ''
-    try:
-        for topic, _, _, log_time in reader.raw_messages():
-            counts[topic] += 1
-            first.setdefault(topic, log_time)
-            last[topic] = log_time
-    except BagError as exc:
-        error = str(exc)
+    for topic, _, _, log_time in reader.raw_messages():
+        counts[topic] += 1
+        first.setdefault(topic, log_time)
+        last[topic] = log_time
     for topic, info in sorted(reader.channels().items()):
         n = counts[topic]
         span = (last.get(topic, 0) - first.get(topic, 0)) / 1e9
         rate = (n - 1) / span if n > 1 and span > 0 else 0.0
         print(f'{topic:28s} {info["type"]:40s} {info["qos"]:8s} {n:6d} msgs {rate:7.1f} Hz')
-    if error:
-        print(f'error: {error}')
-        return 1
-    return 0
+    return 1 if reader.damage else 0

@@ -9,7 +9,7 @@ offset are skipped, except latched topics, whose last value before the offset is
 import time
 from dataclasses import dataclass
 
-from obb_fabric.bag import BagError, BagReader
+from obb_fabric.bag import BagReader
 
 
 @dataclass(frozen=True)
@@ -44,28 +44,26 @@ def play(reader: BagReader, options: PlaybackOptions, publish, clock=None,
     pending_latched = {}
     wall_start = None
     count = 0
-    try:
-        for topic, name, data, log_time in reader.raw_messages(sorted(topics)):
-            if should_stop():
-                break
-            first = log_time if first is None else first
-            bag_time = log_time - first - offset_ns
-            if bag_time < 0:
-                if topic in latched:
-                    pending_latched[topic] = (name, data, log_time)
-                continue
-            if wall_start is None:
-                wall_start = now()
-                for late_topic, (late_name, late_data, late_time) in pending_latched.items():
-                    publish(late_topic, late_name, late_data, late_time)
-                    count += 1
-            delay = wall_start + bag_time / 1e9 / options.rate - now()
-            if delay > 0:
-                sleep(delay)
-            if clock is not None:
-                clock(log_time)
-            publish(topic, name, data, log_time)
-            count += 1
-    except BagError as error:
-        return count, str(error)
-    return count, ''
+    reader.damage = None
+    for topic, name, data, log_time in reader.raw_messages(sorted(topics)):
+        if should_stop():
+            break
+        first = log_time if first is None else first
+        bag_time = log_time - first - offset_ns
+        if bag_time < 0:
+            if topic in latched:
+                pending_latched[topic] = (name, data, log_time)
+            continue
+        if wall_start is None:
+            wall_start = now()
+            for late_topic, (late_name, late_data, late_time) in pending_latched.items():
+                publish(late_topic, late_name, late_data, late_time)
+                count += 1
+        delay = wall_start + bag_time / 1e9 / options.rate - now()
+        if delay > 0:
+            sleep(delay)
+        if clock is not None:
+            clock(log_time)
+        publish(topic, name, data, log_time)
+        count += 1
+    return count, reader.damage or ''

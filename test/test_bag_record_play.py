@@ -144,7 +144,7 @@ def test_playback_of_a_truncated_bag_plays_what_it_can(tmp_path):
     count, error = play(BagReader(cut), PlaybackOptions(rate=1e6),
                         lambda t, n, d, lt: got.append(lt), sleep=lambda s: None)
     assert 50 < count < 400 and len(got) == count
-    assert 'unreadable after' in error
+    assert 'damaged or truncated' in error and 'read %d messages' % count in error
 
 
 @pytest.mark.parametrize('options', [{'rate': 0.0}, {'start_offset': -1.0}])
