@@ -37,8 +37,8 @@ denso_bridge:
     status_period: 1.0
     # Action feedback every this many cycles [count].
     feedback_every: 10
-    trajectory_topic: /planner/trajectory
-    endpoint_topic: /robot/endpoint
-    status_topic: /robot/status
+    trajectory_topic: planner/trajectory
+    endpoint_topic: robot/endpoint
+    status_topic: robot/status
     action_name: execute_trajectory
     frame_id: base_link

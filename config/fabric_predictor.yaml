@@ -9,9 +9,9 @@ fabric_predictor:
     threads: 2
     # layers of a learned model: float32 or bfloat16 (several times faster with AMX).
     precision: float32
-    obb_topic: /fabric/obb
-    endpoint_topic: /robot/endpoint
-    predicted_topic: /fabric/predicted
+    obb_topic: fabric/obb
+    endpoint_topic: robot/endpoint
+    predicted_topic: fabric/predicted
     service_name: predict_fabric_motion
     # Time span of the rolling /fabric/predicted series [s] (13 boxes at 13 Hz).
     horizon: 1.0

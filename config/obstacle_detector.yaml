@@ -7,7 +7,7 @@
 obstacle_detector:
   ros__parameters:
     # --- camera
-    # frame_id of the camera clouds (optical frame); clouds in base_link are accepted too, others are dropped with a warning
+    # fallback: the frame_id whose pose in base_link the camera_position and camera_quaternion give, used when TF does not relate it to base_link (clouds in any frame TF relates to base_link are accepted)
     camera_frame: 'camera'
     # shortest interval between two warnings of the same kind [s]
     warn_period: 5.0

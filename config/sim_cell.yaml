@@ -24,7 +24,7 @@ sim_cell:
     # what moves the endpoint: trajectory (/planner/trajectory) or fake_rc8 (b-CAP, in-process)
     endpoint_source: 'trajectory'
     # PlannedTrajectory to execute (latched)
-    trajectory_topic: '/planner/trajectory'
+    trajectory_topic: planner/trajectory
     # largest distance of a trajectory's start from the endpoint [m]
     start_tolerance: 0.005
     # address and b-CAP port of the in-process fake RC8 (endpoint_source fake_rc8)

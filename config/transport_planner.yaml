@@ -20,12 +20,12 @@ transport_planner:
     # Driver action a plan goes to when a goal asks to execute it, and its time limit [s].
     execute_action: execute_trajectory
     execute_timeout: 60.0
-    obstacles_topic: /obstacles
-    obb_topic: /fabric/obb
-    endpoint_topic: /robot/endpoint
-    trajectory_topic: /planner/trajectory
-    path_topic: /planner/path
-    markers_topic: /planner/markers
+    obstacles_topic: obstacles
+    obb_topic: fabric/obb
+    endpoint_topic: robot/endpoint
+    trajectory_topic: planner/trajectory
+    path_topic: planner/path
+    markers_topic: planner/markers
     frame_id: base_link
     # Search area ABCD (eq. 10): control-point x range [m] and highest lift above p_s^z [m];
     # grid steps [m] (the paper: 0.1 m and 0.02 m, 25 candidates).

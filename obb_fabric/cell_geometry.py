@@ -8,6 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: TF frames (REP-103/105): the robot base (z up), the endpoint (the flange/TCP) and the depth
+#: camera's optical frame (z forward, x right, y down). The twin's recorded bags name the
+#: optical frame `camera` (collect.CAMERA_FRAME), related by the perception nodes' fallback
+#: camera pose parameters, since those bags carry no TF.
+BASE_FRAME = 'base_link'
+TOOL_FRAME = 'tool0'
+CAMERA_OPTICAL_FRAME = 'camera_optical_frame'
 #: Endpoint start p_s and goal p_g [m, base_link] (paper V-B).
 START = np.array([0.350, 0.450, -1.000])
 GOAL = np.array([-0.250, 0.450, -1.000])

@@ -55,9 +55,9 @@ PARAMETERS = {
     'poll_period': (0.1, 'period of @CURRENT_POSITION polls while idle [s]'),
     'status_period': (1.0, 'period of /robot/status [s]'),
     'feedback_every': (10, 'action feedback every this many cycles [count]'),
-    'trajectory_topic': ('/planner/trajectory', 'PlannedTrajectory input topic'),
-    'endpoint_topic': ('/robot/endpoint', 'EndpointState output topic'),
-    'status_topic': ('/robot/status', 'DiagnosticArray output topic'),
+    'trajectory_topic': ('planner/trajectory', 'PlannedTrajectory input topic'),
+    'endpoint_topic': ('robot/endpoint', 'EndpointState output topic'),
+    'status_topic': ('robot/status', 'DiagnosticArray output topic'),
     'action_name': ('execute_trajectory', 'ExecuteTrajectory action name'),
     'frame_id': ('base_link', 'frame of trajectories and endpoint states'),
 }

@@ -8,7 +8,6 @@ and a frame that cannot give an OBB gives a throttled warning instead. Obstacles
 /obstacles are cut out of the fabric's region.
 """
 
-import time
 from collections import deque
 
 import numpy as np
@@ -19,6 +18,7 @@ from obb_fabric.obb import obb_to_msg
 from obb_fabric.pointcloud import make_cloud
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.tf_io import TfListener
 from obb_fabric_perception.camera_model import pose_matrix
 from obb_fabric_perception.cloud_input import (
     BASE_FRAME,
@@ -62,26 +62,31 @@ class FabricPerceptionNode(Node):
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
         self.obstacles = None
+        self.tf = TfListener(self)
         # Clouds waiting for the endpoint state of their capture time: (msg, arrival time).
         self.pending = deque(maxlen=self.cfg.max_waiting_clouds)
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from sensor_msgs.msg import PointCloud2
-        self.obb_pub = self.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)
-        self.points_pub = self.create_publisher(PointCloud2, '/fabric/points', SENSOR_QOS)
+        self.obb_pub = self.create_publisher(FabricObb, 'fabric/obb', RELIABLE_QOS)
+        self.points_pub = self.create_publisher(PointCloud2, 'fabric/points', SENSOR_QOS)
         # Reliable like every state stream, but deep: at 125 Hz, a frame's processing on a
         # loaded machine outlasts depth 10, and a lost state widens the interpolation gap.
         endpoint_qos = QoSProfile(depth=ENDPOINT_QUEUE, reliability=RELIABLE_QOS.reliability,
                                   durability=RELIABLE_QOS.durability)
-        self.create_subscription(EndpointState, '/robot/endpoint', self.on_endpoint, endpoint_qos)
-        self.create_subscription(PointCloud2, '/camera/points', self.on_cloud, SENSOR_QOS)
+        self.create_subscription(EndpointState, 'robot/endpoint', self.on_endpoint, endpoint_qos)
+        self.create_subscription(PointCloud2, 'camera/points', self.on_cloud, SENSOR_QOS)
         if self.cfg.use_obstacles:
-            self.create_subscription(ObstacleArray, '/obstacles', self.on_obstacles, LATCHED_QOS)
+            self.create_subscription(ObstacleArray, 'obstacles', self.on_obstacles, LATCHED_QOS)
         if self.cfg.endpoint_wait > 0.0:
             self.create_timer(0.5 * self.cfg.endpoint_wait, self.on_wait_timer)
 
     def warn(self, text: str) -> None:
         """Log a warning, at most once per warn_period for the same call site."""
         self.get_logger().warning(text, throttle_duration_sec=self.cfg.warn_period)
+
+    def _now(self) -> float:
+        """Return the node clock [s] (simulation time with use_sim_time)."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def on_endpoint(self, msg) -> None:
         """Buffer one endpoint state; run the waiting clouds whose time it reaches."""
@@ -93,7 +98,7 @@ class FabricPerceptionNode(Node):
 
     def on_wait_timer(self) -> None:
         """Run the waiting clouds whose endpoint state has not come within endpoint_wait."""
-        now = time.monotonic()
+        now = self._now()
         while self.pending and now - self.pending[0][1] >= self.cfg.endpoint_wait:
             self.process(self.pending.popleft()[0])
 
@@ -110,7 +115,7 @@ class FabricPerceptionNode(Node):
                 newest < stamp_seconds(msg.header.stamp):
             if len(self.pending) == self.pending.maxlen:
                 self.process(self.pending.popleft()[0])
-            self.pending.append((msg, time.monotonic()))
+            self.pending.append((msg, self._now()))
             return
         self.process(msg)
 
@@ -129,7 +134,7 @@ class FabricPerceptionNode(Node):
             self.warn('waiting for /obstacles (wait_for_obstacles); cloud dropped')
             return
         try:
-            points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose)
+            points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose, self.tf)
         except CloudInputError as error:
             self.warn(str(error))
             return

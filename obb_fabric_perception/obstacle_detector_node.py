@@ -16,6 +16,7 @@ from rclpy.parameter import Parameter
 
 from obb_fabric.qos import LATCHED_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.tf_io import TfListener
 from obb_fabric_perception.camera_model import pose_matrix
 from obb_fabric_perception.cloud_input import BASE_FRAME, CloudInputError, cloud_points
 from obb_fabric_perception.obstacle import ObstacleParams, average_obstacles, detect_obstacles
@@ -61,13 +62,14 @@ class ObstacleDetectorNode(Node):
         self.cfg = declare_parameters(self, {**CAMERA_SPECS, **NODE_SPECS, **obstacle_specs()})
         self.params = dataclass_from_values(ObstacleParams, self.cfg)
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
+        self.tf = TfListener(self)
         self.frames = []
         self.done = False
         self.published_empty = False
         from obb_fabric_msgs.msg import ObstacleArray
         from sensor_msgs.msg import PointCloud2
-        self.pub = self.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS)
-        self.create_subscription(PointCloud2, '/camera/points', self.on_cloud, SENSOR_QOS)
+        self.pub = self.create_publisher(ObstacleArray, 'obstacles', LATCHED_QOS)
+        self.create_subscription(PointCloud2, 'camera/points', self.on_cloud, SENSOR_QOS)
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def on_parameters(self, parameters) -> SetParametersResult:
@@ -88,7 +90,7 @@ class ObstacleDetectorNode(Node):
             values = {p.name: p.value for p in self.get_parameters(names)}
             self.params = dataclass_from_values(ObstacleParams, values)
         try:
-            points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose)
+            points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose, self.tf)
         except CloudInputError as error:
             self.get_logger().warning(str(error), throttle_duration_sec=self.cfg.warn_period)
             return

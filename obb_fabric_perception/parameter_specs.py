@@ -15,8 +15,9 @@ from obb_fabric_perception.obstacle import ObstacleParams
 
 #: Parameters of both nodes: which frame a cloud must be in, and where that camera is.
 CAMERA_SPECS = {
-    'camera_frame': ('camera', 'frame_id of the camera clouds (optical frame); clouds in '
-                     'base_link are accepted too, others are dropped with a warning'),
+    'camera_frame': ('camera', 'fallback: the frame_id whose pose in base_link the camera_position '
+                     'and camera_quaternion give, used when TF does not relate it to base_link '
+                     '(clouds in any frame TF relates to base_link are accepted)'),
     'camera_position': (list(map(float, CAMERA_POSITION)),
                         'camera optical frame position in base_link [m] (x, y, z)'),
     'camera_quaternion': (list(map(float, CAMERA_QUATERNION)),

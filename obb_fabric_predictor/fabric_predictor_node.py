@@ -62,9 +62,9 @@ class FabricPredictorNode(Node):
             'model': ('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
                           'shipped models/obb_transformer.pt'),
             **RUNTIME_PARAMETERS,
-            'obb_topic': ('/fabric/obb', 'observed fabric boxes (FabricObb)'),
-            'endpoint_topic': ('/robot/endpoint', 'endpoint states (EndpointState)'),
-            'predicted_topic': ('/fabric/predicted', 'rolling prediction (FabricObbSeries)'),
+            'obb_topic': ('fabric/obb', 'observed fabric boxes (FabricObb)'),
+            'endpoint_topic': ('robot/endpoint', 'endpoint states (EndpointState)'),
+            'predicted_topic': ('fabric/predicted', 'rolling prediction (FabricObbSeries)'),
             'service_name': ('predict_fabric_motion', 'name of the PredictFabricMotion service'),
             'horizon': (1.0, 'time span of the rolling prediction [s]'),
             'max_gap': (0.12, 'largest gap between consecutive observed boxes that still '

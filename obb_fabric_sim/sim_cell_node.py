@@ -1,9 +1,11 @@
 """Node sim_cell: the digital twin as a live robot cell.
 
-Publishes `/camera/points` (PointCloud2, sensor QoS, 13 Hz, frame `camera`), `/robot/endpoint`
-(EndpointState, 125 Hz) and the ground truth `/sim/fabric_obb`, `/sim/contact`,
-`/sim/clearance` (per camera frame) and `/sim/obstacles` (latched). The endpoint either
-executes the PlannedTrajectory latched on `/planner/trajectory` (endpoint_source
+Publishes `camera/points` (PointCloud2, sensor QoS, 13 Hz, frame `camera_optical_frame`),
+`robot/endpoint` (EndpointState, 125 Hz), TF (`tf_static`: base_link -> camera_optical_frame,
+the twin camera's pose; `tf`: base_link -> tool0 with every endpoint state) and the ground
+truth `sim/fabric_obb`, `sim/contact`, `sim/clearance` (per camera frame) and `sim/obstacles`
+(latched); names are relative to the node's namespace. The endpoint either
+executes the PlannedTrajectory latched on `planner/trajectory` (endpoint_source
 'trajectory') or follows a fake RC8 controller run inside this node, which the driver bridge
 streams to over b-CAP ('fake_rc8'). Simulation time runs at `real_time_factor` times the wall
 clock; with `publish_clock` it is published on /clock and stamps every message, otherwise the
@@ -15,8 +17,12 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from obb_fabric.cell_geometry import START
+from obb_fabric.cell_geometry import BASE_FRAME, CAMERA_OPTICAL_FRAME, START, TOOL_FRAME
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.tf_io import TfBroadcaster
+from obb_fabric_driver.fake_rc8 import DEFAULT_ORIENTATION
+from obb_fabric_driver.vs087_kinematics import pose_from_p
+from obb_fabric_perception.camera_model import pose_matrix
 
 #: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
 MAX_STEP = 0.1
@@ -33,7 +39,7 @@ PARAMETERS = {
     'real_time_factor': (1.0, 'simulated seconds per wall second'),
     'publish_clock': (False, 'publish /clock and stamp messages with the simulation time'),
     'endpoint_source': ('trajectory', 'what moves the endpoint: trajectory or fake_rc8'),
-    'trajectory_topic': ('/planner/trajectory', 'PlannedTrajectory to execute (latched)'),
+    'trajectory_topic': ('planner/trajectory', 'PlannedTrajectory to execute (latched)'),
     'start_tolerance': (0.005, 'largest distance of a trajectory start from the endpoint [m]'),
     'fake_rc8_host': ('127.0.0.1', 'address the in-process fake RC8 listens on'),
     'fake_rc8_port': (5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP; 0: any)'),
@@ -85,14 +91,19 @@ class SimCellNode(Node):
         camera = CameraModel(width=p.camera_width, height=p.camera_height)
         self.cell = SimCell(p.fabric, p.obstacle, p.seed, p.variation, p.orientation, camera,
                             endpoint=START)
-        self.endpoint_pub = self.create_publisher(EndpointState, '/robot/endpoint', RELIABLE_QOS)
-        self.cloud_pub = self.create_publisher(PointCloud2, '/camera/points', SENSOR_QOS)
+        self.endpoint_pub = self.create_publisher(EndpointState, 'robot/endpoint', RELIABLE_QOS)
+        self.cloud_pub = self.create_publisher(PointCloud2, 'camera/points', SENSOR_QOS)
+        self.tf = TfBroadcaster(self)
+        self.tf.send_static(BASE_FRAME, CAMERA_OPTICAL_FRAME,
+                            pose_matrix(camera.position, camera.quaternion), self._stamp())
+        #: tool0's fixed orientation during transport: the fake RC8's (tool pointing down).
+        self.tool_pose = pose_from_p([0.0, 0.0, 0.0, *DEFAULT_ORIENTATION])
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if p.publish_clock else None
         if p.publish_truth:
-            self.obb_pub = self.create_publisher(FabricObb, '/sim/fabric_obb', RELIABLE_QOS)
-            self.contact_pub = self.create_publisher(Bool, '/sim/contact', RELIABLE_QOS)
-            self.clearance_pub = self.create_publisher(Float64, '/sim/clearance', RELIABLE_QOS)
-            obstacles = self.create_publisher(ObstacleArray, '/sim/obstacles', LATCHED_QOS)
+            self.obb_pub = self.create_publisher(FabricObb, 'sim/fabric_obb', RELIABLE_QOS)
+            self.contact_pub = self.create_publisher(Bool, 'sim/contact', RELIABLE_QOS)
+            self.clearance_pub = self.create_publisher(Float64, 'sim/clearance', RELIABLE_QOS)
+            obstacles = self.create_publisher(ObstacleArray, 'sim/obstacles', LATCHED_QOS)
             from obb_fabric_sim.collect import obstacle_array
             obstacles.publish(obstacle_array(self.cell, self._stamp()))
         self.follower = None
@@ -191,14 +202,16 @@ class SimCellNode(Node):
         self.previous = target.copy()
         if self.params.publish_endpoint:
             self.endpoint_pub.publish(endpoint_state(target, velocity, stamp))
+            self.tool_pose[:3, 3] = target
+            self.tf.send(BASE_FRAME, TOOL_FRAME, self.tool_pose, stamp)
         if self.sim_time + 1e-9 < self.next_frame:
             return
         while self.next_frame <= self.sim_time + 1e-9:   # frames missed under load are skipped
             self.next_frame += self.frame_period
-        self.cloud_pub.publish(make_cloud(self.cell.render_cloud(), 'camera', stamp))
+        self.cloud_pub.publish(make_cloud(self.cell.render_cloud(), CAMERA_OPTICAL_FRAME, stamp))
         if self.params.publish_truth:
             cell = self.cell
-            self.obb_pub.publish(obb_to_msg(cell.true_obb(), stamp, 'base_link',
+            self.obb_pub.publish(obb_to_msg(cell.true_obb(), stamp, BASE_FRAME,
                                             len(cell.fabric_vertices()),
                                             not cell.fully_in_view()))
             touched = cell.contact_steps > self._contact_steps or cell.in_contact()

@@ -51,7 +51,7 @@ def test_sim_cell_publishes_and_executes_a_planned_trajectory(graph):
     client.create_subscription(FabricObb, '/sim/fabric_obb', boxes.append, RELIABLE_QOS)
     assert _wait(lambda: len(clouds) >= 3 and len(boxes) >= 3, 20.0)
     cloud = read_points(clouds[-1], organized=True)
-    assert cloud.shape == (40, 56, 3) and clouds[-1].header.frame_id == 'camera'
+    assert cloud.shape == (40, 56, 3) and clouds[-1].header.frame_id == 'camera_optical_frame'
     assert abs(boxes[-1].theta - np.pi / 2) < np.radians(3)
     trajectory = TransportTrajectory(START, (0.25, START[1], -0.92), GOAL)
     plans = client.create_publisher(PlannedTrajectory, '/planner/trajectory', LATCHED_QOS)
