@@ -60,12 +60,91 @@ def node_class(name: str):
     return getattr(importlib.import_module(module), cls)
 
 
+#: The node of each mode that publishes /clock (sim_cell only with publish_clock).
+CLOCK_SOURCES = {'bag': 'bag_player', 'sim': 'sim_cell'}
+
+
 def override_args(overrides) -> list[str]:
     """Return ROS arguments `-p NODE:NAME:=VALUE ...` for overrides 'NODE:NAME:=VALUE'."""
     args = []
     for item in overrides:
         args += ['-p', item]
     return args
+
+
+def uses_sim_time(mode: str, overrides=()) -> bool:
+    """Return whether the graph of `mode` runs on /clock.
+
+    Bag mode always (the player publishes the bag's time), sim mode when the twin publishes
+    /clock (`sim_cell:publish_clock:=true`).
+    """
+    if mode == 'bag':
+        return True
+    return mode == 'sim' and any(o.replace(' ', '').lower() == 'sim_cell:publish_clock:=true'
+                                 for o in overrides)
+
+
+def graph_args(mode: str, namespace: str = '', use_sim_time: bool | None = None,
+               remaps=(), overrides=()) -> list[str]:
+    """Return the ROS arguments every node of a graph shares.
+
+    namespace: all nodes (and so every relative topic, service and action name) under it;
+    /clock and tf2_ros's absolute /tf, /tf_static are remapped into it, so that two cells
+    side by side do not share a clock or a TF tree. use_sim_time: None = `uses_sim_time`;
+    the mode's clock source itself keeps the wall clock. remaps: 'FROM:=TO' rules.
+    """
+    if use_sim_time is None:
+        use_sim_time = uses_sim_time(mode, overrides)
+    own = [f'{CLOCK_SOURCES[mode]}:use_sim_time:=false'] \
+        if use_sim_time and mode in CLOCK_SOURCES else []
+    args = ['-p', 'use_sim_time:=true'] if use_sim_time else []
+    if namespace:
+        ns = '/' + namespace.strip('/')
+        args += ['-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock',
+                 '-r', f'/tf:={ns}/tf', '-r', f'/tf_static:={ns}/tf_static',
+                 '--params-file', str(namespaced_parameters(ns, [*overrides, *own]))]
+    else:
+        args += override_args(own)   # after the global rule: a node's own rule wins
+    for rule in remaps:
+        if ':=' not in rule:
+            raise ValueError(f'remapping {rule!r} is not FROM:=TO')
+        args += ['-r', rule]
+    return args
+
+
+def config_parameters(config=None) -> dict:
+    """Node name -> its parameters, from every config/*.yaml (or those of folder `config`)."""
+    import yaml
+
+    from obb_fabric.paths import config_dir
+    nodes = {}
+    for path in sorted(pathlib.Path(config or config_dir()).glob('*.yaml')):
+        for name, section in (yaml.safe_load(path.read_text()) or {}).items():
+            nodes.setdefault(name, {}).update(section.get('ros__parameters', {}))
+    return nodes
+
+
+def namespaced_parameters(ns: str, overrides=()) -> pathlib.Path:
+    """Write config/*.yaml and `overrides` keyed by each node's full name in `ns`; return it.
+
+    A parameter file's `fabric_perception:` and a `-p fabric_perception:...` rule name only
+    the node /fabric_perception (rcl matches the full name, and a `-p` rule cannot hold a
+    namespace), so a namespaced graph gets its parameters from this file instead.
+    """
+    import tempfile
+
+    import yaml
+    nodes = config_parameters()
+    for item in overrides:
+        name, rest = item.split(':', 1)
+        key, value = rest.split(':=', 1)
+        nodes.setdefault(name, {})[key] = yaml.safe_load(value)
+    content = {f'{ns}/{name}': {'ros__parameters': values} for name, values in nodes.items()}
+    handle = tempfile.NamedTemporaryFile('w', prefix='obb_fabric_params_', suffix='.yaml',
+                                         delete=False)
+    with handle:
+        yaml.safe_dump(content, handle)
+    return pathlib.Path(handle.name)
 
 
 class NodeThreads:
@@ -109,11 +188,16 @@ class NodeThreads:
         self.nodes, self._executors, self._threads = [], [], []
 
 
-def run_in_process(nodes: list[str], overrides: list[str] = (), duration: float | None = None):
-    """Run `nodes` in this process until Ctrl-C (or `duration` seconds); return 0."""
+def run_in_process(nodes: list[str], overrides: list[str] = (), duration: float | None = None,
+                   shared: list[str] = ()):
+    """Run `nodes` in this process until Ctrl-C (or `duration` seconds); return 0.
+
+    shared: ROS arguments of every node (`graph_args`).
+    """
     import rclpy
 
-    rclpy.init(args=ros_args_with_defaults(['obb-fabric'], override_args(overrides)))
+    rclpy.init(args=ros_args_with_defaults(['obb-fabric'],
+                                           [*shared, *override_args(overrides)]))
     threads = NodeThreads()
     try:
         for name in nodes:
@@ -129,13 +213,17 @@ def run_in_process(nodes: list[str], overrides: list[str] = (), duration: float 
     return 0
 
 
-def run_processes(nodes: list[str], overrides: list[str] = (), duration: float | None = None):
-    """Run each node as its own console-script process; stop all on Ctrl-C; return 0 or 1."""
+def run_processes(nodes: list[str], overrides: list[str] = (), duration: float | None = None,
+                  shared: list[str] = ()):
+    """Run each node as its own console-script process; stop all on Ctrl-C; return 0 or 1.
+
+    shared: ROS arguments of every node (`graph_args`).
+    """
     bindir = pathlib.Path(sys.executable).parent
     processes = []
     for name in nodes:
         own = [o for o in overrides if o.startswith(name + ':')]
-        params = override_args(o.split(':', 1)[1] for o in own)
+        params = [*shared, *override_args(o.split(':', 1)[1] for o in own)]
         cmd = [str(bindir / name)] + (['--ros-args', *params] if params else [])
         processes.append(subprocess.Popen(cmd))
     end = None if duration is None else time.monotonic() + duration

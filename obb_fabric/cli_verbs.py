@@ -30,6 +30,13 @@ def register(subparsers, bench) -> None:
                          help='stop after S seconds (default: until Ctrl-C)')
     bringup.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                          help='override a parameter of one node, e.g. bag_player:rate:=2.0')
+    bringup.add_argument('--namespace', default='', metavar='NS',
+                         help='run every node in namespace NS (topics /NS/camera/points, ...)')
+    bringup.add_argument('--use-sim-time', choices=('auto', 'true', 'false'), default='auto',
+                         help='run on /clock (auto: bag mode, and sim mode with '
+                              'sim_cell:publish_clock:=true)')
+    bringup.add_argument('-r', '--remap', action='append', default=[], metavar='FROM:=TO',
+                         help='remap a name in every node, e.g. camera/points:=/cam/depth/points')
     bringup.set_defaults(func=_bringup)
 
     trials = subparsers.add_parser(
@@ -62,14 +69,23 @@ def _demo(args) -> int:
 
 
 def _bringup(args) -> int:
-    from obb_fabric.bringup import MODES, SIM_OVERRIDES, run_in_process, run_processes
+    from obb_fabric.bringup import (
+        MODES,
+        SIM_OVERRIDES,
+        graph_args,
+        run_in_process,
+        run_processes,
+    )
     mode = 'sim' if args.sim else 'live' if args.live else 'bag'
     overrides = (SIM_OVERRIDES if mode == 'sim' else []) + list(args.param)
     if args.bag:
         overrides.insert(0, f'bag_player:bag_path:={args.bag}')
+    sim_time = {'auto': None, 'true': True, 'false': False}[args.use_sim_time]
+    shared = graph_args(mode, args.namespace, sim_time, args.remap, overrides)
     runner = run_processes if args.processes else run_in_process
-    print(f'bring-up {mode}: {", ".join(MODES[mode])}')
-    return runner(MODES[mode], overrides, args.duration)
+    where = f' in /{args.namespace.strip("/")}' if args.namespace else ''
+    print(f'bring-up {mode}{where}: {", ".join(MODES[mode])}')
+    return runner(MODES[mode], overrides, args.duration, shared)
 
 
 def _trials(args) -> int:
