@@ -62,7 +62,10 @@ class FuncId(IntEnum):
     CONTROLLER_DISCONNECT = 4
     CONTROLLER_GET_ROBOT = 7
     CONTROLLER_GET_VARIABLE = 9
+    CONTROLLER_GET_TASK = 8
     CONTROLLER_GET_ROBOT_NAMES = 13
+    CONTROLLER_GET_TASK_NAMES = 14
+    CONTROLLER_GET_VARIABLE_NAMES = 15
     CONTROLLER_EXECUTE = 17
     ROBOT_GET_VARIABLE = 62
     ROBOT_EXECUTE = 64
@@ -71,6 +74,8 @@ class FuncId(IntEnum):
     ROBOT_RELEASE = 84
     VARIABLE_GET_VALUE = 101
     VARIABLE_PUT_VALUE = 102
+    VARIABLE_GET_ID = 108
+    VARIABLE_PUT_ID = 109
     VARIABLE_RELEASE = 111
 
 
@@ -470,8 +475,8 @@ class Packet:
 
 def encode_packet(serial: int, code: int, args=(), reserved: int = 0) -> bytes:
     """Encode a request (`code` = function ID) or a reply (`code` = HRESULT)."""
-    if not 1 <= serial <= 0xFFFF:
-        raise ProtocolError(f'serial {serial} outside 1..65535')
+    if not 0 <= serial <= 0xFFFF:  # clients use 1..65535; a server echoes a request's 0
+        raise ProtocolError(f'serial {serial} outside 0..65535')
     body = b''.join(encode_argument(a) for a in args)
     length = _HEADER.size + len(body) + 1
     header = _HEADER.pack(SOH, length, serial, reserved, code & 0xFFFFFFFF, len(args))

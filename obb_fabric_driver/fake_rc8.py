@@ -1,17 +1,26 @@
-"""A fake DENSO RC8 controller: a b-CAP server over TCP and UDP for tests and the digital twin.
+"""A fake DENSO RC8: a thin b-CAP server (TCP and UDP) in front of `rc8_controller`.
 
-It behaves like an RC8 for everything the bridge uses (shared/reference/bcap.md): handles,
-`@SERVO_ON`, TakeArm/GiveArm, slvSendFormat/slvRecvFormat, slvChangeMode/slvGetMode, slvMove
-in buffered, asynchronous and synchronous P-pose modes on its own control cycle (8 ms), the
-"position command buffer is empty" error when the stream starves while the robot moves,
-workspace and speed limits raising controller errors, ClearError and GetCurErrorInfo, the robot
-and controller variables, and S_EXECUTING keep-alives and E_BUSY_PROC like the real service.
+The controller model (`Rc8Controller`, no sockets) decides everything an RC8 decides; this
+module only frames b-CAP, maps each function ID to a handler (`HANDLERS`), and runs the link
+the way DENSO's reference server (bcap_core `bcap_server.c`) does, with the differences noted:
+- one request runs at a time per client; a new request meanwhile gets E_BUSY_PROC; S_EXECUTING
+  every WDT while a call runs, E_TIMEOUT past InvokeTimeout;
+- UDP retries (reserved = the first attempt's serial) are answered from the cached reply under
+  the retry's own serial; a retry of a call still running is answered once it ends, under
+  the newest serial (the reference answers it E_BUSY_PROC);
+- malformed input never stalls a connection: a packet with a good frame but bad contents
+  (unknown VT, wrong lengths inside) gets E_INVALIDPACKET and the link goes on; a bad frame
+  (no SOH, a length outside 16..`max_request` bytes, no EOT at its end, a packet not completed
+  within `frame_timeout_s`) gets E_INVALIDPACKET and the TCP connection is closed (the
+  reference closes it too); a bad UDP datagram gets E_INVALIDPACKET;
+- an arm holder silent for longer than its WDT (ServiceStart; `holder_timeout_s` when it set
+  none) is expired: its connection closed (TCP) or forgotten (UDP), its handles, arm and mode
+  released, the robot stopped; idle UDP peers without the arm are forgotten after 10 s
+  (the reference's UDP_LIFELIMIT); at most 20 clients of each kind (BCAP_CLIENT_MAX);
+- buffers are bounded: a request is at most `max_request` bytes, UDP datagrams 504.
 
-The fake robot tracks its command exactly: the commanded P pose is the robot's pose. P-pose
-X, Y, Z [mm] in the robot base frame = base_link position [m] * 1000, so `commanded_endpoint()`
-[m, base_link] and the `on_pose(t_s, position_m)` callback give the twin its robot endpoint.
-It has no kinematics: J and T poses are not implemented and `@CURRENT_ANGLE` is a fixed pose.
-
+The robot tracks its command exactly; P-pose X, Y, Z [mm] = base_link position [m] x 1000, so
+`commanded_endpoint()` and `on_pose(t_s, position_m)` give the twin its endpoint.
 Fault hooks for tests (`inject`): kill the controller mid-stream, garbage bytes before or
 instead of a reply, an error reply, slow replies, E_BUF_FULL. It binds to loopback by default.
 """
@@ -25,36 +34,30 @@ import threading
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
-from obb_fabric.cell_geometry import START
 from obb_fabric_driver import bcap_protocol as bp
-from obb_fabric_driver.bcap_protocol import VT, FuncId, Variant
+from obb_fabric_driver.bcap_protocol import VT, FuncId
 from obb_fabric_driver.cycle_clock import PACERS, make_realtime
-from obb_fabric_driver.p_pose import MM_PER_M, P_POSE_SIZE, position_m
+from obb_fabric_driver.rc8_controller import (  # noqa: F401 (re-exported for tests and twin)
+    DEFAULT_ORIENTATION,
+    E_SPEED_LIMIT,
+    E_WORKSPACE,
+    Client,
+    Deferred,
+    Rc8Controller,
+    Success,
+    as_text,
+)
 
 LOG = logging.getLogger(__name__)
-
-# Controller errors of the fake's limits. UNVERIFIED placeholders: the RC8's own codes for
-# "out of motion space" and "speed limit" were not found in public sources.
-E_WORKSPACE = 0x84204051
-E_SPEED_LIMIT = 0x84204052
-ERROR_TEXT = {
-    bp.E_BUF_EMPTY: 'Position command buffer is empty.',
-    E_WORKSPACE: 'Command position out of the motion space.',
-    E_SPEED_LIMIT: 'Command speed exceeds the limit.',
-}
-#: Slave-mode timing bits of the mode word.
-BUFFERED, ASYNC, SYNC = 0x000, 0x100, 0x200
-_POSE_TYPE_P = 1
-_RECV_TIMESTAMP = 0x10
-#: Tool pointing down, figure 5: the fake's default orientation (RX, RY, RZ [deg], FIG).
-DEFAULT_ORIENTATION = (180.0, 0.0, 180.0, 5.0)
-#: @CURRENT_ANGLE of the fake (it has no kinematics) [deg, J1..J8].
-HOME_ANGLES = (0.0, 30.0, 90.0, 0.0, 60.0, 0.0, 0.0, 0.0)
-BUFFER_SIZE = 10
 GARBAGE = b'\x00\x01\xff\xff\x7f\x00\x04garbage\x01\x02'
 FAULT_KINDS = ('kill', 'garbage', 'garbage_only', 'error', 'slow', 'buf_full')
+#: Clients of each kind at once, and the idle life of a UDP peer [s] (DENSO's server).
+MAX_CLIENTS = 20
+UDP_LIFETIME_S = 10.0
+#: Largest UDP datagram DENSO's b-CAP library takes [bytes].
+MAX_UDP_DATAGRAM = 504
+#: Pseudo function ID of a well-framed request whose contents do not decode.
+BAD_CONTENTS = -1
 
 
 @dataclass
@@ -79,182 +82,154 @@ class Fault:
         return self.after_moves < move_number <= self.after_moves + self.count
 
 
-@dataclass
-class _Reply:
-    hresult: int = bp.S_OK
-    value: object = None
-    delay_s: float = 0.0
-    prefix: bytes = b''
-    replace: bytes | None = None
-    kill: bool = False
-    #: The control cycle will answer (a synchronous slvMove).
-    deferred: bool = False
+def _arg(args, i):
+    return args[i] if i < len(args) else bp.EMPTY
 
 
-@dataclass
-class _Pending:
-    """A synchronous slvMove waiting for the next control cycle to answer it."""
+def _h_service_start(ctrl, client, args):
+    option = _arg(args, 0)
+    ctrl.service_start(client, '' if option.vt == VT.EMPTY else as_text(option))
 
-    pose: np.ndarray
-    conn: object
-    packet: bp.Packet
-    reply: _Reply
+
+def _h_service_stop(ctrl, client, args):
+    ctrl.release_client(client)
+
+
+#: Function ID -> handler(controller, client, args) -> reply value (None: no value).
+HANDLERS = {
+    FuncId.SERVICE_START: _h_service_start,
+    FuncId.SERVICE_STOP: _h_service_stop,
+    FuncId.CONTROLLER_CONNECT: lambda c, k, a: c.connect(k, *(_arg(a, i) for i in range(4))),
+    FuncId.CONTROLLER_DISCONNECT: lambda c, k, a: c.release(k, a[0], 'controller'),
+    FuncId.CONTROLLER_GET_ROBOT: lambda c, k, a: c.get_robot(k, a[0], a[1], _arg(a, 2)),
+    FuncId.CONTROLLER_GET_VARIABLE: lambda c, k, a: c.get_variable(k, a[0], a[1], 'controller'),
+    FuncId.CONTROLLER_GET_ROBOT_NAMES: lambda c, k, a: c.get_names(k, a[0], 'robot'),
+    FuncId.CONTROLLER_GET_TASK_NAMES: lambda c, k, a: c.get_names(k, a[0], 'task'),
+    FuncId.CONTROLLER_GET_VARIABLE_NAMES: lambda c, k, a: c.get_names(k, a[0], 'variable'),
+    FuncId.CONTROLLER_EXECUTE: lambda c, k, a: c.controller_execute(k, a[0], a[1], _arg(a, 2)),
+    FuncId.ROBOT_GET_VARIABLE: lambda c, k, a: c.get_variable(k, a[0], a[1], 'robot'),
+    FuncId.ROBOT_EXECUTE: lambda c, k, a: c.robot_execute(k, a[0], a[1], _arg(a, 2)),
+    FuncId.ROBOT_HALT: lambda c, k, a: c.robot_halt(k, a[0]),
+    FuncId.ROBOT_RELEASE: lambda c, k, a: c.release(k, a[0], 'robot'),
+    FuncId.VARIABLE_GET_VALUE: lambda c, k, a: c.get_value(k, a[0]),
+    FuncId.VARIABLE_PUT_VALUE: lambda c, k, a: c.put_value(k, a[0], a[1]),
+    FuncId.VARIABLE_GET_ID: lambda c, k, a: c.get_id(k, a[0]),
+    FuncId.VARIABLE_PUT_ID: lambda c, k, a: c.put_id(k, a[0], a[1]),
+    FuncId.VARIABLE_RELEASE: lambda c, k, a: c.release(k, a[0], 'variable'),
+}
 
 
 class _Connection:
-    """One client (a TCP socket or a UDP peer): one request runs at a time.
+    """One client link (a TCP socket or a UDP peer): one request at a time."""
 
-    Requests run in the receiving thread; a synchronous slvMove is answered by the control
-    cycle and a slow reply by a timer thread, and any request arriving meanwhile gets
-    E_BUSY_PROC, as on the real service.
-    """
+    def __init__(self, server, client: Client, send, sock=None, addr=None):
+        self.server, self.client, self.sock, self.addr = server, client, sock, addr
+        self._send = send
+        self._lock = threading.Lock()
+        self.busy_since = None       # monotonic time the running call began
+        self.serial = 0              # serial the running call's reply will carry
+        self.first_serial = 0        # reserved value of the running call (UDP)
+        self.keepalive_at = 0.0
+        self.last_reply = None       # (first serial, hresult, args) for UDP retries
+        self.closed = False
 
-    def __init__(self, server, send, sock=None):
-        self.server = server
-        self.send = send
-        self.sock = sock
-        self.wdt_s = 0.0
-        self.invoke_timeout_s = 180.0
-        self.busy = False
-        self.current_serial = 0
-        self.replies = {}  # serial -> reply bytes, for UDP retries
+    def send(self, data: bytes) -> None:
+        try:
+            self._send(data)
+        except OSError:
+            pass  # the client went away; the reader or the reaper notices
 
     def submit(self, packet: bp.Packet) -> None:
-        """Run a request, or answer E_BUSY_PROC while another one runs."""
-        if packet.reserved and packet.reserved in self.replies:
-            self.send(self.replies[packet.reserved])  # a UDP retry of an answered call
-            return
-        if packet.reserved and packet.reserved == self.current_serial:
-            return  # a UDP retry of the call still running
-        if self.busy:
-            self.send(bp.encode_packet(packet.serial, bp.E_BUSY_PROC))
-            return
-        self.busy = True
-        self.current_serial = packet.serial
-        reply = self.server.execute(self, packet)
-        if not reply.deferred:
-            self.finish(packet, reply)
+        """Run a request, answer a retry, or E_BUSY_PROC while another call runs."""
+        self.client.last_seen = time.monotonic()
+        first = packet.reserved or packet.serial
+        with self._lock:
+            if self.addr is not None and packet.reserved:
+                if self.last_reply is not None and self.last_reply[0] == first:
+                    _, code, args = self.last_reply
+                    self.send(bp.encode_packet(packet.serial, code, args))
+                    return
+                if self.busy_since is not None and self.first_serial == first:
+                    self.serial = packet.serial  # answer the newest attempt when done
+                    return
+            if self.busy_since is not None:
+                self.send(bp.encode_packet(packet.serial, bp.E_BUSY_PROC))
+                return
+            self.busy_since = self.keepalive_at = time.monotonic()
+            self.serial, self.first_serial = packet.serial, first
+        self.server.execute(self, packet)
 
-    def finish(self, packet: bp.Packet, reply: _Reply) -> None:
-        """Answer a request now, or from a timer thread when its reply is delayed."""
-        if reply.kill:
-            self.server.kill()
-        elif reply.delay_s > 0:
-            threading.Thread(target=self._answer_late, args=(packet, reply), daemon=True).start()
-        else:
-            self._send_reply(packet, reply)
-
-    def _answer_late(self, packet: bp.Packet, reply: _Reply) -> None:
-        """Wait out an injected delay, sending S_EXECUTING every WDT, then answer."""
-        delay = reply.delay_s
-        if delay > self.invoke_timeout_s:
-            delay, reply = self.invoke_timeout_s, _Reply(bp.E_TIMEOUT)
-        end = time.monotonic() + delay
-        try:
-            while (left := end - time.monotonic()) > 0:
-                if self.wdt_s and left > self.wdt_s:
-                    time.sleep(self.wdt_s)
-                    self.send(bp.encode_packet(packet.serial, bp.S_EXECUTING))
-                else:
-                    time.sleep(left)
-        except OSError:
-            pass
-        self._send_reply(packet, reply)
-
-    def _send_reply(self, packet: bp.Packet, reply: _Reply) -> None:
-        if reply.replace is not None:
-            data = reply.replace
-        else:
-            args = [] if reply.value is None else [reply.value]
+    def finish(self, hresult: int, value=None, prefix: bytes = b'',
+               replace: bytes | None = None) -> None:
+        """Answer the running call (from any thread); once."""
+        with self._lock:
+            if self.busy_since is None:
+                return
+            self.busy_since = None
+            args = [] if value is None else [value]
             try:
-                data = bp.encode_packet(packet.serial, reply.hresult, args)
+                data = bp.encode_packet(self.serial, hresult, args)
             except bp.ProtocolError:
-                data = bp.encode_packet(packet.serial, bp.E_UNEXPECTED)
-            self.replies[packet.serial] = data
-            if len(self.replies) > 16:
-                self.replies.pop(next(iter(self.replies)))
-            data = reply.prefix + data
-        self.busy = False  # before sending: the client may send its next request at once
-        try:
-            self.send(data)
-        except OSError:
-            pass  # the client went away
+                hresult, args = bp.E_UNEXPECTED, []
+                data = bp.encode_packet(self.serial, hresult)
+            if self.addr is not None and len(data) > MAX_UDP_DATAGRAM:
+                hresult, args = bp.E_TOO_MUCH_DATA, []
+                data = bp.encode_packet(self.serial, hresult)
+            self.last_reply = (self.first_serial, hresult, args)
+            self.client.last_seen = time.monotonic()
+            self.send(replace if replace is not None else prefix + data)
 
+    def tick(self, now: float) -> None:
+        """Keep-alive every WDT while a call runs; E_TIMEOUT past InvokeTimeout."""
+        with self._lock:
+            busy, serial = self.busy_since, self.serial
+        if busy is None:
+            return
+        if now - busy > self.client.invoke_timeout_s:
+            self.finish(bp.E_TIMEOUT)
+        elif self.client.wdt_s and now - self.keepalive_at >= self.client.wdt_s:
+            self.keepalive_at = now
+            self.send(bp.encode_packet(serial, bp.S_EXECUTING))
 
-def _i4(code: int) -> int:
-    """Return an HRESULT as a signed 32-bit integer (the I4 of @ERROR_CODE)."""
-    return struct.unpack('<i', struct.pack('<I', code & 0xFFFFFFFF))[0]
-
-
-def _option(text: str, key: str, default: float) -> float:
-    """Read a numeric `KEY=value` from a ServiceStart option string."""
-    for part in text.split(','):
-        name, _, value = part.partition('=')
-        if name.strip().lower() == key.lower() and value.strip():
-            return float(value)
-    return default
+    @property
+    def idle_s(self) -> float:
+        """Seconds since the client was last heard or answered (0 while a call runs)."""
+        return 0.0 if self.busy_since is not None else time.monotonic() - self.client.last_seen
 
 
 class FakeRc8:
-    """The fake controller. Use as a context manager or call start() and stop().
+    """The fake controller's server. Use as a context manager or call start() and stop().
 
-    host, port: where TCP and UDP listen (port 0: a free port, see `.port`); cycle_s [s]:
-    control cycle; workspace_min_m, workspace_max_m [m, base_link]: the controller's motion
-    space; max_speed_m_s [m/s]: largest commanded endpoint speed; initial_position_m
-    [m, base_link]; pacing: 'deadline' or the naive 'sleep' (benchmark baseline);
-    max_empty_cycles: cycles without a pose tolerated while moving before E_BUF_EMPTY (0: none,
-    the strict RC8 behaviour; a loaded test machine may need 1-2, the benchmark counts them);
-    on_pose(t_s, position_m): called on every pose the robot takes (from the cycle thread);
-    self_paced: run the control cycle on a thread (False: the owner calls `run_cycle`).
+    host, port: where TCP and UDP listen (port 0: a free port, see `.port`); pacing:
+    'deadline' or the naive 'sleep' (benchmark baseline); self_paced: run the control cycle on
+    a thread (False: the owner calls `run_cycle`); max_request [bytes]: largest request;
+    frame_timeout_s [s]: longest a started packet may take to arrive; holder_timeout_s [s]:
+    how long an arm holder that set no WDT may stay silent. Other keyword arguments go to
+    `Rc8Controller` (cycle_s, workspace, speed limits, max_empty_cycles, on_pose, ...).
     """
 
     def __init__(self, host: str = '127.0.0.1', port: int = 5007, udp: bool = True,
-                 cycle_s: float = 0.008, workspace_min_m=(-0.8, -0.2, -1.4),
-                 workspace_max_m=(0.8, 1.2, -0.5), max_speed_m_s: float = 2.0,
-                 initial_position_m=START, orientation=DEFAULT_ORIENTATION,
-                 type_name: str = 'VS-087', pacing: str = 'deadline', max_empty_cycles: int = 0,
-                 on_pose=None, self_paced: bool = True):
+                 pacing: str = 'deadline', self_paced: bool = True, max_request: int = 65536,
+                 frame_timeout_s: float = 1.0, holder_timeout_s: float = 0.4, **controller):
         self.host, self._port, self._udp_enabled = host, port, udp
-        self.cycle_s = cycle_s
-        self._ws_min = np.asarray(workspace_min_m, float) * MM_PER_M
-        self._ws_max = np.asarray(workspace_max_m, float) * MM_PER_M
-        self._max_step_mm = max_speed_m_s * MM_PER_M * cycle_s
-        self.type_name = type_name
-        self._pacer = PACERS[pacing](cycle_s)
-        self.on_pose = on_pose
+        self.controller = Rc8Controller(**controller)
+        self.cycle_s = self.controller.cycle_s
+        self._pacer = PACERS[pacing](self.cycle_s)
         self._self_paced = self_paced
-        self._max_empty = max_empty_cycles
-        self._empty_run = 0
-        self._lock = threading.RLock()
-        self._pose_arrived = threading.Condition(self._lock)
-        self._pose = np.array([*np.asarray(initial_position_m, float) * MM_PER_M, *orientation])
-        self._servo = False
-        self._arm_owner = None
-        self._mode = 0
-        self._recv_format = _POSE_TYPE_P
-        self._timestamp_us = False
-        self._ext_speed = 100.0
-        self._error = 0
-        self._error_text = ''
-        self._moving = False
-        self._sync_waiter = None
-        self._latest = None
-        self._buffer = []
-        self._hold_cycles = 0
-        self._handles = {}
-        self._next_handle = 1
+        self.max_request = max_request
+        self.frame_timeout_s = frame_timeout_s
+        self.holder_timeout_s = holder_timeout_s
+        self._lock = threading.Lock()
         self._faults = []
-        self._log_t, self._log_pose = [], []
+        self._moves = 0
         self._t0 = time.perf_counter()
-        self._tick = 0
-        self.moves = 0
-        #: Control cycles that found no pose while the robot was moving (missed by the client).
-        self.missed_cycles = 0
-        self.killed = False
         self._running = False
-        self._sockets = []
-        self._connections = []
-        self._threads = []
+        self.killed = False
+        self._sockets, self._threads = [], []
+        self._tcp, self._udp = [], {}
+        #: Clients expired for silence while holding the arm; malformed inputs answered.
+        self.expired = 0
+        self.malformed = 0
 
     # --- life cycle --------------------------------------------------------------------------
     @property
@@ -263,11 +238,11 @@ class FakeRc8:
         return self._port
 
     def start(self) -> 'FakeRc8':
-        """Bind, then start the listener and control-cycle threads."""
+        """Bind, then start the listener, reaper and control-cycle threads."""
         tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         tcp.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         tcp.bind((self.host, self._port))
-        tcp.listen(4)
+        tcp.listen(8)
         self._port = tcp.getsockname()[1]
         self._sockets.append(tcp)
         self._running = True
@@ -277,6 +252,7 @@ class FakeRc8:
             udp.bind((self.host, self._port))
             self._sockets.append(udp)
             self._spawn(self._serve_udp, udp)
+        self._spawn(self._reap)
         self._t0 = time.perf_counter()
         if self._self_paced:
             self._spawn(self._run_cycles)
@@ -290,9 +266,10 @@ class FakeRc8:
     def stop(self) -> None:
         """Close every socket and stop every thread."""
         self._running = False
-        self._close_sockets(reset=False)
+        self._close_all(reset=False)
         for thread in self._threads:
-            thread.join(timeout=1.0)
+            if thread is not threading.current_thread():
+                thread.join(timeout=1.0)
 
     def __enter__(self) -> 'FakeRc8':
         """Start the server."""
@@ -308,17 +285,13 @@ class FakeRc8:
         The robot keeps its cycle, so a stream that was moving starves (E_BUF_EMPTY) and stops.
         """
         self.killed = True
-        self._close_sockets(reset=True)
+        self._close_all(reset=True)
 
-    def _close_sockets(self, reset: bool) -> None:
-        for conn in list(self._connections):
-            if conn.sock is not None and reset:
-                try:  # linger 0: close() sends RST, like a controller that lost power
-                    conn.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
-                                         struct.pack('ii', 1, 0))
-                except OSError:
-                    pass
-            self._drop(conn)
+    def _close_all(self, reset: bool) -> None:
+        with self._lock:
+            conns = self._tcp + list(self._udp.values())
+        for conn in conns:
+            self._drop(conn, reset=reset)
         for sock in self._sockets:
             try:
                 sock.shutdown(socket.SHUT_RDWR)
@@ -327,19 +300,28 @@ class FakeRc8:
             sock.close()
         self._sockets.clear()
 
-    def _drop(self, conn: _Connection) -> None:
-        """Forget a client that went away: release its handles and the arm (robot stops)."""
+    def _drop(self, conn: _Connection, reset: bool = False, expired: bool = False) -> None:
+        """Forget a client: its handles, arm and mode are released (the robot stops)."""
         with self._lock:
-            if conn not in self._connections:
+            if conn.closed:
                 return
-            self._connections.remove(conn)
-            self._handles = {h: v for h, v in self._handles.items() if v[1] is not conn}
-            if self._arm_owner is conn:
-                if self._mode and self._moving:
-                    self._set_error(bp.E_BUF_EMPTY)
-                self._mode, self._arm_owner, self._moving = 0, None, False
-                self._pose_arrived.notify_all()
+            conn.closed = True
+            if conn in self._tcp:
+                self._tcp.remove(conn)
+            if self._udp.get(conn.addr) is conn:
+                del self._udp[conn.addr]
+        self.controller.release_client(conn.client, expired=expired)
         if conn.sock is not None:
+            if reset:  # linger 0: close() sends RST, like a controller that lost power
+                try:
+                    conn.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
+                                         struct.pack('ii', 1, 0))
+                except OSError:
+                    pass
+            try:
+                conn.sock.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
             conn.sock.close()
 
     # --- transports --------------------------------------------------------------------------
@@ -349,289 +331,175 @@ class FakeRc8:
                 sock, addr = listener.accept()
             except OSError:
                 return
+            with self._lock:
+                full = len(self._tcp) >= MAX_CLIENTS
+            if full:
+                sock.close()
+                continue
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
             lock = threading.Lock()
 
             def send(data, sock=sock, lock=lock):
                 with lock:
                     sock.sendall(data)
-            conn = _Connection(self, send, sock)
+            conn = _Connection(self, Client(f'tcp:{addr[0]}:{addr[1]}'), send, sock=sock)
             with self._lock:
-                self._connections.append(conn)
+                self._tcp.append(conn)
             self._spawn(self._serve_tcp, conn)
 
     def _serve_tcp(self, conn: _Connection) -> None:
-        stream = bp.PacketStream()
+        reader = RequestReader(self.max_request)
+        conn.sock.settimeout(0.05)
+        started = None  # when the pending partial packet began
         try:
-            while data := conn.sock.recv(65536):
-                for packet in stream.feed(data):
-                    conn.submit(packet)
+            while self._running and not conn.closed:
+                try:
+                    data = conn.sock.recv(65536)
+                except TimeoutError:
+                    data = None
+                if data == b'':
+                    break
+                if data:
+                    packets, error = reader.feed(data)
+                    for packet in packets:
+                        conn.submit(packet)
+                    if error is not None:
+                        self._malformed(conn, error)
+                        break
+                if reader.pending and started is None:
+                    started = time.monotonic()
+                elif not reader.pending:
+                    started = None
+                if started is not None and time.monotonic() - started > self.frame_timeout_s:
+                    self._malformed(conn, reader.incomplete())
+                    break
         except OSError:
             pass
         self._drop(conn)
 
+    def _malformed(self, conn: _Connection, serial: int) -> None:
+        self.malformed += 1
+        conn.send(bp.encode_packet(serial, bp.E_INVALIDPACKET))
+
     def _serve_udp(self, sock: socket.socket) -> None:
-        peers = {}
         while self._running:
             try:
                 data, addr = sock.recvfrom(65536)
             except OSError:
                 return
-            conn = peers.get(addr)
-            if conn is None or conn not in self._connections:
-                conn = _Connection(self, lambda d, a=addr: sock.sendto(d, a))
-                peers[addr] = conn
-                with self._lock:
-                    self._connections.append(conn)
-            for packet in bp.decode_datagram(data):
-                conn.submit(packet)
+            if addr is None:  # the socket was shut down
+                return
+            with self._lock:
+                conn = self._udp.get(addr)
+                if conn is None and len(self._udp) >= MAX_CLIENTS:
+                    conn = False
+                elif conn is None:
+                    conn = _Connection(self, Client(f'udp:{addr[0]}:{addr[1]}'),
+                                       lambda d, a=addr: sock.sendto(d, a), addr=addr)
+                    self._udp[addr] = conn
+            serial = _serial_of(data)
+            if conn is False:
+                _send_to(sock, bp.encode_packet(serial, bp.E_MAX_CONNECT), addr)
+                continue
+            try:
+                if len(data) > MAX_UDP_DATAGRAM:
+                    raise bp.ProtocolError('datagram too long')
+                packet = decode_request(data)
+            except bp.ProtocolError:
+                self._malformed(conn, serial)
+                continue
+            conn.submit(packet)
+
+    def _reap(self) -> None:
+        """Keep-alives and call timeouts; expire silent arm holders and idle UDP peers."""
+        while self._running:
+            time.sleep(0.01)
+            now = time.monotonic()
+            with self._lock:
+                conns = self._tcp + list(self._udp.values())
+            for conn in conns:
+                conn.tick(now)
+                idle = conn.idle_s
+                if self.controller.holds_arm(conn.client):
+                    if idle > (conn.client.wdt_s or self.holder_timeout_s):
+                        LOG.warning('fake RC8: %s silent for %.3f s while holding the arm: '
+                                    'expired', conn.client.name, idle)
+                        self.expired += 1
+                        self._drop(conn, reset=True, expired=True)
+                elif conn.addr is not None and idle > UDP_LIFETIME_S:
+                    self._drop(conn)
 
     # --- requests ----------------------------------------------------------------------------
     def inject(self, kind: str, after_moves: int = 0, count: int = 1, **kw) -> Fault:
         """Inject a fault into upcoming slvMove calls (see `Fault`); counted from now."""
         if kind not in FAULT_KINDS:
             raise ValueError(f'fault kind {kind!r} not one of {FAULT_KINDS}')
-        fault = Fault(kind, self.moves + after_moves, count, **kw)
         with self._lock:
+            fault = Fault(kind, self._moves + after_moves, count, **kw)
             self._faults.append(fault)
         return fault
 
-    def execute(self, conn: _Connection, packet: bp.Packet) -> _Reply:
-        """Run one request (called from the connection's worker)."""
-        args = [bp.from_variant(a) for a in packet.args]
-        try:
-            return self._dispatch(conn, packet, args)
-        except bp.BcapError as exc:
-            return _Reply(exc.hresult)
-        except (IndexError, TypeError, ValueError, AttributeError, KeyError) as exc:
-            LOG.debug('bad arguments to %s: %s', packet.code, exc)
-            return _Reply(bp.E_INVALIDARG)
-        except Exception:  # a bug here must not kill the connection's thread
-            LOG.exception('fake_rc8 failed on function %s', packet.code)
-            return _Reply(bp.E_UNEXPECTED)
-
-    def _dispatch(self, conn, packet, args) -> _Reply:
-        func = packet.code
-        if func == FuncId.SERVICE_START:
-            option = args[0] if args else ''
-            wdt_ms = _option(option, 'WDT', 0.0)
-            conn.wdt_s = max(wdt_ms, 80.0) / 1000.0 if wdt_ms else 0.0  # 80 ms at least
-            conn.invoke_timeout_s = _option(option, 'InvokeTimeout', 180000.0) / 1000.0
-            return _Reply()
-        if func == FuncId.SERVICE_STOP:
-            with self._lock:
-                self._handles = {h: v for h, v in self._handles.items() if v[1] is not conn}
-            return _Reply()
-        if func == FuncId.CONTROLLER_CONNECT:
-            return _Reply(value=self._new_handle('controller', conn, 'RC8'))
-        if func == FuncId.CONTROLLER_GET_ROBOT:
-            self._handle(args[0], 'controller')
-            return _Reply(value=self._new_handle('robot', conn, args[1] or 'Arm'))
-        if func == FuncId.CONTROLLER_GET_ROBOT_NAMES:
-            return _Reply(value=Variant(VT.ARRAY | VT.BSTR, ('Arm',)))
-        if func in (FuncId.CONTROLLER_GET_VARIABLE, FuncId.ROBOT_GET_VARIABLE):
-            scope = 'controller' if func == FuncId.CONTROLLER_GET_VARIABLE else 'robot'
-            self._handle(args[0], scope)
-            self._read_variable(scope, args[1])  # unknown names fail here
-            return _Reply(value=self._new_handle('variable', conn, (scope, args[1])))
-        if func in (FuncId.CONTROLLER_DISCONNECT, FuncId.ROBOT_RELEASE, FuncId.VARIABLE_RELEASE):
-            kind = {FuncId.CONTROLLER_DISCONNECT: 'controller', FuncId.ROBOT_RELEASE: 'robot',
-                    FuncId.VARIABLE_RELEASE: 'variable'}[func]
-            self._handle(args[0], kind)
-            with self._lock:
-                del self._handles[args[0]]
-            return _Reply()
-        if func == FuncId.VARIABLE_GET_VALUE:
-            return _Reply(value=self._read_variable(*self._handle(args[0], 'variable')))
-        if func == FuncId.VARIABLE_PUT_VALUE:
-            self._write_variable(*self._handle(args[0], 'variable'), args[1])
-            return _Reply()
-        if func == FuncId.CONTROLLER_EXECUTE:
-            self._handle(args[0], 'controller')
-            return _Reply(value=self._controller_command(args[1], args[2]))
-        if func == FuncId.ROBOT_EXECUTE:
-            self._handle(args[0], 'robot')
-            return self._robot_command(conn, packet, args[1], args[2])
-        raise bp.BcapError(bp.E_NOTIMPL)
-
-    def _new_handle(self, kind: str, conn, payload) -> int:
-        with self._lock:
-            handle = self._next_handle
-            self._next_handle += 1
-            self._handles[handle] = (kind, conn, payload)
-            return handle
-
-    def _handle(self, handle, kind: str):
-        with self._lock:
-            entry = self._handles.get(handle)
-        if entry is None or entry[0] != kind:
-            raise bp.BcapError(bp.E_HANDLE)
-        return entry[2]
-
-    # --- variables ---------------------------------------------------------------------------
-    def _read_variable(self, scope: str, name: str):
-        name = name.upper()
-        with self._lock:
-            if scope == 'robot':
-                values = {
-                    '@CURRENT_POSITION': Variant(VT.ARRAY | VT.R8, tuple(self._pose)),
-                    '@HIGH_CURRENT_POSITION': Variant(VT.ARRAY | VT.R8, tuple(self._pose)),
-                    '@CURRENT_ANGLE': Variant(VT.ARRAY | VT.R8, HOME_ANGLES),
-                    '@HIGH_CURRENT_ANGLE': Variant(VT.ARRAY | VT.R8, HOME_ANGLES),
-                    '@SERVO_ON': Variant(VT.BOOL, self._servo),
-                    '@TYPE_NAME': Variant(VT.BSTR, self.type_name),
-                    '@SPEED': Variant(VT.R4, 100.0), '@ACCEL': Variant(VT.R4, 100.0),
-                    '@DECEL': Variant(VT.R4, 100.0), '@EXTSPEED': Variant(VT.R4, self._ext_speed),
-                }
-            else:
-                values = {
-                    '@ERROR_CODE': Variant(VT.I4, _i4(self._error)),
-                    '@EMERGENCY_STOP': Variant(VT.BOOL, False),
-                    '@MODE': Variant(VT.I4, 3), '@LOCK': Variant(VT.BOOL, False),
-                }
-        if name not in values:
-            raise bp.BcapError(bp.E_INVALIDARG)
-        return values[name]
-
-    def _write_variable(self, scope: str, name: str, value) -> None:
-        name = name.upper()
-        with self._lock:
-            if scope == 'robot' and name == '@SERVO_ON':
-                if value and self._error:
-                    raise bp.BcapError(self._error)
-                self._servo = bool(value)
-            elif scope == 'robot' and name == '@EXTSPEED':
-                self._ext_speed = float(value)
-            elif scope == 'controller' and name == '@ERROR_CODE':
-                if value == 0:
-                    self._clear_error()
-            else:
-                raise bp.BcapError(bp.E_ACCESSDENIED)
-
-    # --- commands ----------------------------------------------------------------------------
-    def _set_error(self, code: int) -> None:
-        """Enter an error state (lock held): the robot stops where it is."""
-        self._error = code
-        self._pose_arrived.notify_all()
-        self._error_text = ERROR_TEXT.get(code, f'Controller error {bp.hresult_name(code)}.')
-        self._moving = False
-        LOG.info('fake_rc8 error 0x%08X: %s', code, self._error_text)
-
-    def _clear_error(self) -> None:
-        self._error, self._error_text = 0, ''
-
-    def _controller_command(self, command: str, param):
-        if command == 'ClearError':
-            with self._lock:
-                self._clear_error()
+    def _fault(self, packet: bp.Packet) -> Fault | None:
+        """Return the fault for this request if it is a slvMove a fault applies to."""
+        if packet.code != FuncId.ROBOT_EXECUTE or len(packet.args) < 2:
             return None
-        if command == 'GetCurErrorInfo':
-            with self._lock:
-                return Variant(VT.ARRAY | VT.VARIANT,
-                               (Variant(VT.I4, _i4(self._error)),
-                                Variant(VT.BSTR, self._error_text)))
-        raise bp.BcapError(bp.E_NOTIMPL)
-
-    def _robot_command(self, conn, packet, command: str, param) -> _Reply:
+        command = packet.args[1]
+        if command.vt != VT.BSTR or command.value != 'slvMove':
+            return None
         with self._lock:
-            if command == 'slvMove':
-                return self._slv_move(conn, packet, param)
-            if command == 'slvGetMode':
-                return _Reply(value=self._mode)
-            if command == 'slvChangeMode':
-                return self._change_mode(conn, int(param))
-            if self._mode:
-                raise bp.BcapError(bp.E_SLAVE_MODE_FORBIDDEN)
-            if command == 'TakeArm':
-                if self._arm_owner not in (None, conn):
-                    raise bp.BcapError(bp.E_ACCESSDENIED)
-                self._arm_owner = conn
-            elif command == 'GiveArm':
-                if self._arm_owner is conn:
-                    self._arm_owner = None
-            elif command == 'Motor':
-                on = param[0] if isinstance(param, list) else param
-                self._write_variable('robot', '@SERVO_ON', bool(on))
-            elif command == 'ExtSpeed':
-                self._ext_speed = float(param[0] if isinstance(param, list) else param)
-            elif command == 'slvSendFormat':
-                if int(param) != 0:
-                    raise bp.BcapError(bp.E_NOTIMPL)  # the fake takes poses without I/O
-            elif command == 'slvRecvFormat':
-                fmt, unit = (param + [0])[:2] if isinstance(param, list) else (param, 0)
-                if int(fmt) & ~_RECV_TIMESTAMP != _POSE_TYPE_P:
-                    raise bp.BcapError(bp.E_NOTIMPL)  # the fake answers P poses only
-                self._recv_format, self._timestamp_us = int(fmt), bool(unit)
-            else:
-                raise bp.BcapError(bp.E_NOTIMPL)
-            return _Reply()
+            self._moves += 1
+            return next((f for f in self._faults if f.hits(self._moves)), None)
 
-    def _change_mode(self, conn, mode: int) -> _Reply:
-        self._pose_arrived.notify_all()  # an owner in lockstep re-checks the mode
-        if self._arm_owner not in (None, conn):
-            raise bp.BcapError(bp.E_ACCESSDENIED)  # another client holds the arm
-        if mode == 0:
-            self._mode, self._moving, self._buffer, self._latest = 0, False, [], None
-            return _Reply()
-        if mode & 0xFF not in (1, 2, 3) or mode & ~0xFF not in (BUFFERED, ASYNC, SYNC):
-            raise bp.BcapError(bp.E_INVALIDARG)
-        if mode & 0xFF != _POSE_TYPE_P:
-            raise bp.BcapError(bp.E_NOTIMPL)  # no kinematics for J and T poses
-        if self._arm_owner is not conn or not self._servo:
-            raise bp.BcapError(bp.E_ACCESSDENIED)
-        if self._error:
-            raise bp.BcapError(self._error)
-        self._mode, self._moving, self._buffer, self._latest = mode, False, [], None
-        return _Reply()
-
-    def _slv_move(self, conn, packet, pose) -> _Reply:
-        """Run slvMove (lock held): checks, faults, then the mode's timing."""
-        if not self._mode:
-            raise bp.BcapError(bp.E_NOT_SLAVE_MODE)
-        if self._arm_owner is not conn:
-            raise bp.BcapError(bp.E_ACCESSDENIED)
-        if self._error:
-            raise bp.BcapError(self._error)
-        if not isinstance(pose, list) or len(pose) != P_POSE_SIZE:
-            raise bp.BcapError(bp.E_INVALIDARG)
-        self.moves += 1
-        fault = next((f for f in self._faults if f.hits(self.moves)), None)
-        extra = {}
+    def execute(self, conn: _Connection, packet: bp.Packet) -> None:
+        """Run one request through its handler and answer it (now or later)."""
+        fault = self._fault(packet)
+        shape = {}
         if fault is not None:
             if fault.kind == 'kill':
-                return _Reply(kill=True)
+                self.kill()
+                return
             if fault.kind == 'error':
-                self._set_error(fault.hresult)
-                return _Reply(fault.hresult)
+                self.controller.raise_error(fault.hresult)
+                conn.finish(fault.hresult)
+                return
             if fault.kind == 'buf_full':
-                self._hold_cycles += 1  # the controller still holds a pose for this cycle
-                return _Reply(bp.E_BUF_FULL)
-            extra = {'garbage': {'prefix': fault.garbage},
-                     'garbage_only': {'replace': fault.garbage},
-                     'slow': {'delay_s': fault.delay_s}}[fault.kind]
-        pose = np.asarray(pose, float)
-        timing = self._mode & ~0xFF
-        if timing == SYNC:
-            if self._sync_waiter is not None:
-                raise bp.BcapError(bp.E_BUF_FULL)
-            self._sync_waiter = _Pending(pose, conn, packet, _Reply(**extra))
-            self._pose_arrived.notify_all()
-            return _Reply(deferred=True)
-        if timing == ASYNC:
-            self._latest = pose
-        elif len(self._buffer) >= BUFFER_SIZE:
-            return _Reply(bp.E_BUF_FULL)
-        else:
-            self._buffer.append(pose)
-        return _Reply(value=self._state_value(), **extra)
+                self.controller.hold_cycle()
+                conn.finish(bp.E_BUF_FULL)
+                return
+            shape = {'garbage': {'prefix': fault.garbage},
+                     'garbage_only': {'replace': fault.garbage}}.get(fault.kind, {})
+        if packet.code == BAD_CONTENTS:
+            self.malformed += 1
+            conn.finish(bp.E_INVALIDPACKET)
+            return
+        handler = HANDLERS.get(packet.code)
+        try:
+            if handler is None:
+                raise bp.BcapError(bp.E_NOTIMPL, f'function {packet.code}')
+            value = handler(self.controller, conn.client, list(packet.args))
+        except bp.BcapError as exc:
+            conn.finish(exc.hresult)
+            return
+        except IndexError:  # too few arguments
+            conn.finish(bp.E_INVALIDARG)
+            return
+        except Exception:  # a bug here must never kill the connection
+            LOG.exception('fake RC8 failed on function %s', packet.code)
+            conn.finish(bp.E_UNEXPECTED)
+            return
 
-    def _state_value(self) -> Variant:
-        """Build the slvMove reply in the receive format: P pose, timestamp if asked."""
-        pose = Variant(VT.ARRAY | VT.R8, tuple(self._pose))
-        if not self._recv_format & _RECV_TIMESTAMP:
-            return pose
-        t = self._tick * self.cycle_s * (1e6 if self._timestamp_us else 1e3)
-        return Variant(VT.ARRAY | VT.VARIANT, (Variant(VT.I4, _i4(int(round(t)))), pose))
+        def answer(hresult, value):
+            if fault is not None and fault.kind == 'slow':
+                threading.Timer(fault.delay_s, conn.finish, (hresult, value)).start()
+            else:
+                conn.finish(hresult, value, **shape)
+        if isinstance(value, Deferred):
+            value.then(answer)
+        elif isinstance(value, Success):
+            answer(value.hresult, value.value)
+        else:
+            answer(bp.S_OK, value)
 
     # --- the control cycle -------------------------------------------------------------------
     def _run_cycles(self) -> None:
@@ -639,103 +507,137 @@ class FakeRc8:
             self.run_cycle(self._pacer.wait() - self._t0)
 
     def run_cycle(self, t_s: float) -> None:
-        """Run one control cycle at controller time `t_s` [s].
+        """Run one control cycle at controller time `t_s` [s] (see `Rc8Controller.run_cycle`).
 
         The cycle thread calls it every `cycle_s` of wall time; with `self_paced=False` the
         owner (the digital twin, on its simulation clock) calls it instead.
         """
-        applied = None
-        with self._lock:
-            # The controller's clock counts real cycles, also those a late loop lost.
-            self._tick = max(self._tick + 1, int(round(t_s / self.cycle_s)))
-            waiter, self._sync_waiter = self._sync_waiter, None
-            if self._mode and not self._error:
-                applied = self._cycle(waiter.pose if waiter else None, t_s)
-            if waiter is not None:
-                idle = bp.S_OK if self._mode else bp.E_NOT_SLAVE_MODE
-                waiter.reply.hresult = self._error or idle
-                waiter.reply.value = self._state_value()
-        if waiter is not None:
-            waiter.conn.finish(waiter.packet, waiter.reply)
-        if applied is not None and self.on_pose is not None:
-            self.on_pose(t_s, applied)
+        self.controller.run_cycle(t_s)
 
     def wait_for_sync_pose(self, timeout_s: float) -> bool:
-        """Wait up to `timeout_s` [s, wall] for the client's next pose in synchronous mode.
-
-        For an owner that runs the cycles on simulated time (`self_paced=False`): it calls this
-        before `run_cycle` so that the simulated controller cycles in lockstep with the client
-        and a client held up by the host's load does not starve the stream. Returns at once
-        outside synchronous slave mode or with an error; False when the pose did not come.
-        """
-        with self._pose_arrived:
-            return self._pose_arrived.wait_for(
-                lambda: (self._sync_waiter is not None or self._error
-                         or (self._mode & ~0xFF) != SYNC), timeout_s)
-
-    def _cycle(self, sync_pose, t: float):
-        """One control cycle in slave mode (lock held); returns the position taken [m] or None."""
-        timing = self._mode & ~0xFF
-        if timing == SYNC:
-            pose = sync_pose
-        elif timing == ASYNC:
-            pose, self._latest = self._latest, None
-        else:
-            pose = self._buffer.pop(0) if self._buffer else None
-        if pose is None:
-            if self._hold_cycles:
-                self._hold_cycles -= 1
-            elif self._moving:
-                self.missed_cycles += 1
-                self._empty_run += 1
-                if self._empty_run > self._max_empty:
-                    self._set_error(bp.E_BUF_EMPTY)
-            return None
-        self._empty_run = 0
-        step = float(np.linalg.norm(pose[:3] - self._pose[:3]))
-        if np.any(pose[:3] < self._ws_min) or np.any(pose[:3] > self._ws_max):
-            self._set_error(E_WORKSPACE)
-            return None
-        if step > self._max_step_mm:
-            self._set_error(E_SPEED_LIMIT)
-            return None
-        self._pose = pose
-        self._moving = step > 1e-6
-        self._log_t.append(t)
-        self._log_pose.append(pose)
-        return position_m(pose)
+        """Wait up to `timeout_s` [s, wall] for the next synchronous pose (lockstep owners)."""
+        return self.controller.wait_for_sync_pose(timeout_s)
 
     # --- what tests and the twin read --------------------------------------------------------
-    def commanded_endpoint(self) -> np.ndarray:
+    def commanded_endpoint(self):
         """Latest commanded endpoint position [m, base_link] (thread-safe)."""
-        with self._lock:
-            return position_m(self._pose)
+        return self.controller.commanded_endpoint()
 
-    def pose_log(self) -> tuple[np.ndarray, np.ndarray]:
+    def pose_log(self):
         """Every pose the robot took: times [s since start] (K,) and P poses (K, 7)."""
-        with self._lock:
-            poses = np.array(self._log_pose).reshape(-1, P_POSE_SIZE)
-            return np.array(self._log_t), poses
+        return self.controller.pose_log()
+
+    @property
+    def on_pose(self):
+        """Return the callback called with (t_s, position_m) on every position the robot takes."""
+        return self.controller.on_pose
+
+    @on_pose.setter
+    def on_pose(self, callback) -> None:
+        self.controller.on_pose = callback
 
     @property
     def error_code(self) -> int:
         """The controller's current error (0: none)."""
-        return self._error
+        return self.controller.error_code
 
     @property
     def slave_mode(self) -> int:
         """The slave mode word (0: not in slave mode)."""
-        return self._mode
+        return self.controller.slave_mode
 
     @property
     def arm_taken(self) -> bool:
         """True while a client holds the arm."""
-        return self._arm_owner is not None
+        return self.controller.arm_taken
+
+    @property
+    def moves(self) -> int:
+        """SlvMove requests received."""
+        return self._moves
+
+    @property
+    def missed_cycles(self) -> int:
+        """Control cycles that found no pose while the robot was moving."""
+        return self.controller.missed_cycles
 
     @property
     def late_cycles(self) -> int:
         """Control cycles the fake itself ran too late for (its pacer skipped them)."""
         return self._pacer.missed
+
+    @property
+    def clients(self) -> int:
+        """Clients connected (TCP) or known (UDP)."""
+        with self._lock:
+            return len(self._tcp) + len(self._udp)
+
+
+# --- framing --------------------------------------------------------------------------------
+
+def _serial_of(data: bytes) -> int:
+    """Return the serial of a header, or 0 when there is none to read."""
+    return struct.unpack_from('<H', data, 5)[0] if len(data) >= 7 and data[0] == bp.SOH else 0
+
+
+def _send_to(sock, data, addr) -> None:
+    try:
+        sock.sendto(data, addr)
+    except OSError:
+        pass
+
+
+def decode_request(data: bytes) -> bp.Packet:
+    """Decode one request; ProtocolError when its frame or contents are bad."""
+    return bp.decode_packet(data)
+
+
+class RequestReader:
+    """Frames requests from a TCP byte stream, with bounded memory and no resynchronising.
+
+    `feed` returns the complete packets and, on the first bad frame, the serial to answer
+    E_INVALIDPACKET with (then the connection closes); a good frame with bad contents is
+    answered E_INVALIDPACKET through `bad_contents` and framing goes on.
+    """
+
+    def __init__(self, max_request: int):
+        self.max_request = max_request
+        self._buf = bytearray()
+        self.bad_contents = []
+
+    @property
+    def pending(self) -> bool:
+        """True while a started packet is incomplete."""
+        return bool(self._buf)
+
+    def incomplete(self) -> int:
+        """Return the serial of the incomplete packet (for its E_INVALIDPACKET)."""
+        return _serial_of(bytes(self._buf))
+
+    def feed(self, data: bytes) -> tuple[list, int | None]:
+        """Add bytes; -> (packets, serial of a bad frame or None)."""
+        self._buf += data
+        packets = []
+        while self._buf:
+            if self._buf[0] != bp.SOH:
+                return packets, 0
+            if len(self._buf) < 5:
+                break
+            (length,) = struct.unpack_from('<I', self._buf, 1)
+            if not bp.MIN_PACKET <= length <= self.max_request:
+                return packets, _serial_of(bytes(self._buf))
+            if len(self._buf) < length:
+                break
+            frame = bytes(self._buf[:length])
+            del self._buf[:length]
+            if frame[-1] != bp.EOT:
+                return packets, _serial_of(frame)
+            try:
+                packets.append(decode_request(frame))
+            except bp.ProtocolError:
+                packets.append(bp.Packet(_serial_of(frame), BAD_CONTENTS))
+        return packets, None
+
 
 
 def main(args=None) -> int:
@@ -755,7 +657,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--pacing', choices=sorted(PACERS), default='deadline',
                         help='control-cycle pacing (sleep: the naive baseline)')
     parser.add_argument('--max-empty-cycles', type=int, default=0,
-                        help='empty cycles tolerated while moving before E_BUF_EMPTY')
+                        help='empty cycles tolerated while moving before E_BUF_EMPTY '
+                             '(0: strict, the default)')
     parser.add_argument('--realtime', action='store_true',
                         help='run SCHED_FIFO, like a controller (needs the privilege)')
 

@@ -10,6 +10,7 @@ import pytest
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bcap_client import BcapClient, ReplyTimeoutError, parse_connection
 from obb_fabric_driver.fake_rc8 import E_SPEED_LIMIT, E_WORKSPACE, FakeRc8
+from obb_fabric_driver.rc8_controller import E_MOTOR_OFF
 
 
 @pytest.fixture()
@@ -56,8 +57,8 @@ def test_variables_and_release_of_every_handle(fake, protocol):
             client.robot_get_variable(robot, '@NO_SUCH_VARIABLE')
         with pytest.raises(bp.HandleError):
             client.variable_get_value(held + 100)
-        assert len(fake._handles) == 3
-    assert fake._handles == {}
+        assert fake.controller.handle_count() == 3
+    assert fake.controller.handle_count() == 0
 
 
 def test_slave_mode_commands_need_their_preconditions(fake):
@@ -66,8 +67,9 @@ def test_slave_mode_commands_need_their_preconditions(fake):
         with pytest.raises(bp.NotSlaveModeError):
             client.robot_execute(robot, 'slvMove', [350.0, 450, -1000, 180, 0, 180, 5])
         client.robot_execute(robot, 'TakeArm', [0, 1])
-        with pytest.raises(bp.AccessDeniedError):  # servo off
+        with pytest.raises(bp.BcapError) as raised:  # servo off
             client.robot_execute(robot, 'slvChangeMode', 0x201)
+        assert raised.value.hresult == E_MOTOR_OFF
         with pytest.raises(bp.InvalidArgError):
             client.robot_execute(robot, 'slvChangeMode', 0x301)
         client.write_variable(robot, '@SERVO_ON', True)

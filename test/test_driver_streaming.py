@@ -61,7 +61,7 @@ def test_streamed_poses_are_the_plan(fake, protocol):
     np.testing.assert_allclose(np.array(result.received)[:, :3], poses[:, :3])
     assert np.median(np.diff(times)) == pytest.approx(0.008, abs=1e-6)
     assert not fake.arm_taken and fake.slave_mode == 0 and fake.error_code == 0
-    assert fake._handles == {}
+    assert fake.controller.handle_count() == 0
 
 
 def test_a_trajectory_outside_the_workspace_is_rejected_before_the_first_pose(fake):
@@ -204,7 +204,7 @@ def test_a_lockstep_owner_never_starves_a_strict_controller():
 
 
 def test_controller_timestamps_are_unwrapped_across_the_i4_wrap(fake):
-    fake._tick = 2**31 // 8000 - 20  # 20 cycles before the signed microsecond stamp wraps
+    fake.controller._tick = 2**31 // 8000 - 20  # 20 cycles before the I4 microsecond stamp wraps
     result = stream(fake, duration=0.5)
     assert result.success, result.reason
     steps = np.round(np.diff(result.controller_times) / 0.008)
