@@ -53,21 +53,29 @@ def cloud_dtype(msg: PointCloud2) -> np.dtype:
                      'itemsize': msg.point_step})
 
 
+def _buffer(msg: PointCloud2):
+    return memoryview(msg.data) if not isinstance(msg.data, bytes) else msg.data
+
+
 def structured_view(msg: PointCloud2) -> np.ndarray:
-    """View the cloud's data as a structured array of shape (height, width), zero-copy."""
+    """View the cloud's data as a structured array of shape (height, width), zero-copy.
+
+    Rows may be padded (row_step > width * point_step, as some drivers align them): the view
+    then strides over the padding.
+    """
     dtype = cloud_dtype(msg)
     if msg.point_step == 0:
         raise MalformedCloudError('point_step is 0')
-    if msg.row_step != msg.width * msg.point_step:
+    if msg.row_step < msg.width * msg.point_step:
         raise MalformedCloudError(
-            f'row_step {msg.row_step} != width {msg.width} * point_step {msg.point_step}')
+            f'row_step {msg.row_step} < width {msg.width} * point_step {msg.point_step}')
     expected = msg.height * msg.row_step
     if len(msg.data) != expected:
         raise MalformedCloudError(
-            f'data length {len(msg.data)} != height {msg.height} * width {msg.width} * '
-            f'point_step {msg.point_step} = {expected}')
-    buffer = memoryview(msg.data) if not isinstance(msg.data, bytes) else msg.data
-    return np.frombuffer(buffer, dtype=dtype).reshape(msg.height, msg.width)
+            f'data length {len(msg.data)} != height {msg.height} * row_step {msg.row_step} '
+            f'= {expected}')
+    return np.ndarray(shape=(msg.height, msg.width), dtype=dtype, buffer=_buffer(msg),
+                      strides=(msg.row_step, msg.point_step))
 
 
 def read_points(msg: PointCloud2, fields=('x', 'y', 'z'), organized: bool = False,
@@ -91,7 +99,7 @@ def read_points(msg: PointCloud2, fields=('x', 'y', 'z'), organized: bool = Fals
     if dtypes == {np.dtype('<f4')} and contiguous:
         # The fields sit side by side as float32: a strided view of the buffer, no copy.
         points = np.ndarray(shape=(msg.height, msg.width, len(fields)), dtype=np.float32,
-                            buffer=view, offset=offsets[0],
+                            buffer=_buffer(msg), offset=offsets[0],
                             strides=(msg.row_step, msg.point_step, 4))
     else:
         points = np.stack([view[name].astype(np.float32) for name in fields], axis=-1)

@@ -97,7 +97,7 @@ def _short_data(msg):
 
 
 def _bad_row_step(msg):
-    msg.row_step += 4
+    msg.row_step -= 4   # shorter than a row of points (a longer one is padding, accepted)
 
 
 @pytest.mark.parametrize('damage,needle', [
@@ -109,6 +109,19 @@ def test_malformed_cloud_errors_name_the_problem(damage, needle):
     damage(msg)
     with pytest.raises(MalformedCloudError, match=needle):
         read_points(msg)
+
+
+def test_padded_rows_are_read_over_their_padding():
+    points = _points((4, 5))
+    msg = make_cloud(points, 'camera', STAMP)
+    pad = 20   # bytes after each row, as a driver that aligns rows writes them
+    rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(4, msg.row_step)
+    padded = np.concatenate([rows, np.full((4, pad), 0xFF, np.uint8)], axis=1)
+    msg.row_step += pad
+    msg.data = padded.tobytes()
+    np.testing.assert_array_equal(read_points(msg, organized=True), points)
+    np.testing.assert_array_equal(read_points(msg, fields=('z', 'x')),
+                                  points.reshape(-1, 3)[:, [2, 0]])
 
 
 def test_make_cloud_rejects_wrong_shape():
