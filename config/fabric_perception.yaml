@@ -11,6 +11,8 @@ fabric_perception:
     camera_frame: 'camera'
     # shortest interval between two warnings of the same kind [s]
     warn_period: 5.0
+    # largest cloud processed; a larger one is dropped with a log line [bytes] (32 MiB)
+    max_cloud_bytes: 33554432
     # --- node
     # how long endpoint states are kept to match clouds [s]
     endpoint_horizon: 2.0

@@ -11,6 +11,8 @@ obstacle_detector:
     camera_frame: 'camera'
     # shortest interval between two warnings of the same kind [s]
     warn_period: 5.0
+    # largest cloud processed; a larger one is dropped with a log line [bytes] (32 MiB)
+    max_cloud_bytes: 33554432
     # --- node
     # frames whose detections are combined (median) into one result
     frames_to_average: 5

@@ -49,8 +49,18 @@ def cloud_dtype(msg: PointCloud2) -> np.dtype:
         offsets.append(field.offset)
     if len(set(names)) != len(names):
         raise MalformedCloudError(f'duplicate field names in {names}')
-    return np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
-                     'itemsize': msg.point_step})
+    # Fields that share bytes (x declared float64 over two float32) would read garbage.
+    spans = sorted((offset, offset + dtype.itemsize, name)
+                   for name, dtype, offset in zip(names, formats, offsets, strict=True))
+    for (_, end, name), (start, _, following) in zip(spans, spans[1:], strict=False):
+        if start < end:
+            raise MalformedCloudError(f'fields {name!r} and {following!r} overlap (bytes '
+                                      f'{start}..{end - 1} belong to both)')
+    try:
+        return np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                         'itemsize': msg.point_step})
+    except (ValueError, TypeError) as error:   # e.g. an empty field name
+        raise MalformedCloudError(f'fields {names} do not form a point: {error}') from None
 
 
 def _buffer(msg: PointCloud2):

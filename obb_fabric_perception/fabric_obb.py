@@ -317,7 +317,7 @@ def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
     # NaN pixels fail every comparison, so the crop drops them without a separate pass.
     cropped = planar[:, _crop_mask(planar, camera_pose, crop_lower, crop_upper)]
     if cropped.shape[1] == 0:
-        reason = 'all points NaN' if not np.isfinite(planar).any() else \
+        reason = _no_finite_reason(planar.T) if not np.isfinite(planar).any() else \
             'no points in the crop region'
         return FabricObbResult(None, reason=reason)
     voxels = voxel_grid_planar(cropped, params.voxel_size)
@@ -329,6 +329,14 @@ def fabric_obb(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
     fabric = voxels_base[candidates][keep]
     fabric = fabric[attached_mask(fabric, endpoint, params)]
     return _finish(fabric, params, camera_pose, pinhole)
+
+
+def _no_finite_reason(points: np.ndarray) -> str:
+    """Say why a cloud (..., 3) has no finite point: all NaN (no return), or how many are inf."""
+    infinite = int(np.isinf(points).any(axis=-1).sum())
+    if not infinite:
+        return 'all points NaN'
+    return f'no finite point: {infinite} infinite, the others NaN'
 
 
 def fabric_obb_naive(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
@@ -346,7 +354,7 @@ def fabric_obb_naive(cloud: np.ndarray, camera_pose: np.ndarray, endpoint,
     raw = cloud.reshape(-1, 3)
     raw = raw[np.isfinite(raw).all(axis=1)]
     if len(raw) == 0:
-        return FabricObbResult(None, reason='all points NaN')
+        return FabricObbResult(None, reason=_no_finite_reason(cloud))
     voxels = voxel_grid_open3d(raw, params.voxel_size)
     voxels = radius_outlier_open3d(voxels, params.outlier_radius, params.outlier_min_neighbors)
     voxels = transform_points(camera_pose, voxels)

@@ -14,6 +14,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from obb_fabric.guard import BadMessage, InputLog, check_box, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_to_msg
 from obb_fabric.pointcloud import make_cloud
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
@@ -62,6 +63,8 @@ class FabricPerceptionNode(Node):
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
         self.obstacles = None
+        self.input_log = InputLog(self.get_logger(), self.cfg.warn_period)
+        self.last_cloud_stamp = None
         self.tf = TfListener(self)
         # Clouds waiting for the endpoint state of their capture time: (msg, arrival time).
         self.pending = deque(maxlen=self.cfg.max_waiting_clouds)
@@ -73,12 +76,17 @@ class FabricPerceptionNode(Node):
         # loaded machine outlasts depth 10, and a lost state widens the interpolation gap.
         endpoint_qos = QoSProfile(depth=ENDPOINT_QUEUE, reliability=RELIABLE_QOS.reliability,
                                   durability=RELIABLE_QOS.durability)
-        self.create_subscription(EndpointState, 'robot/endpoint', self.on_endpoint, endpoint_qos)
-        self.create_subscription(PointCloud2, 'camera/points', self.on_cloud, SENSOR_QOS)
+        self.create_subscription(EndpointState, 'robot/endpoint',
+                                 guarded(self, 'robot/endpoint', self.on_endpoint), endpoint_qos)
+        self.create_subscription(PointCloud2, 'camera/points',
+                                 guarded(self, 'camera/points', self.on_cloud), SENSOR_QOS,
+                                 event_callbacks=cloud_loss_events(self))
         if self.cfg.use_obstacles:
-            self.create_subscription(ObstacleArray, 'obstacles', self.on_obstacles, LATCHED_QOS)
+            self.create_subscription(ObstacleArray, 'obstacles',
+                                     guarded(self, 'obstacles', self.on_obstacles), LATCHED_QOS)
         if self.cfg.endpoint_wait > 0.0:
-            self.create_timer(0.5 * self.cfg.endpoint_wait, self.on_wait_timer)
+            self.create_timer(0.5 * self.cfg.endpoint_wait,
+                              guarded(self, 'endpoint_wait timer', self.on_wait_timer))
 
     def warn(self, text: str) -> None:
         """Log a warning, at most once per warn_period for the same call site."""
@@ -90,9 +98,10 @@ class FabricPerceptionNode(Node):
 
     def on_endpoint(self, msg) -> None:
         """Buffer one endpoint state; run the waiting clouds whose time it reaches."""
-        p, v = msg.position, msg.velocity
-        stamp = stamp_seconds(msg.header.stamp)
-        self.endpoints.add(stamp, (p.x, p.y, p.z), (v.x, v.y, v.z))
+        position = finite_vector(msg.position, 'position')
+        velocity = finite_vector(msg.velocity, 'velocity')
+        stamp = stamp_of(msg.header)
+        self.endpoints.add(stamp, position, velocity)
         while self.pending and stamp >= stamp_seconds(self.pending[0][0].header.stamp):
             self.process(self.pending.popleft()[0])
 
@@ -103,16 +112,31 @@ class FabricPerceptionNode(Node):
             self.process(self.pending.popleft()[0])
 
     def on_obstacles(self, msg) -> None:
-        """Keep the latest obstacle boxes [m, base_link]."""
-        self.obstacles = [((o.min_corner.x, o.min_corner.y, o.min_corner.z),
-                           (o.max_corner.x, o.max_corner.y, o.max_corner.z))
-                          for o in msg.obstacles]
+        """Keep the latest obstacle boxes [m, base_link]; a malformed array keeps the last."""
+        boxes = []
+        for i, o in enumerate(msg.obstacles):
+            lower = finite_vector(o.min_corner, f'obstacles[{i}].min_corner')
+            upper = finite_vector(o.max_corner, f'obstacles[{i}].max_corner')
+            check_box(lower, upper, f'obstacles[{i}]')
+            boxes.append((lower, upper))
+        self.obstacles = boxes
 
     def on_cloud(self, msg) -> None:
         """Process a cloud now, or hold it until the endpoint state of its time arrives."""
+        stamp = stamp_of(msg.header)
+        size = len(msg.data)
+        if size > self.cfg.max_cloud_bytes:
+            raise BadMessage(f'cloud of {size / 2**20:.1f} MiB ({msg.width} x {msg.height}) is '
+                             f'larger than max_cloud_bytes {self.cfg.max_cloud_bytes / 2**20:.1f}'
+                             ' MiB; dropped')
+        if self.last_cloud_stamp is not None and stamp < self.last_cloud_stamp:
+            self.input_log.report('camera/points stamps', (
+                f'camera/points: capture stamp {stamp:.3f} s is {self.last_cloud_stamp - stamp:.3f}'
+                " s before the previous cloud's (a looped replay or a clock jump?); boxes will "
+                'go back in time'))
+        self.last_cloud_stamp = stamp
         newest = self.endpoints.newest()
-        if self.cfg.endpoint_wait > 0.0 and newest is not None and \
-                newest < stamp_seconds(msg.header.stamp):
+        if self.cfg.endpoint_wait > 0.0 and newest is not None and newest < stamp:
             if len(self.pending) == self.pending.maxlen:
                 self.process(self.pending.popleft()[0])
             self.pending.append((msg, self._now()))
@@ -147,6 +171,22 @@ class FabricPerceptionNode(Node):
         if self.cfg.publish_points:
             self.points_pub.publish(make_cloud(result.points.astype(np.float32), BASE_FRAME,
                                                msg.header.stamp))
+
+
+def cloud_loss_events(node):
+    """Return event callbacks that log clouds DDS lost before they reached `node`.
+
+    A cloud too large for the transport, or one overwritten while the node was busy, never
+    reaches the callback; Fast DDS reports the gap it leaves, and it is logged here.
+    """
+    from rclpy.event_handler import SubscriptionEventCallbacks
+
+    def on_lost(info):
+        node.input_log.report('camera/points lost', (
+            f'camera/points: {info.total_count_change} cloud(s) lost in transport '
+            f'({info.total_count} so far): a cloud larger than the transport delivers, or '
+            'clouds faster than this node takes them'))
+    return SubscriptionEventCallbacks(message_lost=on_lost)
 
 
 def main(args=None):

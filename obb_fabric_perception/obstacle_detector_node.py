@@ -14,6 +14,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from obb_fabric.guard import BadMessage, InputLog, guarded, stamp_of
 from obb_fabric.qos import LATCHED_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric.tf_io import TfListener
@@ -69,7 +70,9 @@ class ObstacleDetectorNode(Node):
         from obb_fabric_msgs.msg import ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.pub = self.create_publisher(ObstacleArray, 'obstacles', LATCHED_QOS)
-        self.create_subscription(PointCloud2, 'camera/points', self.on_cloud, SENSOR_QOS)
+        self.input_log = InputLog(self.get_logger(), self.cfg.warn_period)
+        self.create_subscription(PointCloud2, 'camera/points',
+                                 guarded(self, 'camera/points', self.on_cloud), SENSOR_QOS)
         self.add_on_set_parameters_callback(self.on_parameters)
 
     def on_parameters(self, parameters) -> SetParametersResult:
@@ -84,6 +87,10 @@ class ObstacleDetectorNode(Node):
         """Detect in one more frame; publish the median after `frames_to_average`."""
         if self.done:
             return
+        stamp_of(msg.header)
+        if len(msg.data) > self.cfg.max_cloud_bytes:
+            raise BadMessage(f'cloud of {len(msg.data) / 2**20:.1f} MiB is larger than '
+                             f'max_cloud_bytes {self.cfg.max_cloud_bytes / 2**20:.1f} MiB; dropped')
         if not self.frames:
             # A fresh detection takes the parameters as they are now (set with redetect).
             names = [f.name for f in dataclasses.fields(ObstacleParams)]

@@ -23,6 +23,8 @@ CAMERA_SPECS = {
     'camera_quaternion': (list(map(float, CAMERA_QUATERNION)),
                           'camera optical frame orientation in base_link, quaternion (x, y, z, w)'),
     'warn_period': (5.0, 'shortest interval between two warnings of the same kind [s]'),
+    'max_cloud_bytes': (32 * 2**20, 'largest cloud processed (1120 x 800 x 32 B is 27 MiB); a '
+                        'larger one is dropped with a log line [bytes]'),
 }
 
 FABRIC_DESCRIPTIONS = {

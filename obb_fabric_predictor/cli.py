@@ -24,6 +24,32 @@ def shipped_checkpoint() -> pathlib.Path:
     return models_dir() / SHIPPED_CHECKPOINT
 
 
+def _load_dataset(path):
+    """Return the FabricDataset at `path`, or raise CliError saying why it is not one."""
+    from obb_fabric.cli import CliError
+    from obb_fabric_predictor.dataset import FabricDataset
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise CliError(f'--data {path}: no such file')
+    try:
+        return FabricDataset.load(path)
+    except Exception as error:  # noqa: BLE001 (numpy raises many types for a foreign file)
+        first = str(error).split('.')[0] or type(error).__name__
+        raise CliError(f'--data {path}: not a dataset written by `obb-fabric dataset build` '
+                       f'({first})') from error
+
+
+def _load_predictor(spec: str, device: str, precision: str):
+    """Return the predictor `spec` names, or raise CliError saying why it cannot load."""
+    from obb_fabric.cli import CliError
+    from obb_fabric_predictor.rollout import load_predictor
+    try:
+        return load_predictor(spec, device, precision)
+    except (FileNotFoundError, ValueError, NotImplementedError) as error:
+        first = str(error).split('. ')[0]
+        raise CliError(f'--model {spec}: {first}') from error
+
+
 def _bag_paths(items) -> list[pathlib.Path]:
     paths = []
     for item in map(pathlib.Path, items):
@@ -48,15 +74,24 @@ def _dataset_build(args) -> int:
 
 
 def _train(args) -> int:
+    from obb_fabric.cli import CliError
     from obb_fabric_predictor.checkpoint import load_checkpoint, resolve_device, save_checkpoint
     from obb_fabric_predictor.config import ModelConfig, TrainConfig
-    from obb_fabric_predictor.dataset import FabricDataset
     from obb_fabric_predictor.evaluate import evaluate
     from obb_fabric_predictor.model import parameter_count
     from obb_fabric_predictor.train import train
     device = resolve_device(args.device)
-    dataset = FabricDataset.load(args.data)
-    init = load_checkpoint(args.init, device)[0] if args.init else None
+    dataset = _load_dataset(args.data)
+    if not len(dataset.trajectory_ids('train')):
+        raise CliError(f'--data {args.data}: the train split is empty')
+    try:
+        init = load_checkpoint(args.init, device)[0] if args.init else None
+    except (FileNotFoundError, ValueError) as error:
+        raise CliError(f'--init {args.init}: {str(error).split(". ")[0]}') from error
+    out = pathlib.Path(args.out)
+    if not out.parent.is_dir():
+        out.parent.mkdir(parents=True)
+        print(f'created folder {out.parent} for --out', file=sys.stderr)
     overrides = {k: v for k, v in (('conditioning', args.conditioning),
                                    ('lstm_hidden', args.lstm_hidden), ('d_model', args.d_model),
                                    ('d_feedforward', args.d_feedforward),
@@ -97,11 +132,14 @@ def _train(args) -> int:
 
 
 def _evaluate(args) -> int:
-    from obb_fabric_predictor.dataset import FabricDataset
+    from obb_fabric.cli import CliError
     from obb_fabric_predictor.evaluate import evaluate
-    from obb_fabric_predictor.rollout import load_predictor
-    dataset = FabricDataset.load(args.data)
-    predictors = {name: load_predictor(name, args.device, args.precision)
+    dataset = _load_dataset(args.data)
+    if not len(dataset.trajectory_ids(args.split)):
+        raise CliError(f'--data {args.data}: the {args.split} split is empty (the dataset has '
+                       + ', '.join(f'{k} {len(dataset.trajectory_ids(k))}'
+                                   for k in ('train', 'val', 'test')) + ' trajectories)')
+    predictors = {name: _load_predictor(name, args.device, args.precision)
                   for name in args.model}
     results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
     if args.plot:

@@ -19,6 +19,7 @@ from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries
 from obb_fabric_msgs.srv import PredictFabricMotion
 from rclpy.node import Node
 
+from obb_fabric.guard import finite_obb, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_from_msg, obb_to_msg
 from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
@@ -76,8 +77,10 @@ class FabricPredictorNode(Node):
         self.endpoints = deque(maxlen=ENDPOINT_HISTORY)
         self.publisher = self.create_publisher(FabricObbSeries, self.params.predicted_topic,
                                                RELIABLE_QOS)
-        self.create_subscription(FabricObb, self.params.obb_topic, self._on_box, RELIABLE_QOS)
-        self.create_subscription(EndpointState, self.params.endpoint_topic, self._on_endpoint,
+        self.create_subscription(FabricObb, self.params.obb_topic,
+                                 guarded(self, self.params.obb_topic, self._on_box), RELIABLE_QOS)
+        self.create_subscription(EndpointState, self.params.endpoint_topic,
+                                 guarded(self, self.params.endpoint_topic, self._on_endpoint),
                                  RELIABLE_QOS)
         self.create_service(PredictFabricMotion, self.params.service_name, self._on_request)
         self.get_logger().info(f'predictor {self.model_name} ready (L = {self.window})')
@@ -98,11 +101,16 @@ class FabricPredictorNode(Node):
 
     # --- rolling prediction ----------------------------------------------------------------
     def _on_endpoint(self, msg: EndpointState) -> None:
+        stamp_of(msg.header)
+        finite_vector(msg.position, 'position')
+        finite_vector(msg.velocity, 'velocity')
         self.endpoints.append((stamp_seconds(msg.header.stamp), endpoint_pv(msg)))
 
     def _on_box(self, msg: FabricObb) -> None:
         if msg.partial:
             return
+        stamp_of(msg.header)
+        finite_obb(msg)
         t = stamp_seconds(msg.header.stamp)
         if self.boxes and not 0 < t - self.boxes[-1][0] <= self.params.max_gap:
             self.boxes.clear()  # a gap or a replay jump: start a new sequence
