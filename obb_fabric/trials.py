@@ -181,7 +181,8 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
 
 def _resolve(spec: str) -> str:
     """Return the predictor spec with a relative checkpoint path made absolute (share dir)."""
-    if spec in ('rigid', 'physics') or pathlib.Path(spec).is_absolute():
+    from obb_fabric_predictor.rollout import is_named_predictor
+    if is_named_predictor(spec) or pathlib.Path(spec).is_absolute():
         return spec
     from obb_fabric.paths import share_dir
     return str(share_dir() / spec)

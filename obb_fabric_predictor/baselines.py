@@ -12,7 +12,7 @@ All in SI units, base_link; shapes as in obb_fabric_predictor.rollout.
 
 import numpy as np
 
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, WINDOW, check_rollout_inputs
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, STATE_DIM, WINDOW, check_rollout_inputs
 
 #: Fabric A's size [m] (paper V-A: 280 x 415 mm incl. the clamped part).
 FABRIC_A_HEIGHT = 0.415
@@ -60,6 +60,39 @@ class RigidPredictor:
         return out
 
 
+def hermite_path(start, future, substeps: int):
+    """Endpoint positions between camera frames, cubic Hermite in each frame's (p, v).
+
+    start (6,): the last observed (p, v); future (..., T, 6): the next T frames' (p, v) [m, m/s].
+    Returns times (1 + T * substeps,) [s from the start] and positions (..., 1 + T * substeps,
+    3) [m]: the start, then `substeps` points per camera period ending on each frame.
+    """
+    future = np.asarray(future, dtype=np.float64)
+    start = np.broadcast_to(np.asarray(start, dtype=np.float64), future.shape[:-2] + (1, 6))
+    u = (np.arange(1, substeps + 1) / substeps)[:, None]
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    a = np.concatenate([start, future[..., :-1, :]], axis=-2)[..., None, :]   # (..., T, 1, 6)
+    b = future[..., None, :]
+    segments = (h00 * a[..., :3] + h10 * CAMERA_PERIOD * a[..., 3:] + h01 * b[..., :3]
+                + h11 * CAMERA_PERIOD * b[..., 3:])                            # (..., T, s, 3)
+    positions = np.concatenate([start[..., :3],
+                                segments.reshape(future.shape[:-2] + (-1, 3))], axis=-2)
+    times = CAMERA_PERIOD * np.arange(future.shape[-2] * substeps + 1) / substeps
+    return times, positions
+
+
+def cloud_boxes(clouds) -> np.ndarray:
+    """Boxes (..., 7) of point sets (..., N, 3) [m] by perception's eqs 1-6.
+
+    For the predictors whose state is a mesh or a cloud (msd, point_lstm).
+    """
+    from obb_fabric_perception.fabric_obb import obb_from_points
+    clouds = np.asarray(clouds)
+    flat = clouds.reshape(-1, *clouds.shape[-2:])
+    return np.array([obb_from_points(c) for c in flat]).reshape(clouds.shape[:-2] + (STATE_DIM,))
+
+
 class PhysicsPredictor:
     """The twin's cloth physics with nominal parameters (obb_fabric_sim.cell.nominal_rollout).
 
@@ -81,23 +114,13 @@ class PhysicsPredictor:
         self.fabric = fabric
         self.substeps = substeps
 
-    def _path(self, start, future):
-        """Return times (1 + T * substeps,) [s] and Hermite-interpolated positions [m]."""
-        u = np.arange(1, self.substeps + 1)[:, None] / self.substeps
-        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
-        previous = np.vstack([start, future[:-1]])
-        segments = [h00 * a[:3] + h10 * CAMERA_PERIOD * a[3:] + h01 * b[:3]
-                    + h11 * CAMERA_PERIOD * b[3:] for a, b in zip(previous, future, strict=True)]
-        times = CAMERA_PERIOD * np.arange(len(future) * self.substeps + 1) / self.substeps
-        return times, np.vstack([start[None, :3], *segments])
-
     def rollout(self, observed_s, observed_pv, future_pv, stop=None) -> np.ndarray:
         """Predict (B, T, 7) OBBs; see obb_fabric_predictor.rollout (stop: not used)."""
         observed_s, observed_pv, future_pv = check_rollout_inputs(
             observed_s, observed_pv, future_pv, self.window)
         out = np.empty(future_pv.shape[:2] + (7,))
         for b, future in enumerate(future_pv):
-            states = self._nominal_rollout(*self._path(observed_pv[-1], future), self.fabric)
+            states = self._nominal_rollout(
+                *hermite_path(observed_pv[-1], future, self.substeps), self.fabric)
             out[b] = states[self.substeps::self.substeps] + (observed_s[-1] - states[0])
         return out

@@ -5,6 +5,9 @@
 - rollouts: each contiguous segment of the split, predicted from its first L frames along the
   rest of its endpoint trajectory, iterating windows on the model's own predictions (what the
   planner does). Averages run over every predicted frame, finals over each segment's last one.
+
+A predictor with `uses_points` (the PointLSTM) also gets the observed fabric points of its
+observed frames (the dataset's kept subsample).
 """
 
 import numpy as np
@@ -17,6 +20,10 @@ from obb_fabric_predictor.rollout import WINDOW
 def predict_windows(predictor, dataset: FabricDataset, split: str, window: int = WINDOW):
     """Return (predicted (N, L, 7), windows) for every L-step window of `split`."""
     windows = dataset.windows(split, window)
+    if getattr(predictor, 'uses_points', False):  # its own observed clouds for each window
+        from obb_fabric_predictor.point_lstm import sequence_rows
+        past = sequence_rows(dataset, split, 2 * window)[:, :window]
+        return predictor.windows(windows.past_pv, windows.next_pv, dataset.points[past]), windows
     step = getattr(predictor, 'step', None)
     if step is not None and getattr(predictor, 'window', None) == window:
         predicted = step(windows.past_s, windows.past_pv, windows.next_pv)  # one batch
@@ -42,8 +49,10 @@ def rollout_segments(predictor, dataset: FabricDataset, split: str = 'test',
         if len(seg) <= window:
             continue
         observed, future = seg[:window], seg[window:]
+        extra = ({'observed_points': dataset.points[observed]}
+                 if getattr(predictor, 'uses_points', False) else {})
         predicted = predictor.rollout(dataset.state[observed], dataset.pv[observed],
-                                      dataset.pv[future][None])[0]
+                                      dataset.pv[future][None], **extra)[0]
         yield seg, predicted
 
 
