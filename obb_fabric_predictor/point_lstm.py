@@ -237,7 +237,7 @@ def train_point_lstm(dataset, cfg: PointLSTMConfig = PointLSTMConfig(), max_minu
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            losses.append(float(loss))
+            losses.append(loss.item())
         model.eval()
         with torch.no_grad():
             val = float(np.mean([float(loss_of(val_rows[k:k + 256], None))
