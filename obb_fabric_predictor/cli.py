@@ -1,4 +1,8 @@
-"""Verbs of obb_fabric_predictor for the `obb-fabric` CLI: dataset, train, evaluate, bench."""
+"""Verbs of obb_fabric_predictor for the `obb-fabric` CLI.
+
+dataset, train, evaluate, bench predictor; msd fit, point-lstm train, candidates build /
+evaluate (the paper's other models and the candidate-set figure).
+"""
 
 import json
 import pathlib
@@ -142,6 +146,12 @@ def _evaluate(args) -> int:
     predictors = {name: _load_predictor(name, args.device, args.precision)
                   for name in args.model}
     results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
+    if args.candidates:
+        from obb_fabric_predictor import candidate_set
+        data = candidate_set.load(args.candidates)
+        for name, p in predictors.items():
+            results[name]['candidates'] = candidate_set.evaluate(p, data)
+            results[name]['candidates'].pop('predicted_d_min')
     if args.plot:
         from obb_fabric_predictor.figures import plot_rollouts
         plot_rollouts({pathlib.Path(n).stem: p for n, p in predictors.items()}, dataset,
@@ -155,10 +165,73 @@ def _evaluate(args) -> int:
                                                      'APCCR', 'FPCCR', 'n')))
     for name, metrics in results.items():
         for kind, m in metrics.items():
+            if kind == 'candidates':
+                print(f'{pathlib.Path(name).stem[:24]} candidate set: d_min error RMS '
+                      f'{m["rms_mm"]:.1f} mm, mean {m["bias_mm"]:+.1f} mm over {m["near"]} '
+                      f'candidates near the obstacle ({m["contacts"]} touched; '
+                      f'{m["unsafe_cleared"]} of those predicted above {m["threshold_mm"]:.1f} mm)')
+                continue
             label = f'{pathlib.Path(name).stem[:24]} {kind}'
             print(f'{label:34s}' + ''.join(f'{m[k]:8.2f}' if k.endswith('mm') else f'{m[k]:8.3f}'
                                            for k in ('ADE_mm', 'FDE_mm', 'AIOU', 'FIOU', 'APCCR',
                                                      'FPCCR')) + f'{m["sequences"]:8d}')
+    return 0
+
+
+def _msd_fit(args) -> int:
+    from obb_fabric_predictor.msd import fit_msd, save_params
+    dataset = _load_dataset(args.data)
+    params, history = fit_msd(dataset, args.trajectories, args.population, args.generations,
+                              args.seed, progress=lambda m: print(m, file=sys.stderr))
+    best = min(h[1] for h in history)
+    save_params(args.out, params, {
+        'data': str(args.data), 'score_mm': best, 'objective': 'rollout ADE + FDE [mm]',
+        'command': 'obb-fabric ' + ' '.join(sys.argv[1:]), 'history': history})
+    print(json.dumps({'out': str(args.out), 'score_mm': best, 'params': params.to_dict()}))
+    return 0
+
+
+def _point_lstm_train(args) -> int:
+    from dataclasses import replace
+
+    from obb_fabric_predictor.evaluate import evaluate
+    from obb_fabric_predictor.point_lstm import (
+        PointLSTMConfig,
+        PointLSTMPredictor,
+        save_point_lstm,
+        train_point_lstm,
+    )
+    dataset = _load_dataset(args.data)
+    cfg = replace(PointLSTMConfig(), **{k: v for k, v in (
+        ('points', args.points), ('neighbours', args.neighbours), ('epochs', args.epochs),
+        ('seed', args.seed), ('learning_rate', args.lr), ('batch_size', args.batch_size),
+        ('horizon_windows', args.horizon_windows),
+        ('states', tuple(args.states) if args.states else None)) if v is not None})
+    model, history = train_point_lstm(dataset, cfg, args.max_minutes, args.threads,
+                                      progress=lambda m: print(m, file=sys.stderr))
+    meta = {'data': str(args.data), 'epochs': len(history),
+            'best_val_loss': min(h['val_loss'] for h in history),
+            'train_seconds': history[-1]['seconds'],
+            'parameters': sum(p.numel() for p in model.parameters()),
+            'command': 'obb-fabric ' + ' '.join(sys.argv[1:]), 'history': history}
+    if len(dataset.trajectory_ids('val')):
+        meta['val_metrics'] = evaluate(PointLSTMPredictor(model), dataset, 'val')
+    save_point_lstm(args.out, model, meta)
+    print(json.dumps({'out': str(args.out), **{k: meta[k] for k in (
+        'epochs', 'best_val_loss', 'train_seconds', 'parameters')},
+        'val_metrics': meta.get('val_metrics')}))
+    return 0
+
+
+def _candidates_build(args) -> int:
+    from obb_fabric_predictor import candidate_set
+    seeds = range(args.seed, args.seed + args.scenes)
+    data = candidate_set.build(seeds, args.fabric, args.workers,
+                               progress=lambda m: print(m, file=sys.stderr))
+    candidate_set.save(args.out, data)
+    print(json.dumps({'out': str(args.out), 'scenes': len(seeds),
+                      'near': int((data['d_min'] < candidate_set.NEAR).sum()),
+                      'contacts': int(data['contact'].sum())}))
     return 0
 
 
@@ -252,7 +325,8 @@ def register(subparsers, bench) -> None:
 
     evaluate = subparsers.add_parser('evaluate', help='Table II metrics of a predictor')
     evaluate.add_argument('--model', required=True, nargs='+',
-                          help="checkpoint paths, 'rigid' or 'physics[:FABRIC]' (one row each)")
+                          help="checkpoint paths (OBB or PointLSTM), 'rigid', 'physics[:FABRIC]' "
+                               "or 'msd[:FILE]' (one row each)")
     evaluate.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     evaluate.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     evaluate.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
@@ -261,7 +335,50 @@ def register(subparsers, bench) -> None:
     evaluate.add_argument('--json', action='store_true', help='print one JSON object per model')
     evaluate.add_argument('--plot', type=pathlib.Path,
                           help='write a Fig. 8-like figure of the first trajectory (PNG)')
+    evaluate.add_argument('--candidates', type=pathlib.Path,
+                          help='candidate set (`candidates build`): add its d_min figures')
     evaluate.set_defaults(func=_evaluate)
+
+    msd = subparsers.add_parser('msd', help='the mass-spring-damper sheet predictor')
+    msd_verbs = msd.add_subparsers(dest='msd_verb', metavar='VERB', required=True)
+    fit = msd_verbs.add_parser('fit', help='fit its parameters on training rollouts (seeded)')
+    fit.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
+    fit.add_argument('--out', required=True, type=pathlib.Path, help='parameter JSON to write')
+    fit.add_argument('--trajectories', type=int, default=12,
+                     help='training trajectories the objective runs over')
+    fit.add_argument('--population', type=int, default=12, help='parameter sets per generation')
+    fit.add_argument('--generations', type=int, default=4)
+    fit.add_argument('--seed', type=int, default=0)
+    fit.set_defaults(func=_msd_fit)
+
+    point = subparsers.add_parser('point-lstm', help='the PointLSTM point-cloud predictor')
+    point_verbs = point.add_subparsers(dest='point_verb', metavar='VERB', required=True)
+    ptrain = point_verbs.add_parser('train', help='train on the fabric points of a dataset')
+    ptrain.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
+    ptrain.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
+    ptrain.add_argument('--points', type=int, help='points per frame (default 48)')
+    ptrain.add_argument('--neighbours', type=int, help='k nearest points (default 6)')
+    ptrain.add_argument('--states', type=int, nargs='+', help='state size of each cell')
+    ptrain.add_argument('--epochs', type=int)
+    ptrain.add_argument('--lr', type=float, help='Adam learning rate')
+    ptrain.add_argument('--batch-size', type=int)
+    ptrain.add_argument('--horizon-windows', type=int, help='predicted windows per sample')
+    ptrain.add_argument('--max-minutes', type=float, default=0.0,
+                        help='wall-time limit [min] (0: none)')
+    ptrain.add_argument('--threads', type=int, default=1, help='torch CPU threads')
+    ptrain.add_argument('--seed', type=int)
+    ptrain.set_defaults(func=_point_lstm_train)
+
+    cands = subparsers.add_parser('candidates', help='candidate-set evaluation of d_min')
+    cand_verbs = cands.add_subparsers(dest='candidates_verb', metavar='VERB', required=True)
+    cbuild = cand_verbs.add_parser('build', help='held-out scenes: every grid candidate '
+                                   'executed in the twin, its observed d_min')
+    cbuild.add_argument('--out', required=True, type=pathlib.Path, help='npz to write')
+    cbuild.add_argument('--scenes', type=int, default=8)
+    cbuild.add_argument('--seed', type=int, default=2100, help='seed of the first scene')
+    cbuild.add_argument('--fabric', default='A')
+    cbuild.add_argument('--workers', type=int, default=1, help='processes')
+    cbuild.set_defaults(func=_candidates_build)
 
     predictor = bench.add_parser('predictor', help='rollout latency, batched vs one at a time')
     predictor.add_argument('--model', help="checkpoint, 'rigid' or 'physics' (default: the "
