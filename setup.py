@@ -17,6 +17,7 @@ NODES = {
     'sim_cell': 'obb_fabric_sim.sim_cell_node:main',
     'bag_player': 'obb_fabric.bag_player_node:main',
     'bag_recorder': 'obb_fabric.bag_recorder_node:main',
+    'endpoint_adapter': 'obb_fabric.endpoint_adapter_node:main',
 }
 
 setup(

@@ -23,17 +23,20 @@ NODE_CLASSES = {
     'fabric_predictor': 'obb_fabric_predictor.fabric_predictor_node:FabricPredictorNode',
     'transport_planner': 'obb_fabric_planner.transport_planner_node:TransportPlannerNode',
     'denso_bridge': 'obb_fabric_driver.denso_bridge_node:DensoBridgeNode',
+    'endpoint_adapter': 'obb_fabric.endpoint_adapter_node:EndpointAdapterNode',
 }
 _PIPELINE = ['fabric_perception', 'obstacle_detector', 'fabric_predictor', 'transport_planner']
 #: Mode -> the nodes it starts, in start order: consumers before the source of the data, so
 #: that nothing the source publishes first is lost, and the bridge after the twin's fake RC8.
 #: `sim`: the digital twin drives the camera and, through the fake RC8 inside sim_cell, the
 #: robot; `bag`: a recorded bag replaces camera and robot; `live`: a real camera driver and
-#: the RC8 are outside this graph.
+#: the RC8 are outside this graph; `standard`: a real camera driver and a robot that is not
+#: DENSO's, whose standard state topics or TF the endpoint adapter turns into robot/endpoint.
 MODES = {
     'sim': [*_PIPELINE, 'sim_cell', 'denso_bridge'],
     'bag': [*_PIPELINE, 'bag_player'],
     'live': [*_PIPELINE, 'denso_bridge'],
+    'standard': [*_PIPELINE, 'endpoint_adapter'],
 }
 
 
@@ -213,37 +216,62 @@ def run_in_process(nodes: list[str], overrides: list[str] = (), duration: float 
     return 0
 
 
+#: `bringup --processes`: wait before starting a node that died again [s], and how often a
+#: node is started again before the bring-up gives up on it (and stops the graph).
+RESPAWN_DELAY = 1.0
+MAX_RESPAWNS = 5
+
+
 def run_processes(nodes: list[str], overrides: list[str] = (), duration: float | None = None,
-                  shared: list[str] = ()):
+                  shared: list[str] = (), respawn_delay: float = RESPAWN_DELAY,
+                  max_respawns: int = MAX_RESPAWNS):
     """Run each node as its own console-script process; stop all on Ctrl-C; return 0 or 1.
 
-    shared: ROS arguments of every node (`graph_args`).
+    shared: ROS arguments of every node (`graph_args`). A node that exits on its own is
+    started again after `respawn_delay` s, logged on stderr, up to `max_respawns` times; then
+    the graph is stopped and 1 returned.
     """
     bindir = pathlib.Path(sys.executable).parent
-    processes = []
+    commands = {}
     for name in nodes:
         own = [o for o in overrides if o.startswith(name + ':')]
         params = [*shared, *override_args(o.split(':', 1)[1] for o in own)]
-        cmd = [str(bindir / name)] + (['--ros-args', *params] if params else [])
-        processes.append(subprocess.Popen(cmd))
+        commands[name] = [str(bindir / name)] + (['--ros-args', *params] if params else [])
+    processes = {name: subprocess.Popen(commands[name]) for name in nodes}
+    respawns = dict.fromkeys(nodes, 0)
+    given_up = []
     end = None if duration is None else time.monotonic() + duration
     try:
-        while all(p.poll() is None for p in processes):
-            if end is not None and time.monotonic() > end:
-                break
+        while not given_up and (end is None or time.monotonic() < end):
+            for name, process in processes.items():
+                code = process.poll()
+                if code is None:
+                    continue
+                if respawns[name] >= max_respawns:
+                    print(f'bringup: {name} exited with code {code} after {respawns[name]} '
+                          'respawns; giving up, stopping the graph', file=sys.stderr, flush=True)
+                    given_up.append(name)
+                    break
+                respawns[name] += 1
+                print(f'bringup: {name} exited with code {code}; respawning in '
+                      f'{respawn_delay:g} s ({respawns[name]} of {max_respawns})',
+                      file=sys.stderr, flush=True)
+                time.sleep(respawn_delay)
+                processes[name] = subprocess.Popen(commands[name])
             time.sleep(0.2)
     except KeyboardInterrupt:
         pass
     finally:
-        for p in processes:
+        for p in processes.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
-        for p in processes:
+        for p in processes.values():
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
-    failed = [n for n, p in zip(nodes, processes, strict=True) if p.returncode not in (0, -2)]
+    failed = given_up + [n for n, p in processes.items()
+                         if n not in given_up and p.returncode not in (0, -2)]
     if failed:
         print(f'nodes exited with an error: {failed}', file=sys.stderr)
     return 1 if failed else 0

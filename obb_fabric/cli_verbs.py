@@ -24,6 +24,9 @@ def register(subparsers, bench) -> None:
     mode.add_argument('--sim', action='store_true', help='the digital twin cell (with fake RC8)')
     mode.add_argument('--bag', metavar='BAG', help='replay a recorded MCAP bag instead')
     mode.add_argument('--live', action='store_true', help='a real camera driver and RC8')
+    mode.add_argument('--standard', action='store_true',
+                      help='a real camera driver and a robot with standard interfaces '
+                           '(PoseStamped/TwistStamped or TF; endpoint_adapter)')
     bringup.add_argument('--processes', action='store_true',
                          help='one OS process per node (default: all in this process)')
     bringup.add_argument('--duration', type=float, metavar='S',
@@ -76,7 +79,8 @@ def _bringup(args) -> int:
         run_in_process,
         run_processes,
     )
-    mode = 'sim' if args.sim else 'live' if args.live else 'bag'
+    mode = 'sim' if args.sim else 'live' if args.live else 'standard' if args.standard \
+        else 'bag'
     overrides = (SIM_OVERRIDES if mode == 'sim' else []) + list(args.param)
     if args.bag:
         overrides.insert(0, f'bag_player:bag_path:={args.bag}')
