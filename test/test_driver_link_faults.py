@@ -1,0 +1,267 @@
+"""Link faults and the safety state machine: vanished clients, malformed input, servo, jumps.
+
+Over real sockets against the fake's server, and on the controller model directly.
+"""
+
+import socket
+import struct
+import time
+
+import numpy as np
+import pytest
+
+from obb_fabric_driver import bcap_protocol as bp
+from obb_fabric_driver import vs087_kinematics as kin
+from obb_fabric_driver.bcap_client import BcapClient
+from obb_fabric_driver.bcap_protocol import VT, Variant
+from obb_fabric_driver.fake_rc8 import FakeRc8
+from obb_fabric_driver.rc8_controller import (
+    E_CONNECTION_EXPIRED,
+    E_FIGURE_JUMP,
+    E_MOTOR_OFF,
+    E_SPEED_LIMIT,
+    Client,
+    Deferred,
+    Rc8Controller,
+    Success,
+)
+
+
+@pytest.fixture()
+def fake():
+    with FakeRc8(port=0, max_empty_cycles=10, frame_timeout_s=0.2) as server:
+        yield server
+
+
+def open_robot(client):
+    controller = client.controller_connect()
+    return controller, client.controller_get_robot(controller)
+
+
+def enter_slave(client, robot, mode=0x201):
+    client.write_variable(robot, '@SERVO_ON', True)
+    client.robot_execute(robot, 'slvRecvFormat', [0x11, 1])
+    client.robot_execute(robot, 'TakeArm', [0, 1])
+    client.robot_execute(robot, 'slvChangeMode', mode)
+
+
+def wait_until(condition, timeout_s=3.0):
+    deadline = time.monotonic() + timeout_s
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return condition()
+
+
+@pytest.mark.parametrize('protocol', ['udp', 'tcp'])
+def test_a_silent_arm_holder_is_expired_after_its_wdt(fake, protocol):
+    client = BcapClient(f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0,
+                        service_option=',WDT=100').open()
+    _, robot = open_robot(client)
+    enter_slave(client, robot)
+    pose = client.read_variable(robot, '@CURRENT_POSITION')
+    for _ in range(5):
+        pose[0] -= 1.0
+        client.robot_execute(robot, 'slvMove', pose)
+    assert fake.arm_taken and fake.slave_mode == 0x201
+    started = time.monotonic()  # the client vanishes: no ServiceStop, no close, no packet
+    assert wait_until(lambda: not fake.arm_taken)
+    assert 0.09 <= time.monotonic() - started < 1.0
+    assert fake.slave_mode == 0 and fake.expired == 1
+    assert fake.error_code in (E_CONNECTION_EXPIRED, bp.E_BUF_EMPTY)  # the robot stopped
+    assert fake.controller.handle_count() == 0
+    if protocol == 'udp':  # the peer is forgotten: its old handles are gone
+        with pytest.raises(bp.HandleError):
+            client.robot_execute(robot, 'slvGetMode')
+    else:  # the connection is closed
+        with pytest.raises(bp.LinkLostError):
+            client.robot_execute(robot, 'slvGetMode')
+    client.close()
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as other:
+        controller, robot = open_robot(other)
+        other.controller_execute(controller, 'ClearError')
+        other.robot_execute(robot, 'TakeArm', [0, 1])  # the arm is free again
+        other.robot_execute(robot, 'GiveArm')
+
+
+def test_an_idle_client_without_the_arm_is_kept(fake):
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0,
+                    service_option=',WDT=100') as client:
+        _, robot = open_robot(client)
+        time.sleep(0.4)
+        assert client.read_variable(robot, '@TYPE_NAME') == 'VS-087'
+    assert fake.expired == 0
+
+
+def raw_tcp(port):
+    sock = socket.create_connection(('127.0.0.1', port), timeout=2.0)
+    return sock
+
+
+def read_reply(sock):
+    """One reply packet, or None when the fake closed the connection."""
+    stream = bp.PacketStream()
+    while True:
+        data = sock.recv(65536)
+        if not data:
+            return None
+        packets = stream.feed(data)
+        if packets:
+            return packets[0]
+
+
+def test_serial_0_from_the_arm_holder_is_answered_and_the_arm_released_on_close(fake):
+    sock = raw_tcp(fake.port)
+    calls = [(bp.FuncId.SERVICE_START, ['']),
+             (bp.FuncId.CONTROLLER_CONNECT, ['', 'CaoProv.DENSO.VRC', 'localhost', ''])]
+    for func, args in calls:
+        sock.sendall(bp.encode_packet(0, func, args))
+        reply = read_reply(sock)
+        assert (reply.serial, reply.code) == (0, bp.S_OK)
+    controller = reply.value
+    for func, args in [(bp.FuncId.CONTROLLER_GET_ROBOT, [controller, 'Arm', ''])]:
+        sock.sendall(bp.encode_packet(0, func, args))
+        robot = read_reply(sock).value
+    sock.sendall(bp.encode_packet(0, bp.FuncId.ROBOT_EXECUTE, [robot, 'TakeArm', [0, 1]]))
+    assert read_reply(sock).code == bp.S_OK and fake.arm_taken
+    sock.close()
+    assert wait_until(lambda: not fake.arm_taken)
+
+
+@pytest.mark.parametrize('name, data, closes', [
+    ('unknown VT', None, False),
+    ('bad SOH', b'\x02' + bp.encode_packet(5, 1, [''])[1:], True),
+    ('bad EOT', bp.encode_packet(5, 1, [''])[:-1] + b'\x05', True),
+    ('oversized length', b'\x01' + struct.pack('<I', 400_000) + b'\x05\x00', True),
+    ('length below 16', b'\x01' + struct.pack('<I', 8) + b'\x05\x00\x00\x00\x00\x00', True),
+    ('truncated', bp.encode_packet(5, 1, [''])[:-6], True),
+])
+def test_malformed_tcp_input_gets_an_error_reply_or_a_close_never_a_stall(fake, name, data,
+                                                                         closes):
+    if data is None:  # a good frame whose argument has the VT 0x7777
+        good = bytearray(bp.encode_packet(5, 1, ['']))
+        good[19:21] = struct.pack('<H', 0x7777)
+        data = bytes(good)
+    sock = raw_tcp(fake.port)
+    started = time.monotonic()
+    sock.sendall(data)
+    reply = read_reply(sock)
+    assert time.monotonic() - started < 1.0
+    assert reply is not None and reply.code == bp.E_INVALIDPACKET
+    if closes:
+        assert read_reply(sock) is None  # then the connection is closed
+    else:
+        sock.sendall(bp.encode_packet(6, bp.FuncId.SERVICE_START, ['']))
+        assert read_reply(sock).code == bp.S_OK  # the link goes on
+    sock.close()
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:  # still served
+        assert client.read_variable(open_robot(client)[1], '@TYPE_NAME') == 'VS-087'
+
+
+def test_malformed_udp_datagrams_get_an_error_reply(fake):
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.settimeout(1.0)
+    sock.connect(('127.0.0.1', fake.port))
+    for data in (b'\x01\x10\x00', bp.encode_packet(9, 1, [''])[:-1] + b'\x00', b'x' * 600):
+        sock.send(data)
+        assert bp.decode_packet(sock.recv(600)).code == bp.E_INVALIDPACKET
+    sock.close()
+
+
+def test_only_the_arm_holder_switches_the_servo_and_servo_off_stops_motion(fake):
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as owner, \
+            BcapClient(f'udp:127.0.0.1:{fake.port}', timeout_s=1.0) as other:
+        controller, robot = open_robot(owner)
+        enter_slave(owner, robot)
+        _, robot2 = open_robot(other)
+        with pytest.raises(bp.AccessDeniedError):
+            other.write_variable(robot2, '@SERVO_ON', False)
+        with pytest.raises((bp.AccessDeniedError, bp.SlaveModeForbiddenError)):
+            other.robot_execute(robot2, 'Motor', [0, 0])
+        with pytest.raises(bp.AccessDeniedError):
+            other.write_variable(robot2, '@EXTSPEED', 50.0)
+        assert fake.controller.servo_on
+        pose = owner.read_variable(robot, '@CURRENT_POSITION')
+        for _ in range(3):
+            pose[0] -= 1.0
+            owner.robot_execute(robot, 'slvMove', pose)  # the owner still moves the robot
+        owner.write_variable(robot, '@SERVO_ON', False)  # the owner switches it off
+        stopped = fake.commanded_endpoint()
+        with pytest.raises(bp.BcapError) as raised:
+            pose[0] -= 1.0
+            owner.robot_execute(robot, 'slvMove', pose)
+        assert raised.value.hresult == E_MOTOR_OFF
+        np.testing.assert_array_equal(fake.commanded_endpoint(), stopped)
+        code, _ = owner.controller_execute(controller, 'GetCurErrorInfo', 0)
+        assert code & 0xFFFFFFFF == E_MOTOR_OFF
+
+
+@pytest.mark.parametrize('change, error', [((5, 90.0), E_SPEED_LIMIT), ((6, 1.0), E_FIGURE_JUMP),
+                                           ((3, 10.0), E_SPEED_LIMIT)])
+def test_orientation_and_figure_jumps_are_refused_like_position_jumps(fake, change, error):
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
+        _, robot = open_robot(client)
+        enter_slave(client, robot)
+        pose = client.read_variable(robot, '@CURRENT_POSITION')
+        index, delta = change  # RZ +90 deg, figure 5 -> 6, RX +10 deg in one cycle
+        pose[index] += delta
+        with pytest.raises(bp.BcapError) as raised:
+            client.robot_execute(robot, 'slvMove', pose)
+        assert raised.value.hresult == error
+        assert fake.pose_log()[0].size == 0
+
+
+# --- the controller model without sockets ---------------------------------------------------
+
+def session(ctrl, client, mode, recv=0x14):
+    ctrl.service_start(client, ',WDT=400')
+    h = ctrl.connect(client, '', 'CaoProv.DENSO.VRC', 'localhost', '')
+    robot = ctrl.get_robot(client, h, Variant(VT.BSTR, 'Arm'), '')
+    s = lambda v: Variant(VT.BSTR, v)  # noqa: E731
+    ctrl.robot_execute(client, robot, s('Motor'), Variant(VT.BSTR, '1'))
+    ctrl.robot_execute(client, robot, s('slvRecvFormat'), Variant(VT.I4, recv))
+    ctrl.robot_execute(client, robot, s('TakeArm'), Variant(VT.ARRAY | VT.I4, (0, 1)))
+    ctrl.robot_execute(client, robot, s('slvChangeMode'), Variant(VT.I4, mode))
+    return lambda values: ctrl.robot_execute(
+        client, robot, s('slvMove'), Variant(VT.ARRAY | VT.R8, tuple(values)))
+
+
+def test_joint_streaming_on_the_model_reports_forward_kinematics():
+    ctrl, client = Rc8Controller(), Client('model')
+    move = session(ctrl, client, 0x202)
+    start = np.degrees(ctrl.joints())
+    replies = []
+    for k in range(1, 26):  # J2 and J3 1.25 degrees in 25 cycles
+        q = start + [0, 0.05 * k, -0.05 * k, 0, 0, 0]
+        deferred = move([*q, 0, 0])
+        assert isinstance(deferred, Deferred)
+        ctrl.run_cycle(k * 0.008)
+        deferred.then(lambda code, value: replies.append((code, value)))
+    code, value = replies[-1]
+    assert code == bp.S_OK
+    stamp, pose_joints = value.value  # receive format 0x14: time stamp, P + J
+    assert stamp.value == 25 * 8  # milliseconds (no unit given)
+    reported = np.array(pose_joints.value)
+    expected = kin.forward(np.radians(q))
+    np.testing.assert_allclose(reported[:3] / 1000, expected[:3, 3], atol=1e-9)
+    np.testing.assert_allclose(reported[7:13], q, atol=1e-9)
+    np.testing.assert_allclose(ctrl.commanded_endpoint(), expected[:3, 3], atol=1e-12)
+
+
+def test_buffered_mode_reports_s_buf_full_then_refuses_with_e_buf_full():
+    ctrl, client = Rc8Controller(max_empty_cycles=0), Client('model')
+    move = session(ctrl, client, 0x001, recv=0x01)
+    pose = list(ctrl._p_pose())
+    replies = []
+    for _ in range(10):
+        pose[0] -= 0.5
+        replies.append(move(pose))
+    assert isinstance(replies[-1], Success) and replies[-1].hresult == bp.S_BUF_FULL
+    assert not any(isinstance(r, Success) for r in replies[:-1])
+    with pytest.raises(bp.BcapError) as raised:
+        move(pose)
+    assert raised.value.hresult == bp.E_BUF_FULL
+    for k in range(10):
+        ctrl.run_cycle((k + 1) * 0.008)
+    assert ctrl.error_code == 0 and len(ctrl.pose_log()[0]) == 10
+    ctrl.run_cycle(0.088)  # the buffer ran dry while moving: strict stop
+    assert ctrl.error_code == bp.E_BUF_EMPTY
