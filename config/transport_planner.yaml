@@ -27,8 +27,19 @@ transport_planner:
     path_topic: planner/path
     markers_topic: planner/markers
     frame_id: base_link
-    # Search area ABCD (eq. 10): control-point x range [m] and highest lift above p_s^z [m];
-    # grid steps [m] (the paper: 0.1 m and 0.02 m, 25 candidates).
+    # Control points of a 2D plan: 'scene' searches a box from the scene coarse to fine (x over
+    # the whole path, lift up to 40 mm above the naive path's height); 'paper' the fixed grid
+    # below (Table III).
+    search: scene
+    # With no predicted-safe candidate: 'naive' sends the naive lift-move-lower path (it clears
+    # every top by d*_min with the fabric hanging still), 'naive_checked' only when it is also
+    # predicted safe, 'fail' sends nothing.
+    on_no_safe_candidate: naive
+    # Scene search: candidates whose peak endpoint acceleration exceeds this are left out
+    # [m/s^2] (the driver bridge's max_accel).
+    max_acceleration: 15.0
+    # Paper grid, search area ABCD (eq. 10): control-point x range [m] and highest lift above
+    # p_s^z [m]; grid steps [m] (the paper: 0.1 m and 0.02 m, 25 candidates); also the 3D box.
     search_x_min: -0.15
     search_x_max: 0.25
     search_lift: 0.08

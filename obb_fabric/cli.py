@@ -12,6 +12,7 @@ CliError for the errors it words itself.
 
 import argparse
 import importlib
+import re
 import sys
 
 from obb_fabric import __version__
@@ -49,7 +50,26 @@ def build_parser() -> argparse.ArgumentParser:
     bench = bench_parser.add_subparsers(dest='bench', metavar='BENCH', required=True)
     for name in VERB_MODULES:
         importlib.import_module(name).register(subparsers, bench)
+    _accept_negative_lists(parser)
     return parser
+
+
+#: A number or a comma-separated list of numbers starting with a minus sign.
+_NEGATIVE_VALUES = re.compile(r'^-\d*\.?\d+(e[-+]?\d+)?(,[-+]?\d*\.?\d+(e[-+]?\d+)?)*$', re.I)
+
+
+def _accept_negative_lists(parser: argparse.ArgumentParser) -> None:
+    """Let a value such as `--obstacle -0.13,0.02,-1.35` parse (argparse takes it for an option).
+
+    argparse treats an argument that starts with '-' as an option unless it matches the
+    parser's negative-number pattern, which knows single numbers only; no option of ours looks
+    like a number, so lists of numbers are values too.
+    """
+    parser._negative_number_matcher = _NEGATIVE_VALUES
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _accept_negative_lists(child)
 
 
 def main(argv=None) -> int:

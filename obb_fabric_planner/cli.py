@@ -6,6 +6,7 @@ Arguments are in SI units (m); reports print mm like the paper.
 import argparse
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES, SEARCH_DX, SEARCH_DZ
+from obb_fabric_planner.search import FALLBACKS, SEARCH_MODES
 from obb_fabric_predictor.config import PRECISIONS
 
 
@@ -30,10 +31,16 @@ def register(subparsers, bench) -> None:
                       help='layers of a learned model in float32 or bfloat16 (faster with AMX)')
     plan.add_argument('--clearance', type=float, default=CLEARANCE_THRESHOLD, metavar='M',
                       help=f'safety margin d*_min [m] (default {CLEARANCE_THRESHOLD})')
+    plan.add_argument('--search', default='scene', choices=SEARCH_MODES,
+                      help="scene: a box from the scene searched coarse to fine (default); "
+                      "paper: the paper's 25-candidate grid over ABCD")
+    plan.add_argument('--on-no-safe-candidate', default='naive', choices=FALLBACKS,
+                      help='with no safe candidate: send the naive path (default), only if it '
+                      'is predicted safe too (naive_checked), or nothing (fail)')
     plan.add_argument('--dx', type=float, default=SEARCH_DX, metavar='M',
-                      help=f'grid step along x [m] (default {SEARCH_DX})')
+                      help=f'paper grid: step along x [m] (default {SEARCH_DX})')
     plan.add_argument('--dz', type=float, default=SEARCH_DZ, metavar='M',
-                      help=f'grid step along z [m] (default {SEARCH_DZ})')
+                      help=f'paper grid: step along z [m] (default {SEARCH_DZ})')
     plan.add_argument('--no-prune', dest='prune', action='store_false',
                       help='predict every candidate to the end, unsafe ones too (exact d_min in '
                       'the whole table; slower)')
@@ -71,10 +78,13 @@ def _plan(args) -> int:
     import json
 
     from obb_fabric.cell_geometry import GOAL, START
+    from obb_fabric.cli import CliError
     from obb_fabric_planner.candidates import TSHIRT_SCENARIO, grid_candidates
     from obb_fabric_planner.clearance import BoxObstacle
-    from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
+    from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.predictor_source import load_model
+    from obb_fabric_planner.scene_check import SceneError, check_obstacles
+    from obb_fabric_planner.search import plan as plan_scene
     from obb_fabric_predictor.baselines import at_rest_observation
 
     obstacles = list(args.obstacle)
@@ -97,37 +107,47 @@ def _plan(args) -> int:
         start, goal = START, GOAL
         controls = grid_candidates(dx=args.dx, dz=args.dz)
         observed = at_rest_observation(start, window)
+    try:
+        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1])
+    except SceneError as error:
+        raise CliError(str(error)) from None
     settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d,
-                               prune=args.prune, early_stop=args.early_stop)
-    plan = plan_transport(predictor, start, goal, controls, obstacles, observed, settings)
-    naive = naive_transport(start, goal, obstacles, observed[0][-1], args.clearance)
-    summary = _summary(plan, naive, model)
+                               prune=args.prune, early_stop=args.early_stop,
+                               search='paper' if args.three_d else args.search,
+                               on_no_safe_candidate=args.on_no_safe_candidate)
+    result = plan_scene(predictor, start, goal, obstacles, observed, settings, controls)
+    summary = _summary(result, model)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
     if args.plot:
         from obb_fabric_planner.plot import plot_plan
-        plot_plan(plan, obstacles, naive, args.plot)
+        plot_plan(result, obstacles, args.plot)
         if not args.json:
             print(f'figure: {args.plot}')
-    return 0 if plan.success else 1
+    return 0 if result.success else 1
 
 
-def _summary(plan, naive, model: str) -> dict:
+def _summary(result, model: str) -> dict:
     """Return the plan as a JSON-ready dict (SI units)."""
+    search = result.search
     return {
-        'success': plan.success,
-        'message': plan.message,
+        'success': result.success,
+        'kind': result.kind,
+        'message': result.message,
         'model': model,
-        'clearance_threshold': plan.settings.clearance_threshold,
-        'chosen': {'index': plan.chosen, 'control': plan.trajectory.control.tolist(),
-                   'path_length': float(plan.path_lengths[plan.chosen]),
-                   'max_height': float(plan.max_heights[plan.chosen]), 'd_min': plan.d_min},
-        'naive': {'height': naive.height, 'path_length': naive.path_length},
-        'candidates_total': len(plan.candidates),
-        'candidates_safe': int(plan.safe.sum()),
-        'candidates': plan.table(),
+        'search': result.mode,
+        'clearance_threshold': search.settings.clearance_threshold,
+        'chosen': {'index': search.chosen if result.kind != 'naive' else None,
+                   'control': result.trajectory.control.tolist(),
+                   'path_length': result.path_length, 'max_height': result.max_height,
+                   'd_min': result.d_min},
+        'naive': {'height': result.naive.height, 'path_length': result.naive.path_length,
+                  'd_min': result.naive_d_min},
+        'candidates_total': len(search.candidates),
+        'candidates_safe': int(search.safe.sum()),
+        'candidates': search.table(),
     }
 
 
@@ -139,12 +159,14 @@ def _print_summary(summary: dict) -> None:
     chosen, naive = summary['chosen'], summary['naive']
     print(f'model: {summary["model"]}; d*_min = {summary["clearance_threshold"] * 1000:.1f} mm')
     print(summary['message'])
-    label = 'chosen' if summary['success'] else 'closest (unsafe)'
-    print(f'{label}: p_c = ({_mm(chosen["control"])}) mm, path {chosen["path_length"] * 1000:.1f}'
-          f' mm, max height {chosen["max_height"] * 1000:.1f} mm, predicted d_min '
-          f'{chosen["d_min"] * 1000:.1f} mm')
+    label = {'candidate': 'chosen', 'naive': 'chosen: the naive path',
+             'none': 'closest (unsafe)'}[summary['kind']]
+    where = '' if summary['kind'] == 'naive' else f'p_c = ({_mm(chosen["control"])}) mm, '
+    print(f'{label}: {where}path {chosen["path_length"] * 1000:.1f} mm, max height '
+          f'{chosen["max_height"] * 1000:.1f} mm, predicted d_min {chosen["d_min"] * 1000:.1f} mm')
     print(f'naive: lift to z = {naive["height"] * 1000:.1f} mm, path '
-          f'{naive["path_length"] * 1000:.1f} mm')
+          f'{naive["path_length"] * 1000:.1f} mm, predicted d_min {naive["d_min"] * 1000:.1f} mm')
+    print(f'search: {summary["search"]}, {summary["candidates_total"]} candidates predicted')
     print(f'{"#":>4s}  {"p_c x, y, z [mm]":^27s} {"path mm":>8s} {"d_min mm":>9s}  safe')
     for row in summary['candidates']:
         mark = '*' if row['index'] == chosen['index'] else ' '

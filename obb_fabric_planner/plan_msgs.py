@@ -3,8 +3,9 @@
 - `obstacles_from_msgs`: obb_fabric_msgs/Obstacle[] -> clearance.BoxObstacle list;
 - `path_msg`: nav_msgs/Path of the chosen endpoint trajectory;
 - `markers_msg`: visualization_msgs/MarkerArray with namespaces 'obstacles' (cubes),
-  'candidates' (line strips, green = predicted safe, grey = not), 'chosen' (orange, red when no
-  candidate is safe) and 'predicted_obbs' (cubes along the chosen trajectory), after a DELETEALL.
+  'candidates' (line strips, green = predicted safe, grey = not), 'chosen' (the candidate or the
+  naive path sent; orange, red when not predicted safe) and 'predicted_obbs' (cubes along
+  it), after a DELETEALL.
 All in base_link, m.
 """
 
@@ -16,7 +17,6 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from obb_fabric.obb import obb_axes
 from obb_fabric_planner.clearance import BoxObstacle
-from obb_fabric_planner.planner import Plan
 from obb_fabric_planner.plot import DISPLAY_DEPTH, DISPLAY_HALF_Y
 
 #: Endpoint orientation during transport (paper II-A: Sigma_e's y and z axes opposite to
@@ -43,9 +43,9 @@ def obstacles_from_msgs(obstacles, planar: bool = True) -> list:
     return boxes
 
 
-def path_msg(plan: Plan, stamp, rate_hz: float, frame_id: str = 'base_link') -> Path:
-    """Return the chosen trajectory as nav_msgs/Path sampled at `rate_hz` [Hz]."""
-    _, positions, _, _ = plan.trajectory.sample_uniform(rate_hz)
+def path_msg(result, stamp, rate_hz: float, frame_id: str = 'base_link') -> Path:
+    """Return the trajectory of a search.TransportPlan as nav_msgs/Path at `rate_hz` [Hz]."""
+    _, positions, _, _ = result.trajectory.sample_uniform(rate_hz)
     msg = Path()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -87,9 +87,13 @@ def _box_pose(center, orientation=None) -> Pose:
     return pose
 
 
-def markers_msg(plan: Plan, obstacles, stamp, frame_id: str = 'base_link',
+def markers_msg(result, obstacles, stamp, frame_id: str = 'base_link',
                 rate_hz: float = 50.0) -> MarkerArray:
-    """Return the MarkerArray of a plan: obstacles, candidates, chosen path, predicted OBBs."""
+    """Return the MarkerArray of a search.TransportPlan (obstacles, candidates, path, OBBs).
+
+    The chosen path is the trajectory sent (a candidate or the naive path).
+    """
+    plan = result.search
     clear = Marker()
     clear.header.stamp, clear.header.frame_id, clear.action = stamp, frame_id, Marker.DELETEALL
     markers = [clear]
@@ -110,12 +114,13 @@ def markers_msg(plan: Plan, obstacles, stamp, frame_id: str = 'base_link',
                          (0.002, 0, 0))
         marker.points = [Point(x=x, y=y, z=z) for x, y, z in line.tolist()]
         markers.append(marker)
-    chosen_color = _color(1.0, 0.55, 0.0) if plan.success else _color(1.0, 0.0, 0.0)
+    chosen_color = _color(1.0, 0.55, 0.0) if result.success else _color(1.0, 0.0, 0.0)
     chosen = _marker('chosen', 0, Marker.LINE_STRIP, stamp, frame_id, chosen_color,
                      (0.006, 0, 0))
-    chosen.points = [Point(x=x, y=y, z=z) for x, y, z in positions[plan.chosen].tolist()]
+    _, line, _, _ = result.trajectory.sample_uniform(rate_hz)
+    chosen.points = [Point(x=x, y=y, z=z) for x, y, z in line.tolist()]
     markers.append(chosen)
-    states = plan.predicted[plan.chosen]
+    states = result.predicted
     for k, state in enumerate(states):
         shade = 0.3 + 0.7 * k / max(len(states) - 1, 1)
         marker = _marker('predicted_obbs', k, Marker.CUBE, stamp, frame_id,

@@ -20,7 +20,7 @@ import numpy as np
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, CONTROL_VELOCITY_X
 from obb_fabric.obb import obb_corners_3d
 from obb_fabric_planner.clearance import Clearance, RunningClearance
-from obb_fabric_planner.trajectory import TransportTrajectory
+from obb_fabric_planner.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
@@ -28,6 +28,11 @@ from obb_fabric_predictor.rollout import CAMERA_PERIOD
 SETTLE_TIME = 0.5
 #: Candidates per predictor call with early_stop and no batch_size [count].
 EARLY_STOP_CHUNK = 5
+#: Scene search: refinements after the first level, and the lattice's refinement each time.
+REFINE_LEVELS = 2
+REFINE_FACTOR = 3
+#: Largest peak endpoint acceleration of a candidate [m/s^2] (the driver bridge's max_accel).
+MAX_ACCELERATION = 15.0
 
 
 @dataclass(frozen=True)
@@ -41,7 +46,9 @@ class PlannerSettings:
     predicted again in full, so the closest one is exact). early_stop: evaluate the
     candidates shortest first and stop after the first chunk with a safe one (the same plan,
     fewer predictions; the others' d_min stay NaN). planar: enforce eq. 9 in full (2D); False
-    for the 3D scenario.
+    for the 3D scenario. The rest belong to search.plan: search 'scene' or 'paper',
+    on_no_safe_candidate 'naive' or 'fail', the scene search's refinement levels and factor,
+    and the candidates' largest peak endpoint acceleration [m/s^2].
     """
 
     control_velocity_x: float = CONTROL_VELOCITY_X
@@ -52,6 +59,11 @@ class PlannerSettings:
     prune: bool = True
     early_stop: bool = False
     planar: bool = True
+    search: str = 'scene'
+    on_no_safe_candidate: str = 'naive'
+    refine_levels: int = REFINE_LEVELS
+    refine_factor: int = REFINE_FACTOR
+    max_acceleration: float = MAX_ACCELERATION
 
 
 @dataclass
@@ -205,6 +217,10 @@ class NaiveTransport:
     height: float
     path_length: float
     waypoints: np.ndarray
+
+    def trajectory(self) -> LiftMoveLower:
+        """Return the naive transport as a timed trajectory (trajectory.LiftMoveLower)."""
+        return LiftMoveLower(self.waypoints)
 
 
 def naive_transport(start, goal, obstacles, rest_box,

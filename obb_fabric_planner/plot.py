@@ -8,7 +8,6 @@ later) and the naive lift-move-lower path (dashed). A 3D plan adds the x-y (top)
 import numpy as np
 
 from obb_fabric.obb import obb_corners_xz
-from obb_fabric_planner.planner import NaiveTransport, Plan
 
 MM = 1000.0
 #: Display size of a 2D obstacle, unbounded along y and downwards: half width in y around the
@@ -36,12 +35,13 @@ def _obstacle_patches(axis, obstacles, plane, y_center):
                                  color='dimgray', alpha=0.8, label='obstacle'))
 
 
-def plot_plan(plan: Plan, obstacles, naive: NaiveTransport | None, path, title: str = ''):
-    """Write the plan's figure to `path` (PNG, SVG or PDF by its suffix)."""
+def plot_plan(result, obstacles, path, title: str = ''):
+    """Write the figure of a search.TransportPlan to `path` (PNG, SVG or PDF by its suffix)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
+    plan, naive = result.search, result.naive
     three_d = not plan.settings.planar
     figure, axes = plt.subplots(1, 2 if three_d else 1, figsize=(13 if three_d else 8, 6),
                                 squeeze=False)
@@ -56,26 +56,29 @@ def plot_plan(plan: Plan, obstacles, naive: NaiveTransport | None, path, title: 
         controls = plan.candidates.control
         axis.scatter(controls[:, 0] * MM, controls[:, column] * MM, s=12, zorder=3,
                      c=np.where(plan.safe, 'green', 'gray'), label='p_c candidates')
-        style = dict(color='darkorange' if plan.success else 'red', lw=2.2, zorder=4)
-        label = 'chosen path' if plan.success else 'closest candidate (unsafe)'
-        axis.plot(positions[chosen, :, 0] * MM, positions[chosen, :, column] * MM,
-                  label=label, **style)
-        axis.scatter(*(controls[chosen, [0, column]] * MM), s=60, c='red', zorder=5)
-        if naive is not None:
+        style = dict(color='darkorange' if result.success else 'red', lw=2.2, zorder=4)
+        if result.kind == 'naive':
+            axis.plot(naive.waypoints[:, 0] * MM, naive.waypoints[:, column] * MM,
+                      label=f'chosen: the naive path ({naive.path_length * MM:.0f} mm)', **style)
+        else:
+            label = 'chosen path' if result.success else 'closest candidate (unsafe)'
+            axis.plot(positions[chosen, :, 0] * MM, positions[chosen, :, column] * MM,
+                      label=label, **style)
+            axis.scatter(*(controls[chosen, [0, column]] * MM), s=60, c='red', zorder=5)
             axis.plot(naive.waypoints[:, 0] * MM, naive.waypoints[:, column] * MM, 'k--',
                       lw=1.0, label=f'naive ({naive.path_length * MM:.0f} mm)')
         if plane == 'xz':
-            _draw_boxes(axis, plan.predicted[chosen])
+            _draw_boxes(axis, result.predicted)
         axis.set_xlabel('x [mm]')
         axis.set_ylabel(f'{name} [mm]')
         axis.set_aspect('equal')
         axis.invert_xaxis()                      # the robot moves towards -x, left to right
         axis.grid(alpha=0.3)
     axes[0, 0].legend(loc='lower right', fontsize=8)
-    d_min = plan.d_min * MM
-    axes[0, 0].set_title(title or f'{"plan" if plan.success else "NO SAFE CANDIDATE"}: '
-                         f'path {plan.path_lengths[chosen] * MM:.1f} mm, '
-                         f'predicted d_min {d_min:.1f} mm')
+    what = {'candidate': 'plan', 'naive': 'naive path'}.get(result.kind, 'NO SAFE CANDIDATE')
+    axes[0, 0].set_title(title or f'{what}{"" if result.success else " (unsafe)"}: path '
+                         f'{result.path_length * MM:.1f} mm, predicted d_min '
+                         f'{result.d_min * MM:.1f} mm')
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)

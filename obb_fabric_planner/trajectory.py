@@ -199,3 +199,81 @@ class TransportTrajectory:
         """
         height = np.maximum(np.maximum(self.start[2], self.goal[2]), self.control[..., 2])
         return float(height) if np.ndim(height) == 0 else height
+
+
+#: Naive transport's timing: peak speed [m/s] (|v_c^x| of the paper's transport) and peak
+#: acceleration [m/s^2] of each straight leg.
+NAIVE_SPEED = 0.8
+NAIVE_ACCELERATION = 2.0
+#: Peak speed and acceleration of a rest-to-rest quintic (minimum jerk) over length L and time T
+#: are these factors times L / T and L / T^2.
+_MIN_JERK_SPEED = 1.875
+_MIN_JERK_ACCELERATION = 10 / np.sqrt(3)
+
+
+class LiftMoveLower:
+    """The naive lift-move-lower transport (paper V-C3) as a timed endpoint trajectory.
+
+    waypoints (N, 3) [m, base_link]: straight legs between them, each a rest-to-rest quintic
+    (minimum jerk) timed so that its peak speed is at most `speed` [m/s] and its peak
+    acceleration at most `acceleration` [m/s^2]; the robot stops at every corner. Offers what a
+    TransportTrajectory offers the planner and the twin: `start`, `goal`, `duration`,
+    `sample`, `sample_uniform`, `path_length`, `max_height`; `control` is the highest corner
+    above the goal and `control_velocity_x` 0 (the plan message's fields).
+    """
+
+    batch_shape = ()
+    planar = True
+    control_velocity_x = 0.0
+
+    def __init__(self, waypoints, speed: float = NAIVE_SPEED,
+                 acceleration: float = NAIVE_ACCELERATION):
+        self.waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 3)
+        self.start, self.goal = self.waypoints[0].copy(), self.waypoints[-1].copy()
+        self.control = self.waypoints[-2].copy() if len(self.waypoints) > 2 else self.goal
+        legs = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
+        durations = np.maximum(_MIN_JERK_SPEED * legs / speed,
+                               np.sqrt(_MIN_JERK_ACCELERATION * legs / acceleration))
+        keep = legs > EQUALITY_TOLERANCE
+        self._from, self._to = self.waypoints[:-1][keep], self.waypoints[1:][keep]
+        self._durations = durations[keep]
+        self._begins = np.concatenate([[0.0], np.cumsum(self._durations)])
+        self.duration = float(self._begins[-1])
+
+    @property
+    def control_velocity(self) -> np.ndarray:
+        """Zero: the naive transport stops at every corner [m/s]."""
+        return np.zeros(3)
+
+    def sample(self, times):
+        """Positions, velocities, accelerations (T, 3) at `times` (T,) [s]; at rest outside."""
+        t = np.clip(np.asarray(times, dtype=float), 0.0, self.duration)
+        if not len(self._durations):
+            zeros = np.zeros(t.shape + (3,))
+            return zeros + self.start, zeros, zeros.copy()
+        leg = np.clip(np.searchsorted(self._begins, t, side='right') - 1, 0,
+                      len(self._durations) - 1)
+        duration = self._durations[leg]
+        u = np.clip((t - self._begins[leg]) / duration, 0.0, 1.0)[:, None]
+        delta = (self._to - self._from)[leg]
+        s = u**3 * (10 - 15 * u + 6 * u**2)
+        ds = 30 * u**2 * (1 - u) ** 2 / duration[:, None]
+        dds = 60 * u * (1 - u) * (1 - 2 * u) / duration[:, None] ** 2
+        return self._from[leg] + s * delta, ds * delta, dds * delta
+
+    def sample_times(self, rate_hz: float, include_end=True) -> np.ndarray:
+        """Return the times k / rate_hz from 0 up to the duration [s] (see TransportTrajectory)."""
+        return TransportTrajectory.sample_times(self, rate_hz, include_end)
+
+    def sample_uniform(self, rate_hz: float, include_end=True):
+        """Sample at `rate_hz` [Hz]: (times (T,), positions, velocities, accelerations)."""
+        times = self.sample_times(rate_hz, include_end)
+        return (times, *self.sample(times))
+
+    def path_length(self) -> float:
+        """Length of the polyline [m]."""
+        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+
+    def max_height(self) -> float:
+        """Highest endpoint z [m, base_link]."""
+        return float(self.waypoints[:, 2].max())

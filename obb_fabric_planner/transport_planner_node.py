@@ -46,7 +46,9 @@ from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric_planner.candidates import Box3, box_candidates, grid_candidates
 from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
-from obb_fabric_planner.planner import SETTLE_TIME, PlannerSettings, plan_transport
+from obb_fabric_planner.planner import MAX_ACCELERATION, SETTLE_TIME, PlannerSettings
+from obb_fabric_planner.scene_check import SceneError, check_obstacles
+from obb_fabric_planner.search import plan as plan_scene
 from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
@@ -99,6 +101,13 @@ class TransportPlannerNode(Node):
                             'predictions)'),
             'early_stop': (False, 'evaluate candidates shortest first and stop at the first '
                                   'chunk with a safe one (same plan, fewer predictions)'),
+            'search': ('scene', "2D control points: 'scene' (a box from the scene, coarse to "
+                                "fine) or 'paper' (the grid over search_x_min..search_dz)"),
+            'on_no_safe_candidate': ('naive', "no safe candidate: 'naive' (send the naive "
+                                              "path), 'naive_checked' (only if predicted safe)"
+                                              " or 'fail'"),
+            'max_acceleration': (MAX_ACCELERATION, "scene search: candidates' largest peak "
+                                                   'endpoint acceleration [m/s^2]'),
             'command_rate': (COMMAND_RATE_HZ, 'sample rate of the published plan [Hz]'),
             'require_obstacles': (True, 'refuse to plan with no obstacle known (else plan the '
                                         'straight path)'),
@@ -211,41 +220,51 @@ class TransportPlannerNode(Node):
                                    settle_time=self.params.settle_time,
                                    batch_size=self.params.batch_size,
                                    prune=self.params.prune,
-                                   early_stop=self.params.early_stop, planar=planar)
+                                   early_stop=self.params.early_stop, planar=planar,
+                                   search=self.params.search if planar else 'paper',
+                                   on_no_safe_candidate=self.params.on_no_safe_candidate,
+                                   max_acceleration=self.params.max_acceleration)
         observed, source = self._observed(start)
         try:
+            obstacles = check_obstacles(obstacles, start, end, observed[0][-1])
             controls = self._controls(start, end, planar)
             report(f'predicting from {source}', 0, len(controls))
-            plan = plan_transport(self.predictor, start, end, controls, obstacles, observed,
-                                  settings, progress=lambda done, total:
-                                  report('predicting', done, total))
+            plan = plan_scene(self.predictor, start, end, obstacles, observed, settings,
+                              controls, progress=lambda done, total:
+                              report('predicting', done, total))
         except (ValueError, RuntimeError, TimeoutError) as exc:
-            result.message = f'planning failed: {exc}'
+            what = 'refused' if isinstance(exc, SceneError) else 'planning failed'
+            result.message = f'{what}: {exc}'
             self.get_logger().error(result.message)
             return result
         stamp = self.get_clock().now().to_msg()
         frame = self.params.frame_id
         result.trajectory = trajectory_to_msg(
-            plan.trajectory, stamp, self.params.command_rate,
-            predicted=plan.predicted[plan.chosen], predicted_times=plan.prediction_times,
-            min_distance=plan.d_min, clearance_threshold=threshold, frame_id=frame)
-        result.candidates_total, result.candidates_safe = len(plan.candidates), int(
-            plan.safe.sum())
-        result.success, result.message = plan.success, plan.message
+            plan.trajectory, stamp, self.params.command_rate, predicted=plan.predicted,
+            predicted_times=plan.prediction_times, min_distance=plan.d_min,
+            clearance_threshold=threshold, frame_id=frame)
+        total = len(plan.search.candidates)
+        result.candidates_total, result.candidates_safe = total, int(plan.search.safe.sum())
+        result.success, result.message, result.kind = plan.success, plan.message, plan.kind
+        result.naive_path_length = plan.naive.path_length
+        result.naive_predicted_min_distance = plan.naive_d_min
         self.markers_pub.publish(markers_msg(plan, obstacles, stamp, frame))
-        report('done', len(plan.candidates), len(plan.candidates))
+        report('done', total, total)
         self.get_logger().info(plan.message)
         if plan.success:
             self.trajectory_pub.publish(result.trajectory)
             self.path_pub.publish(path_msg(plan, stamp, self.params.command_rate, frame))
             if goal.execute:
-                report('executing', len(plan.candidates), len(plan.candidates))
+                report('executing', total, total)
                 result.success, message = self._send_to_driver(result.trajectory)
                 result.message = f'{plan.message}; {message}'
         return result
 
     def _controls(self, start, end, planar: bool) -> np.ndarray:
-        """Return the control-point grid: ABCD (eq. 10) in 2D, a box in 3D [m]."""
+        """Return the fixed control-point grid: ABCD (eq. 10) in 2D, a box in 3D [m].
+
+        With `search: scene` a 2D plan searches its own box instead (search.scene_search).
+        """
         p = self.params
         if planar:
             return grid_candidates(start, end, (p.search_x_min, p.search_x_max),

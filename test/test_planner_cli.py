@@ -15,8 +15,8 @@ def run_json(capsys, *args):
 
 
 def test_plan_json_reports_the_chosen_and_the_naive_path(capsys):
-    code, out = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}')
-    assert code == 0 and out['success']
+    code, out = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}', '--search', 'paper')
+    assert code == 0 and out['success'] and out['kind'] == 'candidate'
     assert out['candidates_total'] == 25 and len(out['candidates']) == 25
     chosen = out['candidates'][out['chosen']['index']]
     assert chosen['safe'] and chosen['control'] == out['chosen']['control']
@@ -27,15 +27,17 @@ def test_plan_json_reports_the_chosen_and_the_naive_path(capsys):
 
 
 def test_impossible_obstacle_exits_1_with_the_closest(capsys):
-    code, out = run_json(capsys, '--obstacle', '0.0,0.1,-1.05', '--clearance', '0.02')
-    assert code == 1 and not out['success']
+    code, out = run_json(capsys, '--obstacle', '0.0,0.1,-1.05', '--clearance', '0.02',
+                         '--on-no-safe-candidate', 'fail')
+    assert code == 1 and not out['success'] and out['kind'] == 'none'
     assert out['clearance_threshold'] == 0.02
     assert out['chosen']['d_min'] == max(c['d_min'] for c in out['candidates'])
 
 
 def test_early_stop_json_leaves_the_rest_empty(capsys):
-    code, out = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}', '--early-stop')
-    _, full = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}')
+    code, out = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}', '--early-stop', '--search',
+                         'paper')
+    _, full = run_json(capsys, '--obstacle', f'0.0,0.2,{LOW_TOP}', '--search', 'paper')
     assert code == 0 and out['chosen'] == full['chosen']
     assert 0 < sum(c['d_min'] is None for c in out['candidates']) < 25
 
@@ -43,13 +45,27 @@ def test_early_stop_json_leaves_the_rest_empty(capsys):
 def test_text_table_and_plot(capsys, tmp_path):
     figure = tmp_path / 'plan.png'
     code = main(['plan', '--model', 'rigid', '--obstacle', f'0.0,0.2,{LOW_TOP}',
-                 '--dx', '0.05', '--plot', str(figure)])
+                 '--dx', '0.05', '--search', 'paper', '--plot', str(figure)])
     text = capsys.readouterr().out
     assert code == 0
     assert 'naive: lift to z =' in text and 'chosen: p_c =' in text
     assert len([line for line in text.splitlines() if line.strip().endswith(('yes', 'no'))]) \
         == 9 * 5
     assert figure.stat().st_size > 10_000
+
+
+def test_negative_coordinates_and_several_obstacles_parse(capsys):
+    code, out = run_json(capsys, '--obstacle', '-0.05,0.1,-1.35', '--obstacle',
+                         '0.18,0.30,-1.345')
+    assert code == 0 and out['success'] and out['search'] == 'scene'
+    assert out['chosen']['path_length'] <= out['naive']['path_length']
+    assert out['naive']['d_min'] is not None
+
+
+def test_an_obstacle_under_the_fabric_at_the_goal_is_a_one_line_error(capsys):
+    code = main(['plan', '--model', 'rigid', '--obstacle', '-0.2,-0.1,-1.34'])
+    error = capsys.readouterr().err
+    assert code == 1 and 'obstacle 0 (x -200..-100 mm' in error and 'at the goal' in error
 
 
 def test_3d_tshirt_plan(capsys, tmp_path):

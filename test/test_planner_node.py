@@ -123,14 +123,16 @@ def client():
 def test_impossible_obstacle_fails_and_publishes_no_plan(client):
     goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.1, -1.05)])
     result, feedback = client.plan(goal)
-    assert not result.success
-    assert 'no candidate' in result.message
-    assert result.candidates_total == 25 and result.candidates_safe == 0
+    assert not result.success and result.kind == 'none'
+    assert 'no candidate' in result.message and 'above the workspace' in result.message
+    # The scene search's first level: 25 points less those beyond the acceleration limit.
+    assert 0 < result.candidates_total <= 25 and result.candidates_safe == 0
     # The closest candidate comes back, with its (unsafe) predicted d_min.
     assert result.trajectory.predicted_min_distance <= result.trajectory.clearance_threshold
     assert len(result.trajectory.positions) == len(result.trajectory.time_from_start) > 100
+    total = result.candidates_total
     assert [f.feedback.candidates_evaluated for f in feedback if
-            f.feedback.stage == 'predicting'] == [5, 10, 15, 20, 25]
+            f.feedback.stage == 'predicting'] == [min(n, total) for n in range(5, total + 5, 5)]
     assert wait_for(lambda: client.received['markers'])
     time.sleep(0.5)
     assert client.received['trajectory'] == [] and client.received['path'] == []
@@ -188,6 +190,7 @@ def test_service_predictor_mode(client):
         [sys.executable, '-m', 'obb_fabric_planner.transport_planner_node', '--ros-args',
          '-r', '__node:=service_planner', '-p', 'predictor_mode:=service',
          '-p', 'service_name:=test_predict', '-p', 'action_name:=plan_by_service',
+         '-p', 'search:=paper',
          '-p', 'trajectory_topic:=/service_planner/trajectory'], env=dict(os.environ),
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -197,7 +200,9 @@ def test_service_predictor_mode(client):
         goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)])
         result, _ = send_goal(action, goal)
         assert result.success, result.message
-        assert len(calls) % 25 == 0 and len(calls) > 0 and len(set(calls)) == 1  # per goal sent
+        # Per goal sent: the 25 candidates, then the naive path (a longer horizon).
+        assert len(calls) % 26 == 0 and len(calls) > 0 and len(set(calls[:25])) == 1
+        assert calls[25] > calls[0]
     finally:
         print(stop(process))
 
