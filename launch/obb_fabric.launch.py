@@ -20,7 +20,13 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from obb_fabric.bringup import CLOCK_SOURCES, MODES, config_parameters, uses_sim_time
+from obb_fabric.bringup import (
+    CLOCK_SOURCES,
+    MODES,
+    RESPAWN_DELAY,
+    config_parameters,
+    uses_sim_time,
+)
 
 
 def _nodes(context):
@@ -46,9 +52,11 @@ def _nodes(context):
         params['use_sim_time'] = sim_time and CLOCK_SOURCES.get(mode) != name
         if name == 'bag_player' and bag:
             params['bag_path'] = bag
+        # A node that dies is started again (launch logs the death and the restart), as
+        # `bringup --processes` does.
         nodes.append(Node(package='obb_fabric', executable=name, name=name,
                           namespace=namespace, output='screen', parameters=[params],
-                          remappings=remappings))
+                          remappings=remappings, respawn=True, respawn_delay=RESPAWN_DELAY))
     return nodes
 
 
