@@ -1,0 +1,156 @@
+"""Candidate-set evaluation: how well a predictor's d_min ranks the planner's candidates.
+
+Open-loop figures (Table II) did not pick the model that collides least in closed loop (twice,
+docs/results.md). What the planner needs from a predictor is the predicted clearance d_min of
+its candidates near the obstacle, where the decision between safe and unsafe is made. This
+measures exactly that, on held-out scenes:
+
+- `build`: for each scene (an obstacle drawn with the scene's seed, the paper's grid of 25
+  control points), the twin observes the fabric at rest through the perception code
+  (obb_fabric.trials.observe_at_rest: the boxes and the detected obstacle a plan gets), then
+  executes every candidate once with that seed's hard-to-estimate factors, and records the
+  true mesh's smallest clearance (the observed d_min of the closed-loop trials).
+- `evaluate`: the predictor's d_min of every candidate, by the planner's own code
+  (plan_transport without pruning), against the observed one, over the candidates *next to
+  the obstacle* (observed d_min below NEAR [m], contacts included as 0). Reported: the RMS and
+  mean error (predicted - observed; positive = optimistic, the dangerous sign), and the number
+  of candidates that touched while their prediction cleared the margin d*_min (a plan could
+  pick them).
+
+Units: m in the arrays, mm in the summary; base_link.
+"""
+
+import json
+import pathlib
+
+import numpy as np
+
+#: Candidates count as next to the obstacle when their observed d_min is below this [m].
+NEAR = 0.060
+#: Obstacles of the held-out scenes: x_min, width and top height ranges [m] (around the
+#: paper's cases: obstacles the fabric must be lifted over, tops 40-70 mm above the fabric's
+#: lowest point at rest).
+SCENE_X_MIN = (0.13, 0.22)
+SCENE_WIDTH = (0.08, 0.22)
+SCENE_Z_MAX = (-1.37, -1.34)
+
+
+def draw_scene(seed: int) -> str:
+    """Return the obstacle 'XMIN,XMAX,ZMAX' [m] of held-out scene `seed`."""
+    rng = np.random.default_rng(seed)
+    x_min = rng.uniform(*SCENE_X_MIN)
+    return f'{x_min:.4f},{x_min + rng.uniform(*SCENE_WIDTH):.4f},{rng.uniform(*SCENE_Z_MAX):.4f}'
+
+
+def _execute(job):
+    from obb_fabric_planner.trajectory import TransportTrajectory
+    from obb_fabric_sim.cell import run_trial
+    from obb_fabric_sim.scene import parse_obstacle
+    start, control, goal, obstacle, seed, fabric = job
+    trajectory = TransportTrajectory(start, np.atleast_2d(control), goal)[0]
+    result = run_trial(trajectory, parse_obstacle(obstacle), seed=seed, fabric=fabric,
+                       render=False, camera=None)
+    return float(result.min_distance), bool(result.contact)
+
+
+def build(seeds, fabric: str = 'A', workers: int = 1, progress=print) -> dict:
+    """Observe and execute every grid candidate of each scene seed; returns the arrays."""
+    import concurrent.futures
+
+    from obb_fabric.cell_geometry import GOAL, START
+    from obb_fabric.trials import observe_at_rest
+    from obb_fabric_planner.candidates import grid_candidates
+    from obb_fabric_sim.scene import parse_obstacle
+    controls = grid_candidates()
+    out = {k: [] for k in ('seed', 'obstacle', 'detected', 'observed_s', 'observed_pv',
+                           'd_min', 'contact')}
+    for seed in seeds:
+        obstacle = draw_scene(seed)
+        observed_s, observed_pv, detected = observe_at_rest(parse_obstacle(obstacle), fabric,
+                                                            seed)
+        jobs = [(START, c, GOAL, obstacle, seed, fabric) for c in controls]
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_execute, jobs))
+        out['seed'].append(seed)
+        out['obstacle'].append([float(v) for v in obstacle.split(',')])
+        out['detected'].append([detected[0].x_min, detected[0].x_max, detected[0].z_max])
+        out['observed_s'].append(observed_s)
+        out['observed_pv'].append(observed_pv)
+        out['d_min'].append([r[0] for r in results])
+        out['contact'].append([r[1] for r in results])
+        if progress:
+            near = np.sum(np.array(out['d_min'][-1]) < NEAR)
+            progress(f'scene {seed} ({obstacle}): {near} of {len(controls)} candidates near, '
+                     f'{sum(out["contact"][-1])} contacts')
+    data = {k: np.asarray(v) for k, v in out.items()}
+    data['controls'] = controls
+    data['fabric'] = np.asarray(fabric)
+    return data
+
+
+def save(path, data: dict) -> pathlib.Path:
+    """Write a candidate set (npz)."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, 'wb') as f:
+        np.savez_compressed(f, **data)
+    return path
+
+
+def load(path) -> dict:
+    """Read a candidate set written by `save`."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'candidate set not found: {path}')
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def predicted_d_min(predictor, data: dict, threshold: float) -> np.ndarray:
+    """Return the planner's predicted d_min (scenes, candidates) [m] of every candidate."""
+    from obb_fabric.cell_geometry import GOAL, START
+    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric_planner.planner import PlannerSettings, plan_transport
+    settings = PlannerSettings(clearance_threshold=threshold, prune=False)
+    out = []
+    for k in range(len(data['seed'])):
+        x_min, x_max, z_max = data['detected'][k]
+        plan = plan_transport(predictor, START, GOAL, data['controls'],
+                              [BoxObstacle(x_min, x_max, z_max)],
+                              (data['observed_s'][k], data['observed_pv'][k]), settings)
+        out.append(plan.clearance.d_min)
+    return np.array(out)
+
+
+def score(predicted, observed, contact, threshold: float, near: float = NEAR) -> dict:
+    """Candidate-set figures of predicted vs observed d_min (same shapes) [m] -> mm.
+
+    Over the candidates whose observed d_min < near: RMS and mean of (max(predicted, 0) -
+    observed), and how many touched (contact) although predicted d_min > threshold.
+    """
+    predicted, observed = np.asarray(predicted, float), np.asarray(observed, float)
+    contact = np.asarray(contact, bool)
+    mask = observed < near
+    if not mask.any():
+        raise ValueError(f'no candidate with an observed d_min below {near * 1000:.0f} mm')
+    error = np.maximum(predicted[mask], 0.0) - observed[mask]
+    return {'rms_mm': float(1000 * np.sqrt(np.mean(error**2))),
+            'bias_mm': float(1000 * np.mean(error)),
+            'near': int(mask.sum()), 'contacts': int(contact[mask].sum()),
+            'unsafe_cleared': int(np.sum(contact & (predicted > threshold))),
+            'threshold_mm': 1000 * threshold}
+
+
+def evaluate(predictor, data: dict, threshold: float | None = None) -> dict:
+    """Candidate-set figures of `predictor` on a built set (module docstring)."""
+    from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
+    threshold = CLEARANCE_THRESHOLD if threshold is None else threshold
+    predicted = predicted_d_min(predictor, data, threshold)
+    return {**score(predicted, data['d_min'], data['contact'], threshold),
+            'scenes': int(len(data['seed'])), 'predicted_d_min': predicted.tolist()}
+
+
+def summary_json(name: str, result: dict) -> str:
+    """One JSON line of a model's candidate-set figures (without the per-candidate values)."""
+    return json.dumps({'model': name, **{k: v for k, v in result.items()
+                                         if k != 'predicted_d_min'}})

@@ -1,0 +1,47 @@
+"""The candidate-set figures on known data: the score, and the planner's d_min per candidate."""
+
+import numpy as np
+import pytest
+
+from obb_fabric.cell_geometry import START
+from obb_fabric_planner.candidates import grid_candidates
+from obb_fabric_predictor import candidate_set
+from obb_fabric_predictor.baselines import AT_REST, at_rest_observation
+from obb_fabric_predictor.rollout import load_predictor
+
+
+def test_score_of_known_errors():
+    predicted = np.array([0.030, 0.010, -0.005, 0.020, 0.200])
+    observed = np.array([0.020, 0.000, 0.000, 0.000, 0.100])   # the last is far: left out
+    contact = np.array([False, True, True, True, False])
+    out = candidate_set.score(predicted, observed, contact, threshold=0.0156, near=0.06)
+    errors = np.array([0.010, 0.010, 0.0, 0.020])              # a negative prediction is 0
+    assert out['near'] == 4 and out['contacts'] == 3
+    np.testing.assert_allclose(out['rms_mm'], 1000 * np.sqrt(np.mean(errors**2)))
+    np.testing.assert_allclose(out['bias_mm'], 1000 * errors.mean())
+    assert out['unsafe_cleared'] == 1                           # touched, predicted 20 mm
+    with pytest.raises(ValueError, match='no candidate'):
+        candidate_set.score(predicted, observed + 1.0, contact, 0.0156)
+
+
+def test_planner_d_min_of_a_rigid_box_over_a_low_obstacle():
+    # An obstacle under the whole transport, its top 1.5 m down: the rigid box's lowest
+    # point is its bottom edge at the start and goal heights (every candidate rises between).
+    observed_s, observed_pv = at_rest_observation(START)
+    z_max = -1.5
+    data = {'seed': np.array([0]), 'controls': grid_candidates(),
+            'detected': np.array([[-0.5, 0.6, z_max]]),
+            'observed_s': observed_s[None], 'observed_pv': observed_pv[None]}
+    predicted = candidate_set.predicted_d_min(load_predictor('rigid'), data, 0.0156)
+    assert predicted.shape == (1, 25)
+    bottom = START[2] + AT_REST[2] - 0.5 * AT_REST[3]
+    np.testing.assert_allclose(predicted, bottom - z_max, atol=1e-9)
+
+
+def test_scenes_are_seeded_and_in_range():
+    assert candidate_set.draw_scene(7) == candidate_set.draw_scene(7)
+    assert candidate_set.draw_scene(7) != candidate_set.draw_scene(8)
+    x_min, x_max, z_max = map(float, candidate_set.draw_scene(7).split(','))
+    assert candidate_set.SCENE_X_MIN[0] <= x_min <= candidate_set.SCENE_X_MIN[1]
+    assert candidate_set.SCENE_WIDTH[0] <= x_max - x_min <= candidate_set.SCENE_WIDTH[1]
+    assert candidate_set.SCENE_Z_MAX[0] <= z_max <= candidate_set.SCENE_Z_MAX[1]
