@@ -7,8 +7,9 @@
   when `execute_from_topic` (off by default: the planner publishes every plan there, also the
   ones planned without `execute`), and only when stamped after the bridge started (a latched
   plan from before a restart must never move the robot);
-- `/robot/endpoint` (EndpointState): from every slvMove reply while streaming, and by polling
-  @CURRENT_POSITION every `poll_period` while idle;
+- `robot/endpoint` (EndpointState): from every slvMove reply while streaming, and by polling
+  @CURRENT_POSITION every `poll_period` while idle; the same pose on `tf` as base_link ->
+  tool0 (with the reported orientation);
 - `/robot/status` (diagnostic_msgs/DiagnosticArray): state, last result, controller error.
 It talks to the one `controller` address configured and to nothing else. After a fault it
 stops, leaves slave mode, gives the arm back, reports GetCurErrorInfo and sends nothing more,
@@ -27,13 +28,16 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.node import Node
 from rclpy.time import Time
 
+from obb_fabric.cell_geometry import TOOL_FRAME
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.tf_io import TfBroadcaster
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bcap_client import parse_connection
 from obb_fabric_driver.p_pose import position_m
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, StreamResult, run_trajectory
 from obb_fabric_driver.trajectory_check import MotionLimits, TrajectoryRejected, make_trajectory
+from obb_fabric_driver.vs087_kinematics import pose_from_p
 
 PARAMETERS = {
     'controller': ('tcp:127.0.0.1:5007', 'b-CAP address of the RC8, tcp|udp:ip:port'),
@@ -97,6 +101,7 @@ class DensoBridgeNode(Node):
         self._started = self.get_clock().now()
         self._stopping = threading.Event()
         self.endpoint_pub = self.create_publisher(EndpointState, p.endpoint_topic, RELIABLE_QOS)
+        self.tf = TfBroadcaster(self)   # frame_id -> tool0, the reported flange pose
         self.status_pub = self.create_publisher(DiagnosticArray, p.status_topic, RELIABLE_QOS)
         motion = ReentrantCallbackGroup()
         self.create_subscription(PlannedTrajectory, p.trajectory_topic, self._on_trajectory,
@@ -260,6 +265,7 @@ class DensoBridgeNode(Node):
             msg.velocity.x, msg.velocity.y, msg.velocity.z = map(float, velocity)
         self._previous_endpoint = (t, position)
         self.endpoint_pub.publish(msg)
+        self.tf.send(self.params.frame_id, TOOL_FRAME, pose_from_p(pose), msg.header.stamp)
 
     def _publish_status(self) -> None:
         level = {'fault': DiagnosticStatus.ERROR, 'disconnected': DiagnosticStatus.WARN}.get(

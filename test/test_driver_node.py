@@ -18,8 +18,11 @@ from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from obb_fabric_msgs.action import ExecuteTrajectory  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, PlannedTrajectory  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402
 
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS  # noqa: E402
+from obb_fabric.tf_buffer import message_matrix  # noqa: E402
+from obb_fabric.tf_io import TF_QOS  # noqa: E402
 from obb_fabric_driver.demo_trajectory import rest_to_rest  # noqa: E402
 from obb_fabric_driver.fake_rc8 import FakeRc8  # noqa: E402
 
@@ -86,8 +89,9 @@ def test_action_goal_streams_the_plan_and_reports_over_dds():
 
 
 def action_goals(fake, node):
-    endpoints, statuses = [], []
+    endpoints, statuses, tf = [], [], []
     node.create_subscription(EndpointState, '/robot/endpoint', endpoints.append, RELIABLE_QOS)
+    node.create_subscription(TFMessage, '/tf', tf.append, TF_QOS)
     node.create_subscription(DiagnosticArray, '/robot/status', statuses.append, RELIABLE_QOS)
     client = ActionClient(node, ExecuteTrajectory, 'execute_trajectory')
     assert client.wait_for_server(timeout_sec=30), 'action server did not come up'
@@ -95,6 +99,12 @@ def action_goals(fake, node):
     start = fake.commanded_endpoint()
     polled = endpoints[-1].position
     np.testing.assert_allclose([polled.x, polled.y, polled.z], start)
+    # The same flange pose on TF, base_link -> tool0, tool pointing down.
+    assert spin_until(node, lambda: tf, 5)
+    tool = tf[-1].transforms[0]
+    assert (tool.header.frame_id, tool.child_frame_id) == ('base_link', 'tool0')
+    np.testing.assert_allclose(message_matrix(tool.transform)[:3, 3], start, atol=1e-9)
+    np.testing.assert_allclose(message_matrix(tool.transform)[:3, 2], [0, 0, -1], atol=1e-9)
 
     traj = rest_to_rest(start, start + OFFSET, 1.0)
     result, feedback = run_goal(node, client, trajectory_msg(traj, node.get_clock().now().to_msg()))
