@@ -180,6 +180,11 @@ def simulate(params: MsdParams, start_pv, future_pv, nx: int = 7, ny: int = 10) 
 
     Every batch row may have its own parameters (MsdParams fields of shape (B,)).
     """
+    return cloud_boxes(simulate_nodes(params, start_pv, future_pv, nx, ny))
+
+
+def simulate_nodes(params: MsdParams, start_pv, future_pv, nx: int = 7, ny: int = 10):
+    """Node positions (B, 1 + T, N, 3) [m] of the sheet at each camera frame (see simulate)."""
     future_pv = np.asarray(future_pv, dtype=np.float64)
     start = np.asarray(start_pv, dtype=np.float64)
     n_batch, horizon = future_pv.shape[:2]
@@ -198,7 +203,7 @@ def simulate(params: MsdParams, start_pv, future_pv, nx: int = 7, ny: int = 10) 
         for s in range(1, substeps + 1):
             sheet.step(path[:, k * substeps + s], dt)
         frames.append(sheet.x.copy())
-    return cloud_boxes(np.stack(frames, axis=1))
+    return np.stack(frames, axis=1)
 
 
 class MsdPredictor:
@@ -220,6 +225,14 @@ class MsdPredictor:
             observed_s, observed_pv, future_pv, self.window)
         boxes = simulate(self.params, observed_pv[-1], future_pv)
         return boxes[:, 1:] + (observed_s[-1] - boxes[:, :1])
+
+    def predict_points(self, observed_s, observed_pv, future_pv, observed_points=None):
+        """Return the sheet's nodes (B, T, N, 3) [m], moved like its boxes' centers (figures)."""
+        observed_s, observed_pv, future_pv = check_rollout_inputs(
+            observed_s, observed_pv, future_pv, self.window)
+        nodes = simulate_nodes(self.params, observed_pv[-1], future_pv)
+        shift = observed_s[-1, :3] - cloud_boxes(nodes[:, 0])[:, :3]
+        return nodes[:, 1:] + shift[:, None, None]
 
 
 # --- the fit -----------------------------------------------------------------------------

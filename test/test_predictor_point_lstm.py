@@ -108,3 +108,9 @@ def test_trained_checkpoint_is_a_predictor_with_and_without_points(tmp_path):
     figures = evaluate(predictor, dataset, 'test')
     assert figures['window']['sequences'] == len(dataset.windows('test', 5))
     assert 0 <= figures['rollout']['AIOU'] <= 1
+    # Fig. 8's panels: boxes, plus the mesh nodes and predicted points where a model has them.
+    from obb_fabric_predictor.figures import plot_rollouts
+    from obb_fabric_predictor.msd import MsdPredictor
+    plot_rollouts({'rigid': load_predictor('rigid'), 'msd': MsdPredictor(),
+                   'point_lstm': predictor}, dataset, tmp_path / 'fig8.png', every=6)
+    assert (tmp_path / 'fig8.png').stat().st_size > 10_000
