@@ -103,13 +103,16 @@ def _trials(args) -> int:
                                  ('precision', args.precision)) if v}
     scenario = dataclasses.replace(scenario, **changes)
     report = run_scenario(scenario)
-    print(f"{'case':8s} {'d*':>6s} {'p_c x,z [mm]':>14s} {'path':>7s} {'naive':>7s} "
-          f"{'pred':>7s} {'obs mean':>8s} {'std':>5s} {'min':>6s} {'coll':>6s}")
+    print(f"{'case':8s} {'d*':>6s} {'kind':>9s} {'p_c x,z [mm]':>14s} {'path':>7s} "
+          f"{'naive':>7s} {'pred':>7s} {'n.pred':>7s} {'obs mean':>8s} {'std':>5s} {'min':>6s} "
+          f"{'coll':>6s}")
     for r in report['results']:
-        pc = f"{r['control'][0] * 1000:.0f},{r['control'][2] * 1000:.0f}"
-        print(f"{r['case']:8s} {r['margin'] * 1000:6.1f} {pc:>14s} "
+        pc = f"{r['control'][0] * 1000:.0f},{r['control'][2] * 1000:.0f}" if r['control'] \
+            else '-'
+        print(f"{r['case']:8s} {r['margin'] * 1000:6.1f} {r['kind']:>9s} {pc:>14s} "
               f"{r['path_length'] * 1000:7.1f} {r['naive_path_length'] * 1000:7.1f} "
-              f"{r['predicted_d_min'] * 1000:7.1f} {r['observed_mean'] * 1000:8.1f} "
+              f"{r['predicted_d_min'] * 1000:7.1f} {r['naive_predicted_d_min'] * 1000:7.1f} "
+              f"{r['observed_mean'] * 1000:8.1f} "
               f"{r['observed_std'] * 1000:5.1f} {r['observed_min'] * 1000:6.1f} "
               f"{r['collisions']:3d}/{r['trials']:<3d}")
     if args.json:

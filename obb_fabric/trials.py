@@ -1,13 +1,14 @@
 """Closed-loop trials in the digital twin: the paper's protocol of section V-C3, no rclpy.
 
-For each obstacle case: the twin's camera observes the cell at rest (the fabric's last L OBBs
-and the obstacle, through the same perception code the nodes run); the planner picks the
-shortest candidate whose predicted d_min exceeds d*_min; the chosen trajectory is executed N
-times in the twin with the hard-to-estimate factors (airflow, fabric properties) drawn
-afresh; each trial's observed d_min is the true mesh's smallest clearance, and contact is the
-physics' own contact test. With `margins` = [0, 'auto'], the first pass (d*_min = 0) gives
-the observed spread, and the second uses twice its largest standard deviation, as the paper
-chose 15.6 mm.
+For each obstacle case (one obstacle or several): the twin's camera observes the cell at rest
+(the fabric's last L OBBs and the obstacles, through the same perception code the nodes run);
+the planner (obb_fabric_planner.search.plan, the scene search by default) picks the shortest
+candidate whose predicted d_min exceeds d*_min, or the naive path when no candidate is safe
+or it is shorter; that trajectory is executed N times in the twin with the hard-to-estimate
+factors (airflow, fabric properties) drawn afresh; each trial's observed d_min is the true
+mesh's smallest clearance, and contact is the physics' own contact test. With `margins` =
+[0, 'auto'], the first pass (d*_min = 0) gives the observed spread, and the second uses twice
+its largest standard deviation, as the paper chose 15.6 mm.
 """
 
 import concurrent.futures
@@ -21,12 +22,16 @@ from obb_fabric.cell_geometry import GOAL, START
 
 #: Camera frames observed at rest before planning (the model's window L).
 OBSERVED_FRAMES = 5
+#: Detections from the two survey positions closer than this are one obstacle [m].
+SAME_OBSTACLE = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
     """What `obb-fabric trials` runs; loaded from a YAML file (see config/scenarios/)."""
 
+    #: Each case: a paper case name, 'XMIN,XMAX,ZMAX' [m], or a list of them (several
+    #: obstacles in one scene).
     cases: tuple = ('case1', 'case2', 'case3', 'case4')
     fabric: str = 'A'
     predictor: str = 'models/obb_transformer.pt'
@@ -35,6 +40,9 @@ class Scenario:
     trials: int = 20
     seed: int = 1000
     margins: tuple = (0.0, 'auto')
+    #: The planner's search ('scene' or 'paper') and what it does with no safe candidate.
+    search: str = 'scene'
+    on_no_safe_candidate: str = 'naive'
 
     @classmethod
     def load(cls, path) -> 'Scenario':
@@ -45,13 +53,28 @@ class Scenario:
             raise ValueError(f'{path}: unknown scenario keys {sorted(unknown)}')
         for key in ('cases', 'margins'):
             if key in data:
-                data[key] = tuple(data[key])
+                data[key] = tuple(tuple(v) if isinstance(v, list) else v for v in data[key])
         return cls(**data)
+
+
+def case_obstacles(case) -> list:
+    """Return the ObstacleCases of one scenario case: a name or 'XMIN,XMAX,ZMAX', or a list."""
+    from obb_fabric_sim.scene import parse_obstacle
+    items = [case] if isinstance(case, str) else list(case)
+    return [parse_obstacle(str(item)) for item in items]
+
+
+def case_name(case) -> str:
+    """Return the label of a case: its name, or the obstacles joined by ' + '."""
+    return case if isinstance(case, str) else ' + '.join(map(str, case))
 
 
 @dataclasses.dataclass
 class CaseResult:
-    """One obstacle case planned with one margin and executed `trials` times [m]."""
+    """One obstacle case planned with one margin and executed `trials` times [m].
+
+    kind: the trajectory executed, 'candidate' or 'naive' ('none' or 'refused': nothing).
+    """
 
     case: str
     margin: float
@@ -66,6 +89,9 @@ class CaseResult:
     naive_path_length: float
     naive_height: float
     detected_obstacle: list
+    kind: str = 'candidate'
+    naive_predicted_d_min: float = float('nan')
+    candidates_predicted: int = 0
 
     def summary(self) -> dict:
         """Return the row of the results table (observed statistics included)."""
@@ -81,8 +107,9 @@ class CaseResult:
 def observe_at_rest(case, fabric: str, seed: int):
     """Observe the cell at rest with the twin's camera through the perception code.
 
-    Returns (observed_S (L, 7), observed_pv (L, 6), obstacles [BoxObstacle]); raises
-    RuntimeError when the fabric or the obstacle is not seen.
+    case: an ObstacleCase, a list of them, or None. Returns (observed_S (L, 7), observed_pv
+    (L, 6), obstacles [BoxObstacle]); raises RuntimeError when the fabric or an obstacle is not
+    seen.
     """
     from obb_fabric_perception.fabric_obb import fabric_obb
     from obb_fabric_perception.obstacle import average_obstacles, detect_obstacles
@@ -90,18 +117,25 @@ def observe_at_rest(case, fabric: str, seed: int):
     from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_sim.cell import SimCell
 
-    # The obstacle is surveyed with the robot parked at the goal, as a cell is set up: from the
-    # start, the hanging fabric hides a narrow obstacle's top (docs/perception.md).
-    cell = SimCell(fabric, case, seed, endpoint=GOAL)
+    # The obstacles are surveyed with the robot parked at the goal, as a cell is set up: from
+    # the start, the hanging fabric hides a narrow obstacle's top (docs/perception.md); one
+    # near the goal is hidden from there, so what the survey from the start sees is added.
+    cases = [] if case is None else [case] if not isinstance(case, list | tuple) else list(case)
+    cell = SimCell(fabric, cases or None, seed, endpoint=GOAL)
     pose = default_camera_pose()
     period = 1.0 / cell.camera.model.rate
-    detections = []
-    for k in range(OBSERVED_FRAMES):
-        cell.step_to((k + 1) * period, GOAL)
-        detections.append(detect_obstacles(cell.render_cloud(), pose))
-    detected = average_obstacles(detections)
-    if case is not None and not detected:
-        raise RuntimeError('the obstacle is not detected with the robot at the goal')
+    detected = []
+    for where in (GOAL, START):
+        cell.reset(seed, endpoint=where)
+        detections = []
+        for k in range(OBSERVED_FRAMES):
+            cell.step_to((k + 1) * period, where)
+            detections.append(detect_obstacles(cell.render_cloud(), pose))
+        detected += [o for o in average_obstacles(detections)
+                     if all(np.linalg.norm(o.center() - d.center()) > SAME_OBSTACLE
+                            for d in detected)]
+    if len(detected) < len(cases):
+        raise RuntimeError(f'{len(detected)} of {len(cases)} obstacles detected')
     cell.reset(seed, endpoint=START)
     clouds = []
     for k in range(OBSERVED_FRAMES):
@@ -127,31 +161,38 @@ def _execute(args):
     return result.min_distance, result.contact
 
 
-def run_case(case_name: str, margin: float, scenario: Scenario, predictor,
+def run_case(case, margin: float, scenario: Scenario, predictor,
              workers: int = 2) -> CaseResult:
     """Observe, plan and execute one case `scenario.trials` times."""
-    from obb_fabric_planner.candidates import grid_candidates
-    from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
-    from obb_fabric_sim.scene import parse_obstacle
+    from obb_fabric_planner.planner import PlannerSettings
+    from obb_fabric_planner.scene_check import SceneError, check_obstacles
+    from obb_fabric_planner.search import plan
 
-    case = parse_obstacle(case_name)
-    observed_s, observed_pv, obstacles = observe_at_rest(case, scenario.fabric, scenario.seed)
-    plan = plan_transport(predictor, START, GOAL, grid_candidates(), obstacles,
-                          (observed_s, observed_pv), PlannerSettings(clearance_threshold=margin))
-    naive = naive_transport(START, GOAL, obstacles, observed_s[-1], margin)
+    cases = case_obstacles(case)
+    observed_s, observed_pv, obstacles = observe_at_rest(cases, scenario.fabric, scenario.seed)
+    detected = [[o.x_min, o.x_max, o.z_max] for o in obstacles]
+    settings = PlannerSettings(clearance_threshold=margin, search=scenario.search,
+                               on_no_safe_candidate=scenario.on_no_safe_candidate)
+    try:
+        obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1])
+    except SceneError as error:
+        nan = float('nan')
+        return CaseResult(case_name(case), float(margin), False, f'refused: {error}', [], nan,
+                          nan, nan, [], 0, nan, nan, detected, 'refused')
+    result = plan(predictor, START, GOAL, obstacles, (observed_s, observed_pv), settings)
     observed, collisions = [], 0
-    if plan.success:
-        jobs = [(plan.trajectory, case, scenario.seed + 1 + i, scenario.fabric)
+    if result.success:
+        jobs = [(result.trajectory, cases, scenario.seed + 1 + i, scenario.fabric)
                 for i in range(scenario.trials)]
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
             for d_min, contact in pool.map(_execute, jobs):
                 observed.append(float(d_min))
                 collisions += int(contact)
-    detected = [[o.x_min, o.x_max, o.z_max] for o in obstacles]
-    return CaseResult(case_name, float(margin), plan.success, plan.message,
-                      plan.trajectory.control.tolist(), float(plan.path_lengths[plan.chosen]),
-                      float(plan.max_heights[plan.chosen]), plan.d_min, observed, collisions,
-                      naive.path_length, naive.height, detected)
+    return CaseResult(case_name(case), float(margin), result.success, result.message,
+                      result.trajectory.control.tolist(), result.path_length,
+                      result.max_height, result.d_min, observed, collisions,
+                      result.naive.path_length, result.naive.height, detected, result.kind,
+                      result.naive_d_min, len(result.search.candidates))
 
 
 def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
@@ -166,13 +207,13 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
                 raise ValueError("margin 'auto' needs an earlier margin with executed trials")
             margin = 2.0 * float(max(stds))
         margins_used.append(float(margin))
-        for name in scenario.cases:
-            result = run_case(name, float(margin), scenario, predictor, workers)
+        for case in scenario.cases:
+            result = run_case(case, float(margin), scenario, predictor, workers)
             results.append(result)
             if progress:
                 row = result.summary()
                 mean, std = row['observed_mean'] * 1000, row['observed_std'] * 1000
-                progress(f'{name} d*={margin * 1000:.1f} mm: {result.message}; '
+                progress(f'{result.case} d*={margin * 1000:.1f} mm: {result.message}; '
                          f'{result.collisions}/{row["trials"]} collisions, observed d_min '
                          f'{mean:.1f} +- {std:.1f} mm')
     return {'scenario': dataclasses.asdict(scenario), 'margins': margins_used,

@@ -18,3 +18,29 @@ def test_an_unknown_key_is_named(tmp_path):
     path.write_text('cases: [case1]\nmargin: 0.02\n')
     with pytest.raises(ValueError, match=r"unknown scenario keys \['margin'\]"):
         Scenario.load(path)
+
+
+def test_a_case_may_hold_several_obstacles(tmp_path):
+    from obb_fabric.trials import case_name, case_obstacles
+    path = tmp_path / 's.yaml'
+    path.write_text("cases: [case1, ['0.18,0.30,-1.345', '-0.10,0.0,-1.335']]\n"
+                    'search: paper\non_no_safe_candidate: fail\n')
+    scenario = Scenario.load(path)
+    assert scenario.search == 'paper' and scenario.on_no_safe_candidate == 'fail'
+    single, pair = scenario.cases
+    assert [o.name for o in case_obstacles(single)] == ['case1']
+    obstacles = case_obstacles(pair)
+    assert [(o.x_min, o.x_max, o.z_max) for o in obstacles] == [(0.18, 0.30, -1.345),
+                                                                 (-0.10, 0.0, -1.335)]
+    assert case_name(pair) == '0.18,0.30,-1.345 + -0.10,0.0,-1.335'
+
+
+def test_the_shipped_placements_cover_the_path():
+    from obb_fabric.paths import config_dir
+    from obb_fabric.trials import case_obstacles
+    scenario = Scenario.load(config_dir() / 'scenarios' / 'placements.yaml')
+    obstacles = [case_obstacles(c) for c in scenario.cases]
+    assert len(obstacles) >= 10 and scenario.trials * len(obstacles) >= 200
+    assert any(len(o) == 2 for o in obstacles)
+    centres = [(b.x_min + b.x_max) / 2 for o in obstacles for b in o]
+    assert min(centres) < -0.05 and max(centres) > 0.2      # near the goal and the start
