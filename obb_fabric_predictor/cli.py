@@ -344,10 +344,10 @@ def register(subparsers, bench) -> None:
     fit = msd_verbs.add_parser('fit', help='fit its parameters on training rollouts (seeded)')
     fit.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     fit.add_argument('--out', required=True, type=pathlib.Path, help='parameter JSON to write')
-    fit.add_argument('--trajectories', type=int, default=12,
+    fit.add_argument('--trajectories', type=int, default=16,
                      help='training trajectories the objective runs over')
-    fit.add_argument('--population', type=int, default=12, help='parameter sets per generation')
-    fit.add_argument('--generations', type=int, default=4)
+    fit.add_argument('--population', type=int, default=16, help='parameter sets per generation')
+    fit.add_argument('--generations', type=int, default=8)
     fit.add_argument('--seed', type=int, default=0)
     fit.set_defaults(func=_msd_fit)
 

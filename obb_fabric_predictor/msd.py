@@ -242,6 +242,10 @@ SEARCH_RANGES = {'k_structural': (0.3, 20.0), 'k_shear': (0.01, 5.0), 'k_bend': 
                  'damping': (1e-6, 1e-3), 'drag': (1e-3, 1.0), 'mass_scale': (0.5, 3.0)}
 
 
+#: Shrink factor of the search step per generation.
+SIGMA_DECAY = 0.7
+
+
 def _rollout_cases(dataset, split: str, count: int, seed: int, window: int = 5):
     """(start pv (C, 6), observed last box (C, 7), future pv (C, T, 6), target (C, T, 7), mask)."""
     segments = [s for s in dataset.segments(split) if len(s) > window]
@@ -290,14 +294,15 @@ def _simulate_cases(params: MsdParams, start, future, repeats: int) -> np.ndarra
     return boxes
 
 
-def fit_msd(dataset, trajectories: int = 12, population: int = 12, generations: int = 4,
+def fit_msd(dataset, trajectories: int = 16, population: int = 16, generations: int = 8,
             seed: int = 0, progress=print) -> tuple[MsdParams, list]:
     """Fit MsdParams on `trajectories` training rollouts by a seeded evolution strategy.
 
     Generation 0 draws `population` sets log-uniformly from SEARCH_RANGES (plus the defaults);
     each later one keeps the best quarter and draws around their mean in log space with a
-    step that shrinks by half per generation (a (mu, lambda) strategy, CMA-like without the
-    covariance). Objective: rollout ADE + FDE [mm] from rest along each trajectory
+    step that starts at a quarter of each range and shrinks by SIGMA_DECAY per generation (a
+    (mu, lambda) strategy, CMA-like without the covariance), the best set so far carried
+    along. Objective: rollout ADE + FDE [mm] from rest along each trajectory
     (`_score`). Returns the best set and the history [(generation, score, params dict)].
     """
     rng = np.random.default_rng(seed)
@@ -323,7 +328,7 @@ def fit_msd(dataset, trajectories: int = 12, population: int = 12, generations: 
         draws = np.clip(centre + sigma * rng.standard_normal((population - 1, len(low))),
                         low, high)
         draws = np.vstack([best[2], draws])
-        sigma = 0.5 * sigma
+        sigma = SIGMA_DECAY * sigma
     return best[1], history
 
 
