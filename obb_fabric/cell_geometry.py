@@ -15,6 +15,9 @@ import numpy as np
 BASE_FRAME = 'base_link'
 TOOL_FRAME = 'tool0'
 CAMERA_OPTICAL_FRAME = 'camera_optical_frame'
+#: tool0's orientation in base_link during transport, quaternion (x, y, z, w): fixed (paper
+#: II-A), Sigma_e's y and z axes opposite to Sigma_b's, a half turn about x (tool down).
+TOOL_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
 #: Endpoint start p_s and goal p_g [m, base_link] (paper V-B).
 START = np.array([0.350, 0.450, -1.000])
 GOAL = np.array([-0.250, 0.450, -1.000])

@@ -15,13 +15,15 @@ from nav_msgs.msg import Path
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from obb_fabric.cell_geometry import TOOL_QUATERNION
 from obb_fabric.obb import obb_axes
 from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.plot import DISPLAY_DEPTH, DISPLAY_HALF_Y
+from obb_fabric_planner.trajectory_msg import add_seconds
 
 #: Endpoint orientation during transport (paper II-A: Sigma_e's y and z axes opposite to
 #: Sigma_b's): a half turn about x, as quaternion (x, y, z, w).
-ENDPOINT_ORIENTATION = Quaternion(x=1.0, y=0.0, z=0.0, w=0.0)
+ENDPOINT_ORIENTATION = Quaternion(**dict(zip('xyzw', map(float, TOOL_QUATERNION), strict=True)))
 
 
 def obstacles_from_msgs(obstacles, planar: bool = True) -> list:
@@ -44,14 +46,17 @@ def obstacles_from_msgs(obstacles, planar: bool = True) -> list:
 
 
 def path_msg(result, stamp, rate_hz: float, frame_id: str = 'base_link') -> Path:
-    """Return the trajectory of a search.TransportPlan as nav_msgs/Path at `rate_hz` [Hz]."""
-    _, positions, _, _ = result.trajectory.sample_uniform(rate_hz)
+    """Return the trajectory of a search.TransportPlan as nav_msgs/Path at `rate_hz` [Hz].
+
+    Each pose is stamped with its time: the plan's `stamp` plus its time from the start.
+    """
+    times, positions, _, _ = result.trajectory.sample_uniform(rate_hz)
     msg = Path()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
-    for x, y, z in positions.tolist():
+    for t, (x, y, z) in zip(times.tolist(), positions.tolist(), strict=True):
         pose = PoseStamped()
-        pose.header = msg.header
+        pose.header.stamp, pose.header.frame_id = add_seconds(stamp, t), frame_id
         pose.pose.position = Point(x=x, y=y, z=z)
         pose.pose.orientation = ENDPOINT_ORIENTATION
         msg.poses.append(pose)

@@ -6,8 +6,14 @@
   per predictor call; the result holds the plan, or with success = false the closest candidate;
   with `execute`, a plan is then sent to the driver's `execute_trajectory` action;
 - publishes a plan (and only a plan: nothing when no candidate is safe) on
-  `/planner/trajectory` (PlannedTrajectory) and `/planner/path` (nav_msgs/Path), latched, and
-  every planning run on `/planner/markers` (MarkerArray), latched;
+  `planner/trajectory` (PlannedTrajectory), `planner/multi_dof_trajectory`
+  (trajectory_msgs/MultiDOFJointTrajectory of tool0) and `planner/path` (nav_msgs/Path, each
+  pose stamped with its time), latched, and every planning run on `planner/markers`
+  (MarkerArray), latched;
+- a goal's start and goal are in its `frame_id` (TF moves them into base_link);
+- with `execute`, the plan goes to the DENSO bridge's `execute_trajectory` or, with
+  `execute_via: follow_joint_trajectory`, as a VS-087 joint trajectory to a
+  control_msgs/FollowJointTrajectory server (joint_execution);
 - obstacles: the goal's, else the latest `/obstacles` (ObstacleArray, latched);
 - observed fabric: the last L non-partial boxes on `/fabric/obb` (shifted by start - latest
   `/robot/endpoint` position, since the plan starts from rest at the start); before any
@@ -18,7 +24,6 @@
 
 import sys
 import threading
-import time
 from collections import deque
 
 import numpy as np
@@ -29,9 +34,11 @@ from obb_fabric_msgs.srv import PredictFabricMotion
 from rclpy.action import ActionClient, ActionServer
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from obb_fabric.cell_geometry import (
+    BASE_FRAME,
     CLEARANCE_THRESHOLD,
     CONTROL_VELOCITY_X,
     GOAL,
@@ -44,11 +51,16 @@ from obb_fabric.cell_geometry import (
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.tf_buffer import TransformError
+from obb_fabric.tf_io import TfListener
+from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
 from obb_fabric_planner.candidates import Box3, box_candidates, grid_candidates
+from obb_fabric_planner.joint_execution import JointTrajectoryExecutor, wait_future
 from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
 from obb_fabric_planner.planner import MAX_ACCELERATION, SETTLE_TIME, PlannerSettings
 from obb_fabric_planner.scene_check import SceneError, check_obstacles
 from obb_fabric_planner.search import plan as plan_scene
+from obb_fabric_planner.standard_msgs import multi_dof_trajectory
 from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
@@ -112,7 +124,21 @@ class TransportPlannerNode(Node):
             'require_obstacles': (True, 'refuse to plan with no obstacle known (else plan the '
                                         'straight path)'),
             'observation_max_age': (2.0, 'oldest usable observed box, 0 = any age [s]'),
+            'multi_dof_topic': ('planner/multi_dof_trajectory', 'the plan as trajectory_msgs/'
+                                'MultiDOFJointTrajectory of tool0 (latched)'),
+            'execute_via': ('execute_trajectory', "how `execute` runs a plan: "
+                            "'execute_trajectory' (the DENSO bridge) or 'follow_joint_trajectory' "
+                            '(a ros2_control joint trajectory controller)'),
+            'follow_joint_trajectory_action': (
+                'joint_trajectory_controller/follow_joint_trajectory',
+                'control_msgs/FollowJointTrajectory action of execute_via follow_joint_trajectory'),
+            'joint_names': (list(JOINT_NAMES), "the arm's joints J1..J6, in the controller's "
+                                               'names'),
+            'joint_states_topic': ('joint_states', 'sensor_msgs/JointState: the IK seed [rad]'),
         })
+        if self.params.execute_via not in ('execute_trajectory', 'follow_joint_trajectory'):
+            raise SystemExit('transport_planner: execute_via must be execute_trajectory or '
+                             f'follow_joint_trajectory, got {self.params.execute_via!r}')
         self.group = ReentrantCallbackGroup()
         self.predictor = predictor if predictor is not None else self._make_predictor()
         self.window = max(int(self.predictor.window), 1)
@@ -123,6 +149,13 @@ class TransportPlannerNode(Node):
         self.trajectory_pub = self.create_publisher(
             PlannedTrajectory, self.params.trajectory_topic, LATCHED_QOS)
         self.path_pub = self.create_publisher(Path, self.params.path_topic, LATCHED_QOS)
+        self.multi_dof_pub = self.create_publisher(MultiDOFJointTrajectory,
+                                                   self.params.multi_dof_topic, LATCHED_QOS)
+        self.tf = TfListener(self)
+        self.joint_executor = JointTrajectoryExecutor(
+            self, self.params.follow_joint_trajectory_action, self.params.joint_names,
+            self.params.joint_states_topic, self.group) \
+            if self.params.execute_via == 'follow_joint_trajectory' else None
         self.markers_pub = self.create_publisher(MarkerArray, self.params.markers_topic,
                                                  LATCHED_QOS)
         self.create_subscription(ObstacleArray, self.params.obstacles_topic, self._on_obstacles,
@@ -167,7 +200,11 @@ class TransportPlannerNode(Node):
 
     def _on_box(self, msg: FabricObb) -> None:
         if not msg.partial:
-            self.boxes.append((time.monotonic(), obb_from_msg(msg)))
+            self.boxes.append((self._now(), obb_from_msg(msg)))
+
+    def _now(self) -> float:
+        """Return the node clock [s]: the observations' age is simulation time in bag mode."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_endpoint(self, msg: EndpointState) -> None:
         self.endpoint = _point(msg.position)
@@ -176,7 +213,7 @@ class TransportPlannerNode(Node):
         """Return (observed_S, observed_pv) for a plan from rest at `start`, and their source."""
         boxes = list(self.boxes)
         max_age = self.params.observation_max_age
-        fresh = boxes and (max_age <= 0 or time.monotonic() - boxes[-1][0] <= max_age)
+        fresh = boxes and (max_age <= 0 or self._now() - boxes[-1][0] <= max_age)
         if len(boxes) < self.window or not fresh:
             return at_rest_observation(start, self.window), 'the fabric at rest'
         states = np.array([b[1] for b in boxes])
@@ -207,6 +244,14 @@ class TransportPlannerNode(Node):
         start, end = _point(goal.start), _point(goal.goal)
         if not start.any() and not end.any():
             start, end = START.copy(), GOAL.copy()
+        elif goal.frame_id.strip('/') not in ('', BASE_FRAME):
+            try:
+                pose = self.tf.lookup(BASE_FRAME, goal.frame_id)
+            except TransformError as exc:
+                result.message = f'refused: goal frame {goal.frame_id!r}: {exc}'
+                self.get_logger().error(result.message)
+                return result
+            start, end = (pose[:3, :3] @ p + pose[:3, 3] for p in (start, end))
         # Start and goal in one x-z plane: the paper's 2D planning; else the 3D variant.
         planar = bool(np.allclose(start[1:], end[1:], atol=1e-6))
         obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles, planar)
@@ -254,9 +299,12 @@ class TransportPlannerNode(Node):
         if plan.success:
             self.trajectory_pub.publish(result.trajectory)
             self.path_pub.publish(path_msg(plan, stamp, self.params.command_rate, frame))
+            self.multi_dof_pub.publish(multi_dof_trajectory(result.trajectory))
             if goal.execute:
                 report('executing', total, total)
-                result.success, message = self._send_to_driver(result.trajectory)
+                send = self._send_to_driver if self.joint_executor is None else \
+                    self.joint_executor.execute
+                result.success, message = send(result.trajectory, self.params.execute_timeout)
                 result.message = f'{plan.message}; {message}'
         return result
 
@@ -274,9 +322,8 @@ class TransportPlannerNode(Node):
                       (p.search_x_max, max(start[1], end[1]), low_z + p.search_lift))
         return box_candidates(start, end, search, (p.search_dx, p.search_dy, p.search_dz))
 
-    def _send_to_driver(self, trajectory) -> tuple:
+    def _send_to_driver(self, trajectory, timeout: float) -> tuple:
         """Send the plan to the driver's ExecuteTrajectory action; return (ok, message)."""
-        timeout = self.params.execute_timeout
         if not self.execute_client.wait_for_server(timeout_sec=5.0):
             return False, f'driver action {self.params.execute_action} not available'
         goal = ExecuteTrajectory.Goal(trajectory=trajectory, dry_run=False)
@@ -289,12 +336,7 @@ class TransportPlannerNode(Node):
         outcome = response.result
         return outcome.success, f'driver: {outcome.message}'
 
-    @staticmethod
-    def _wait(future, timeout: float):
-        """Wait for an rclpy future completed by another executor thread; None on timeout."""
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        return future.result() if done.wait(timeout) else None
+    _wait = staticmethod(wait_future)
 
 
 def main(args=None) -> int:

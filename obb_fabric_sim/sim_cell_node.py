@@ -17,11 +17,15 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from obb_fabric.cell_geometry import BASE_FRAME, CAMERA_OPTICAL_FRAME, START, TOOL_FRAME
+from obb_fabric.cell_geometry import (
+    BASE_FRAME,
+    CAMERA_OPTICAL_FRAME,
+    START,
+    TOOL_FRAME,
+    TOOL_QUATERNION,
+)
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric.tf_io import TfBroadcaster
-from obb_fabric_driver.fake_rc8 import DEFAULT_ORIENTATION
-from obb_fabric_driver.vs087_kinematics import pose_from_p
 from obb_fabric_perception.camera_model import pose_matrix
 
 #: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
@@ -96,8 +100,7 @@ class SimCellNode(Node):
         self.tf = TfBroadcaster(self)
         self.tf.send_static(BASE_FRAME, CAMERA_OPTICAL_FRAME,
                             pose_matrix(camera.position, camera.quaternion), self._stamp())
-        #: tool0's fixed orientation during transport: the fake RC8's (tool pointing down).
-        self.tool_pose = pose_from_p([0.0, 0.0, 0.0, *DEFAULT_ORIENTATION])
+        self.tool_pose = pose_matrix(START, TOOL_QUATERNION)   # its orientation is fixed
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if p.publish_clock else None
         if p.publish_truth:
             self.obb_pub = self.create_publisher(FabricObb, 'sim/fabric_obb', RELIABLE_QOS)
