@@ -13,7 +13,16 @@ denso_bridge:
     cycle_timeout: 0.05
     motion_retries: 3
     # E_BUF_FULL replies in a row tolerated (the pose is re-sent) [count].
-    max_buf_full_retries: 3
+    max_buf_full_retries: 25
+    # Second address for the motion session (DENSO's driver: udp:ip:5007 beside tcp for
+    # monitoring); empty: stream on `controller`.
+    stream_connection: ''
+    # Streamed pose type: P (Cartesian) or J (joints from the VS-087 model).
+    pose_type: P
+    # sync: one pose per controller cycle (0x201); buffered: the bridge paces itself and keeps
+    # buffer_lead poses queued (0x001), so it may be that many cycles late [count].
+    stream_mode: sync
+    buffer_lead: 3
     # Cycles the goal pose is held before leaving slave mode [count].
     settle_cycles: 3
     # Workspace box of the endpoint [m, base_link]: every streamed pose must lie inside.

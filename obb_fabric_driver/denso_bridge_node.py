@@ -46,7 +46,13 @@ PARAMETERS = {
     'cycle_period': (0.008, 'controller control cycle [s] (8 ms on RC8)'),
     'cycle_timeout': (0.05, 'hard limit on one slvMove reply [s]; more is a fault'),
     'motion_retries': (3, 'UDP re-sends of a slvMove within cycle_timeout [count]'),
-    'max_buf_full_retries': (3, 'E_BUF_FULL replies in a row tolerated [count]'),
+    'stream_connection': ('', 'second b-CAP address for the motion session, e.g. '
+                          'udp:ip:port (empty: stream on controller)'),
+    'pose_type': ('P', 'streamed pose type: P (Cartesian) or J (joints, VS-087 model)'),
+    'stream_mode': ('sync', 'sync (controller-paced) or buffered (bridge-paced, '
+                    'buffer_lead poses queued)'),
+    'buffer_lead': (3, 'poses kept queued in buffered mode [count] (= cycles of lag)'),
+    'max_buf_full_retries': (25, 'E_BUF_FULL replies in a row tolerated [count]'),
     'settle_cycles': (3, 'cycles the goal pose is held before leaving slave mode [count]'),
     'workspace_min': ([-0.6, 0.0, -1.2], 'workspace box lower corner [m, base_link]'),
     'workspace_max': ([0.6, 0.9, -0.7], 'workspace box upper corner [m, base_link]'),
@@ -86,7 +92,10 @@ class DensoBridgeNode(Node):
             connection=p.controller, timeout_s=p.timeout, retries=p.retries,
             cycle_s=p.cycle_period, cycle_timeout_s=p.cycle_timeout,
             motion_retries=p.motion_retries, max_buf_full_retries=p.max_buf_full_retries,
-            settle_cycles=p.settle_cycles)
+            settle_cycles=p.settle_cycles, stream_connection=p.stream_connection,
+            pose_type=p.pose_type, stream_mode=p.stream_mode, buffer_lead=p.buffer_lead)
+        if p.stream_connection:
+            parse_connection(p.stream_connection)
         self.limits = MotionLimits(
             workspace_min=tuple(p.workspace_min), workspace_max=tuple(p.workspace_max),
             max_speed=p.max_speed, max_accel=p.max_accel, start_tolerance=p.start_tolerance,

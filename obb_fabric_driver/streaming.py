@@ -26,7 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from obb_fabric_driver import bcap_protocol as bp
+from obb_fabric_driver import vs087_kinematics as kin
 from obb_fabric_driver.bcap_client import DEFAULT_SERVICE_OPTION, BcapClient
+from obb_fabric_driver.cycle_clock import DeadlinePacer
 from obb_fabric_driver.p_pose import orientation, p_pose, position_m
 from obb_fabric_driver.trajectory_check import (
     MotionLimits,
@@ -37,10 +39,13 @@ from obb_fabric_driver.trajectory_check import (
 )
 
 LOG = logging.getLogger(__name__)
-#: slvRecvFormat: P pose with a timestamp; timestamp unit 1 = microseconds.
-RECV_P_WITH_TIMESTAMP = 0x0011
+#: slvRecvFormat: timestamp, then P pose and joints (what DENSO's driver forces); unit 1 = us.
+RECV_PJ_WITH_TIMESTAMP = 0x0014
 TIMESTAMP_US = 1
-#: slvChangeMode: P pose, synchronous (the call returns on the controller cycle).
+#: slvChangeMode pose types and timings: 0x201 = P pose, synchronous (the call returns on
+#: the controller cycle); 0x001 = P pose, buffered (the call returns at once).
+POSE_TYPES = {'P': 0x001, 'J': 0x002}
+STREAM_MODES = {'sync': 0x200, 'buffered': 0x000}
 SLAVE_SYNC_P = 0x0201
 
 
@@ -52,8 +57,15 @@ class SessionConfig:
     UDP re-sends of ordinary calls; cycle_s [s]: the control cycle (8 ms on RC8);
     cycle_timeout_s [s]: hard limit on one slvMove (more is a fault); motion_retries: UDP
     re-sends of a slvMove within that limit; max_buf_full_retries: E_BUF_FULL replies in a
-    row tolerated; leave_timeout_s [s]: how long to keep trying to leave slave mode while the
-    controller answers E_BUSY_PROC; settle_cycles: cycles the goal is held before leaving.
+    row tolerated (the pose is sent again; DENSO's driver also carries on after one);
+    leave_timeout_s [s]: how long to keep trying to leave slave mode while the controller
+    answers E_BUSY_PROC; settle_cycles: cycles the goal is held before leaving;
+    stream_connection: '' (stream on `connection`) or a second address (`udp:ip:port`) for
+    the motion session, as DENSO's driver streams over UDP and monitors over TCP;
+    pose_type: 'P' (Cartesian) or 'J' (joints from the VS-087 model, `vs087_kinematics`);
+    stream_mode: 'sync' (one pose per reply, paced by the controller) or 'buffered' (the
+    bridge paces itself and keeps `buffer_lead` poses queued in the controller, so a bridge
+    late by up to that many cycles does not starve it; the robot lags by as many cycles).
     """
 
     connection: str = 'tcp:127.0.0.1:5007'
@@ -62,13 +74,31 @@ class SessionConfig:
     cycle_s: float = 0.008
     cycle_timeout_s: float = 0.05
     motion_retries: int = 3
-    max_buf_full_retries: int = 3
+    max_buf_full_retries: int = 25
     leave_timeout_s: float = 1.0
     settle_cycles: int = 3
     robot_name: str = 'Arm'
     provider: str = 'CaoProv.DENSO.VRC'
     machine: str = 'localhost'
     service_option: str = DEFAULT_SERVICE_OPTION
+    stream_connection: str = ''
+    pose_type: str = 'P'
+    stream_mode: str = 'sync'
+    buffer_lead: int = 3
+
+    def __post_init__(self):
+        """Reject unknown pose types and stream modes."""
+        if self.pose_type not in POSE_TYPES:
+            raise ValueError(f'pose_type {self.pose_type!r}: one of {sorted(POSE_TYPES)}')
+        if self.stream_mode not in STREAM_MODES:
+            raise ValueError(f'stream_mode {self.stream_mode!r}: one of {sorted(STREAM_MODES)}')
+        if self.buffer_lead < 1:
+            raise ValueError('buffer_lead must be at least 1 cycle')
+
+    @property
+    def slave_mode(self) -> int:
+        """The slvChangeMode word of this configuration."""
+        return POSE_TYPES[self.pose_type] | STREAM_MODES[self.stream_mode]
 
 
 class DensoSession:
@@ -76,8 +106,8 @@ class DensoSession:
 
     def __init__(self, config: SessionConfig):
         self.config = config
-        self.client = None
-        self.controller = self.robot = None
+        self.client = self.streamer = None
+        self.controller = self.robot = self.stream_robot = None
         self.type_name = ''
         self.in_slave_mode = False
         self.arm_taken = False
@@ -86,8 +116,9 @@ class DensoSession:
 
     @property
     def alive(self) -> bool:
-        """True while the link to the controller works."""
-        return self.client is not None and self.client.alive
+        """True while the links to the controller work."""
+        return (self.client is not None and self.client.alive and self.streamer is not None
+                and self.streamer.alive)
 
     def open(self) -> 'DensoSession':
         """ServiceStart, Controller_Connect, GetRobot, @TYPE_NAME (no motion, no state change)."""
@@ -98,6 +129,13 @@ class DensoSession:
             self.controller = self.client.controller_connect('', cfg.provider, cfg.machine)
             self.robot = self.client.controller_get_robot(self.controller, cfg.robot_name)
             self.type_name = self.client.read_variable(self.robot, '@TYPE_NAME')
+            self.streamer, self.stream_robot = self.client, self.robot
+            if cfg.stream_connection:
+                self.streamer = BcapClient(cfg.stream_connection, cfg.timeout_s, cfg.retries,
+                                           cfg.service_option).open()
+                controller = self.streamer.controller_connect('', cfg.provider, cfg.machine)
+                self.stream_robot = self.streamer.controller_get_robot(controller,
+                                                                       cfg.robot_name)
         except BaseException:
             self.close()
             raise
@@ -115,37 +153,50 @@ class DensoSession:
         """Leave slave mode (if in it), release every handle, stop the service."""
         if self.client is not None:
             self.leave_slave_mode()
+            if self.streamer is not None and self.streamer is not self.client:
+                self.streamer.close()
             self.client.close()
-            self.client = None
+            self.client = self.streamer = None
 
     def current_pose(self) -> list:
         """Read the robot's P pose from @CURRENT_POSITION [mm, deg, fig]."""
         return [float(x) for x in self.client.read_variable(self.robot, '@CURRENT_POSITION')]
 
+    def current_joints(self) -> np.ndarray:
+        """Read the robot's joints from @CURRENT_ANGLE [rad] (6,)."""
+        angles = self.client.read_variable(self.robot, '@CURRENT_ANGLE')
+        return np.radians([float(x) for x in angles[:6]])
+
     def enter_slave_mode(self) -> None:
-        """ClearError, @SERVO_ON, slvSendFormat, slvRecvFormat, TakeArm, slvChangeMode."""
+        """ClearError, @SERVO_ON, slvSendFormat, slvRecvFormat, TakeArm, slvChangeMode.
+
+        The first two on the command connection, the rest on the streaming one (DENSO's
+        driver likewise takes the arm on its motion session).
+        """
         client, robot = self.client, self.robot
         client.controller_execute(self.controller, 'ClearError')
         client.write_variable(robot, '@SERVO_ON', True)
-        client.robot_execute(robot, 'slvSendFormat', 0)
-        client.robot_execute(robot, 'slvRecvFormat', [RECV_P_WITH_TIMESTAMP, TIMESTAMP_US])
-        client.robot_execute(robot, 'TakeArm', [0, 1])
+        streamer, robot = self.streamer, self.stream_robot
+        streamer.robot_execute(robot, 'slvSendFormat', 0)
+        streamer.robot_execute(robot, 'slvRecvFormat', [RECV_PJ_WITH_TIMESTAMP, TIMESTAMP_US])
+        streamer.robot_execute(robot, 'TakeArm', [0, 1])
         self.arm_taken = True
-        client.robot_execute(robot, 'slvChangeMode', SLAVE_SYNC_P)
+        streamer.robot_execute(robot, 'slvChangeMode', self.config.slave_mode)
         self.in_slave_mode = True
 
-    def move(self, pose) -> tuple[float, list]:
-        """SlvMove one P pose; -> (controller timestamp [s], the robot's P pose it reports).
+    def move(self, values) -> tuple[float, list]:
+        """SlvMove one pose (P or J values); -> (controller time [s], the robot's P pose).
 
         The timestamp is the controller's clock, unwrapped, so it only grows during a session.
         """
         cfg = self.config
-        retries = cfg.motion_retries if self.client.endpoint.protocol == 'udp' else 0
-        reply = self.client.robot_execute(
-            self.robot, 'slvMove', bp.Variant(bp.VT.ARRAY | bp.VT.R8, tuple(pose)),
+        retries = cfg.motion_retries if self.streamer.endpoint.protocol == 'udp' else 0
+        reply = self.streamer.robot_execute(
+            self.stream_robot, 'slvMove', bp.Variant(bp.VT.ARRAY | bp.VT.R8, tuple(values)),
             timeout_s=cfg.cycle_timeout_s / (1 + retries), deadline_s=cfg.cycle_timeout_s,
             retries=retries)
-        if not isinstance(reply, list) or len(reply) != 2 or not isinstance(reply[0], int):
+        if not isinstance(reply, list) or len(reply) != 2 or not isinstance(reply[0], int) \
+                or not isinstance(reply[1], list) or len(reply[1]) < 7:
             raise bp.ProtocolError(f'slvMove reply {reply!r} is not [timestamp, pose]')
         # The I4 microsecond stamp wraps every 71 min (35 min signed): unwrap it.
         raw = reply[0] & 0xFFFFFFFF
@@ -154,14 +205,14 @@ class DensoSession:
         else:
             self._stamp_us += (raw - self._stamp_raw) & 0xFFFFFFFF
         self._stamp_raw = raw
-        return self._stamp_us * 1e-6, reply[1]
+        return self._stamp_us * 1e-6, reply[1][:7]
 
     def _retry_busy(self, command: str, param) -> None:
         """Robot_Execute, retried while the controller is still busy with an earlier call."""
         give_up = time.monotonic() + self.config.leave_timeout_s
         while True:
             try:
-                self.client.robot_execute(self.robot, command, param)
+                self.streamer.robot_execute(self.stream_robot, command, param)
                 return
             except bp.BusyError:
                 if time.monotonic() > give_up:
@@ -186,18 +237,32 @@ class DensoSession:
         return errors
 
     def error_info(self) -> str:
-        """Read the controller's current error (GetCurErrorInfo; '' if none or unreachable)."""
-        if not self.alive:
+        """Read the controller's current errors, joined by '; ' ('' if none or unreachable).
+
+        As DENSO's driver does: GetCurErrorCount, then GetCurErrorInfo(i) for each.
+        """
+        if self.client is None or not self.client.alive:
             return ''
+        execute = self.client.controller_execute
         try:
-            info = self.client.controller_execute(self.controller, 'GetCurErrorInfo')
-        except (bp.BcapError, bp.ProtocolError) as exc:
+            count = execute(self.controller, 'GetCurErrorCount')
+            infos = [execute(self.controller, 'GetCurErrorInfo', i) for i in range(count)]
+        except bp.NotImplementedBcapError:  # an older controller: the current error only
+            try:
+                infos = [execute(self.controller, 'GetCurErrorInfo')]
+            except (bp.BcapError, bp.ProtocolError) as exc:
+                return f'GetCurErrorInfo failed: {exc}'
+        except (bp.BcapError, bp.ProtocolError, TypeError) as exc:
             return f'GetCurErrorInfo failed: {exc}'
-        if isinstance(info, list) and info and isinstance(info[0], int):
-            code = info[0] & 0xFFFFFFFF
-            text = ' '.join(str(x) for x in info[1:])
-            return f'0x{code:08X} {text}'.strip() if code else ''
-        return str(info or '')
+        texts = []
+        for info in infos:
+            if isinstance(info, list) and info and isinstance(info[0], int):
+                code = info[0] & 0xFFFFFFFF
+                if code:
+                    texts.append(f'0x{code:08X} ' + ' '.join(str(x) for x in info[1:]))
+            elif info:
+                texts.append(str(info))
+        return '; '.join(t.strip() for t in texts)
 
 
 @dataclass
@@ -254,16 +319,19 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
 
     should_cancel() -> bool is polled every cycle; on_cycle(k, commanded_m, reported_pose,
     controller_time_s) runs after each accepted pose and must return within a fraction of
-    a cycle.
+    a cycle. With pose_type 'J' every pose is turned into joints (the VS-087 model, seeded
+    with the robot's joints, in its figure) before any motion; one out of reach rejects it.
     """
     cfg = session.config
     try:
         start = session.current_pose()
         orient = orientation(start)
+        seed = session.current_joints() if cfg.pose_type == 'J' else None
     except (bp.BcapError, bp.ProtocolError, ValueError) as exc:
         return StreamResult(False, f'cannot read the robot position: {_describe(exc)}')
     try:
         planned = plan_stream(traj, position_m(start), limits, cfg.cycle_s, cfg.settle_cycles)
+        command = _commands(planned, orient, seed)
     except TrajectoryRejected as exc:
         return StreamResult(False, f'rejected before any motion: {exc}')
     if dry_run:
@@ -271,10 +339,11 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
                             f'{traj.duration:.3f} s, nothing sent', planned=planned)
     result = StreamResult(False, '', planned=planned)
     fault = None
+    stream = _stream_buffered if cfg.stream_mode == 'buffered' else _stream
     try:
         session.enter_slave_mode()
-        fault = _stream(session, planned, orient, limits, result,
-                        should_cancel or (lambda: False), on_cycle)
+        fault = stream(session, planned, command, limits, result,
+                       should_cancel or (lambda: False), on_cycle)
     except Exception as exc:  # any failure: stop, whatever it was
         fault = exc
     finally:
@@ -291,8 +360,46 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
     return result
 
 
-def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
-    """Send one pose per cycle; returns the fault that stopped it, or None."""
+def _commands(planned: np.ndarray, orient: tuple, seed):
+    """Return a function position [m] (3,) -> slvMove values: a P pose, or (seed given) joints.
+
+    For joints, every planned pose is solved up front (raising TrajectoryRejected when one is
+    out of reach); positions off the plan (a braking stop) are solved on the way.
+    """
+    if seed is None:
+        return lambda position: p_pose(position, orient)
+    fig = int(orient[3])
+    cache = {}
+    q = np.asarray(seed, float)
+    for k, position in enumerate(planned):
+        try:
+            q = kin.inverse(kin.pose_from_p(p_pose(position, orient)), q, fig=fig)
+        except kin.KinematicsError as exc:
+            raise TrajectoryRejected(f'pose {k}: {exc}') from None
+        cache[tuple(position)] = q
+    last = [q]
+
+    def joints(position):
+        q = cache.get(tuple(position))
+        if q is None:
+            q = kin.inverse(kin.pose_from_p(p_pose(position, orient)), last[0], fig=fig)
+        last[0] = q
+        return [*np.degrees(q), 0.0, 0.0]
+    return joints
+
+
+def _record(session, result, k, position, stamp, reported, on_cycle) -> None:
+    result.sent.append(position)
+    result.received.append(reported)
+    result.reply_times.append(session.streamer.last_reply_at)
+    result.send_times.append(session.streamer.last_sent_at)
+    result.controller_times.append(stamp)
+    if on_cycle is not None:
+        on_cycle(k, position, reported, stamp)
+
+
+def _stream(session, planned, command, limits, result, should_cancel, on_cycle):
+    """Stream synchronously: one pose per controller cycle; -> the fault that stopped it or None."""
     cfg = session.config
     stream, k, full_in_row = planned, 0, 0
     while k < len(stream):
@@ -301,19 +408,58 @@ def _stream(session, planned, orient, limits, result, should_cancel, on_cycle):
             result.reason = 'cancelled: stopped along the path'
             continue
         try:
-            stamp, reported = session.move(p_pose(stream[k], orient))
+            stamp, reported = session.move(command(stream[k]))
         except bp.BufferFullError as exc:
             full_in_row += 1
             if full_in_row > cfg.max_buf_full_retries:
                 return exc
             continue  # the pose was not taken: send it again
         full_in_row = 0
-        result.sent.append(stream[k])
-        result.received.append(reported)
-        result.reply_times.append(session.client.last_reply_at)
-        result.send_times.append(session.client.last_sent_at)
-        result.controller_times.append(stamp)
-        if on_cycle is not None:
-            on_cycle(k, stream[k], reported, stamp)
+        _record(session, result, k, stream[k], stamp, reported, on_cycle)
         k += 1
+    return None
+
+
+def _stream_buffered(session, planned, command, limits, result, should_cancel, on_cycle):
+    """Buffered: keep `buffer_lead` poses queued, paced on the bridge's own 8 ms deadlines.
+
+    How many poses the controller has taken comes from its own clock (the last reply's
+    stamp, plus the cycles since that reply), so the queue neither drains nor overflows when
+    the two clocks drift; a bridge late by up to `buffer_lead` cycles catches up without
+    starving the controller. S_BUF_FULL (taken, now full) or E_BUF_FULL (not taken) wait for
+    the next cycle. Returns the fault that stopped it, or None.
+    """
+    cfg = session.config
+    pacer = DeadlinePacer(cfg.cycle_s)
+    stream, k, full_in_row, first_stamp, last_stamp = planned, 0, 0, None, None
+
+    def queued() -> float:
+        if first_stamp is None:
+            return k
+        since = (time.monotonic() - session.streamer.last_reply_at) / cfg.cycle_s
+        return k - min(k, (last_stamp - first_stamp) / cfg.cycle_s + since)
+    while k < len(stream):
+        if stream is planned and should_cancel():
+            stream, k = braking_stream(planned, k - 1, limits.max_accel, cfg.cycle_s), 0
+            result.reason = 'cancelled: stopped along the path'
+            first_stamp = None
+            continue
+        while k < len(stream) and queued() < cfg.buffer_lead:
+            try:
+                stamp, reported = session.move(command(stream[k]))
+            except bp.BufferFullError as exc:
+                full_in_row += 1
+                if full_in_row > cfg.max_buf_full_retries:
+                    return exc
+                break
+            full_in_row = 0
+            last_stamp = stamp
+            if first_stamp is None:
+                first_stamp = stamp
+            _record(session, result, k, stream[k], stamp, reported, on_cycle)
+            k += 1
+            if session.streamer.last_hresult == bp.S_BUF_FULL:
+                break
+        pacer.wait()
+    time.sleep((cfg.buffer_lead + 1) * cfg.cycle_s)  # let the controller run its queue out
     return None

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from obb_fabric_driver import bcap_protocol as bp
+from obb_fabric_driver import vs087_kinematics as kin
 from obb_fabric_driver.demo_trajectory import rest_to_rest
 from obb_fabric_driver.fake_rc8 import FakeRc8
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
@@ -31,11 +32,11 @@ def fake():
         yield server
 
 
-def stream(fake, protocol='tcp', duration=1.0, goal=None, **kw):
+def stream(fake, protocol='tcp', duration=1.0, goal=None, config=None, **kw):
     start = fake.commanded_endpoint()
     traj = rest_to_rest(start, start + OFFSET if goal is None else goal, duration)
     config = SessionConfig(connection=f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0,
-                           cycle_timeout_s=CYCLE_TIMEOUT)
+                           cycle_timeout_s=CYCLE_TIMEOUT, **(config or {}))
     with DensoSession(config) as session:
         return run_trajectory(session, traj, LIMITS, **kw)
 
@@ -129,7 +130,7 @@ def test_slow_replies_time_out_and_the_bridge_still_leaves_slave_mode(fake):
 @pytest.mark.parametrize('count, success', [(2, True), (5, False)])
 def test_buffer_full_is_retried_a_few_times_then_stops(fake, count, success):
     fake.inject('buf_full', after_moves=50, count=count)
-    result = stream(fake)
+    result = stream(fake, config={'max_buf_full_retries': 3})
     assert result.success is success, result.reason
     if success:
         np.testing.assert_allclose(fake.pose_log()[1][:, :3] / 1000, result.planned, atol=1e-9)
@@ -209,3 +210,52 @@ def test_controller_timestamps_are_unwrapped_across_the_i4_wrap(fake):
     assert result.success, result.reason
     steps = np.round(np.diff(result.controller_times) / 0.008)
     assert steps.min() >= 1 and np.median(steps) == 1
+
+
+def test_a_separate_udp_streaming_connection_beside_the_tcp_command_one(fake):
+    seen = []
+    result = stream(fake, config={'stream_connection': f'udp:127.0.0.1:{fake.port}'},
+                    on_cycle=lambda *a: seen.append(fake.clients))
+    assert result.success, result.reason
+    assert set(seen) == {2}  # a TCP command and a UDP motion session, as DENSO's driver
+    np.testing.assert_allclose(fake.pose_log()[1][:, :3] / 1000, result.planned, atol=1e-9)
+    assert fake.controller.handle_count() == 0 and not fake.arm_taken
+
+
+def test_joint_streaming_follows_the_plan_through_the_vs087_model(fake):
+    result = stream(fake, config={'pose_type': 'J'})
+    assert result.success, result.reason
+    _, poses = fake.pose_log()
+    np.testing.assert_allclose(poses[:, :3] / 1000, result.planned, atol=1e-9)
+    down = kin.pose_from_p([0, 0, 0, 180.0, 0, 180])  # the orientation kept, via the joints
+    assert max(kin.rotation_angle(kin.pose_from_p(p), down) for p in poses) < 1e-9
+    assert set(poses[:, 6]) == {5.0}
+
+
+def test_joint_streaming_rejects_an_unreachable_plan_before_any_motion(fake):
+    start = fake.commanded_endpoint()
+    with FakeRc8(port=0, workspace_min_m=(-2, -2, -3), workspace_max_m=(2, 2, 1)) as wide:
+        result = stream(wide, goal=start + [0.0, 0.0, -0.5], duration=1.5,
+                        config={'pose_type': 'J'})
+        assert not result.success and 'rejected before any motion: pose' in result.reason
+        assert wide.moves == 0 and not wide.arm_taken
+
+
+def _stall_once(at, seconds):
+    def on_cycle(k, *_):
+        if k == at:
+            time.sleep(seconds)  # the bridge's host holds it up for a few cycles
+    return on_cycle
+
+
+def test_a_late_bridge_aborts_a_strict_synchronous_stream_but_not_a_buffered_one():
+    with FakeRc8(port=0, max_empty_cycles=0) as strict:
+        late = stream(strict, on_cycle=_stall_once(40, 0.03))
+        assert late.faulted and 'E_BUF_EMPTY' in late.reason + late.controller_error
+    with FakeRc8(port=0, max_empty_cycles=0) as strict:
+        buffered = stream(strict, config={'stream_mode': 'buffered', 'buffer_lead': 8},
+                          on_cycle=_stall_once(40, 0.03))
+        assert buffered.success, buffered.reason + buffered.controller_error
+        np.testing.assert_allclose(strict.pose_log()[1][:, :3] / 1000, buffered.planned,
+                                   atol=1e-9)
+        assert strict.error_code == 0 and strict.missed_cycles == 0
