@@ -1,13 +1,20 @@
-"""Benchmark `obb-fabric bench driver`: streaming to the fake RC8 on loopback.
+"""Benchmark `obb-fabric bench driver`: streaming to the default, strict fake RC8 on loopback.
 
-The fake controller runs in its own process (like a real controller, it shares no interpreter
-lock with the bridge) and paces its control cycle either on absolute deadlines (the project's
-`DeadlinePacer`) or with the naive `time.sleep(period)` per cycle (the baseline). The bridge
-streams the same out-and-back trajectory to each in synchronous slave mode; the cycle period is
-measured where the bridge sees it (between slvMove replies) and the missed cycles from the
-controller's own timestamps (a gap of n cycles between two accepted poses = n - 1 missed).
-A deadline-paced cycle that fires late is followed by a short one (it keeps the grid), so its
-|period - cycle| counts each delay twice; the period's p1 shows those short cycles.
+The fake controller runs in its own process (like a real controller it shares no interpreter
+lock with the bridge) with its defaults: one empty cycle while the robot moves is fatal
+(E_BUF_EMPTY), and the bridge keeps its default 50 ms reply limit. Its control cycle is paced
+on absolute deadlines (the project's `DeadlinePacer`) or, as the baseline, with the naive
+`time.sleep(period)` per cycle. Each row streams the same out-and-back trajectory `--streams`
+times and reports every stream, aborted ones included: how many aborted and why, the cycle
+period where the bridge sees it (between slvMove replies: p50/p99/max), |period - cycle| p99,
+replies later than 1.5 cycles, and missed cycles from the controller's own timestamps (a gap
+of n cycles between two accepted poses = n - 1 missed). A deadline-paced cycle that fires
+late is followed by a short one (it keeps the grid), so |period - cycle| counts each delay
+twice; the period's p1 shows those short cycles. After an aborted stream the robot is first
+brought back to the start (not measured).
+
+`--soak S` streams back to back for S seconds (10 min by default) and reports the same
+figures; `--fuzz N` sends N fuzzed inputs to the codec and to a fake (obb_fabric_driver.fuzz).
 """
 
 import os
@@ -19,7 +26,8 @@ import numpy as np
 
 from obb_fabric.cell_geometry import START
 from obb_fabric_driver.cycle_clock import make_realtime
-from obb_fabric_driver.demo_trajectory import out_and_back
+from obb_fabric_driver.demo_trajectory import out_and_back, rest_to_rest
+from obb_fabric_driver.p_pose import position_m
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
 from obb_fabric_driver.trajectory_check import MotionLimits
 
@@ -29,9 +37,9 @@ TURN_OFFSET = np.array([-0.4, 0.0, 0.06])
 
 def start_fake(pacing: str, cycle_s: float, protocol: str,
                realtime: bool) -> tuple[subprocess.Popen, int]:
-    """Start fake_rc8 in a subprocess on a free loopback port; -> (process, port)."""
+    """Start the default (strict) fake_rc8 in a subprocess on a free port; -> (process, port)."""
     command = [sys.executable, '-m', 'obb_fabric_driver.fake_rc8', '--port', '0',
-               '--pacing', pacing, '--cycle', str(cycle_s), '--max-empty-cycles', '1000000']
+               '--pacing', pacing, '--cycle', str(cycle_s)]
     command += ['--no-udp'] if protocol == 'tcp' else []
     command += ['--realtime'] if realtime else []
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
@@ -43,90 +51,141 @@ def start_fake(pacing: str, cycle_s: float, protocol: str,
     return process, int(line.rsplit(':', 1)[1])
 
 
-def measure(pacing: str, seconds: float, cycle_s: float, protocol: str,
-            realtime: bool = False) -> dict:
-    """Stream `seconds` [s] to a fake paced by `pacing`; -> timing figures [s] and counts."""
+class Rejected(RuntimeError):
+    """A bench stream was rejected before any motion (the options cannot be run)."""
+
+
+def _back_to_start(session, limits, attempts: int = 10) -> None:
+    """Bring the robot back to the start (a strict controller may abort this too: retry)."""
+    for _ in range(attempts):
+        here = position_m(session.current_pose())
+        if np.linalg.norm(here - START) <= 5e-4:
+            return
+        result = run_trajectory(session, rest_to_rest(here, START, 2.0), limits)
+    raise RuntimeError(f'could not return to the start: {result.reason}')
+
+
+def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams: int = 1,
+            soak_s: float = 0.0, stream_mode: str = 'sync', realtime: bool = False) -> dict:
+    """Stream `streams` times (or for `soak_s` [s]) to a fake paced by `pacing`; -> figures."""
     process, port = start_fake(pacing, cycle_s, protocol, realtime)
+    limits = MotionLimits()
+    periods, missed, late, aborts, poses, started = [], 0, 0, [], 0, time.monotonic()
+    count = 0
     try:
         config = SessionConfig(connection=f'{protocol}:127.0.0.1:{port}', cycle_s=cycle_s,
-                               cycle_timeout_s=0.5)
+                               stream_mode=stream_mode)
         with DensoSession(config) as session:
-            traj = out_and_back(START, START + TURN_OFFSET, seconds)
-            wall = time.monotonic()
-            result = run_trajectory(session, traj, MotionLimits())
-            wall = time.monotonic() - wall
+            while count < streams or time.monotonic() - started < soak_s:
+                _back_to_start(session, limits)
+                result = run_trajectory(session, out_and_back(START, START + TURN_OFFSET,
+                                                              seconds), limits)
+                if result.reason.startswith('rejected'):
+                    raise Rejected(result.reason)
+                count += 1
+                poses += result.poses_sent
+                if not result.success:
+                    aborts.append(f'{result.reason} after {result.poses_sent} poses'
+                                  f' ({result.controller_error or "no controller error"})')
+                if result.poses_sent < 2:
+                    continue
+                step = result.periods()
+                periods.append(step)
+                late += int(np.sum(step > 1.5 * cycle_s))
+                ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
+                missed += int(np.sum(np.maximum(ticks - 1, 0)))
     finally:
         process.terminate()
         process.wait(timeout=5)
-    if result.poses_sent < 2:
-        raise RuntimeError(f'{pacing}: {result.reason}')
-    periods = result.periods()
-    turnarounds = result.turnarounds()
-    # The fake's timestamps count real cycles: a gap of n between two poses = n - 1 missed.
-    ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
-    # Phase: how far each reply lies from its point on the controller's ideal 8 ms grid.
-    phase = np.asarray(result.reply_times) - np.asarray(result.controller_times)
-    phase = np.abs(phase - np.median(phase))
+    periods = np.concatenate(periods) if periods else np.full(1, np.nan)
     return {
-        'pacing': pacing, 'success': result.success, 'reason': result.reason,
-        'poses': result.poses_sent, 'wall_s': wall,
+        'pacing': pacing, 'mode': stream_mode, 'streams': count, 'aborted': len(aborts),
+        'aborts': aborts, 'poses': poses, 'wall_s': time.monotonic() - started,
         'p1': np.percentile(periods, 1), 'p50': np.percentile(periods, 50),
-        'p99': np.percentile(periods, 99),
-        'max': periods.max(), 'jitter_p99': np.percentile(np.abs(periods - cycle_s), 99),
-        'phase_p99': np.percentile(phase, 99),
-        'turn_p99': np.percentile(turnarounds, 99), 'turn_max': turnarounds.max(),
-        'late': int(np.sum(periods > 1.5 * cycle_s)),
-        'missed': int(np.sum(np.maximum(ticks - 1, 0))),
-        'missed_at': [(int(k) + 1, int(ticks[k] - 1)) for k in np.flatnonzero(ticks > 1)],
+        'p99': np.percentile(periods, 99), 'max': np.max(periods),
+        'jitter_p99': np.percentile(np.abs(periods - cycle_s), 99), 'late': late,
+        'missed': missed,
     }
 
 
 def report(row: dict, cycle_s: float) -> str:
-    """One line of the benchmark table [ms]."""
-    return (f"{row['pacing']:>9}  poses {row['poses']:5d} in {row['wall_s']:6.2f} s  "
-            f"period p1 {row['p1'] * 1e3:6.3f}  p50 {row['p50'] * 1e3:6.3f}  "
-            f"p99 {row['p99'] * 1e3:6.3f}  "
-            f"max {row['max'] * 1e3:7.3f} ms  |period-{cycle_s * 1e3:g}| p99 "
-            f"{row['jitter_p99'] * 1e3:6.3f} ms  phase p99 {row['phase_p99'] * 1e3:6.3f} ms  "
-            f"late (>1.5 cycles) {row['late']:4d}  "
-            f"missed cycles {row['missed']:4d}  bridge turnaround p99 "
-            f"{row['turn_p99'] * 1e3:6.3f} max {row['turn_max'] * 1e3:6.3f} ms  {row['reason']}")
+    """Two lines of the benchmark table [ms]: the figures, then why streams aborted."""
+    line = (f"{row['pacing']:>8} {row['mode']:>8}  streams {row['streams']:3d}  aborted "
+            f"{row['aborted']:3d}  poses {row['poses']:6d} in {row['wall_s']:7.1f} s  "
+            f"period p1 {row['p1'] * 1e3:6.3f} p50 {row['p50'] * 1e3:6.3f} "
+            f"p99 {row['p99'] * 1e3:6.3f} max {row['max'] * 1e3:7.3f} ms  "
+            f"|period-{cycle_s * 1e3:g}| p99 {row['jitter_p99'] * 1e3:6.3f} ms  "
+            f"late (>1.5 cycles) {row['late']:4d}  missed cycles {row['missed']:5d}")
+    reasons = '; '.join(row['aborts'][:3]) + (' ...' if len(row['aborts']) > 3 else '')
+    return line + (f'\n{"":>18}aborted: {reasons}' if reasons else '')
+
+
+def _header(args, realtime: bool) -> str:
+    priority = 'SCHED_FIFO' if realtime else 'normal priority'
+    return (f'bench driver: the default strict fake_rc8 (no empty cycle tolerated) in its own '
+            f'process, {args.transport} loopback, {args.cycle * 1e3:g} ms cycle, 50 ms reply '
+            f'limit, {priority}; load average {os.getloadavg()[0]:.2f} on '
+            f'{os.cpu_count()} CPUs')
 
 
 def run_bench(args) -> int:
-    """Run the project's pacing and the naive baseline back to back; print both and ratios."""
+    """Run the chosen benchmark; 0 when it ran (aborted streams are figures, not failures)."""
+    if args.fuzz:
+        return run_fuzz(args.fuzz)
     cycle_s = args.cycle
     realtime = args.realtime and make_realtime()
     if args.realtime and not realtime:
         print('SCHED_FIFO not permitted: measuring with normal priority')
     try:
-        rows = [measure('deadline', args.seconds, cycle_s, args.transport, realtime),
-                measure('sleep', args.baseline_seconds, cycle_s, args.transport, realtime)]
-    except RuntimeError as exc:
+        if args.soak:
+            rows = [measure('deadline', args.seconds, cycle_s, args.transport,
+                            soak_s=args.soak, stream_mode=args.stream_mode, realtime=realtime)]
+        else:
+            rows = [measure('deadline', args.seconds, cycle_s, args.transport, args.streams,
+                            stream_mode=mode, realtime=realtime)
+                    for mode in ('sync', 'buffered')]
+            rows.append(measure('sleep', args.baseline_seconds, cycle_s, args.transport,
+                                args.streams, realtime=realtime))
+    except (Rejected, RuntimeError) as exc:
         print(f'bench driver failed: {exc}')
         return 1
-    print(f'bench driver: synchronous slave mode over {args.transport} loopback, '
-          f'{cycle_s * 1e3:g} ms cycle, fake_rc8 in its own process'
-          f'{", both SCHED_FIFO" if realtime else ", normal priority"}; '
-          f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs')
+    print(_header(args, realtime) + (f'; soak {args.soak:g} s' if args.soak else ''))
     for row in rows:
         print(report(row, cycle_s))
-        events = ', '.join(f'{n} before pose {k}' for k, n in row['missed_at'][:12])
-        more = len(row['missed_at']) - 12
-        print(f"           missed cycles: {events or 'none'}"
-              + (f' and {more} more events' if more > 0 else ''))
-    ours, naive = rows
-    drift = (naive['p50'] - cycle_s) / max(abs(ours['p50'] - cycle_s), 1e-6)
-    print(f"baseline / deadline: |period-{cycle_s * 1e3:g}| p99 "
-          f"x{naive['jitter_p99'] / ours['jitter_p99']:.1f}, phase p99 "
-          f"x{naive['phase_p99'] / ours['phase_p99']:.1f}, median period error x{drift:.1f}, "
-          f"missed cycles {naive['missed']} vs {ours['missed']}")
+    ours = rows[0]
+    if not args.soak:
+        naive = rows[-1]
+        print(f"baseline / deadline (sync): |period-{cycle_s * 1e3:g}| p99 "
+              f"x{naive['jitter_p99'] / ours['jitter_p99']:.1f}, missed cycles "
+              f"{naive['missed']} vs {ours['missed']}, aborted {naive['aborted']} vs "
+              f"{ours['aborted']} of {ours['streams']}")
     over = ours['p99'] - cycle_s
 
     def verdict(ok):
         return 'met' if ok else 'not met'
     print(f"target p99 jitter <= 1 ms: period p99 - {cycle_s * 1e3:g} ms = {over * 1e3:.3f} ms "
-          f"({verdict(over <= 1e-3)}), |period-{cycle_s * 1e3:g}| p99 = "
-          f"{ours['jitter_p99'] * 1e3:.3f} ms ({verdict(ours['jitter_p99'] <= 1e-3)}); "
-          f"no missed cycle: {verdict(ours['missed'] == 0)}")
-    return 0 if ours['success'] and naive['success'] else 1
+          f"({verdict(over <= 1e-3)}); no abort: {verdict(ours['aborted'] == 0)}; no missed "
+          f"cycle: {verdict(ours['missed'] == 0)} ({ours['mode']}, "
+          f"{'SCHED_FIFO' if realtime else 'normal priority'})")
+    return 0
+
+
+def run_fuzz(count: int) -> int:
+    """Fuzz the codec and a fake's server with `count` inputs each; print the counts."""
+    from obb_fabric_driver.fake_rc8 import FakeRc8
+    from obb_fabric_driver.fuzz import fuzz_codec, fuzz_packets, fuzz_server
+    rng = np.random.default_rng()
+    started = time.monotonic()
+    codec = fuzz_codec(fuzz_packets(rng, count))
+    print(f'fuzz codec: {count} inputs in {time.monotonic() - started:.1f} s: {codec}')
+    with FakeRc8(port=0, frame_timeout_s=0.05) as fake:
+        ok = codec['crashes'] == 0
+        for protocol, n in (('udp', count - count // 5), ('tcp', count // 5)):
+            started = time.monotonic()
+            counts = fuzz_server(fake.port, fuzz_packets(rng, n), protocol)
+            print(f'fuzz server {protocol}: {n} inputs in {time.monotonic() - started:.1f} s: '
+                  f'{counts}')
+            ok &= counts['stalls'] == 0
+        print(f'fuzz: malformed inputs answered {fake.malformed}; no crash and no stall: '
+              f'{"yes" if ok else "NO"}')
+    return 0 if ok else 1

@@ -17,8 +17,9 @@ def register(subparsers, bench) -> None:
     fake = subparsers.add_parser('fake-rc8', help='run a fake DENSO RC8 b-CAP controller')
     add_arguments(fake)
     fake.set_defaults(func=_fake_rc8)
-    driver = bench.add_parser('driver', help='8 ms slave-mode streaming to fake_rc8: cycle '
-                              'period p50/p99/max and missed cycles vs. a sleep-paced baseline')
+    driver = bench.add_parser('driver', help='8 ms slave-mode streaming to the strict fake_rc8: '
+                              'aborted streams, cycle period p50/p99/max and missed cycles vs. '
+                              'a sleep-paced baseline; --soak, --fuzz')
     driver.add_argument('--seconds', type=float, default=10.0,
                         help='streaming time [s] (2 s at least: the 0.8 m out-and-back path '
                         'must stay under the 1.5 m/s limit)')
@@ -26,6 +27,14 @@ def register(subparsers, bench) -> None:
                         help='streaming time of the baseline [s] (2 s at least, as --seconds)')
     driver.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
     driver.add_argument('--transport', choices=('tcp', 'udp'), default='tcp')
+    driver.add_argument('--streams', type=int, default=3,
+                        help='streams per row (each --seconds long) [count]')
+    driver.add_argument('--soak', type=float, default=0.0, nargs='?', const=600.0,
+                        help='stream back to back for this long [s] (default 600 = 10 min)')
+    driver.add_argument('--stream-mode', choices=('sync', 'buffered'), default='sync',
+                        help='bridge stream mode of the soak')
+    driver.add_argument('--fuzz', type=int, default=0,
+                        help='instead: this many fuzzed inputs to the codec and a fake')
     driver.add_argument('--realtime', action='store_true',
                         help='run bridge and fake SCHED_FIFO, as on a controller PC')
     driver.set_defaults(func=_bench)
