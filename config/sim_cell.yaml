@@ -12,6 +12,8 @@ sim_cell:
     variation: 1.0
     # fabric face: across (perpendicular to the x travel, the default) or along (in the x-z plane)
     orientation: 'across'
+    # cloth model: v1 (the shipped models' twin) or v2 (added mass, converged); '': the default
+    physics: ''
     # camera image size [px] (the sensor's full resolution is 1120 x 800)
     camera_width: 280
     camera_height: 200

@@ -20,7 +20,7 @@ from obb_fabric.cell_geometry import (
     ObstacleCase,
 )
 from obb_fabric_sim.camera import CameraModel, DepthCamera
-from obb_fabric_sim.cloth import AeroParams, Box, ClothSheet
+from obb_fabric_sim.cloth import AeroParams, Box, ClothSheet, physics_by_name
 from obb_fabric_sim.disturbances import TrialVariation
 from obb_fabric_sim.fabrics import FabricSpec, fabric_by_name
 from obb_fabric_sim.ground_truth import obb_from_points
@@ -95,16 +95,19 @@ class SimCell:
     obstacles: None, a name or 'XMIN,XMAX,ZMAX' (see scene.parse_obstacle), an ObstacleCase, a
     Box, or a list of those; variation: scale of the hard-to-estimate factors (1 = calibrated,
     0 = nominal fabric in still air); orientation: 'across' (face perpendicular to the travel,
-    default) or 'along' (face in the x-z plane); camera: a CameraModel, or None for no camera.
+    default) or 'along' (face in the x-z plane); camera: a CameraModel, or None for no camera;
+    physics: the cloth model, a name of cloth.PHYSICS or a SheetPhysics (None:
+    cloth.DEFAULT_PHYSICS); nx, ny, dt: its grid and substep [s] (None: the model's).
     """
 
     def __init__(self, fabric='A', obstacles=None, seed=0, variation=1.0, orientation='across',
-                 camera: CameraModel | None = DEFAULT_CAMERA, nx=15, ny=21, dt=1e-3,
-                 endpoint=START):
+                 camera: CameraModel | None = DEFAULT_CAMERA, nx=None, ny=None, dt=None,
+                 endpoint=START, physics=None):
         self.variation_scale = float(variation)
         self.orientation = orientation
-        self.grid = (nx, ny)
-        self.dt = dt
+        self.physics = physics_by_name(physics)
+        self.grid = (nx or self.physics.nx, ny or self.physics.ny)
+        self.dt = dt or self.physics.dt
         self.camera = DepthCamera(camera) if camera is not None else None
         self.reset(seed, fabric, obstacles, endpoint)
 
@@ -127,12 +130,13 @@ class SimCell:
         self.variation = TrialVariation.draw(physics_rng, (ny, nx), self.variation_scale)
         var = self.variation
         spec = self.fabric
-        aero = AeroParams(normal=AeroParams.normal * var.drag_factor)
+        aero = AeroParams(normal=self.physics.normal_coefficient * var.drag_factor)
         self.endpoint = np.asarray(endpoint, dtype=float).copy()
         self.sheet = ClothSheet(
             spec, self._attach(self.endpoint), WIDTH_AXES[self.orientation], nx, ny, self.dt,
             aero, mass_factors=var.mass_factor * var.node_mass_factors,
-            bending_factor=var.bending_factor, stiffness_factor=var.stiffness_factor)
+            bending_factor=var.bending_factor, stiffness_factor=var.stiffness_factor,
+            physics=self.physics)
         self.sheet.obstacles = self.boxes
         self.contact_distance = 0.5 * spec.thickness + 5e-4
         self.time = -SETTLE_TIME
@@ -174,18 +178,20 @@ class SimCell:
     def step_to(self, t: float, endpoint_position) -> None:
         """Advance the physics to time t [s], the endpoint moving linearly to `endpoint_position`.
 
-        Contact and the smallest clearance are tracked at every substep.
+        Contact and the smallest clearance are tracked every `physics.contact_every`
+        substeps and at t.
         """
         steps = int(np.ceil((t - self.time) / self.dt - 1e-6))
         target = np.asarray(endpoint_position, dtype=float)
         start = self.endpoint
         sheet, var = self.sheet, self.variation
+        every = self.physics.contact_every
         for k in range(1, steps + 1):
             fraction = k / steps
             attach = self._attach(start + fraction * (target - start))
             now = self.time + fraction * (t - self.time)
             sheet.substep(sheet.clamp_positions(attach, var.attach_yaw), var.airflow(now))
-            if self.boxes:
+            if self.boxes and (k % every == 0 or k == steps):
                 distance = self.min_distance_to_obstacles()
                 self.min_distance_seen = min(self.min_distance_seen, distance)
                 self.contact_steps += distance <= self.contact_distance
@@ -258,8 +264,8 @@ class SimCell:
 
 def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
               orientation='across', camera: CameraModel | None = DEFAULT_CAMERA, rest=0.5,
-              settle=0.5, endpoint_rate=125.0, render=True, cell: SimCell | None = None
-              ) -> TrialResult:
+              settle=0.5, endpoint_rate=125.0, render=True, cell: SimCell | None = None,
+              physics=None) -> TrialResult:
     """Execute one endpoint trajectory in the twin and observe it like the paper's trials.
 
     trajectory: anything with `duration` [s] and `sample(times) -> (positions, velocities, ...)`
@@ -269,12 +275,13 @@ def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
     rate (13 Hz) with the ground truth at each stamp; clouds only with `render` and a camera.
     Pass `cell` to reuse one SimCell (and its camera) across trials: it is reset with this
     seed, and `fabric` and `obstacles` replace its own unless None. Without `cell`, fabric None
-    is fabric A and obstacles None is none.
+    is fabric A and obstacles None is none, and `physics` names the cloth model (None: the
+    default; a given cell keeps its own).
     """
     duration = rest + float(trajectory.duration) + settle
     if cell is None:
         cell = SimCell(fabric or 'A', obstacles, seed, variation, orientation, camera,
-                       endpoint=trajectory.sample(np.zeros(1))[0][0])
+                       endpoint=trajectory.sample(np.zeros(1))[0][0], physics=physics)
     else:
         cell.reset(seed, fabric, obstacles, trajectory.sample(np.zeros(1))[0][0])
     rate = cell.camera.model.rate if cell.camera is not None else CameraModel.rate
@@ -315,7 +322,8 @@ def _obb_clearance(frames, boxes) -> float:
     return float(clearance(np.array([[f.obb for f in frames]]), obstacles).d_min[0])
 
 
-def nominal_rollout(times, positions, fabric='A', orientation='across') -> np.ndarray:
+def nominal_rollout(times, positions, fabric='A', orientation='across', physics=None
+                    ) -> np.ndarray:
     """Return the true OBBs of the nominal fabric (no variation, still air) along paths.
 
     times (T,) [s, increasing]; endpoint positions (T, 3) or a batch (B, T, 3) [m, base_link].
@@ -323,12 +331,13 @@ def nominal_rollout(times, positions, fabric='A', orientation='across') -> np.nd
     (T, 7) or (B, T, 7). The batch runs as one vectorized sheet (25 paths cost about 10 times
     one, against 25 times one by one). This is the twin's physics as a predictor (the paper's
     mass-spring-damper baseline).
-    Give samples at 125 Hz or more: the endpoint moves linearly between them.
+    Give samples at 125 Hz or more: the endpoint moves linearly between them. physics: the
+    cloth model (None: cloth.DEFAULT_PHYSICS).
     """
     times = np.asarray(times, dtype=float)
     attach = np.asarray(positions, dtype=float) + FABRIC_ATTACH_OFFSET
     spec = fabric if isinstance(fabric, FabricSpec) else fabric_by_name(fabric)
-    sheet = ClothSheet(spec, attach[..., 0, :], WIDTH_AXES[orientation])
+    sheet = ClothSheet(spec, attach[..., 0, :], WIDTH_AXES[orientation], physics=physics)
     still = np.zeros(3)
     clamp = sheet.clamp_positions(attach[..., 0, :])
     for _ in range(int(round(SETTLE_TIME / sheet.dt))):

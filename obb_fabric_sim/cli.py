@@ -36,6 +36,7 @@ def register(subparsers, bench) -> None:
                          help='scale of airflow and fabric variation (1 calibrated, 0 none)')
     collect.add_argument('--workers', type=int, default=2, help='processes')
     collect.add_argument('--prefix', default='trial', help='bag names: PREFIX_NNNN.mcap')
+    _physics_argument(collect)
     collect.set_defaults(func=_collect)
     trial = verbs.add_parser('trial', help='execute one transport N times; print d_min')
     trial.add_argument('--control', required=True,
@@ -46,14 +47,32 @@ def register(subparsers, bench) -> None:
     trial.add_argument('--seed', type=int, default=1000, help='first seed')
     trial.add_argument('--variation', type=float, default=1.0, help='as for collect')
     trial.add_argument('--json', action='store_true', help='print JSON')
+    _physics_argument(trial)
     trial.set_defaults(func=_trial)
     figures = verbs.add_parser('figures', help='the plots and numbers of docs/digital-twin.md')
     figures.add_argument('--out', default='docs/img', help='folder for twin_*.png')
     figures.add_argument('--repeats', type=int, default=20, help='trials per trajectory')
     figures.set_defaults(func=_figures)
-    speed = bench.add_parser('sim', help='twin speed: simulated seconds per wall second')
+    speed = bench.add_parser(
+        'sim', help='the twin against textbook physics, and its speed (simulated s per wall s)',
+        description='Prints the textbook checks of obb_fabric_sim.validation for one cloth '
+        'model (twin, textbook, ratio, tolerance), then the speed of a case 1 trial with '
+        "each model, with the ratio to 'v1' measured in the same run.")
     speed.add_argument('--resolution', type=_resolution, default=(280, 200))
+    _physics_argument(speed)
+    speed.add_argument('--quick', action='store_true',
+                       help='fabrics A and B only, no convergence runs')
+    speed.add_argument('--no-textbook', action='store_true', help='speed only')
+    speed.add_argument('--no-speed', action='store_true', help='textbook checks only')
     speed.set_defaults(func=_bench)
+
+
+def _physics_argument(parser) -> None:
+    from obb_fabric_sim.cloth import DEFAULT_PHYSICS, PHYSICS
+
+    parser.add_argument('--physics', choices=sorted(PHYSICS), default=DEFAULT_PHYSICS,
+                        help="cloth model: 'v1' (the shipped models' twin) or 'v2' (added mass "
+                        'of the air, converged discretisation); docs/digital-twin.md')
 
 
 def _collect(args) -> int:
@@ -63,7 +82,7 @@ def _collect(args) -> int:
     parse_obstacle(None if args.three_d else args.obstacle)  # fail before starting workers
     summaries = collect(args.out, args.trajectories, args.seed, args.fabric, args.obstacle,
                         args.three_d, *args.resolution, args.variation, args.workers,
-                        prefix=args.prefix)
+                        prefix=args.prefix, physics=args.physics)
     contacts = sum(s['contact'] for s in summaries)
     print(f'{len(summaries)} bags in {args.out}; {contacts} with fabric-obstacle contact')
     return 0
@@ -82,12 +101,13 @@ def _trial(args) -> int:
     control = (values[0], float(START[1]), values[1]) if len(values) == 2 else tuple(values)
     trajectory = make_trajectory(control)
     cell = SimCell(args.fabric, args.obstacle, args.seed, args.variation, camera=None,
-                   endpoint=trajectory.start)
+                   endpoint=trajectory.start, physics=args.physics)
     results = [run_trial(trajectory, seed=args.seed + k, cell=cell, render=False)
                for k in range(args.repeats)]
     d = np.array([r.min_distance for r in results])
     obb = np.array([r.obb_min_distance for r in results])
     summary = {'control': control, 'obstacle': args.obstacle, 'fabric': args.fabric,
+               'physics': args.physics,
                'd_min': d.tolist(), 'obb_d_min': obb.tolist(),
                'contacts': int(sum(r.contact for r in results))}
     if args.json:
@@ -111,7 +131,14 @@ def _figures(args) -> int:
 
 def _bench(args) -> int:
     from obb_fabric_sim.speed import measure_speed
+    from obb_fabric_sim.validation import table
 
-    for line in measure_speed(*args.resolution):
-        print(line)
+    if not args.no_textbook:
+        print(f'textbook checks, cloth model {args.physics!r}:')
+        kwargs = {'fabrics': ('A', 'B'), 'convergence_fabrics': ()} if args.quick else {}
+        for line in table(args.physics, **kwargs):
+            print(line, flush=True)
+    if not args.no_speed:
+        for line in measure_speed(*args.resolution):
+            print(line, flush=True)
     return 0

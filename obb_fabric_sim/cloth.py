@@ -1,23 +1,33 @@
 """Cloth physics of the twin: a clamped rectangular sheet, vectorized XPBD in NumPy.
 
-The sheet is a regular grid of ny x nx nodes [m, base_link]. Row 0 and row 1 lie in the clamp
-(the clamped band of the fabric, one row spacing tall): they move rigidly with the clamp and so
-also fix the tangent of the fabric where it leaves the clamp. Per substep of length `dt`:
+The sheet is a regular grid of ny x nx nodes [m, base_link]. Row 0 and row 1 lie in the clamp:
+they move rigidly with the clamp and so also fix the tangent of the fabric where it leaves the
+clamp's lip (row 1). Per substep of length `dt`:
 
 1. forces: gravity; per-triangle aerodynamics against the relative air velocity (normal
    pressure force 0.5 rho C_n A |v_n| v_n n, whose component across the flow is the lift of an
    inclined plate, plus tangential skin friction 0.5 rho C_f A |v_t| v_t); linear isometric
-   bending, energy 0.5 B sum |second difference / h^2|^2 * cell area along rows and columns;
+   bending, energy 0.5 B sum |second difference / h^2|^2 * (the node's share of the area)
+   along rows and columns;
 2. semi-implicit velocity update and prediction, the clamp rows set to the clamp pose;
 3. XPBD distance constraints (structural and shear, compliance = 1 / stiffness), solved as
    Gauss-Seidel over independent sets: every set is a matching of disjoint node pairs, so each
    set is a single vectorized update on strided views of the position array;
-4. box obstacles push penetrating nodes out through the nearest face (no friction);
-5. velocities from the position change.
+4. the air's acceleration reaction (added mass, `SheetPhysics.added_mass`): the normal
+   component of each node's acceleration relative to the air is divided by 1 + m_a / m, i.e.
+   the force -m_a (a - a_air) . n n is taken implicitly (it is 5 times fabric A's own mass,
+   so an explicit force would be unstable); it acts on every force's normal part, the
+   constraints' included (the tension's normal component is a hanging sheet's restoring force);
+5. box obstacles push penetrating nodes out through the nearest face (no friction);
+6. velocities from the position change.
 
-With one constraint pass per small substep ("small steps" XPBD) the sheet stays within about
-1 % of its rest lengths at 1 kHz. No self-collision: a hanging sheet in this task does not fold
-onto itself.
+Two models (`PHYSICS`): 'v1', the twin the shipped models were trained on (1 ms substeps, one
+constraint pass, no added mass, a global damping in the fixed frame, the clamped band one row
+spacing, edge columns with the full width's bending rigidity), and 'v2' (added mass of the air,
+the clamped band in metres, the edge columns' rigidity their half width, no global damping,
+substeps short enough that the sheet's numerical sag at rest is under 0.1 %), validated
+against textbook cases in `obb_fabric_sim.validation` (docs/digital-twin.md).
+No self-collision: a hanging sheet in this task does not fold onto itself.
 """
 
 from dataclasses import dataclass
@@ -37,8 +47,65 @@ class AeroParams:
     normal: float = 1.2
     #: Tangential skin-friction coefficient.
     tangential: float = 0.02
-    #: Air density [kg/m^3].
+    #: Air density [kg/m^3] (0: vacuum, which also removes the added mass).
     air_density: float = 1.2
+
+
+#: Height of the fabric held inside the clamp, above its lip [m] (the 'v2' model; 'v1' clamps
+#: one row spacing, which is this for size M at 21 rows).
+CLAMP_BAND = 0.02075
+
+
+@dataclass(frozen=True)
+class SheetPhysics:
+    """Numerical and physical choices of one cloth model (see the module docstring)."""
+
+    name: str
+    #: Substep [s] and constraint passes per substep.
+    dt: float
+    iterations: int
+    #: Default grid: nodes across the width and down the height (rows 0 and 1 clamped).
+    nx: int
+    ny: int
+    #: Added mass of the air per unit area in units of plate theory's rho pi b / 4 (b: the
+    #: sheet's width; the 2D potential flow about a plate accelerating normal to itself,
+    #: applied strip by strip down the sheet); 0 = none.
+    added_mass: float
+    #: Velocity damping in the fixed frame [1/s] ('v1' only: it acts as drag on a moving clamp).
+    global_damping: float
+    #: Clamped band [m] above the lip, or None for one row spacing ('v1').
+    clamp_band: float | None
+    #: Bending rigidity of the edge columns (rows) scaled by their half width (height).
+    edge_bending: bool
+    #: The flat plate's normal-force coefficient C_n.
+    normal_coefficient: float
+    #: Every how many substeps the air's forces and the normals of the added mass are
+    #: evaluated anew (held in between: they change on the swing's time scale).
+    force_every: int = 1
+    #: Every how many substeps SimCell checks contact and clearance.
+    contact_every: int = 1
+
+
+PHYSICS = {
+    'v1': SheetPhysics('v1', dt=1e-3, iterations=1, nx=15, ny=21, added_mass=0.0,
+                       global_damping=0.2, clamp_band=None, edge_bending=False,
+                       normal_coefficient=1.2),
+    'v2': SheetPhysics('v2', dt=2.5e-4, iterations=1, nx=15, ny=21, added_mass=1.0,
+                       global_damping=0.0, clamp_band=CLAMP_BAND, edge_bending=True,
+                       normal_coefficient=1.17, force_every=4, contact_every=4),
+}
+#: The twin's default model.
+DEFAULT_PHYSICS = 'v1'
+
+
+def physics_by_name(physics) -> SheetPhysics:
+    """Return a SheetPhysics as is, or the one of PHYSICS named (None: DEFAULT_PHYSICS)."""
+    if isinstance(physics, SheetPhysics):
+        return physics
+    name = DEFAULT_PHYSICS if physics is None else physics
+    if name not in PHYSICS:
+        raise ValueError(f'unknown twin physics {name!r}: expected one of {sorted(PHYSICS)}')
+    return PHYSICS[name]
 
 
 def _dot(a, b):
@@ -90,30 +157,43 @@ class Box:
 class ClothSheet:
     """A rectangular fabric hanging from a clamped top edge, simulated with XPBD.
 
-    spec: the fabric; nx, ny: nodes across the width and down the height (row 0 and 1 clamped);
-    width_axis: unit vector of the clamped edge in base_link ((0, 1, 0): the face is
-    perpendicular to the x direction of travel, the default; (1, 0, 0): the face lies in the x-z
-    plane); dt: substep [s]; mass_factors: (ny, nx) multipliers of the nodes' masses (non-uniform
-    fabric); bending_factor, stiffness_factor: multipliers of the spec's bending and in-plane
-    stiffness; damping: global velocity damping rate [1/s].
+    spec: the fabric; attach_point: the middle of the clamp's lip [m] (a leading batch axis
+    makes a batch of sheets); width_axis: unit vector of the clamped edge in base_link
+    ((0, 1, 0): the face is perpendicular to the x direction of travel, the default; (1, 0, 0):
+    the face lies in the x-z plane); hang_axis: direction in which the free fabric leaves the
+    clamp at rest ((0, 0, -1): hanging, the default; a horizontal one clamps it as a
+    cantilever, ASTM D1388); physics: a SheetPhysics or its name (None: DEFAULT_PHYSICS);
+    nx, ny: nodes across the width and down the height (row 0 and 1 clamped), dt: substep [s]
+    (None: the physics' defaults); aero: the coefficients (None: C_n of the physics);
+    mass_factors: (ny, nx) multipliers of the nodes' masses (non-uniform fabric);
+    bending_factor, stiffness_factor: multipliers of the spec's bending and in-plane stiffness.
     """
 
-    def __init__(self, spec: FabricSpec, attach_point, width_axis=(0.0, 1.0, 0.0), nx=15, ny=21,
-                 dt=1e-3, aero=AeroParams(), mass_factors=None, bending_factor=1.0,
-                 stiffness_factor=1.0, damping=0.2):
+    def __init__(self, spec: FabricSpec, attach_point, width_axis=(0.0, 1.0, 0.0), nx=None,
+                 ny=None, dt=None, aero: AeroParams | None = None, mass_factors=None,
+                 bending_factor=1.0, stiffness_factor=1.0, physics=None,
+                 hang_axis=(0.0, 0.0, -1.0)):
+        self.physics = model = physics_by_name(physics)
         self.spec = spec
-        self.nx, self.ny = nx, ny
-        self.dt = float(dt)
-        self.aero = aero
-        self.damping = float(damping)
+        self.nx, self.ny = nx or model.nx, ny or model.ny
+        nx, ny = self.nx, self.ny
+        self.dt = float(dt or model.dt)
+        self.aero = aero or AeroParams(normal=model.normal_coefficient)
+        self.damping = model.global_damping
         self.hx = spec.width / (nx - 1)
-        self.hy = spec.height / (ny - 1)
+        if model.clamp_band is None:
+            self.hy = spec.height / (ny - 1)
+        else:
+            # Rows 1..ny-1 divide the free hang; row 0 is a clamped row one spacing above.
+            self.hy = (spec.height - model.clamp_band) / (ny - 2)
         width_axis = np.asarray(width_axis, dtype=float)
         width_axis /= np.linalg.norm(width_axis)
+        hang_axis = np.asarray(hang_axis, dtype=float)
+        hang_axis /= np.linalg.norm(hang_axis)
         across = (np.arange(nx) - (nx - 1) / 2) * self.hx
-        down = (1 - np.arange(ny)) * self.hy
+        down = (np.arange(ny) - 1) * self.hy
         #: Rest shape relative to the attach point (row 1, middle) [m]: (ny, nx, 3).
-        self.rest = across[None, :, None] * width_axis + down[:, None, None] * np.array([0, 0, 1.0])
+        self.rest = across[None, :, None] * width_axis + down[:, None, None] * hang_axis
         self.x = self.rest + np.asarray(attach_point, dtype=float)[..., None, None, :]
         self.v = np.zeros_like(self.x)
         self.mass = self._lumped_masses(mass_factors)
@@ -121,24 +201,53 @@ class ClothSheet:
         self.inv_mass[2:] = 1.0 / self.mass[2:]
         self._weight = self.mass[..., None] * GRAVITY
         self._constraints = self._build_constraints(stiffness_factor)
-        # Linear bending stiffness per direction [N/m]: B * cell area / h^4.
+        # Linear bending stiffness per direction [N/m]: B * the node's share of the area / h^4.
         bending = spec.bending_rigidity * bending_factor
         self._bend_rows = bending * self.hy / self.hx**3
         self._bend_cols = bending * self.hx / self.hy**3
+        if model.edge_bending:
+            self._bend_rows = self._bend_rows * self._row_weights()[:, None, None]
+            # The lip's curvature counts twice: with row 0 fixed, that is the clamped end's
+            # reflected ghost node (x_0 = x_2 - 2 h t), which makes the clamp second-order.
+            lip = np.ones((ny - 2, 1, 1))
+            lip[0] = 2.0
+            self._bend_cols = self._bend_cols * lip * self._column_weights()[None, :, None]
+        #: Share of each node's normal acceleration the added mass removes: m_a / (m + m_a).
+        self._added_mass_share = None
+        added = (model.added_mass * self.aero.air_density * np.pi * spec.width / 4.0
+                 * self.hx * self.hy * np.outer(self._row_weights(), self._column_weights()))
+        if model.added_mass and self.aero.air_density:
+            self._added_mass_share = (added / (self.mass + added))[2:, :, None]
+        self._air_previous = None
+        self._substeps = 0
+        self._force = self._normals = None
         self.obstacles: list[Box] = []
         self.contact_margin = 0.5 * spec.thickness + 2e-4
 
+    def _row_weights(self) -> np.ndarray:
+        """Each row's share (ny,) of one row spacing (the free hang's last row: half)."""
+        weight = np.ones(self.ny)
+        weight[[0, -1]] = 0.5
+        return weight
+
+    def _column_weights(self) -> np.ndarray:
+        """Each column's share (nx,) of one column spacing (the two edges: half)."""
+        weight = np.ones(self.nx)
+        weight[[0, -1]] = 0.5
+        return weight
+
     def _lumped_masses(self, factors) -> np.ndarray:
         """Node masses [kg]: each node carries its share of the surrounding cells."""
-        weight_x = np.ones(self.nx)
-        weight_x[[0, -1]] = 0.5
-        weight_y = np.ones(self.ny)
-        weight_y[[0, -1]] = 0.5
-        mass = self.spec.area_density * self.hx * self.hy * np.outer(weight_y, weight_x)
+        mass = self.spec.area_density * self.hx * self.hy * np.outer(
+            self._row_weights(), self._column_weights())
         return mass if factors is None else mass * factors
 
     def _build_constraints(self, stiffness_factor):
-        """Independent sets of distance constraints: (slice a, slice b, w_a, w_b, rest, alpha)."""
+        """Build independent sets of distance constraints.
+
+        Each: (index a, index b, rest, 1 / (w_a + w_b + alpha), alpha, w_a, w_b), with
+        alpha = compliance / dt^2.
+        """
         nx, ny, hx, hy = self.nx, self.ny, self.hx, self.hy
         stretch = self.spec.stretch_stiffness * stiffness_factor
         shear = self.spec.shear_stiffness * stiffness_factor
@@ -160,7 +269,8 @@ class ClothSheet:
             alpha = 1.0 / (stiffness * self.dt**2)
             # Indexed from the right, so that a leading batch axis passes through.
             ia, ib = (Ellipsis, *sa, slice(None)), (Ellipsis, *sb, slice(None))
-            built.append((ia, ib, rest, 1.0 / (wa + wb + alpha), wa[..., None], wb[..., None]))
+            built.append((ia, ib, rest, 1.0 / (wa + wb + alpha), alpha, wa[..., None],
+                          wb[..., None]))
         return built
 
     def clamp_positions(self, attach_point, yaw=0.0) -> np.ndarray:
@@ -173,9 +283,14 @@ class ClothSheet:
 
     def forces(self, air_velocity) -> np.ndarray:
         """Total external and bending force on every node (ny, nx, 3) [N]."""
+        force = self._external_forces(air_velocity)
+        self._add_bending(force)
+        return force
+
+    def _external_forces(self, air_velocity) -> np.ndarray:
+        """Gravity and aerodynamic force on every node (ny, nx, 3) [N]."""
         force = np.broadcast_to(self._weight, self.x.shape).copy()
         self._add_aerodynamics(force, air_velocity)
-        self._add_bending(force)
         return force
 
     def _add_aerodynamics(self, force, air_velocity) -> None:
@@ -213,20 +328,61 @@ class ClothSheet:
         force[..., 1:-1, :, :] += 2.0 * cols
         force[..., 2:, :, :] -= cols
 
+    def node_normals(self) -> np.ndarray:
+        """Return unit normals (..., ny - 2, nx, 3) of the free rows (central differences)."""
+        x = self.x[..., 1:, :, :]
+        across = np.empty_like(x)
+        across[..., 1:-1, :] = x[..., 2:, :] - x[..., :-2, :]
+        across[..., 0, :] = x[..., 1, :] - x[..., 0, :]
+        across[..., -1, :] = x[..., -1, :] - x[..., -2, :]
+        down = np.empty_like(x[..., 1:, :, :])
+        down[..., :-1, :, :] = x[..., 2:, :, :] - x[..., :-2, :, :]
+        down[..., -1, :, :] = x[..., -1, :, :] - x[..., -2, :, :]
+        normal = _cross(across[..., 1:, :, :], down)
+        return normal / np.sqrt(_dot(normal, normal))[..., None]
+
     def substep(self, clamp_rows, air_velocity) -> None:
         """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
         dt = self.dt
-        self.v += dt * self.forces(air_velocity) * self.inv_mass[..., None]
-        self.v *= 1.0 - self.damping * dt
+        v0 = self.v
+        fresh = self._substeps % self.physics.force_every == 0
+        self._substeps += 1
+        if fresh:
+            self._force = self._external_forces(air_velocity)
+        force = self._force.copy()
+        self._add_bending(force)
+        self.v = v0 + dt * force * self.inv_mass[..., None]
+        if self.damping:
+            self.v *= 1.0 - self.damping * dt
         p = self.x + dt * self.v
         p[..., :2, :, :] = clamp_rows
-        for sa, sb, rest, scale, wa, wb in self._constraints:
-            a, b = p[sa], p[sb]
-            d = b - a
-            length = np.sqrt(_dot(d, d))
-            correction = d * ((length - rest) * scale / length)[..., None]
-            a += wa * correction
-            b -= wb * correction
+        iterations = self.physics.iterations
+        multipliers = [0.0] * len(self._constraints)
+        for _ in range(iterations):
+            for k, (sa, sb, rest, scale, alpha, wa, wb) in enumerate(self._constraints):
+                a, b = p[sa], p[sb]
+                d = b - a
+                length = np.sqrt(_dot(d, d))
+                # XPBD: delta lambda = -(C + alpha lambda) / (w_a + w_b + alpha).
+                if iterations > 1:
+                    step = ((length - rest) + alpha * multipliers[k]) * scale
+                    multipliers[k] = multipliers[k] - step
+                else:
+                    step = (length - rest) * scale
+                correction = d * (step / length)[..., None]
+                a += wa * correction
+                b -= wb * correction
+        air = np.asarray(air_velocity, dtype=float)
+        if self._added_mass_share is not None:
+            air_change = 0.0 if self._air_previous is None else air - self._air_previous
+            # dt^2 times the free nodes' acceleration relative to the air, over this substep.
+            free = p[..., 2:, :, :]
+            relative = free - self.x[..., 2:, :, :] - dt * v0[..., 2:, :, :] - dt * air_change
+            if fresh:
+                self._normals = self.node_normals()
+            normal = self._normals
+            free -= self._added_mass_share * _dot(relative, normal)[..., None] * normal
+        self._air_previous = air
         if self.obstacles:
             free = p[..., 2:, :, :].reshape(-1, 3)
             for box in self.obstacles:

@@ -52,6 +52,8 @@ class CollectJob:
     width: int
     height: int
     variation: float
+    #: Cloth model (obb_fabric_sim.cloth.PHYSICS; None: the default).
+    physics: str | None = None
 
 
 def trajectory_seed(seed: int, index: int) -> int:
@@ -140,7 +142,7 @@ def record_trial(job: CollectJob) -> dict:
                      height=job.height)
     fabric = 'tshirt' if job.three_d and job.fabric == 'A' else job.fabric
     cell = SimCell(fabric, scenario_obstacles(job.obstacle, job.three_d), job.seed,
-                   job.variation, camera=camera, endpoint=trajectory.start)
+                   job.variation, camera=camera, endpoint=trajectory.start, physics=job.physics)
     result = run_trial(trajectory, seed=job.seed, rest=REST_TIME, settle=SETTLE_TIME,
                        endpoint_rate=ENDPOINT_RATE, cell=cell)
     summary = {
@@ -159,6 +161,7 @@ def record_trial(job: CollectJob) -> dict:
                              else None),
         'contact': result.contact,
         'orientation': cell.orientation,
+        'physics': cell.physics.name,
     }
     events = [(t, 'endpoint', i) for i, t in enumerate(result.endpoint_times)]
     events += [(f.time, 'frame', i) for i, f in enumerate(result.frames)]
@@ -190,8 +193,11 @@ def record_trial(job: CollectJob) -> dict:
 
 def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_d=False,
             width=280, height=200, variation=1.0, workers=2, progress=True,
-            prefix='trial') -> list[dict]:
-    """Record `trajectories` bags into `out` (PREFIX_NNNN.mcap) on `workers` processes."""
+            prefix='trial', physics=None) -> list[dict]:
+    """Record `trajectories` bags into `out` (PREFIX_NNNN.mcap) on `workers` processes.
+
+    physics: the cloth model's name (None: the default).
+    """
     import multiprocessing
 
     from tqdm import tqdm
@@ -201,7 +207,7 @@ def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_
     controls = draw_controls(trajectories, seed, three_d)
     jobs = [CollectJob(str(out / f'{prefix}_{i:04d}.mcap'), trajectory_seed(seed, i), fabric,
                        obstacle, tuple(map(float, controls[i])), three_d, width, height,
-                       variation) for i in range(trajectories)]
+                       variation, physics) for i in range(trajectories)]
     summaries = []
     bar = tqdm(total=len(jobs), desc='sim collect', unit='traj', disable=not progress)
     if workers <= 1:

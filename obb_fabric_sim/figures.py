@@ -117,6 +117,59 @@ def spread_figure(path, repeats=20) -> dict:
     return numbers
 
 
+def swing_history(fabric='A', physics=None, rate=100.0):
+    """Sample the tilt theta - 90 [deg] and the lowest point's rise [mm] along case 1.
+
+    Nominal factors, no obstacle, at `rate` [Hz]: (times since motion start [s], tilt, rise).
+    """
+    trajectory = make_trajectory(CASE1.paper_control)
+    cell = SimCell(fabric, None, 0, variation=0.0, camera=None, endpoint=trajectory.start,
+                   physics=physics)
+    times = np.arange(-REST_TIME, trajectory.duration + 1.0 + 1e-9, 1.0 / rate)
+    positions = trajectory.sample(times)[0]
+    tilt, rise = [], []
+    for t, p in zip(times, positions, strict=True):
+        cell.step_to(t + REST_TIME, p)
+        tilt.append(np.degrees(cell.true_obb()[6]) - 90.0)
+        rise.append(cell.sheet.x[1:, :, 2].min() - p[2])
+    rise = np.array(rise)
+    return times, np.array(tilt), (rise - rise[0]) * 1e3
+
+
+def physics_figure(path, models=('v1', 'v2')) -> dict:
+    """Compare the cloth models' swing along case 1 (fabrics A and B): tilt and back-swing."""
+    plt = _plt()
+    trajectory = make_trajectory(CASE1.paper_control)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    numbers = {}
+    for fabric, color in (('A', 'C0'), ('B', 'C1')):
+        for model, style in zip(models, ('--', '-'), strict=False):
+            t, tilt, rise = swing_history(fabric, model)
+            axes[0].plot(t, tilt, style, color=color, label=f'fabric {fabric}, {model}')
+            axes[1].plot(t, rise, style, color=color, label=f'fabric {fabric}, {model}')
+            peak = int(np.argmax(tilt))
+            after = t >= trajectory.duration
+            numbers[f'{fabric} {model}'] = {
+                'peak_tilt_deg': float(tilt[peak]), 'peak_time_s': float(t[peak]),
+                'tilt_at_t_c_deg': float(np.interp(trajectory.control_time, t, tilt)),
+                'back_swing_deg': float(-tilt[after].min()),
+                'back_swing_time_s': float(t[after][np.argmin(tilt[after])]),
+                'peak_rise_mm': float(rise.max())}
+    for ax in axes:
+        ax.axvline(float(trajectory.control_time), color='gray', ls=':')
+        ax.axvline(trajectory.duration, color='gray', ls='--')
+        ax.axhline(0.0, color='k', lw=0.5)
+        ax.grid(alpha=0.3)
+    axes[0].set(ylabel='tilt theta - 90 [deg]', title='case 1 (p_c = (50, 450, -940) mm), '
+                'nominal: dashed v1 (no added mass), solid v2; dotted t_c, dashed t_g')
+    axes[1].set(ylabel='lowest point rise vs endpoint [mm]', xlabel='time since motion start [s]')
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return numbers
+
+
 def camera_figure(path) -> dict:
     """Plot six camera frames along case 1's trajectory (optical z), partial frames marked."""
     plt = _plt()

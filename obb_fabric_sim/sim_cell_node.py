@@ -33,10 +33,12 @@ MAX_STEP = 0.1
 
 PARAMETERS = {
     'fabric': ('A', 'fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or tshirt'),
-    'obstacle': ('none', 'obstacle: none, case1..case4, fig10 or "XMIN,XMAX,ZMAX" [m]'),
+    'obstacle': ('none', 'obstacle: none, case1..case4, fig10 or "XMIN,XMAX,ZMAX" [m]; several '
+                         'separated by ";"'),
     'seed': (0, 'seed of the hard-to-estimate factors (airflow, fabric variation, noise)'),
     'variation': (1.0, 'scale of the hard-to-estimate factors (1 calibrated, 0 none)'),
     'orientation': ('across', 'fabric face: across (perpendicular to x travel) or along'),
+    'physics': ('', "cloth model: v1 or v2 (obb_fabric_sim.cloth.PHYSICS; '': the default)"),
     'camera_width': (280, 'camera image width [px] (full resolution 1120)'),
     'camera_height': (200, 'camera image height [px] (full resolution 800)'),
     'endpoint_rate': (125.0, 'endpoint state rate and physics command rate [Hz]'),
@@ -93,8 +95,9 @@ class SimCellNode(Node):
         p = declare_parameters(self, PARAMETERS)
         self.params = p
         camera = CameraModel(width=p.camera_width, height=p.camera_height)
-        self.cell = SimCell(p.fabric, p.obstacle, p.seed, p.variation, p.orientation, camera,
-                            endpoint=START)
+        self.cell = SimCell(p.fabric, p.obstacle.split(';'), p.seed, p.variation, p.orientation,
+                            camera,
+                            endpoint=START, physics=p.physics or None)
         self.endpoint_pub = self.create_publisher(EndpointState, 'robot/endpoint', RELIABLE_QOS)
         self.cloud_pub = self.create_publisher(PointCloud2, 'camera/points', SENSOR_QOS)
         self.tf = TfBroadcaster(self)

@@ -1,5 +1,6 @@
 """Speed of the twin (`obb-fabric bench sim`): simulated seconds per wall second, one core."""
 
+import os
 import time
 
 import numpy as np
@@ -11,26 +12,33 @@ from obb_fabric_sim.cell import SimCell, run_trial
 from obb_fabric_sim.collect import REST_TIME, SETTLE_TIME, make_trajectory
 
 
-def measure_speed(width=280, height=200, repeats=2):
-    """Time a Table III case 1 trial with and without the camera; yield report lines."""
+def measure_speed(width=280, height=200, repeats=2, models=('v1', 'v2')):
+    """Time a Table III case 1 trial with and without the camera for each cloth model.
+
+    Yields report lines, with the ratio of each model's wall time to the first's (same run).
+    """
     case = PAPER_CASES[0]
     trajectory = make_trajectory(case.paper_control)
     simulated = REST_TIME + trajectory.duration + SETTLE_TIME
     camera = CameraModel(width=width, height=height)
-    cell = SimCell('A', case, 0, camera=camera, endpoint=trajectory.start)
-    for render in (False, True):
-        walls = []
-        for seed in range(repeats):
-            begin = time.perf_counter()
-            run_trial(trajectory, seed=seed, cell=cell, render=render)
-            walls.append(time.perf_counter() - begin)
-        wall = float(np.median(walls))
-        what = f'physics + camera {width}x{height}' if render else 'physics only'
-        yield (f'{what}: a {simulated:.2f} s trial (+ {SETTLE_BEFORE:.1f} s settling) in '
-               f'{wall:.2f} s wall ({(simulated + SETTLE_BEFORE) / wall:.2f} simulated s per '
-               'wall s)')
+    baseline = {}
+    for model in models:
+        cell = SimCell('A', case, 0, camera=camera, endpoint=trajectory.start, physics=model)
+        for render in (False, True):
+            walls = []
+            for seed in range(repeats):
+                begin = time.perf_counter()
+                run_trial(trajectory, seed=seed, cell=cell, render=render)
+                walls.append(time.perf_counter() - begin)
+            wall = float(np.median(walls))
+            baseline.setdefault(render, wall)
+            what = f'physics + camera {width}x{height}' if render else 'physics only'
+            yield (f'{model} {what}: a {simulated:.2f} s trial (+ {SETTLE_BEFORE:.1f} s '
+                   f'settling) in {wall:.2f} s wall ({(simulated + SETTLE_BEFORE) / wall:.2f} '
+                   f'simulated s per wall s; {wall / baseline[render]:.2f} x {models[0]})')
     begin = time.perf_counter()
     frames = 10
     for _ in range(frames):
         cell.render_cloud()
     yield f'camera {width}x{height}: {(time.perf_counter() - begin) / frames * 1e3:.1f} ms/frame'
+    yield f'load average (1 min): {os.getloadavg()[0]:.2f}'
