@@ -7,11 +7,13 @@ on absolute deadlines (the project's `DeadlinePacer`) or, as the baseline, with 
 `time.sleep(period)` per cycle. Each row streams the same out-and-back trajectory `--streams`
 times and reports every stream, aborted ones included: how many aborted and why, the cycle
 period where the bridge sees it (between slvMove replies: p50/p99/max), |period - cycle| p99,
-replies later than 1.5 cycles, and missed cycles from the controller's own timestamps (a gap
-of n cycles between two accepted poses = n - 1 missed). A deadline-paced cycle that fires
-late is followed by a short one (it keeps the grid), so |period - cycle| counts each delay
-twice; the period's p1 shows those short cycles. After an aborted stream the robot is first
-brought back to the start (not measured).
+replies later than 1.5 cycles, and (synchronous rows) missed cycles from the controller's own
+timestamps (a gap of n cycles between two accepted poses = n - 1 missed). The buffered row
+streams with the bridge pacing itself and `buffer_lead` poses queued: its periods are the
+bridge's own loop, and a cycle the controller finds empty aborts the stream. A deadline-paced
+cycle that fires late is followed by a short one (it keeps the grid), so |period - cycle|
+counts each delay twice; the period's p1 shows those short cycles. After an aborted stream
+the robot is first brought back to the start (not measured).
 
 `--soak S` streams back to back for S seconds (10 min by default) and reports the same
 figures; `--fuzz N` sends N fuzzed inputs to the codec and to a fake (obb_fabric_driver.fuzz).
@@ -21,6 +23,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -56,12 +59,20 @@ class Rejected(RuntimeError):
 
 
 def _back_to_start(session, limits, attempts: int = 10) -> None:
-    """Bring the robot back to the start (a strict controller may abort this too: retry)."""
-    for _ in range(attempts):
-        here = position_m(session.current_pose())
-        if np.linalg.norm(here - START) <= 5e-4:
-            return
-        result = run_trajectory(session, rest_to_rest(here, START, 2.0), limits)
+    """Bring the robot back to the start, buffered 9 cycles deep (not measured).
+
+    The strict fake may abort this too on a loaded machine: retry.
+    """
+    measured = session.config
+    session.config = replace(measured, stream_mode='buffered', buffer_lead=9)
+    try:
+        for _ in range(attempts):
+            here = position_m(session.current_pose())
+            if np.linalg.norm(here - START) <= 5e-4:
+                return
+            result = run_trajectory(session, rest_to_rest(here, START, 2.0), limits)
+    finally:
+        session.config = measured
     raise RuntimeError(f'could not return to the start: {result.reason}')
 
 
@@ -92,8 +103,9 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams:
                 step = result.periods()
                 periods.append(step)
                 late += int(np.sum(step > 1.5 * cycle_s))
-                ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
-                missed += int(np.sum(np.maximum(ticks - 1, 0)))
+                if stream_mode == 'sync':  # buffered replies come in bursts: no count
+                    ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
+                    missed += int(np.sum(np.maximum(ticks - 1, 0)))
     finally:
         process.terminate()
         process.wait(timeout=5)
@@ -115,7 +127,9 @@ def report(row: dict, cycle_s: float) -> str:
             f"period p1 {row['p1'] * 1e3:6.3f} p50 {row['p50'] * 1e3:6.3f} "
             f"p99 {row['p99'] * 1e3:6.3f} max {row['max'] * 1e3:7.3f} ms  "
             f"|period-{cycle_s * 1e3:g}| p99 {row['jitter_p99'] * 1e3:6.3f} ms  "
-            f"late (>1.5 cycles) {row['late']:4d}  missed cycles {row['missed']:5d}")
+            f"late (>1.5 cycles) {row['late']:4d}  missed cycles "
+            + (f"{row['missed']:5d}" if row['mode'] == 'sync' else
+               'n/a (buffered: a starved cycle is an abort)'))
     reasons = '; '.join(row['aborts'][:3]) + (' ...' if len(row['aborts']) > 3 else '')
     return line + (f'\n{"":>18}aborted: {reasons}' if reasons else '')
 
