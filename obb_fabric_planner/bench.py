@@ -1,4 +1,10 @@
-"""`obb-fabric bench planner`: latency of a whole plan, batched versus a per-candidate loop.
+"""`obb-fabric bench planner`: latency of a whole plan; paper grid versus scene search.
+
+Part 1 (`bench_search`): the paper's 25-candidate grid and the scene-derived coarse-to-fine
+search (search.plan, each with its naive path predicted) side by side on `BENCH_SCENES`:
+candidates predicted, boxes predicted, median wall time, the trajectory chosen; the ratio of
+the two times in the same run, against `TARGET_RATIO`, and each whole plan against
+`TARGET_25`. Part 2 (`bench_planner`), below:
 
 A whole plan = sampling the candidates, predicting the fabric along all of them, the Shapely
 clearance and the selection (planner.plan_transport), for the paper's 25 candidates and for a
@@ -24,8 +30,18 @@ from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import PlannerSettings, plan_transport
 
-#: Target latency of a 25-candidate plan on 2 cores [s] (issue 6).
+#: Target latency of a whole plan on 2 cores [s] (issues 6 and 13).
 TARGET_25 = 0.050
+#: The scene search may cost at most this many times the paper grid's plan (issue 13).
+TARGET_RATIO = 1.5
+#: Scenes of part 1 [m]: (name, [(x_min, x_max, z_max), ...]).
+BENCH_SCENES = (
+    ('fig10', [(0.1755, 0.3727, -1.3481)]),
+    ('mid-path', [(-0.05, 0.10, -1.35)]),
+    ('near goal', [(-0.13, -0.05, -1.345)]),
+    ('two', [(0.18, 0.30, -1.345), (-0.10, 0.0, -1.335)]),
+    ('case1+20', [(0.1746, 0.3821, -1.3283)]),
+)
 #: Candidates the per-candidate loop is timed on when a grid is larger [count].
 LOOP_SAMPLE = 50
 
@@ -39,6 +55,63 @@ def _median_time(function, repeats: int) -> tuple:
         result = function()
         samples.append(time.perf_counter() - begin)
     return statistics.median(samples), result
+
+
+def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0.0179) -> list:
+    """Return one dict per scene and search: candidates, boxes predicted, median [s], choice.
+
+    report(row): called as soon as a row is measured. d*_min: the cell's margin.
+    """
+    from obb_fabric_planner.search import plan
+    rows = []
+    for name, boxes in BENCH_SCENES:
+        obstacles = [BoxObstacle(*box) for box in boxes]
+        for search in ('paper', 'scene'):
+            settings = PlannerSettings(clearance_threshold=clearance_threshold, search=search)
+            wall, result = _median_time(lambda s=settings, o=obstacles: plan(
+                predictor, START, GOAL, o, settings=s), repeats)
+            predicted = result.search.predicted[:, 1:, 0]
+            rows.append({'scene': name, 'search': search, 'wall_s': wall,
+                         'candidates': len(result.search.candidates),
+                         'boxes': int(np.isfinite(predicted).sum()), 'kind': result.kind,
+                         'success': result.success, 'path_length': result.path_length,
+                         'naive_path_length': result.naive.path_length,
+                         'd_min': result.d_min})
+            if report is not None:
+                report(rows[-1])
+    return rows
+
+
+def print_search_header() -> None:
+    """Print part 1's header."""
+    print(f'{"scene":10s} {"search":6s} {"cands":>5s} {"boxes":>6s} {"wall ms":>8s} '
+          f'{"chosen":>9s} {"path mm":>8s} {"naive mm":>8s} {"d_min mm":>8s}', flush=True)
+
+
+def print_search_row(row) -> None:
+    """Print one scene's row of part 1."""
+    print(f'{row["scene"]:10s} {row["search"]:6s} {row["candidates"]:5d} {row["boxes"]:6d} '
+          f'{row["wall_s"] * 1e3:8.1f} {row["kind"]:>9s} {row["path_length"] * 1e3:8.1f} '
+          f'{row["naive_path_length"] * 1e3:8.1f} {row["d_min"] * 1e3:8.1f}', flush=True)
+
+
+def print_search_verdict(rows) -> None:
+    """Print the scene search's cost against the paper grid's and both against TARGET_25."""
+    paper = [r['wall_s'] for r in rows if r['search'] == 'paper']
+    scene = [r['wall_s'] for r in rows if r['search'] == 'scene']
+    ratios = [b / a for a, b in zip(paper, scene, strict=True)]
+    ratio = statistics.median(ratios)
+    shorter = sum(b['path_length'] < a['path_length'] - 1e-6
+                  for a, b in zip(rows[::2], rows[1::2], strict=True))
+    print(f'scene / paper wall time: median {ratio:.2f} (per scene '
+          f'{", ".join(f"{r:.2f}" for r in ratios)}), '
+          f'{"meets" if ratio <= TARGET_RATIO else "MISSES"} the {TARGET_RATIO}x target; '
+          f'shorter path in {shorter} of {len(ratios)} scenes')
+    for name, times in (('paper grid', paper), ('scene search', scene)):
+        median = statistics.median(times)
+        print(f'whole plan, {name}: median {median * 1e3:.1f} ms over the scenes, '
+              f'{"meets" if median <= TARGET_25 else "MISSES"} the '
+              f'{TARGET_25 * 1e3:.0f} ms target', flush=True)
 
 
 def bench_planner(predictor, repeats: int = 5, report=None) -> list:
@@ -78,9 +151,13 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
 
 
 def print_header(model: str, precision: str = 'float32') -> None:
-    """Print the benchmark's set-up and table header."""
+    """Print the benchmark's set-up."""
     print(f'planner latency, model {model} ({precision}), {os.cpu_count()} CPUs visible, '
           f'torch threads {_torch_threads()}, load average {os.getloadavg()[0]:.1f}')
+
+
+def print_grid_header() -> None:
+    """Print part 2's table header."""
     print(f'{"grid":10s} {"cands":>6s} {"batched ms":>11s} {"loop ms":>10s} {"loop/batched":>13s}'
           f' {"unpruned ms":>12s} {"safe":>5s} {"early-stop ms (evaluated)":>26s}', flush=True)
 

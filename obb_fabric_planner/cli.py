@@ -52,7 +52,8 @@ def register(subparsers, bench) -> None:
     plan.set_defaults(func=_plan)
 
     planner = bench.add_parser(
-        'planner', help='latency of a whole plan, 25 and 1681 candidates, batched vs loop')
+        'planner', help='latency of a whole plan: paper grid vs scene search; 25 and 1681 '
+        'candidates, batched vs loop')
     planner.add_argument('--model', default='', metavar='CKPT|rigid',
                          help='predictor (default: the shipped models/obb_transformer.pt, else '
                          'rigid)')
@@ -61,6 +62,8 @@ def register(subparsers, bench) -> None:
     planner.add_argument('--repeats', type=int, default=5, help='timed runs per case')
     planner.add_argument('--threads', type=int, default=2,
                          help='torch CPU threads of a learned model (default 2)')
+    planner.add_argument('--search-only', action='store_true',
+                         help='only the paper grid against the scene search (part 1)')
     planner.set_defaults(func=_bench)
 
 
@@ -178,13 +181,29 @@ def _print_summary(summary: dict) -> None:
 
 
 def _bench(args) -> int:
+    import os
     import sys
 
-    from obb_fabric_planner.bench import bench_planner, print_header, print_row, print_verdict
+    from obb_fabric_planner.bench import (
+        bench_planner,
+        bench_search,
+        print_grid_header,
+        print_header,
+        print_row,
+        print_search_header,
+        print_search_row,
+        print_search_verdict,
+        print_verdict,
+    )
     from obb_fabric_planner.predictor_source import load_model
     predictor, model = load_model(args.model, precision=args.precision)
     if 'torch' in sys.modules:
         sys.modules['torch'].set_num_threads(args.threads)
     print_header(model, args.precision)
-    print_verdict(bench_planner(predictor, args.repeats, report=print_row))
+    print_search_header()
+    print_search_verdict(bench_search(predictor, args.repeats, report=print_search_row))
+    print(f'load average {os.getloadavg()[0]:.1f}')
+    if not args.search_only:
+        print_grid_header()
+        print_verdict(bench_planner(predictor, args.repeats, report=print_row))
     return 0

@@ -29,8 +29,8 @@ SETTLE_TIME = 0.5
 #: Candidates per predictor call with early_stop and no batch_size [count].
 EARLY_STOP_CHUNK = 5
 #: Scene search: refinements after the first level, and the lattice's refinement each time.
-REFINE_LEVELS = 2
-REFINE_FACTOR = 3
+REFINE_LEVELS = 3
+REFINE_FACTOR = 2
 #: Largest peak endpoint acceleration of a candidate [m/s^2] (the driver bridge's max_accel).
 MAX_ACCELERATION = 15.0
 
@@ -48,7 +48,9 @@ class PlannerSettings:
     fewer predictions; the others' d_min stay NaN). planar: enforce eq. 9 in full (2D); False
     for the 3D scenario. The rest belong to search.plan: search 'scene' or 'paper',
     on_no_safe_candidate 'naive' or 'fail', the scene search's refinement levels and factor,
-    and the candidates' largest peak endpoint acceleration [m/s^2].
+    and the candidates' largest peak endpoint acceleration [m/s^2]. exact_closest: with no
+    safe candidate, predict the pruned ones again in full so that the closest is exact
+    (search.plan turns it off unless the closest candidate is its result).
     """
 
     control_velocity_x: float = CONTROL_VELOCITY_X
@@ -64,6 +66,7 @@ class PlannerSettings:
     refine_levels: int = REFINE_LEVELS
     refine_factor: int = REFINE_FACTOR
     max_acceleration: float = MAX_ACCELERATION
+    exact_closest: bool = True
 
 
 @dataclass
@@ -186,7 +189,8 @@ def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
                                   progress)
     evaluated = ~np.isnan(result.d_min)
     safe = evaluated & (np.nan_to_num(result.d_min, nan=-np.inf) > settings.clearance_threshold)
-    if not safe.any() and not result.complete.all():  # name the closest by its full d_min
+    if settings.exact_closest and not safe.any() and not result.complete.all():
+        # name the closest by its full d_min
         predicted, result = _evaluate(predictor, observed, future_pv, order, obstacles,
                                       replace(settings, prune=False), progress)
     threshold_mm = settings.clearance_threshold * 1000

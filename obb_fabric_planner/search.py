@@ -25,7 +25,7 @@ mispredicts the fabric's settle after it: docs/planner.md); 'naive_checked' send
 it is also predicted safe; 'fail' sends nothing. Units: SI, base_link.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -104,12 +104,14 @@ def peak_acceleration(start, controls, goal, control_velocity_x: float) -> np.nd
     return np.linalg.norm(acceleration, axis=-1).max(axis=-1)
 
 
-def refine_controls(box: SearchBox, best, spacing, factor: int, evaluated) -> np.ndarray:
+def refine_controls(box: SearchBox, best, spacing, factor: int, evaluated,
+                    unsafe=()) -> np.ndarray:
     """Return the next level's lattice around the shortest safe control point `best` (3,) [m].
 
     A lattice `factor` times finer than `spacing` (dx, dz) [m] within one coarse step of best
     on both axes (higher points nearer the path's middle can be shorter), inside the box, less
-    the points in `evaluated` (E, 3). The caller keeps those shorter than best.
+    the points in `evaluated` (E, 3) and those at or below an `unsafe` (U, 3) point of the same
+    column. The caller keeps those shorter than best.
     """
     fine = np.asarray(spacing, dtype=float) / factor
     xs = best[0] + fine[0] * np.arange(-factor, factor + 1)
@@ -120,6 +122,12 @@ def refine_controls(box: SearchBox, best, spacing, factor: int, evaluated) -> np
     if len(evaluated) and len(controls):
         seen = np.abs(controls[:, None, :] - np.asarray(evaluated)[None]).max(-1) < 1e-7
         controls = controls[~seen.any(axis=1)]
+    if len(unsafe) and len(controls):
+        # Lower in a column than an unsafe point: unsafe too (a lower p_c lowers the fabric).
+        unsafe = np.asarray(unsafe)
+        below = ((np.abs(controls[:, None, 0] - unsafe[None, :, 0]) < 1e-7)
+                 & (controls[:, None, 2] <= unsafe[None, :, 2] + 1e-9))
+        controls = controls[~below.any(axis=1)]
     return controls
 
 
@@ -171,7 +179,9 @@ def scene_search(predictor, start, goal, obstacles, observed, settings: PlannerS
         if best is None or level == settings.refine_levels:
             break
         evaluated = np.concatenate([p.candidates.control for p in plans])
-        controls = refine_controls(box, best, spacing, settings.refine_factor, evaluated)
+        unsafe = evaluated[~np.concatenate([p.safe for p in plans])]
+        controls = refine_controls(box, best, spacing, settings.refine_factor, evaluated,
+                                   unsafe)
         spacing = spacing / settings.refine_factor
     if not plans:
         raise ValueError('no control point in the search box is within the acceleration '
@@ -247,6 +257,8 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     if settings.on_no_safe_candidate not in FALLBACKS:
         raise ValueError(f'on_no_safe_candidate must be one of {FALLBACKS}, '
                          f'got {settings.on_no_safe_candidate!r}')
+    # The closest unsafe candidate's exact d_min matters only when it is the result.
+    settings = replace(settings, exact_closest=settings.on_no_safe_candidate == 'fail')
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     if observed is None:
         observed = at_rest_observation(start, window=max(predictor.window, 1))

@@ -157,6 +157,36 @@ def test_plan_with_obstacles_from_the_topic(client):
     assert {'obstacles', 'candidates', 'chosen', 'predicted_obbs'} <= namespaces
 
 
+def test_a_mid_path_obstacle_and_two_obstacles_plan_over_dds(client):
+    # Mid-path, in the goal; then two boxes, one near the start and one mid-path, on the topic.
+    mid = obstacle(-0.05, 0.10, -1.35)
+    result, _ = client.plan(PlanTransport.Goal(obstacles=[mid], clearance_threshold=0.0179))
+    assert result.success and result.kind == 'candidate', result.message
+    assert result.trajectory.path_length < result.naive_path_length
+    assert result.trajectory.predicted_min_distance > 0.0179
+    assert result.candidates_total > 25                  # the first level, then refined
+    client.obstacles.publish(ObstacleArray(obstacles=[obstacle(0.18, 0.30, -1.345), mid]))
+    time.sleep(0.5)
+    before = len(client.received['markers'])
+    result, _ = client.plan(PlanTransport.Goal())
+    assert result.success and result.kind in ('candidate', 'naive'), result.message
+    assert result.trajectory.path_length <= result.naive_path_length + 1e-9
+    assert result.naive_predicted_min_distance > 0.0
+    assert wait_for(lambda: len(client.received['markers']) > before)
+    boxes = [m for m in client.received['markers'][-1].markers if m.ns == 'obstacles']
+    assert len(boxes) == 2
+
+
+def test_an_obstacle_under_the_fabric_at_the_goal_is_refused_by_name(client):
+    before = len(client.received['trajectory'])
+    result, _ = client.plan(PlanTransport.Goal(obstacles=[obstacle(0.0, 0.1, -1.35),
+                                                          obstacle(-0.25, -0.1, -1.34)]))
+    assert not result.success and result.kind == ''
+    assert 'obstacle 1 (x -250..-100 mm' in result.message and 'at the goal' in result.message
+    time.sleep(0.3)
+    assert len(client.received['trajectory']) == before
+
+
 def test_goal_threshold_overrides_the_default(client):
     goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)],
                               clearance_threshold=0.5)
