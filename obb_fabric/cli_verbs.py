@@ -7,8 +7,9 @@ def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
     demo = subparsers.add_parser(
         'demo', help='the main job: plan and execute a transport in the digital twin, end to end')
-    demo.add_argument('--obstacle', default='case1',
-                      help='twin obstacle: case1..case4, fig10 or XMIN,XMAX,ZMAX [m]')
+    demo.add_argument('--obstacle', action='append', metavar='CASE|XMIN,XMAX,ZMAX',
+                      help='twin obstacle: case1..case4, fig10 or XMIN,XMAX,ZMAX [m]; '
+                      'repeatable (default: case1)')
     demo.add_argument('--bag', help='replay this bag through the nodes instead (plan only)')
     demo.add_argument('--model', default='',
                       help="planner predictor: checkpoint, 'rigid' or 'physics' (default: shipped)")
@@ -64,7 +65,8 @@ def _demo(args) -> int:
     import json
 
     from obb_fabric.main_job import run_demo
-    report = run_demo(args.obstacle, args.bag, args.model, args.plot, args.seed, args.timeout)
+    report = run_demo(args.obstacle or ['case1'], args.bag, args.model, args.plot, args.seed,
+                      args.timeout)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(dataclasses.asdict(report), f, indent=1)

@@ -46,6 +46,9 @@ class DemoReport:
     contact: bool | None = None
     candidates_safe: int = 0
     candidates_total: int = 0
+    #: Which trajectory was sent: 'candidate' or 'naive' ('none': nothing).
+    kind: str = ''
+    naive_predicted_d_min: float = float('nan')
 
     def lines(self) -> list[str]:
         """Return the human-readable report."""
@@ -54,14 +57,18 @@ class DemoReport:
         for o in self.obstacles:
             out.append(f'obstacle detected from the camera: x {o[0] * mm:.1f}..{o[1] * mm:.1f}'
                        f' mm, top z {o[2] * mm:.1f} mm')
-        if self.control:
+        if self.control and self.kind == 'naive':
+            out.append(f'chosen: the naive path; {self.candidates_safe} of '
+                       f'{self.candidates_total} candidates predicted safe')
+        elif self.control:
             pc = ', '.join(f'{v * mm:.1f}' for v in self.control)
             out.append(f'chosen p_c = ({pc}) mm; {self.candidates_safe} of '
                        f'{self.candidates_total} candidates predicted safe')
             out.append(f'path length {self.path_length * mm:.1f} mm vs naive '
                        f'{self.naive_path_length * mm:.1f} mm (naive height '
                        f'{self.naive_height * mm:.1f} mm)')
-            out.append(f'predicted d_min {self.predicted_d_min * mm:.1f} mm')
+            out.append(f'predicted d_min {self.predicted_d_min * mm:.1f} mm (naive path: '
+                       f'{self.naive_predicted_d_min * mm:.1f} mm)')
         if self.contact is not None:
             out.append(f'observed d_min {self.observed_d_min * mm:.1f} mm; fabric touched the '
                        f'obstacle: {"YES" if self.contact else "no"}')
@@ -78,8 +85,12 @@ def free_port() -> int:
 class DemoClient:
     """A node that waits for the perception results, sends the goal, and watches the twin."""
 
-    def __init__(self, execute: bool):
-        """Create the client node with its subscriptions and the action client."""
+    def __init__(self, execute: bool, obstacles: int = 1):
+        """Create the client node with its subscriptions and the action client.
+
+        obstacles: how many obstacles must be detected before planning (the twin's count).
+        """
+        self.expected_obstacles = obstacles
         from obb_fabric_msgs.action import PlanTransport
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from rclpy.action import ActionClient
@@ -111,7 +122,7 @@ class DemoClient:
         self._goal_type = PlanTransport.Goal
 
     def _on_obstacles(self, msg):
-        if msg.obstacles:
+        if msg.obstacles and len(msg.obstacles) >= self.expected_obstacles:
             self.obstacles = msg
 
     def _on_endpoint(self, msg):
@@ -148,7 +159,7 @@ class DemoClient:
             if self.rest_boxes >= REST_BOXES:
                 return
             time.sleep(0.1)
-        raise TimeoutError(f'after {timeout:.0f} s: obstacles '
+        raise TimeoutError(f'after {timeout:.0f} s: {self.expected_obstacles} obstacle(s) '
                            f'{"detected" if self.obstacles else "not detected"}, '
                            f'{len(self.boxes)} fabric OBBs seen, {self.rest_boxes} in a row '
                            'at rest at the start')
@@ -195,10 +206,11 @@ def _report(result, client: DemoClient) -> DemoReport:
     report = DemoReport(
         success=result.success, message=result.message,
         control=[traj.control.x, traj.control.y, traj.control.z] if traj.positions else [],
-        path_length=traj.path_length, naive_path_length=naive.path_length,
+        path_length=traj.path_length, naive_path_length=result.naive_path_length,
         naive_height=naive.height, predicted_d_min=traj.predicted_min_distance,
         obstacles=[[o.x_min, o.x_max, o.z_max] for o in client.obstacles.obstacles],
-        candidates_safe=result.candidates_safe, candidates_total=result.candidates_total)
+        candidates_safe=result.candidates_safe, candidates_total=result.candidates_total,
+        kind=result.kind, naive_predicted_d_min=result.naive_predicted_min_distance)
     if client.execute and result.success:
         clearances = np.asarray(client.clearances, dtype=float)
         report.observed_d_min = float(clearances.min()) if len(clearances) else float('nan')
@@ -248,10 +260,14 @@ def plot_demo(result, client: DemoClient, report: DemoReport, path) -> None:
     plt.close(fig)
 
 
-def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
+def run_demo(obstacle='case1', bag: str | None = None, model: str = '',
              plot: str | None = 'out/demo.png', seed: int = 0, timeout: float = 240.0,
              say=print) -> DemoReport:
-    """Run the main job; return its report (also printed through `say`)."""
+    """Run the main job; return its report (also printed through `say`).
+
+    obstacle: the twin's obstacle (a name or 'XMIN,XMAX,ZMAX' [m]) or a list of them.
+    """
+    obstacles = [obstacle] if isinstance(obstacle, str) else list(obstacle)
     import rclpy
 
     from obb_fabric.bringup import (
@@ -271,7 +287,7 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
     if mode == 'sim':
         port = free_port()
         overrides += SIM_OVERRIDES + [
-            f'sim_cell:obstacle:={obstacle}', f'sim_cell:seed:={seed}',
+            f'sim_cell:obstacle:={";".join(obstacles)}', f'sim_cell:seed:={seed}',
             f'sim_cell:fake_rc8_port:={port}', f'denso_bridge:controller:=tcp:127.0.0.1:{port}']
     else:
         overrides += [f'bag_player:bag_path:={bag}', f'bag_player:rate:={BAG_RATE}',
@@ -279,7 +295,8 @@ def run_demo(obstacle: str = 'case1', bag: str | None = None, model: str = '',
     rclpy.init(args=ros_args_with_defaults(['obb-fabric-demo'], override_args(overrides)))
     threads = NodeThreads()
     try:
-        client = DemoClient(execute=mode == 'sim')
+        client = DemoClient(execute=mode == 'sim',
+                            obstacles=len(obstacles) if mode == 'sim' else 1)
         threads.add(client.node)
         for name in MODES[mode]:
             say(f'starting {name}')

@@ -43,3 +43,22 @@ def test_a_missing_model_stops_the_job_with_a_clear_error():
     with pytest.raises(SystemExit, match='checkpoint not found: nonexistent.pt'):
         run_demo(obstacle='case1', model='nonexistent.pt', plot=None, timeout=20,
                  say=lambda line: None)
+
+
+def test_the_main_job_with_two_obstacles_given_on_the_command_line(tmp_path):
+    import json
+
+    from obb_fabric.cli import main
+    report_path = tmp_path / 'demo.json'
+    # The shipped model: a box near the start and one mid-path, which no candidate of the
+    # family clears (docs/planner.md): the naive path goes, and touches nothing.
+    code = main(['demo', '--obstacle', '0.17,0.38,-1.40', '--obstacle', '-0.05,0.10,-1.35',
+                 '--plot', str(tmp_path / 'two.png'), '--json', str(report_path),
+                 '--timeout', '200'])
+    report = json.loads(report_path.read_text())
+    assert code == 0, report['message']
+    assert len(report['obstacles']) == 2                # both detected from the camera
+    assert sorted(round(o[0], 2) for o in report['obstacles']) == [-0.05, 0.17]
+    assert report['success'] and report['contact'] is False
+    assert report['kind'] in ('candidate', 'naive')
+    assert report['path_length'] <= report['naive_path_length'] + 1e-9
