@@ -1,77 +1,113 @@
 """Node `bag_recorder`: records chosen topics to an MCAP bag that `ros2 bag play` accepts.
 
-Each topic is recorded raw (CDR bytes as received, no re-encoding) with the QoS its
-publishers offer, written to the channel metadata; topics that appear later are picked up
-by periodic discovery. The subscription history is deep enough that nothing is lost at
-camera rates, and the file is finished cleanly on shutdown.
+As rosbag2 does, it waits for each topic's publishers and subscribes with the QoS they offer:
+reliable only if every publisher is reliable (else best effort, which matches any publisher),
+transient local only if every publisher is (so a latched topic's last message is received
+and, written to the channel metadata, latched again on replay). A publisher that appears
+later with a weaker QoS makes it subscribe again with that QoS (logged).
+
+Messages are recorded raw (CDR bytes as received, no re-encoding), log time = receive time
+on the node clock. Every `flush_period` the chunk in progress is written, and after every
+chunk the file is a complete MCAP (obb_fabric.bag): a recorder killed with SIGKILL loses at
+most the last `flush_period` of messages and leaves a bag that any MCAP reader (rosbags,
+`ros2 bag`) opens, without the summary section. SIGINT and SIGTERM finish the file with its
+summary.
 """
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from obb_fabric.bag import BagWriter, message_class
-from obb_fabric.qos import PROFILES
+from obb_fabric.bag import BagWriter, UnknownTypeError, message_class
 from obb_fabric.ros_node import declare_parameters, run
 
 
-def qos_name_of(publishers_info) -> str:
-    """Return the QoS name to record with: latched/reliable only if every publisher offers it."""
-    if not publishers_info:
-        return 'reliable'
+def offered_qos(publishers_info) -> tuple:
+    """Return (reliability, durability) that match every publisher, as rosbag2 chooses them."""
     profiles = [info.qos_profile for info in publishers_info]
-    if all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles):
-        return 'latched'
-    if all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles):
-        return 'reliable'
-    return 'sensor'
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return (ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def qos_name_of(publishers_info) -> str:
+    """Return the QoS name the bag records: 'latched', 'reliable' or 'sensor' (best effort)."""
+    reliability, durability = offered_qos(publishers_info)
+    if reliability != ReliabilityPolicy.RELIABLE:
+        return 'sensor'
+    return 'latched' if durability == DurabilityPolicy.TRANSIENT_LOCAL else 'reliable'
 
 
 class BagRecorderNode(Node):
     """Record `topics` to `bag_path` until shutdown."""
 
     def __init__(self):
-        """Open the bag and start discovering the topics."""
+        """Open the bag and start discovering the topics' publishers."""
         super().__init__('bag_recorder')
         self.params = declare_parameters(self, {
             'bag_path': ('recording.mcap', 'output MCAP file (overwritten)'),
-            'topics': (['/camera/points', '/robot/endpoint'], 'topics to record'),
+            'topics': (['camera/points', 'robot/endpoint'], 'topics to record'),
             'queue_depth': (100, 'subscription history depth per topic [messages]'),
-            'discovery_period': (0.5, 'how often to look for the topics [s]'),
+            'discovery_period': (0.1, 'how often to look for publishers of the topics [s]'),
+            'flush_period': (1.0, 'write the chunk in progress at least this often; a SIGKILL '
+                                  'loses at most this much [s]'),
         })
         self._writer = BagWriter(self.params.bag_path)
-        self._recorded_topics = {}
+        self._topic_subscriptions = {}
+        self._qos = {}
         self.recorded = 0
-        self._timer = self.create_timer(self.params.discovery_period, self._discover)
+        self.per_topic: dict[str, int] = {}
+        self._names = {self.resolve_topic_name(t): t for t in self.params.topics}
+        self.create_timer(self.params.discovery_period, self._discover)
+        self.create_timer(self.params.flush_period, self._writer.flush)
         self._discover()
 
     def _discover(self):
         types = dict(self.get_topic_names_and_types())
-        for topic in self.params.topics:
-            if topic in self._recorded_topics or topic not in types:
+        for topic in self._names:
+            publishers = self.get_publishers_info_by_topic(topic)
+            if topic not in types or not publishers:
+                continue   # no publisher yet: its QoS decides ours
+            qos = offered_qos(publishers)
+            if self._qos.get(topic) == qos:
                 continue
+            # Either new, or a publisher with a weaker QoS joined: subscribe (again) with it.
             msg_type = types[topic][0]
-            qos = qos_name_of(self.get_publishers_info_by_topic(topic))
-            channel = self._writer.add_topic(topic, msg_type, qos)
-            profile = PROFILES[qos]
-            profile = type(profile)(depth=self.params.queue_depth, history=profile.history,
-                                    reliability=profile.reliability,
-                                    durability=profile.durability)
-            self._recorded_topics[topic] = self.create_subscription(
-                message_class(msg_type), topic,
-                lambda data, c=channel: self._record(c, data), profile, raw=True)
-            self.get_logger().info(f'recording {topic} ({msg_type}, {qos})')
+            try:
+                cls = message_class(msg_type)
+            except UnknownTypeError as error:
+                if topic not in self._qos:
+                    self.get_logger().error(f'not recording {topic}: {error}')
+                    self._qos[topic] = qos
+                continue
+            channel = self._writer.add_topic(topic, msg_type, qos_name_of(publishers))
+            if topic in self._topic_subscriptions:
+                self.destroy_subscription(self._topic_subscriptions.pop(topic))
+                self.get_logger().warning(f'{topic}: a publisher offers a weaker QoS; '
+                                          're-subscribed to match every publisher')
+            profile = QoSProfile(depth=self.params.queue_depth, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=qos[0], durability=qos[1])
+            self._topic_subscriptions[topic] = self.create_subscription(
+                cls, topic, lambda data, c=channel, t=topic: self._record(c, t, data), profile,
+                raw=True)
+            self._qos[topic] = qos
+            self.per_topic.setdefault(topic, 0)
+            self.get_logger().info(f'recording {topic} ({msg_type}, {qos_name_of(publishers)}, '
+                                   f'{len(publishers)} publisher(s))')
 
-    def _record(self, channel: int, data: bytes):
+    def _record(self, channel: int, topic: str, data: bytes):
         self._writer.write_serialized(channel, data, self.get_clock().now().nanoseconds)
         self.recorded += 1
+        self.per_topic[topic] += 1
 
     def destroy_node(self):
-        """Finish the bag file, then destroy the node."""
+        """Finish the bag file (summary and footer), then destroy the node."""
         self._writer.close()
-        self.get_logger().info(f'wrote {self.recorded} messages to {self.params.bag_path}')
+        self.get_logger().info(f'wrote {self.recorded} messages to {self.params.bag_path}: '
+                               + ', '.join(f'{t} {n}' for t, n in sorted(self.per_topic.items())))
         super().destroy_node()
 
 
 def main(args=None):
-    """Record until Ctrl-C."""
+    """Record until SIGINT or SIGTERM."""
     return run(BagRecorderNode, args)

@@ -25,6 +25,7 @@ VERB_MODULES = (
     'obb_fabric_predictor.cli',
     'obb_fabric_planner.cli',
     'obb_fabric_driver.cli',
+    'obb_fabric.recorder_bench',
 )
 
 

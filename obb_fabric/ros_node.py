@@ -21,8 +21,12 @@ def default_parameter_args() -> list[str]:
 def ros_args_with_defaults(args: list[str] | None, extra: list[str] = ()) -> list[str]:
     """Prepend the default parameter files (then `extra` ROS args) to `args`.
 
-    The user's own --ros-args come later, so they win over the YAML files.
+    The user's own --ros-args come later, so they win over the YAML files. Also applies the
+    default network surface (obb_fabric.network: this machine only), as every rclpy.init of
+    the project comes right after this.
     """
+    from obb_fabric.network import apply_network_defaults
+    apply_network_defaults()
     args = list(sys.argv if args is None else args)
     program, rest = (args[:1], args[1:]) if args else ([], [])
     return program + ['--ros-args', *default_parameter_args(), *extra, '--'] + rest

@@ -69,7 +69,7 @@ def test_recorder_output_reads_back_with_rosbags(tmp_path):
     cloud_pub = source.create_publisher(PointCloud2, '/camera/points', SENSOR_QOS)
     recorder = BagRecorderNode()
     executor.add_node(recorder)
-    assert _wait(lambda: len(recorder._recorded_topics) == 2 and obb_pub.get_subscription_count()
+    assert _wait(lambda: len(recorder.per_topic) == 2 and obb_pub.get_subscription_count()
                  and cloud_pub.get_subscription_count())
     cloud = make_cloud(np.ones((20, 30, 3), np.float32), 'camera', _stamp(0))
     n = 60
