@@ -432,6 +432,7 @@ def _stream_buffered(session, planned, command, limits, result, should_cancel, o
     cfg = session.config
     pacer = DeadlinePacer(cfg.cycle_s)
     stream, k, full_in_row, first_stamp, last_stamp = planned, 0, 0, None, None
+    skipped = 0
 
     def queued() -> float:
         if first_stamp is None:
@@ -444,7 +445,13 @@ def _stream_buffered(session, planned, command, limits, result, should_cancel, o
             result.reason = 'cancelled: stopped along the path'
             first_stamp = None
             continue
-        while k < len(stream) and queued() < cfg.buffer_lead:
+        # One pose per deadline, one more per deadline the bridge was too late for, and a
+        # top-up when the queue runs low; never more than lead + 1 queued.
+        budget = cfg.buffer_lead if first_stamp is None else 1 + pacer.missed - skipped
+        skipped, sent = pacer.missed, 0
+        while k < len(stream) and queued() < cfg.buffer_lead + 1 and (
+                sent < budget or queued() < cfg.buffer_lead - 1):
+            sent += 1
             try:
                 stamp, reported = session.move(command(stream[k]))
             except bp.BufferFullError as exc:
