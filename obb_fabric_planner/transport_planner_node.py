@@ -20,10 +20,23 @@
   observation, or when they are older than `observation_max_age`, the fabric at rest;
 - the predictor in-process (`model`), or over the `predict_fabric_motion` service
   (`predictor_mode: service`).
+
+Goals (obb_fabric.guard, obb_fabric_driver.trajectory_check):
+- every goal is answered at once: rejected, with a log line saying why, when a number is not
+  finite, an obstacle is malformed (NaN, x_min > x_max) or `max_queued_goals` wait already;
+  else accepted and queued, and planned one after the other (the executor's threads stay free
+  to answer goals and cancels while one plans);
+- a goal can be cancelled while queued, while planning (between predictor calls) and while
+  the bridge executes it (the bridge's goal is cancelled, the robot brakes);
+- start, goal and every sample of a plan (resampled at the bridge's cycle) are checked
+  against the bridge's own limits (config/denso_bridge.yaml: workspace, speed,
+  acceleration) before anything is published; a plan outside them is refused, not published;
+- a malformed /obstacles array is rejected on arrival (logged) and the last good one kept.
 """
 
 import sys
 import threading
+import time
 from collections import deque
 
 import numpy as np
@@ -31,7 +44,7 @@ from nav_msgs.msg import Path
 from obb_fabric_msgs.action import ExecuteTrajectory, PlanTransport
 from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray, PlannedTrajectory
 from obb_fabric_msgs.srv import PredictFabricMotion
-from rclpy.action import ActionClient, ActionServer
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -47,6 +60,15 @@ from obb_fabric.cell_geometry import (
     SEARCH_X,
     SEARCH_Z,
     START,
+)
+from obb_fabric.guard import (
+    BadMessage,
+    InputLog,
+    check_box,
+    finite,
+    finite_obb,
+    finite_vector,
+    guarded,
 )
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
@@ -65,6 +87,39 @@ from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
 from obb_fabric_predictor.rollout import WINDOW
+
+
+class _Cancelled(Exception):
+    """The goal was cancelled while planning."""
+
+
+def bridge_limits():
+    """Return the driver bridge's MotionLimits and cycle [s] as config/denso_bridge.yaml sets them.
+
+    The planner checks its plans against exactly what the bridge would accept.
+    """
+    from obb_fabric.bringup import config_parameters
+    from obb_fabric_driver.trajectory_check import MotionLimits
+    bridge = config_parameters().get('denso_bridge', {})
+    defaults = MotionLimits()
+    names = ('workspace_min', 'workspace_max', 'max_speed', 'max_accel')
+    values = {n: tuple(bridge[n]) if isinstance(bridge.get(n), list) else bridge.get(n)
+              for n in names if n in bridge}
+    limits = MotionLimits(**{n: values.get(n, getattr(defaults, n)) for n in names},
+                          start_tolerance=1e-6, end_speed=defaults.end_speed)
+    return limits, float(bridge.get('cycle_period', 0.008))
+
+
+def check_obstacle_msg(o, name: str) -> None:
+    """Raise BadMessage for an obb_fabric_msgs/Obstacle with non-finite or inverted bounds."""
+    for field in ('x_min', 'x_max', 'z_max'):
+        finite(getattr(o, field), f'{name}.{field}')
+    if o.x_min > o.x_max:
+        raise BadMessage(f'{name}: x_min {o.x_min} > x_max {o.x_max}')
+    lower = finite_vector(o.min_corner, f'{name}.min_corner')
+    upper = finite_vector(o.max_corner, f'{name}.max_corner')
+    if any(lower) or any(upper):
+        check_box(lower, upper, name)
 
 
 def _point(p) -> np.ndarray:
@@ -124,6 +179,8 @@ class TransportPlannerNode(Node):
             'require_obstacles': (True, 'refuse to plan with no obstacle known (else plan the '
                                         'straight path)'),
             'observation_max_age': (2.0, 'oldest usable observed box, 0 = any age [s]'),
+            'max_queued_goals': (100, 'goals waiting while one is planned; more are rejected '
+                                      '[count]'),
             'multi_dof_topic': ('planner/multi_dof_trajectory', 'the plan as trajectory_msgs/'
                                 'MultiDOFJointTrajectory of tool0 (latched)'),
             'execute_via': ('execute_trajectory', "how `execute` runs a plan: "
@@ -145,7 +202,11 @@ class TransportPlannerNode(Node):
         self.boxes = deque(maxlen=self.window)
         self.endpoint = None
         self.obstacles = []
-        self.plan_lock = threading.Lock()
+        self.input_log = InputLog(self.get_logger())
+        self.limits, self.limits_cycle = bridge_limits()
+        self._queue: deque = deque()     # accepted goals waiting to be planned
+        self._queue_lock = threading.Lock()
+        self._active = None
         self.trajectory_pub = self.create_publisher(
             PlannedTrajectory, self.params.trajectory_topic, LATCHED_QOS)
         self.path_pub = self.create_publisher(Path, self.params.path_topic, LATCHED_QOS)
@@ -158,16 +219,22 @@ class TransportPlannerNode(Node):
             if self.params.execute_via == 'follow_joint_trajectory' else None
         self.markers_pub = self.create_publisher(MarkerArray, self.params.markers_topic,
                                                  LATCHED_QOS)
-        self.create_subscription(ObstacleArray, self.params.obstacles_topic, self._on_obstacles,
+        p = self.params
+        self.create_subscription(ObstacleArray, p.obstacles_topic,
+                                 guarded(self, p.obstacles_topic, self._on_obstacles),
                                  LATCHED_QOS, callback_group=self.group)
-        self.create_subscription(FabricObb, self.params.obb_topic, self._on_box, RELIABLE_QOS,
-                                 callback_group=self.group)
-        self.create_subscription(EndpointState, self.params.endpoint_topic, self._on_endpoint,
+        self.create_subscription(FabricObb, p.obb_topic, guarded(self, p.obb_topic, self._on_box),
+                                 RELIABLE_QOS, callback_group=self.group)
+        self.create_subscription(EndpointState, p.endpoint_topic,
+                                 guarded(self, p.endpoint_topic, self._on_endpoint),
                                  RELIABLE_QOS, callback_group=self.group)
         self.execute_client = ActionClient(self, ExecuteTrajectory, self.params.execute_action,
                                            callback_group=self.group)
         self.server = ActionServer(self, PlanTransport, self.params.action_name,
-                                   execute_callback=self._execute, callback_group=self.group)
+                                   execute_callback=self._execute, callback_group=self.group,
+                                   goal_callback=self._on_goal,
+                                   handle_accepted_callback=self._on_accepted,
+                                   cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.get_logger().info(f'transport planner ready (predictor {self.predictor_name}, '
                                f'L = {self.window})')
 
@@ -196,10 +263,13 @@ class TransportPlannerNode(Node):
 
     # --- inputs ------------------------------------------------------------------------------
     def _on_obstacles(self, msg: ObstacleArray) -> None:
+        for i, o in enumerate(msg.obstacles):
+            check_obstacle_msg(o, f'obstacles[{i}]')   # a bad array keeps the last good one
         self.obstacles = list(msg.obstacles)
 
     def _on_box(self, msg: FabricObb) -> None:
         if not msg.partial:
+            finite_obb(msg)
             self.boxes.append((self._now(), obb_from_msg(msg)))
 
     def _now(self) -> float:
@@ -207,7 +277,7 @@ class TransportPlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_endpoint(self, msg: EndpointState) -> None:
-        self.endpoint = _point(msg.position)
+        self.endpoint = np.array(finite_vector(msg.position, 'position'))
 
     def _observed(self, start):
         """Return (observed_S, observed_pv) for a plan from rest at `start`, and their source."""
@@ -223,20 +293,93 @@ class TransportPlannerNode(Node):
         return (states, pv), f'the last {len(states)} observed boxes'
 
     # --- action ------------------------------------------------------------------------------
+    def _on_goal(self, goal) -> GoalResponse:
+        """Accept a well-formed goal if the queue has room; else reject it, with a log line."""
+        try:
+            for name in ('start', 'goal'):
+                finite_vector(getattr(goal, name), name)
+            finite(goal.clearance_threshold, 'clearance_threshold')
+            for i, o in enumerate(goal.obstacles):
+                check_obstacle_msg(o, f'obstacles[{i}]')
+        except BadMessage as error:
+            self.get_logger().error(f'goal rejected: {error}')
+            return GoalResponse.REJECT
+        with self._queue_lock:
+            waiting = len(self._queue)
+        if waiting >= self.params.max_queued_goals:
+            self.get_logger().error(f'goal rejected: busy, {waiting} goals already wait '
+                                    f'(max_queued_goals {self.params.max_queued_goals})')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _on_accepted(self, goal_handle) -> None:
+        """Plan now if idle, else queue the goal behind the others."""
+        with self._queue_lock:
+            if self._active is None:
+                self._active = goal_handle
+            else:
+                self._queue.append(goal_handle)
+                self.get_logger().info(f'goal queued ({len(self._queue)} waiting)')
+                return
+        goal_handle.execute()
+
     def _execute(self, goal_handle):
-        with self.plan_lock:
-            result = self._plan(goal_handle)
-        if result.success:
+        cancelled = False
+        try:
+            if goal_handle.is_cancel_requested:
+                cancelled, result = True, PlanTransport.Result(message='cancelled while queued')
+            else:
+                result = self._plan(goal_handle)
+                cancelled = goal_handle.is_cancel_requested and 'cancelled' in result.message
+        except Exception as error:  # noqa: BLE001 (abort this goal, serve the next)
+            result = PlanTransport.Result(message=f'planning failed: '
+                                                  f'{type(error).__name__}: {error}')
+            self.get_logger().error(result.message)
+        finally:
+            with self._queue_lock:
+                self._active = self._queue.popleft() if self._queue else None
+                following = self._active
+            if following is not None:
+                following.execute()
+        if cancelled:
+            goal_handle.canceled()
+        elif result.success:
             goal_handle.succeed()
         else:
             goal_handle.abort()
         return result
+
+    def _check_limits(self, what: str, points) -> None:
+        """Raise BadMessage unless every point (N, 3) lies in the bridge's workspace [m]."""
+        low = np.asarray(self.limits.workspace_min, dtype=float)
+        high = np.asarray(self.limits.workspace_max, dtype=float)
+        for point in np.atleast_2d(points):
+            if np.any(point < low) or np.any(point > high):
+                raise BadMessage(f'{what} {np.round(point, 4).tolist()} m is outside the '
+                                 f"bridge's workspace {low.tolist()}..{high.tolist()} m")
+
+    def _check_plan(self, trajectory_msg, start) -> None:
+        """Raise BadMessage unless the bridge would accept the plan (every resampled pose)."""
+        from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
+        from obb_fabric_driver.trajectory_check import (
+            TrajectoryRejected,
+            check_stream,
+            resample,
+        )
+        try:
+            traj = trajectory_from_msg(trajectory_msg)
+            check_stream(resample(traj, self.limits_cycle), start, self.limits,
+                         self.limits_cycle)
+        except TrajectoryRejected as error:
+            raise BadMessage(f"the plan breaks the bridge's limits: {error}") from None
 
     def _plan(self, goal_handle) -> PlanTransport.Result:
         goal, result = goal_handle.request, PlanTransport.Result()
         feedback = PlanTransport.Feedback()
 
         def report(stage, done=0, total=0):
+            if goal_handle.is_cancel_requested:
+                raise _Cancelled
             feedback.stage, feedback.candidates_evaluated = stage, done
             feedback.candidates_total = total
             goal_handle.publish_feedback(feedback)
@@ -252,6 +395,13 @@ class TransportPlannerNode(Node):
                 self.get_logger().error(result.message)
                 return result
             start, end = (pose[:3, :3] @ p + pose[:3, 3] for p in (start, end))
+        try:
+            self._check_limits('start', start)
+            self._check_limits('goal', end)
+        except BadMessage as exc:
+            result.message = f'refused: {exc}'
+            self.get_logger().error(result.message)
+            return result
         # Start and goal in one x-z plane: the paper's 2D planning; else the 3D variant.
         planar = bool(np.allclose(start[1:], end[1:], atol=1e-6))
         obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles, planar)
@@ -277,6 +427,10 @@ class TransportPlannerNode(Node):
             plan = plan_scene(self.predictor, start, end, obstacles, observed, settings,
                               controls, progress=lambda done, total:
                               report('predicting', done, total))
+        except _Cancelled:
+            result.message = 'cancelled during planning'
+            self.get_logger().info(result.message)
+            return result
         except (ValueError, RuntimeError, TimeoutError) as exc:
             what = 'refused' if isinstance(exc, SceneError) else 'planning failed'
             result.message = f'{what}: {exc}'
@@ -293,15 +447,30 @@ class TransportPlannerNode(Node):
         result.success, result.message, result.kind = plan.success, plan.message, plan.kind
         result.naive_path_length = plan.naive.path_length
         result.naive_predicted_min_distance = plan.naive_d_min
+        if plan.success:
+            try:
+                self._check_plan(result.trajectory, start)
+            except BadMessage as exc:
+                result.success, result.message = False, f'refused: {exc}'
+                self.get_logger().error(result.message)
+                return result
         self.markers_pub.publish(markers_msg(plan, obstacles, stamp, frame))
-        report('done', total, total)
+        try:
+            report('done', total, total)
+        except _Cancelled:
+            result.success, result.message = False, 'cancelled during planning'
+            return result
         self.get_logger().info(plan.message)
         if plan.success:
             self.trajectory_pub.publish(result.trajectory)
             self.path_pub.publish(path_msg(plan, stamp, self.params.command_rate, frame))
             self.multi_dof_pub.publish(multi_dof_trajectory(result.trajectory))
             if goal.execute:
-                report('executing', total, total)
+                try:
+                    report('executing', total, total)
+                except _Cancelled:
+                    result.success, result.message = False, 'cancelled before execution'
+                    return result
                 send = self._send_to_driver if self.joint_executor is None else \
                     self.joint_executor.execute
                 result.success, message = send(result.trajectory, self.params.execute_timeout)
@@ -330,11 +499,24 @@ class TransportPlannerNode(Node):
         accepted = self._wait(self.execute_client.send_goal_async(goal), 5.0)
         if accepted is None or not accepted.accepted:
             return False, 'the driver rejected the trajectory'
-        response = self._wait(accepted.get_result_async(), timeout)
+        future = accepted.get_result_async()
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            if self._goal_cancelled():
+                self._wait(accepted.cancel_goal_async(), 5.0)
+                response = self._wait(future, 10.0)
+                said = f'; driver: {response.result.message}' if response else ''
+                return False, f'cancelled during execution{said}'
+            time.sleep(0.02)
+        response = future.result() if future.done() else None
         if response is None:
             return False, f'the driver did not finish within {timeout} s'
         outcome = response.result
         return outcome.success, f'driver: {outcome.message}'
+
+    def _goal_cancelled(self) -> bool:
+        active = self._active
+        return active is not None and active.is_cancel_requested
 
     _wait = staticmethod(wait_future)
 
