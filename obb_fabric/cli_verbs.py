@@ -55,6 +55,15 @@ def register(subparsers, bench) -> None:
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
     trials.set_defaults(func=_trials)
 
+    graph = bench.add_parser('graph', help='rates and capture-to-box latency of `bringup --bag` '
+                                           'over DDS, against the bag and the pipeline alone')
+    graph.add_argument('--bag', default=None, metavar='BAG',
+                       help='bag to replay, looped (default: the shipped twin_A_case1_s2)')
+    graph.add_argument('--duration', type=float, default=20.0, metavar='S',
+                       help='seconds measured (default 20)')
+    graph.add_argument('--processes', action='store_true', help='one process per node')
+    graph.set_defaults(func=_bench_graph)
+
     info = subparsers.add_parser('bag-info', help='list the topics, types, QoS and counts of a bag')
     info.add_argument('bag', metavar='BAG')
     info.set_defaults(func=_bag_info)
@@ -92,6 +101,13 @@ def _bringup(args) -> int:
     where = f' in /{args.namespace.strip("/")}' if args.namespace else ''
     print(f'bring-up {mode}{where}: {", ".join(MODES[mode])}')
     return runner(MODES[mode], overrides, args.duration, shared)
+
+
+def _bench_graph(args) -> int:
+    from obb_fabric.graph_bench import run
+    from obb_fabric.paths import bags_dir
+    bag = args.bag or str(bags_dir() / 'twin_A_case1_s2_0000.mcap')
+    return run(bag, args.duration, args.processes)
 
 
 def _trials(args) -> int:

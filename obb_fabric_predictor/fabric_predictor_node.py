@@ -3,14 +3,18 @@
 - service `predict_fabric_motion` (obb_fabric_msgs/srv/PredictFabricMotion): the last L observed
   boxes and endpoint states plus a candidate's future endpoint states (camera period apart) in,
   one predicted box per future state out, stamped like it;
-- topic `/fabric/predicted` (FabricObbSeries): on every new non-partial box on `/fabric/obb`,
-  the boxes of the next `horizon` seconds assuming the endpoint keeps its current velocity
-  (the latest `/robot/endpoint` state), from the last L observed boxes, whose endpoint states
-  are interpolated from `/robot/endpoint` at their stamps.
+- topic `fabric/predicted` (FabricObbSeries): on every new non-partial box on `fabric/obb`
+  once L boxes are buffered, the boxes of the next `horizon` seconds assuming the endpoint
+  keeps its current velocity (the latest `robot/endpoint` state), from the last L observed
+  boxes, whose endpoint states are interpolated from `robot/endpoint` at their stamps. The
+  rollout runs on its own thread: the subscriber only buffers, so a rollout slower than the
+  camera never loses a box (which would restart the window); it then predicts from the
+  newest window when it is free, skipping the windows it could not keep up with.
 The predictor (a checkpoint, 'rigid' or 'physics') is loaded once at start-up; a missing or
 incompatible checkpoint stops the node with the loader's message.
 """
 
+import threading
 from collections import deque
 
 import numpy as np
@@ -83,6 +87,13 @@ class FabricPredictorNode(Node):
                                  guarded(self, self.params.endpoint_topic, self._on_endpoint),
                                  RELIABLE_QOS)
         self.create_service(PredictFabricMotion, self.params.service_name, self._on_request)
+        self._latest = None                # the newest window waiting for its rollout
+        self._wake = threading.Condition()
+        self._stopping = False
+        self._predicting = threading.Lock()
+        self._worker = threading.Thread(target=self._rollouts, daemon=True,
+                                        name='fabric_predictor_rollout')
+        self._worker.start()
         self.get_logger().info(f'predictor {self.model_name} ready (L = {self.window})')
 
     def _load_predictor(self):
@@ -117,19 +128,40 @@ class FabricPredictorNode(Node):
         self.boxes.append((t, obb_from_msg(msg)))
         if len(self.boxes) < self.window or len(self.endpoints) < 2:
             return
-        stamps = np.array([e[0] for e in self.endpoints])
-        if not stamps[0] <= self.boxes[0][0]:
+        with self._wake:
+            self._latest = (msg.header, list(self.boxes), list(self.endpoints))
+            self._wake.notify()
+
+    def _rollouts(self) -> None:
+        """Predict from the newest buffered window whenever one waits (worker thread)."""
+        while True:
+            with self._wake:
+                self._wake.wait_for(lambda: self._latest is not None or self._stopping)
+                if self._stopping:
+                    return
+                window, self._latest = self._latest, None
+            try:
+                self._predict(*window)
+            except Exception as exc:  # noqa: BLE001 (log it; the node keeps running)
+                self.get_logger().error(f'rolling prediction failed: {exc}')
+
+    def _predict(self, header, boxes, endpoints) -> None:
+        """Publish the rolling prediction of one window of boxes."""
+        t = stamp_seconds(header.stamp)
+        stamps = np.array([e[0] for e in endpoints])
+        if not stamps[0] <= boxes[0][0]:
             return
-        pvs = np.array([e[1] for e in self.endpoints])
+        pvs = np.array([e[1] for e in endpoints])
         observed_pv = np.array([interpolate_endpoint(stamps, pvs[:, :3], pvs[:, 3:], b[0])
-                                for b in self.boxes])
+                                for b in boxes])
         steps = max(1, int(round(self.params.horizon / CAMERA_PERIOD)))
         future = constant_velocity_future(observed_pv[-1], steps)
-        predicted = self.predictor.rollout(np.array([b[1] for b in self.boxes]), observed_pv,
-                                           future[None])[0]
+        with self._predicting:
+            predicted = self.predictor.rollout(np.array([b[1] for b in boxes]), observed_pv,
+                                               future[None])[0]
         series = FabricObbSeries()
-        series.header.stamp = msg.header.stamp
-        series.header.frame_id = msg.header.frame_id or 'base_link'
+        series.header.stamp = header.stamp
+        series.header.frame_id = header.frame_id or 'base_link'
         series.boxes = [obb_to_msg(s, seconds_stamp(t + (k + 1) * CAMERA_PERIOD),
                                    series.header.frame_id) for k, s in enumerate(predicted)]
         self.publisher.publish(series)
@@ -148,10 +180,11 @@ class FabricPredictorNode(Node):
             response.message = 'no future endpoint state given'
             return response
         try:
-            predicted = self.predictor.rollout(
-                np.array([obb_from_msg(b) for b in observed]),
-                np.array([endpoint_pv(e) for e in endpoints]),
-                np.array([endpoint_pv(e) for e in request.future_endpoint])[None])[0]
+            with self._predicting:   # the rolling prediction's thread shares the model
+                predicted = self.predictor.rollout(
+                    np.array([obb_from_msg(b) for b in observed]),
+                    np.array([endpoint_pv(e) for e in endpoints]),
+                    np.array([endpoint_pv(e) for e in request.future_endpoint])[None])[0]
         except ValueError as exc:
             response.success = False
             response.message = str(exc)
@@ -162,6 +195,14 @@ class FabricPredictorNode(Node):
         response.success = True
         response.message = f'{len(predicted)} boxes predicted by {self.model_name}'
         return response
+
+    def destroy_node(self):
+        """Stop the rollout thread, then destroy the node."""
+        with self._wake:
+            self._stopping = True
+            self._wake.notify()
+        self._worker.join(timeout=5.0)
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -74,13 +74,15 @@ def test_two_namespaced_bag_cells_run_side_by_side_without_cross_talk():
         assert _parameter(probe, '/cell1/fabric_perception', 'use_sim_time')
         assert _parameter(probe, '/cell2/transport_planner', 'use_sim_time')
         assert not _parameter(probe, '/cell1/bag_player', 'use_sim_time')
+        def ready():
+            # cell2's detector publishes an empty result first when the fabric hides the
+            # obstacle's top, then the obstacle (retry_when_none).
+            return all(len(got[c]['obb']) >= 10 for c in CELLS) and got['cell1']['obstacles'] \
+                and any(m.obstacles for m in got['cell2']['obstacles'])
+
         end = time.monotonic() + 60.0
-        while time.monotonic() < end and not (
-                all(len(got[c]['obb']) >= 10 and got[c]['obstacles'] for c in CELLS)
-                and all(p.poll() is not None for p in cells.values())):
+        while time.monotonic() < end and not ready():
             rclpy.spin_once(probe, timeout_sec=0.1)
-            if all(len(got[c]['obb']) >= 10 and got[c]['obstacles'] for c in CELLS):
-                break
     finally:
         for process in cells.values():
             process.send_signal(signal.SIGINT)
@@ -97,6 +99,6 @@ def test_two_namespaced_bag_cells_run_side_by_side_without_cross_talk():
         assert all(low <= t <= high for t in stamps), cell
         assert box['tf_static'] == []   # a bag of the twin carries no TF: the fallback pose
     # Only cell2's bag has an obstacle: its latched result does not leak into cell1.
-    assert [len(m.obstacles) for m in got['cell1']['obstacles']][-1] == 0
+    assert all(len(m.obstacles) == 0 for m in got['cell1']['obstacles'])
     assert [len(m.obstacles) for m in got['cell2']['obstacles']][-1] == 1
     assert stray == []

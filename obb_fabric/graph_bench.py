@@ -1,0 +1,166 @@
+"""Benchmark `bench graph`: rates and latency of the running node graph, measured over DDS.
+
+`obb-fabric bringup --bag BAG` runs in its own process (the bag looped at real time) and a
+probe node in this one subscribes to the camera, the boxes and the predictions:
+
+- rates [Hz] of `camera/points`, `fabric/obb` and `fabric/predicted` at the probe;
+- capture -> box latency [ms]: when a box arrives at the probe, minus when the probe received
+  the cloud of the same capture stamp (the cloud's transport is in neither figure);
+- predictions per box: the share of boxes, after the first L of each unbroken sequence, that a
+  `fabric/predicted` series with the same stamp follows.
+Baselines in the same run: the bag's own camera rate (what the graph should keep), and the
+perception pipeline alone on the same frames in this process (`fabric_obb`, the compute floor of
+the latency). The machine's load average is printed beside them.
+"""
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+@dataclass
+class ProbeRecord:
+    """What the probe saw: (capture stamp [ns], receive time [s, monotonic]) per message kind.
+
+    A looped bag repeats its stamps, so arrivals are kept in order, not keyed by stamp.
+    """
+
+    clouds: list = field(default_factory=list)
+    boxes: list = field(default_factory=list)
+    predicted: list = field(default_factory=list)
+
+    def note(self, kind: str, stamp) -> None:
+        """Record the arrival of a message of `kind` with header stamp `stamp`."""
+        getattr(self, kind).append((_stamp_ns(stamp), time.monotonic()))
+
+
+def rate(arrivals) -> float:
+    """Mean rate [Hz] of arrival times [s]: (count - 1) / span."""
+    times = np.sort(np.asarray([t for _, t in arrivals], dtype=float))
+    return float((len(times) - 1) / (times[-1] - times[0])) if len(times) > 1 else 0.0
+
+
+def _arrivals(events, stamp: int, low: float, high: float) -> list:
+    """Receive times in [low, high] [s] of the events with capture stamp `stamp` [ns]."""
+    return [t for s, t in events if s == stamp and low <= t <= high]
+
+
+def summarize(record: ProbeRecord, window: int, period: float) -> dict:
+    """Rates [Hz], capture -> box latency [ms] and the predictions per box, from a record."""
+    latency = []
+    for stamp, t in record.boxes:
+        clouds = _arrivals(record.clouds, stamp, t - 5.0, t)   # this loop's cloud
+        if clouds:
+            latency.append(1e3 * (t - max(clouds)))
+    # Boxes with L - 1 predecessors each less than 1.5 camera periods before the next.
+    due = []
+    for i in range(window - 1, len(record.boxes)):
+        stamps = np.array([s for s, _ in record.boxes[i - window + 1:i + 1]])
+        gaps = np.diff(stamps) * 1e-9
+        if np.all((gaps > 0) & (gaps < 1.5 * period)):
+            due.append(record.boxes[i])
+    predicted = sum(1 for stamp, t in due if _arrivals(record.predicted, stamp, t, t + 5.0))
+    return {
+        'camera_hz': rate(record.clouds), 'obb_hz': rate(record.boxes),
+        'predicted_hz': rate(record.predicted),
+        'clouds': len(record.clouds), 'boxes': len(record.boxes),
+        'latency_p50_ms': float(np.percentile(latency, 50)) if latency else float('nan'),
+        'latency_p95_ms': float(np.percentile(latency, 95)) if latency else float('nan'),
+        'predictions_due': len(due), 'predicted_of_due': predicted,
+    }
+
+
+def offline_baseline(bag: str, frames: int = 20) -> float:
+    """Median time [ms] of the perception pipeline alone on `frames` frames of `bag`."""
+    from obb_fabric_perception.bench import recorded_frames
+    from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
+    picked = recorded_frames(bag, frames)
+    times = []
+    for cloud, pose, endpoint, boxes in picked * 2:
+        start = time.perf_counter()
+        fabric_obb(cloud, pose, endpoint, FabricObbParams(), boxes)
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times[len(picked):]))
+
+
+def run_graph(bag: str, duration: float, processes: bool, extra=()) -> dict:
+    """Run `bringup --bag` (looped) for `duration` s with a probe; return `summarize`'s dict."""
+    import rclpy
+    from obb_fabric_msgs.msg import FabricObb, FabricObbSeries
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import PointCloud2
+
+    from obb_fabric.network import apply_network_defaults
+    from obb_fabric.qos import RELIABLE_QOS, SENSOR_QOS
+    from obb_fabric_predictor.rollout import WINDOW
+    from obb_fabric_sim.camera import CameraModel
+    apply_network_defaults()   # the graph's DDS surface, so that the probe reaches it
+    record = ProbeRecord()
+    rclpy.init()
+    probe = rclpy.create_node('graph_probe')
+    probe.create_subscription(PointCloud2, '/camera/points',
+                              lambda m: record.note('clouds', m.header.stamp), SENSOR_QOS)
+    probe.create_subscription(FabricObb, '/fabric/obb',
+                              lambda m: record.note('boxes', m.header.stamp), RELIABLE_QOS)
+    probe.create_subscription(FabricObbSeries, '/fabric/predicted',
+                              lambda m: record.note('predicted', m.header.stamp), RELIABLE_QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(probe)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    command = [str(os.path.join(os.path.dirname(sys.executable), 'obb-fabric')), 'bringup',
+               '--bag', bag, '--duration', str(duration + 15.0),
+               '-p', 'bag_player:loop:=true', '-p', 'bag_player:delay:=8.0', *extra]
+    if processes:
+        command.append('--processes')
+    graph = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not record.clouds and time.monotonic() < deadline and graph.poll() is None:
+            time.sleep(0.1)
+        time.sleep(duration)
+    finally:
+        graph.send_signal(2)
+        try:
+            graph.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            graph.kill()
+        executor.shutdown()
+        probe.destroy_node()
+        rclpy.try_shutdown()
+    return summarize(record, WINDOW, 1.0 / CameraModel().rate)
+
+
+def run(bag: str, duration: float = 20.0, processes: bool = False) -> int:
+    """Print the graph's figures beside their baselines; return 0."""
+    from obb_fabric.bag import BagReader
+    load_before = os.getloadavg()
+    baseline_ms = offline_baseline(bag)
+    times = [t for _, _, t in BagReader(bag).messages(['/camera/points'])]
+    bag_hz = (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)
+    figures = run_graph(bag, duration, processes)
+    load_after = os.getloadavg()
+    how = 'one process per node' if processes else 'all nodes in one process'
+    print(f'bench graph: bringup --bag {bag} at real time, looped, {duration:.0f} s, {how}')
+    print(f'load average before {load_before[0]:.2f}, after {load_after[0]:.2f} '
+          f'({os.cpu_count()} cores)')
+    print(f'camera/points   {figures["camera_hz"]:6.2f} Hz   (the bag: {bag_hz:.2f} Hz; '
+          f'ratio {figures["camera_hz"] / bag_hz:.2f})')
+    print(f'fabric/obb      {figures["obb_hz"]:6.2f} Hz   ({figures["boxes"]} boxes of '
+          f'{figures["clouds"]} clouds; ratio to the bag {figures["obb_hz"] / bag_hz:.2f})')
+    print(f'capture -> box  p50 {figures["latency_p50_ms"]:6.1f} ms, p95 '
+          f'{figures["latency_p95_ms"]:6.1f} ms   (pipeline alone, same frames: '
+          f'{baseline_ms:.1f} ms; p50 ratio {figures["latency_p50_ms"] / baseline_ms:.2f})')
+    print(f'fabric/predicted {figures["predicted_hz"]:5.2f} Hz   '
+          f'({figures["predicted_of_due"]} of {figures["predictions_due"]} boxes with L '
+          f'boxes before them got a prediction)')
+    return 0
