@@ -111,7 +111,7 @@ def _plan(args) -> int:
         controls = grid_candidates(dx=args.dx, dz=args.dz)
         observed = at_rest_observation(start, window)
     try:
-        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1])
+        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1], args.clearance)
     except SceneError as error:
         raise CliError(str(error)) from None
     settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d,

@@ -8,7 +8,8 @@ planned around:
   range for a 3D box, must overlap the workspace's, and its top lie inside its z range) or with
   non-finite bounds;
 - an obstacle that already touches the fabric hanging at rest under the start or the goal
-  (`rest_box` under the start, shifted to the goal): no transport can avoid it.
+  (`rest_box` under the start, shifted to the goal), or is within d*_min of it: no transport
+  can avoid it, or keep the margin.
 
 Overlapping obstacles are planned as they are: the clearance is the smallest over all boxes,
 which is that of their union (clearance.clearance). An obstacle inside another is dropped.
@@ -46,9 +47,13 @@ def _inside(inner: BoxObstacle, outer: BoxObstacle) -> bool:
             and bottom(outer) <= bottom(inner) and inner.z_max <= outer.z_max)
 
 
-def check_obstacles(obstacles, start, goal, rest_box, workspace_min=WORKSPACE_MIN,
-                    workspace_max=WORKSPACE_MAX) -> list:
-    """Return the obstacles to plan with; raise SceneError (module docstring)."""
+def check_obstacles(obstacles, start, goal, rest_box, clearance_threshold: float = 0.0,
+                    workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX) -> list:
+    """Return the obstacles to plan with; raise SceneError (module docstring).
+
+    clearance_threshold: d*_min [m]; an obstacle at most this far from the fabric at rest at
+    the start or the goal is refused too (no transport can keep the margin there).
+    """
     low, high = np.asarray(workspace_min, dtype=float), np.asarray(workspace_max, dtype=float)
     obstacles = list(obstacles)
     for i, o in enumerate(obstacles):
@@ -72,6 +77,11 @@ def check_obstacles(obstacles, start, goal, rest_box, workspace_min=WORKSPACE_MI
                 raise SceneError(f'{describe(i, o)} touches the fabric hanging at rest at the '
                                  f'{where}: no transport can avoid it (overlap '
                                  f'{-distance * 1000:.1f} mm)')
+            if distance <= clearance_threshold:
+                raise SceneError(f'{describe(i, o)} is {distance * 1000:.1f} mm from the fabric '
+                                 f'hanging at rest at the {where}, within d*_min = '
+                                 f'{clearance_threshold * 1000:.1f} mm: no transport keeps the '
+                                 'margin')
     return [o for i, o in enumerate(obstacles)
             if not any(j != i and _inside(o, p) and (o != p or j < i)
                        for j, p in enumerate(obstacles))]

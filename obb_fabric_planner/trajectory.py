@@ -202,9 +202,11 @@ class TransportTrajectory:
 
 
 #: Naive transport's timing: peak speed [m/s] (|v_c^x| of the paper's transport) and peak
-#: acceleration [m/s^2] of each straight leg.
+#: acceleration [m/s^2] of each straight leg, and the hold before the lowering [s] (in the
+#: twin it raised the smallest observed d_min beside a wide mid-path box from 16.6 to 19.9 mm).
 NAIVE_SPEED = 0.8
 NAIVE_ACCELERATION = 2.0
+NAIVE_DWELL = 1.0
 #: Peak speed and acceleration of a rest-to-rest quintic (minimum jerk) over length L and time T
 #: are these factors times L / T and L / T^2.
 _MIN_JERK_SPEED = 1.875
@@ -216,7 +218,9 @@ class LiftMoveLower:
 
     waypoints (N, 3) [m, base_link]: straight legs between them, each a rest-to-rest quintic
     (minimum jerk) timed so that its peak speed is at most `speed` [m/s] and its peak
-    acceleration at most `acceleration` [m/s^2]; the robot stops at every corner. Offers what a
+    acceleration at most `acceleration` [m/s^2]; the robot stops at every corner, and before
+    the last leg (the lowering) holds for `dwell` [s], so that the fabric's swing from the
+    move dies down before it is lowered past an obstacle near the goal. Offers what a
     TransportTrajectory offers the planner and the twin: `start`, `goal`, `duration`,
     `sample`, `sample_uniform`, `path_length`, `max_height`; `control` is the highest corner
     above the goal and `control_velocity_x` 0 (the plan message's fields).
@@ -227,16 +231,26 @@ class LiftMoveLower:
     control_velocity_x = 0.0
 
     def __init__(self, waypoints, speed: float = NAIVE_SPEED,
-                 acceleration: float = NAIVE_ACCELERATION):
+                 acceleration: float = NAIVE_ACCELERATION, dwell: float = NAIVE_DWELL):
         self.waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 3)
         self.start, self.goal = self.waypoints[0].copy(), self.waypoints[-1].copy()
         self.control = self.waypoints[-2].copy() if len(self.waypoints) > 2 else self.goal
         legs = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         durations = np.maximum(_MIN_JERK_SPEED * legs / speed,
                                np.sqrt(_MIN_JERK_ACCELERATION * legs / acceleration))
-        keep = legs > EQUALITY_TOLERANCE
-        self._from, self._to = self.waypoints[:-1][keep], self.waypoints[1:][keep]
-        self._durations = durations[keep]
+        keep = np.flatnonzero(legs > EQUALITY_TOLERANCE)
+        starts, ends, times = [], [], []
+        for n, i in enumerate(keep):   # each leg; a hold before the last (the lowering)
+            starts.append(self.waypoints[i])
+            ends.append(self.waypoints[i + 1])
+            times.append(durations[i])
+            if dwell > 0 and n == len(keep) - 2:
+                starts.append(self.waypoints[i + 1])
+                ends.append(self.waypoints[i + 1])
+                times.append(dwell)
+        self._from = np.array(starts).reshape(-1, 3)
+        self._to = np.array(ends).reshape(-1, 3)
+        self._durations = np.array(times, dtype=float)
         self._begins = np.concatenate([[0.0], np.cumsum(self._durations)])
         self.duration = float(self._begins[-1])
 

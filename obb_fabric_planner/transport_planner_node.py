@@ -421,7 +421,7 @@ class TransportPlannerNode(Node):
                                    max_acceleration=self.params.max_acceleration)
         observed, source = self._observed(start)
         try:
-            obstacles = check_obstacles(obstacles, start, end, observed[0][-1])
+            obstacles = check_obstacles(obstacles, start, end, observed[0][-1], threshold)
             controls = self._controls(start, end, planar)
             report(f'predicting from {source}', 0, len(controls))
             plan = plan_scene(self.predictor, start, end, obstacles, observed, settings,

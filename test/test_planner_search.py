@@ -134,6 +134,9 @@ def test_lift_move_lower_timing_and_samples():
     np.testing.assert_allclose(positions[[0, -1]], [START, GOAL], atol=1e-12)
     np.testing.assert_allclose(velocities[[0, -1]], 0.0, atol=1e-12)
     assert positions[:, 2].max() == pytest.approx(naive.height)
+    # It holds still above the goal before lowering.
+    above = np.flatnonzero(np.all(np.abs(positions - naive.waypoints[2]) < 1e-9, axis=1))
+    assert times[above[-1]] - times[above[0]] == pytest.approx(1.0, abs=2e-3)
     assert np.linalg.norm(velocities, axis=1).max() <= 0.8 + 1e-6
     assert np.linalg.norm(accelerations, axis=1).max() <= 2.0 + 1e-3
     np.testing.assert_allclose(np.gradient(positions, times, axis=0), velocities, atol=2e-3)
@@ -148,6 +151,9 @@ def test_scene_checks_name_the_obstacle():
                         START, GOAL, REST)
     with pytest.raises(SceneError, match=r'obstacle 0 .*at rest at the start'):
         check_obstacles([BoxObstacle(0.3, 0.5, -1.38)], START, GOAL, REST)
+    with pytest.raises(SceneError, match=r'obstacle 0 .* 10\.0 mm from the fabric .* at the goal, '
+                                         r'within d\*_min = 17\.9 mm'):
+        check_obstacles([BoxObstacle(-0.176, -0.1, -1.35)], START, GOAL, REST, THRESHOLD)
     with pytest.raises(SceneError, match=r'obstacle 0 \(x 4000\.\.4100 mm.*outside the workspace'):
         check_obstacles([BoxObstacle(4.0, 4.1, -1.35)], START, GOAL, REST)
     with pytest.raises(SceneError, match='outside the workspace'):
