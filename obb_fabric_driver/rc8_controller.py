@@ -207,6 +207,7 @@ class _Target:
     pose: np.ndarray
     #: The P pose the robot reports: the command itself for a P command (no round-off).
     p: tuple
+    fig: int
 
 
 class Rc8Controller:
@@ -237,6 +238,7 @@ class Rc8Controller:
                                  *orientation[:3]])
         self._q = kin.inverse(start, np.zeros(6), fig=int(orientation[3]))
         self._flange = kin.forward(self._q)
+        self._fig = kin.figure(self._q)
         self._p = (*map(float, np.asarray(initial_position_m, float) * MM_PER_M),
                    *map(float, orientation))
         self._lock = threading.RLock()
@@ -702,7 +704,7 @@ class Rc8Controller:
             return None
         step = float(np.linalg.norm(target.pose[:3, 3] - self._flange[:3, 3]))
         self._moving = bool(step > 1e-9 or np.any(np.abs(target.q - self._q) > 1e-9))
-        self._q, self._flange, self._p = target.q, target.pose, target.p
+        self._q, self._flange, self._p, self._fig = target.q, target.pose, target.p, target.fig
         self._log_t.append(t)
         self._log_pose.append(self._p_pose())
         return target.pose[:3, 3].copy()
@@ -714,7 +716,7 @@ class Rc8Controller:
             q = np.radians(values[:6])
             if not kin.within_limits(q):
                 raise bp.BcapError(E_OUT_OF_REACH, 'Command joint angle out of range.')
-            pose = kin.forward(q)
+            pose, fig = kin.forward(q), kin.figure(q)
         else:
             if kind == POSE_P:
                 pose, fig = kin.pose_from_p(values[:6]), int(values[6])
@@ -723,7 +725,7 @@ class Rc8Controller:
             if not np.all(np.isfinite(pose)):
                 raise bp.BcapError(E_OUT_OF_REACH)
             self._check_workspace(pose)
-            if fig != kin.figure(self._q):
+            if fig != self._fig:
                 raise bp.BcapError(E_FIGURE_JUMP)
             try:
                 q = kin.inverse(pose, self._q, fig=fig)
@@ -738,8 +740,8 @@ class Rc8Controller:
         if np.any(np.abs(q - self._q) > self._max_joint_step):
             raise bp.BcapError(E_SPEED_LIMIT, 'Command joint speed exceeds the limit.')
         p = tuple(map(float, values[:7])) if kind == POSE_P else \
-            tuple(kin.p_from_pose(pose, kin.figure(q)))
-        return _Target(q, pose, p)
+            tuple(kin.p_from_pose(pose, fig))
+        return _Target(q, pose, p, fig)
 
     def _check_workspace(self, pose) -> None:
         position = pose[:3, 3]
@@ -758,7 +760,7 @@ class Rc8Controller:
 
     def _t_pose(self) -> tuple:
         f = self._flange
-        return (*(f[:3, 3] * MM_PER_M), *f[:3, 1], *f[:3, 2], float(kin.figure(self._q)))
+        return (*(f[:3, 3] * MM_PER_M), *f[:3, 1], *f[:3, 2], float(self._fig))
 
     def _current(self, command: str) -> Variant:
         if command == 'HighCurJntEx':  # [time stamp, J1..J8] (DENSO's driver drops the first)

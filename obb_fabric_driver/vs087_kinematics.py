@@ -32,6 +32,8 @@ for RC8 programs; their exact sign conventions are UNVERIFIED on a robot.
 Plain NumPy: no rclpy.
 """
 
+import math
+
 import numpy as np
 
 #: Joint origins [m] in the parent frame (J1 in the robot base frame), from DENSO's URDF.
@@ -59,6 +61,7 @@ JOINT_NAMES = tuple(f'joint_{i}' for i in range(1, 7))
 MOUNT = np.diag([1.0, -1.0, -1.0, 1.0])
 #: Figure bits (RC8 6-axis arm).
 RIGHTY, BELOW, FLIP = 1, 2, 4
+_MOUNT_INV = np.linalg.inv(MOUNT)
 
 _SHOULDER = JOINT_ORIGINS[0] + JOINT_ORIGINS[1]       # J2 axis point at J1 = 0
 _L2 = JOINT_ORIGINS[2, 2]                              # upper arm, J2 -> J3
@@ -67,6 +70,7 @@ _L3 = float(np.hypot(_FOREARM[0], _FOREARM[2]))
 _BETA = float(np.arctan2(_FOREARM[0], _FOREARM[2]))    # the forearm's lean in J3's frame
 _FLANGE = JOINT_ORIGINS[5, 2]                          # wrist centre -> flange along tool z
 _TOL = 1e-9
+_TURN = 2 * math.pi
 
 
 class KinematicsError(ValueError):
@@ -129,42 +133,47 @@ def figure(q) -> int:
 
 def _wrap_near(angle: float, seed: float, low: float, high: float) -> float | None:
     """Return the 2*pi-equivalent of `angle` inside [low, high] closest to `seed`, or None."""
-    candidates = [angle + 2 * np.pi * k for k in range(-2, 3)]
-    candidates = [a for a in candidates if low - _TOL <= a <= high + _TOL]
-    if not candidates:
-        return None
-    return float(min(candidates, key=lambda a: abs(a - seed)))
+    nearest = angle + _TURN * round((seed - angle) / _TURN)
+    best = None
+    for a in (nearest, nearest - _TURN, nearest + _TURN):
+        if low - _TOL <= a <= high + _TOL and (best is None or abs(a - seed) < abs(best - seed)):
+            best = a
+    return None if best is None else float(best)
 
 
-def solutions(pose, q_seed=None, mount: np.ndarray = MOUNT) -> list[np.ndarray]:
-    """Every joint solution [rad] of a flange pose (4x4, base_link, m) inside the limits.
-
-    Up to 8 (shoulder front/back x elbow above/below x wrist flip/non-flip); J4 and J6, whose
-    ranges exceed a turn, take the turn closest to `q_seed`. Sorted by distance to `q_seed`.
-    """
+def _solve(pose, seed, mount, fig: int | None = None) -> list[tuple[np.ndarray, int]]:
+    """Every solution inside the limits with its figure (only `fig`'s if given), unsorted."""
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
         raise ValueError('pose must be a finite 4x4 matrix [m]')
-    seed = np.zeros(6) if q_seed is None else _check_q(q_seed)
-    local = np.linalg.inv(mount) @ pose
+    local = _MOUNT_INV @ pose if mount is MOUNT else np.linalg.inv(mount) @ pose
     rotation, target = local[:3, :3], local[:3, 3]
     wrist = target - _FLANGE * rotation[:, 2]
     found = []
     base_angle = np.arctan2(wrist[1], wrist[0])
     for q1 in (base_angle, base_angle + np.pi):
-        r = np.cos(q1) * wrist[0] + np.sin(q1) * wrist[1] - _SHOULDER[0]
+        c1, s1 = np.cos(q1), np.sin(q1)
+        r = c1 * wrist[0] + s1 * wrist[1] - _SHOULDER[0]
         v = wrist[2] - _SHOULDER[2]
         cos_elbow = (r * r + v * v - _L2 ** 2 - _L3 ** 2) / (2 * _L2 * _L3)
         if abs(cos_elbow) > 1 + 1e-12:
             continue
         elbow = float(np.arccos(np.clip(cos_elbow, -1.0, 1.0)))
+        arm = (RIGHTY if r >= 0 else 0)
+        if fig is not None and arm != fig & RIGHTY:
+            continue
         for bend in (elbow, -elbow):
+            if fig is not None and (np.sin(bend) < 0) != bool(fig & BELOW):
+                continue
             q3 = bend - _BETA
             q2 = np.arctan2(r, v) - np.arctan2(_L3 * np.sin(bend), _L2 + _L3 * np.cos(bend))
             r03 = rot('z', q1) @ rot('y', q2 + q3)
             m = r03.T @ rotation
             s5 = np.hypot(m[0, 2], m[1, 2])
+            elbow_bits = arm | (BELOW if np.sin(bend) < 0 else 0)
             for sign in (1.0, -1.0):
+                if fig is not None and (sign < 0) != bool(fig & FLIP):
+                    continue
                 q5 = np.arctan2(sign * s5, m[2, 2])
                 if s5 < 1e-9:  # wrist singularity: keep J4 at the seed, J6 takes the rest
                     q4 = seed[3]
@@ -173,11 +182,22 @@ def solutions(pose, q_seed=None, mount: np.ndarray = MOUNT) -> list[np.ndarray]:
                 else:
                     q4 = np.arctan2(sign * m[1, 2], sign * m[0, 2])
                     q6 = np.arctan2(sign * m[2, 1], -sign * m[2, 0])
-                raw = [q1, q2, q3, q4, q5, q6]
+                raw = (q1, q2, q3, q4, q5, q6)
                 q = [_wrap_near(a, s, lo, hi)
                      for a, s, (lo, hi) in zip(raw, seed, JOINT_LIMITS, strict=True)]
                 if None not in q:
-                    found.append(np.array(q))
+                    found.append((np.array(q), elbow_bits | (FLIP if q[4] < 0 else 0)))
+    return found
+
+
+def solutions(pose, q_seed=None, mount: np.ndarray = MOUNT) -> list[np.ndarray]:
+    """Every joint solution [rad] of a flange pose (4x4, base_link, m) inside the limits.
+
+    Up to 8 (shoulder front/back x elbow above/below x wrist flip/non-flip); J4 and J6, whose
+    ranges exceed a turn, take the turn closest to `q_seed`. Sorted by distance to `q_seed`.
+    """
+    seed = np.zeros(6) if q_seed is None else _check_q(q_seed)
+    found = [q for q, _ in _solve(pose, seed, mount)]
     found.sort(key=lambda q: float(np.sum((q - seed) ** 2)))
     return found
 
@@ -189,15 +209,15 @@ def inverse(pose, q_seed, mount: np.ndarray = MOUNT, fig: int | None = None) -> 
     Righty/Below/Flip bits). Raises KinematicsError when the pose is out of reach or no
     solution lies inside JOINT_LIMITS.
     """
-    found = solutions(pose, q_seed, mount)
-    if fig is not None:
-        found = [q for q in found if figure(q) == int(fig) & (RIGHTY | BELOW | FLIP)]
+    seed = _check_q(q_seed)
+    wanted = None if fig is None else int(fig) & (RIGHTY | BELOW | FLIP)
+    found = [(q, f) for q, f in _solve(pose, seed, mount, wanted) if wanted in (None, f)]
     if not found:
         where = np.round(np.asarray(pose, float)[:3, 3] * 1000.0, 1)
         what = f' in figure {fig}' if fig is not None else ''
         raise KinematicsError(f'flange pose at {where.tolist()} mm (base_link) is out of the '
                               f"VS-087's reach or joint limits{what}")
-    return found[0]
+    return min(found, key=lambda qf: float(np.sum((qf[0] - seed) ** 2)))[0]
 
 
 def pose_from_p(p) -> np.ndarray:
