@@ -20,6 +20,10 @@ def register(subparsers, bench) -> None:
     plan.add_argument('--obstacle', action='append', type=_obstacle, default=[],
                       metavar='XMIN,XMAX,ZMAX',
                       help='an obstacle x_min <= x <= x_max, z <= z_max [m, base_link]; repeatable')
+    plan.add_argument('--box', action='append', type=_box, default=[],
+                      metavar='XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX',
+                      help='a 3D box obstacle by its corners [m, base_link]; repeatable (with '
+                      '--3d: instead of the sewing machine)')
     plan.add_argument('--case', choices=[case.name for case in PAPER_CASES],
                       help="one of the paper's obstacle cases (Table III, fig10)")
     plan.add_argument('--3d', dest='three_d', action='store_true',
@@ -77,6 +81,19 @@ def _obstacle(text: str):
         raise argparse.ArgumentTypeError(f'expected XMIN,XMAX,ZMAX in m: {error}') from None
 
 
+def _box(text: str):
+    """Parse 'XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX' [m] into a 3D BoxObstacle."""
+    from obb_fabric_planner.clearance import BoxObstacle
+    try:
+        values = [float(v) for v in text.split(',')]
+        if len(values) != 6:
+            raise ValueError(f'{len(values)} numbers')
+        return BoxObstacle.from_corners(values[:3], values[3:])
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(
+            f'expected XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX in m: {error}') from None
+
+
 def _plan(args) -> int:
     import json
 
@@ -90,7 +107,7 @@ def _plan(args) -> int:
     from obb_fabric_planner.search import plan as plan_scene
     from obb_fabric_predictor.baselines import at_rest_observation
 
-    obstacles = list(args.obstacle)
+    obstacles = list(args.obstacle) + list(args.box)
     if args.case:
         case = next(c for c in PAPER_CASES if c.name == args.case)
         obstacles.append(BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor))

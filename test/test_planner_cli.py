@@ -68,6 +68,15 @@ def test_an_obstacle_under_the_fabric_at_the_goal_is_a_one_line_error(capsys):
     assert code == 1 and 'obstacle 0 (x -200..-100 mm' in error and 'at the goal' in error
 
 
+def test_3d_tshirt_plan_with_two_boxes(capsys):
+    # The sewing machine and a second box near the goal, given as 3D corners.
+    code, out = run_json(capsys, '--3d', '--box', '0.05,0.25,-1.65,0.30,0.65,-1.30',
+                         '--box', '-0.10,0.30,-1.60,0.0,0.60,-1.37')
+    assert code == 0 and out['success'] and out['kind'] == 'candidate'
+    assert out['chosen']['d_min'] > out['clearance_threshold']
+    assert out['chosen']['path_length'] < out['naive']['path_length']
+
+
 def test_3d_tshirt_plan(capsys, tmp_path):
     code, out = run_json(capsys, '--3d')
     assert code == 0 and out['candidates_total'] == 225
