@@ -189,10 +189,14 @@ def test_an_obstacle_under_the_fabric_at_the_goal_is_refused_by_name(client):
 
 def test_goal_threshold_overrides_the_default(client):
     goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)],
-                              clearance_threshold=0.5)
+                              clearance_threshold=0.1)
     result, _ = client.plan(goal)
-    assert not result.success
-    assert result.trajectory.clearance_threshold == pytest.approx(0.5)
+    assert result.trajectory.clearance_threshold == pytest.approx(0.1)
+    assert 'd*_min = 100.0 mm' in result.message
+    # A margin wider than the gap to the fabric at rest is refused.
+    result, _ = client.plan(PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)],
+                                               clearance_threshold=0.5))
+    assert not result.success and 'within d*_min = 500.0 mm' in result.message
 
 
 def test_service_predictor_mode(client):
