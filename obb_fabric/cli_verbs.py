@@ -62,6 +62,11 @@ def register(subparsers, bench) -> None:
     graph.add_argument('--duration', type=float, default=20.0, metavar='S',
                        help='seconds measured (default 20)')
     graph.add_argument('--processes', action='store_true', help='one process per node')
+    graph.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                       help='a parameter override for the graph, as bringup takes it')
+    graph.add_argument('--baseline-tree', metavar='DIR',
+                       help='also measure the graph of another checkout (e.g. `git archive` of '
+                            'an older commit) in the same run')
     graph.set_defaults(func=_bench_graph)
 
     info = subparsers.add_parser('bag-info', help='list the topics, types, QoS and counts of a bag')
@@ -107,7 +112,7 @@ def _bench_graph(args) -> int:
     from obb_fabric.graph_bench import run
     from obb_fabric.paths import bags_dir
     bag = args.bag or str(bags_dir() / 'twin_A_case1_s2_0000.mcap')
-    return run(bag, args.duration, args.processes)
+    return run(bag, args.duration, args.processes, args.param, args.baseline_tree)
 
 
 def _trials(args) -> int:

@@ -92,8 +92,11 @@ def offline_baseline(bag: str, frames: int = 20) -> float:
     return 1e3 * float(np.median(times[len(picked):]))
 
 
-def run_graph(bag: str, duration: float, processes: bool, extra=()) -> dict:
-    """Run `bringup --bag` (looped) for `duration` s with a probe; return `summarize`'s dict."""
+def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -> dict:
+    """Run `bringup --bag` (looped) for `duration` s with a probe; return `summarize`'s dict.
+
+    tree: run the bring-up of another checkout of obb_fabric (its folder) instead of this one.
+    """
     import rclpy
     from obb_fabric_msgs.msg import FabricObb, FabricObbSeries
     from rclpy.executors import SingleThreadedExecutor
@@ -117,12 +120,15 @@ def run_graph(bag: str, duration: float, processes: bool, extra=()) -> dict:
     executor.add_node(probe)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    command = [str(os.path.join(os.path.dirname(sys.executable), 'obb-fabric')), 'bringup',
-               '--bag', bag, '--duration', str(duration + 15.0),
+    program = [sys.executable, '-m', 'obb_fabric.cli'] if tree else \
+        [str(os.path.join(os.path.dirname(sys.executable), 'obb-fabric'))]
+    command = [*program, 'bringup', '--bag', os.path.abspath(bag),
+               '--duration', str(duration + 15.0),
                '-p', 'bag_player:loop:=true', '-p', 'bag_player:delay:=8.0', *extra]
     if processes:
         command.append('--processes')
-    graph = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    graph = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             cwd=tree)
     try:
         deadline = time.monotonic() + 60.0
         while not record.clouds and time.monotonic() < deadline and graph.poll() is None:
@@ -140,19 +146,7 @@ def run_graph(bag: str, duration: float, processes: bool, extra=()) -> dict:
     return summarize(record, WINDOW, 1.0 / CameraModel().rate)
 
 
-def run(bag: str, duration: float = 20.0, processes: bool = False) -> int:
-    """Print the graph's figures beside their baselines; return 0."""
-    from obb_fabric.bag import BagReader
-    load_before = os.getloadavg()
-    baseline_ms = offline_baseline(bag)
-    times = [t for _, _, t in BagReader(bag).messages(['/camera/points'])]
-    bag_hz = (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)
-    figures = run_graph(bag, duration, processes)
-    load_after = os.getloadavg()
-    how = 'one process per node' if processes else 'all nodes in one process'
-    print(f'bench graph: bringup --bag {bag} at real time, looped, {duration:.0f} s, {how}')
-    print(f'load average before {load_before[0]:.2f}, after {load_after[0]:.2f} '
-          f'({os.cpu_count()} cores)')
+def _print(figures: dict, bag_hz: float, baseline_ms: float) -> None:
     print(f'camera/points   {figures["camera_hz"]:6.2f} Hz   (the bag: {bag_hz:.2f} Hz; '
           f'ratio {figures["camera_hz"] / bag_hz:.2f})')
     print(f'fabric/obb      {figures["obb_hz"]:6.2f} Hz   ({figures["boxes"]} boxes of '
@@ -163,4 +157,33 @@ def run(bag: str, duration: float = 20.0, processes: bool = False) -> int:
     print(f'fabric/predicted {figures["predicted_hz"]:5.2f} Hz   '
           f'({figures["predicted_of_due"]} of {figures["predictions_due"]} boxes with L '
           f'boxes before them got a prediction)')
+
+
+def run(bag: str, duration: float = 20.0, processes: bool = False, params=(),
+        baseline_tree=None) -> int:
+    """Print the graph's figures beside their baselines; return 0.
+
+    params: 'NODE:NAME:=VALUE' overrides of the graph's parameters. baseline_tree: also
+    measure the graph of another checkout (e.g. an older commit), right after this one.
+    """
+    from obb_fabric.bag import BagReader
+    load_before = os.getloadavg()
+    baseline_ms = offline_baseline(bag)
+    times = [t for _, _, t in BagReader(bag).messages(['/camera/points'])]
+    bag_hz = (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)
+    extra_args = [a for p in params for a in ('-p', p)]
+    figures = run_graph(bag, duration, processes, extra_args)
+    load_after = os.getloadavg()
+    how = 'one process per node' if processes else 'all nodes in one process'
+    extra = f' ({", ".join(params)})' if params else ''
+    print(f'bench graph: bringup --bag {bag} at real time, looped, {duration:.0f} s, '
+          f'{how}{extra}')
+    print(f'load average before {load_before[0]:.2f}, after {load_after[0]:.2f} '
+          f'({os.cpu_count()} cores)')
+    _print(figures, bag_hz, baseline_ms)
+    if baseline_tree:
+        old = run_graph(bag, duration, processes, extra_args, baseline_tree)
+        print(f'baseline: the bring-up of {baseline_tree}, load average after '
+              f'{os.getloadavg()[0]:.2f}')
+        _print(old, bag_hz, baseline_ms)
     return 0

@@ -74,6 +74,8 @@ class FabricPredictorNode(Node):
             'horizon': (1.0, 'time span of the rolling prediction [s]'),
             'max_gap': (0.12, 'largest gap between consecutive observed boxes that still '
                               'counts as one sequence [s]'),
+            'rollout_niceness': (5, 'how much nicer than the node the rolling-prediction '
+                                    'thread runs (Linux thread niceness, 0: the same)'),
         })
         self.predictor = self._load_predictor()
         self.window = self.predictor.window
@@ -133,7 +135,16 @@ class FabricPredictorNode(Node):
             self._wake.notify()
 
     def _rollouts(self) -> None:
-        """Predict from the newest buffered window whenever one waits (worker thread)."""
+        """Predict from the newest buffered window whenever one waits (worker thread).
+
+        The thread runs `rollout_niceness` steps nicer than the node: where perception shares
+        the CPU (the in-process graph, a loaded machine), the boxes come first.
+        """
+        if self.params.rollout_niceness > 0:
+            import os
+            tid = threading.get_native_id()
+            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid)
+                           + self.params.rollout_niceness)
         while True:
             with self._wake:
                 self._wake.wait_for(lambda: self._latest is not None or self._stopping)
