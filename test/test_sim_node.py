@@ -14,9 +14,17 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
 from obb_fabric.bringup import NodeThreads  # noqa: E402
-from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START  # noqa: E402
+from obb_fabric.cell_geometry import (  # noqa: E402
+    CAMERA_POSITION,
+    CAMERA_QUATERNION,
+    GOAL,
+    PAPER_CASES,
+    START,
+)
 from obb_fabric.pointcloud import read_points  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
+from obb_fabric.tf_io import TfListener  # noqa: E402
+from obb_fabric_perception.camera_model import pose_matrix  # noqa: E402
 from obb_fabric_planner.trajectory import TransportTrajectory  # noqa: E402
 from obb_fabric_planner.trajectory_msg import trajectory_to_msg  # noqa: E402
 from obb_fabric_sim.sim_cell_node import SimCellNode  # noqa: E402
@@ -47,12 +55,18 @@ def test_sim_cell_publishes_and_executes_a_planned_trajectory(graph):
     client = graph.add(rclpy.create_node('sim_client'))
     endpoints, clouds, boxes = [], [], []
     client.create_subscription(EndpointState, '/robot/endpoint', endpoints.append, RELIABLE_QOS)
+    tf = TfListener(client)
     client.create_subscription(PointCloud2, '/camera/points', clouds.append, SENSOR_QOS)
     client.create_subscription(FabricObb, '/sim/fabric_obb', boxes.append, RELIABLE_QOS)
     assert _wait(lambda: len(clouds) >= 3 and len(boxes) >= 3, 20.0)
     cloud = read_points(clouds[-1], organized=True)
     assert cloud.shape == (40, 56, 3) and clouds[-1].header.frame_id == 'camera_optical_frame'
     assert abs(boxes[-1].theta - np.pi / 2) < np.radians(3)
+    # TF: the twin's camera pose (static) and tool0 at the endpoint.
+    assert _wait(lambda: tf.can_transform('base_link', 'tool0'), 5.0)
+    np.testing.assert_allclose(tf.lookup('base_link', 'camera_optical_frame'),
+                               pose_matrix(CAMERA_POSITION, CAMERA_QUATERNION), atol=1e-6)
+    np.testing.assert_allclose(tf.lookup('base_link', 'tool0')[:3, 3], START, atol=1e-6)
     trajectory = TransportTrajectory(START, (0.25, START[1], -0.92), GOAL)
     plans = client.create_publisher(PlannedTrajectory, '/planner/trajectory', LATCHED_QOS)
     plans.publish(trajectory_to_msg(trajectory, client.get_clock().now().to_msg()))
