@@ -265,3 +265,19 @@ def test_buffered_mode_reports_s_buf_full_then_refuses_with_e_buf_full():
     assert ctrl.error_code == 0 and len(ctrl.pose_log()[0]) == 10
     ctrl.run_cycle(0.088)  # the buffer ran dry while moving: strict stop
     assert ctrl.error_code == bp.E_BUF_EMPTY
+
+
+def test_t_type_and_asynchronous_modes_on_the_model():
+    ctrl, client = Rc8Controller(), Client('model')
+    move = session(ctrl, client, 0x103, recv=0x05)  # T pose, asynchronous; reply T + J
+    flange = kin.forward(ctrl.joints())
+    t_pose = [*(flange[:3, 3] * 1000), *flange[:3, 1], *flange[:3, 2], 5.0]
+    for k in range(1, 11):
+        t_pose[1] += 0.5  # y + 0.5 mm a cycle
+        reply = move(t_pose)  # answered at once with the state before the cycle
+        assert reply.vt == VT.ARRAY | VT.R8 and len(reply.value) == 10 + 8
+        ctrl.run_cycle(k * 0.008)
+    np.testing.assert_allclose(ctrl.commanded_endpoint() * 1000, t_pose[:3], atol=1e-9)
+    move(t_pose[:3] + [1.0, 0, 0, 1.0, 0, 0, 5.0])  # O and A not orthogonal
+    ctrl.run_cycle(0.088)
+    assert ctrl.error_code != 0
