@@ -12,10 +12,11 @@ measures exactly that, on held-out scenes:
   true mesh's smallest clearance (the observed d_min of the closed-loop trials).
 - `evaluate`: the predictor's d_min of every candidate, by the planner's own code
   (plan_transport without pruning), against the observed one, over the candidates *next to
-  the obstacle* (observed d_min below NEAR [m], contacts included as 0). Reported: the RMS and
-  mean error (predicted - observed; positive = optimistic, the dangerous sign), and the number
-  of candidates that touched while their prediction cleared the margin d*_min (a plan could
-  pick them).
+  the obstacle* (observed d_min below NEAR [m], contacts included). Both are clipped at 0 (a
+  predicted sweep into the obstacle and a mesh pressed into it are both a touch; their depths
+  are not comparable). Reported: the RMS and mean error (predicted - observed; positive =
+  optimistic, the dangerous sign), and the number of candidates that touched while their
+  prediction cleared the margin d*_min (a plan could pick them).
 
 Units: m in the arrays, mm in the summary; base_link.
 """
@@ -126,14 +127,14 @@ def score(predicted, observed, contact, threshold: float, near: float = NEAR) ->
     """Candidate-set figures of predicted vs observed d_min (same shapes) [m] -> mm.
 
     Over the candidates whose observed d_min < near: RMS and mean of (max(predicted, 0) -
-    observed), and how many touched (contact) although predicted d_min > threshold.
+    max(observed, 0)), and how many touched (contact) although predicted d_min > threshold.
     """
     predicted, observed = np.asarray(predicted, float), np.asarray(observed, float)
     contact = np.asarray(contact, bool)
     mask = observed < near
     if not mask.any():
         raise ValueError(f'no candidate with an observed d_min below {near * 1000:.0f} mm')
-    error = np.maximum(predicted[mask], 0.0) - observed[mask]
+    error = np.maximum(predicted[mask], 0.0) - np.maximum(observed[mask], 0.0)
     return {'rms_mm': float(1000 * np.sqrt(np.mean(error**2))),
             'bias_mm': float(1000 * np.mean(error)),
             'near': int(mask.sum()), 'contacts': int(contact[mask].sum()),

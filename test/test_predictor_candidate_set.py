@@ -12,10 +12,10 @@ from obb_fabric_predictor.rollout import load_predictor
 
 def test_score_of_known_errors():
     predicted = np.array([0.030, 0.010, -0.005, 0.020, 0.200])
-    observed = np.array([0.020, 0.000, 0.000, 0.000, 0.100])   # the last is far: left out
+    observed = np.array([0.020, 0.000, -0.004, 0.000, 0.100])  # the last is far: left out
     contact = np.array([False, True, True, True, False])
     out = candidate_set.score(predicted, observed, contact, threshold=0.0156, near=0.06)
-    errors = np.array([0.010, 0.010, 0.0, 0.020])              # a negative prediction is 0
+    errors = np.array([0.010, 0.010, 0.0, 0.020])              # negative values count as 0
     assert out['near'] == 4 and out['contacts'] == 3
     np.testing.assert_allclose(out['rms_mm'], 1000 * np.sqrt(np.mean(errors**2)))
     np.testing.assert_allclose(out['bias_mm'], 1000 * errors.mean())
