@@ -27,6 +27,7 @@ Units: P poses [mm, deg, fig], J [deg], T [mm, unit vectors, fig], positions in 
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,6 +72,8 @@ JOINT_SPEED_LIMITS = np.array([3.14, 2.88, 3.46, 4.32, 4.32, 6.91])
 BUFFER_SIZE = 10
 #: Current errors the controller keeps (GetCurErrorCount at most this).
 MAX_ERRORS = 20
+#: Poses `pose_log` keeps.
+LOG_SIZE = 1 << 20
 #: Tool pointing down, figure 5 (Righty, Above, Flip): the fake's start (RX, RY, RZ [deg], FIG).
 DEFAULT_ORIENTATION = (180.0, 0.0, 180.0, 5.0)
 CONTROLLER_VERSION = '2.16.0'
@@ -261,7 +264,8 @@ class Rc8Controller:
         self._latest = None
         self._sync = None  # (target, Deferred) of a synchronous slvMove
         self._tick = 0
-        self._log_t, self._log_pose = [], []
+        # The newest poses only (bounded: 2**20 cycles = 2.3 h at 8 ms).
+        self._log_t, self._log_pose = deque(maxlen=LOG_SIZE), deque(maxlen=LOG_SIZE)
         self.moves = 0
         #: Control cycles that found no pose while the robot was moving.
         self.missed_cycles = 0
@@ -806,7 +810,7 @@ class Rc8Controller:
             return self._q.copy()
 
     def pose_log(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every pose the robot took: times [s] (K,) and P poses (K, 7)."""
+        """Every pose the robot took (the newest LOG_SIZE): times [s] (K,), P poses (K, 7)."""
         with self._lock:
             return np.array(self._log_t), np.array(self._log_pose).reshape(-1, 7)
 
