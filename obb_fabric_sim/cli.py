@@ -52,6 +52,8 @@ def register(subparsers, bench) -> None:
     figures = verbs.add_parser('figures', help='the plots and numbers of docs/digital-twin.md')
     figures.add_argument('--out', default='docs/img', help='folder for twin_*.png')
     figures.add_argument('--repeats', type=int, default=20, help='trials per trajectory')
+    figures.add_argument('--suffix', default='', help='appended to the file names')
+    _physics_argument(figures)
     figures.set_defaults(func=_figures)
     speed = bench.add_parser(
         'sim', help='the twin against textbook physics, and its speed (simulated s per wall s)',
@@ -125,7 +127,7 @@ def _figures(args) -> int:
 
     from obb_fabric_sim.figures import make_figures
 
-    print(json.dumps(make_figures(args.out, args.repeats), indent=2))
+    print(json.dumps(make_figures(args.out, args.repeats, args.physics, args.suffix), indent=2))
     return 0
 
 

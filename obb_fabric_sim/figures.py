@@ -22,10 +22,10 @@ def _plt():
     return plt
 
 
-def rest_figure(path) -> dict:
+def rest_figure(path, physics=None) -> dict:
     """Plot the fabric at rest: mesh side and front views, and the camera depth image."""
     plt = _plt()
-    cell = SimCell('A', CASE1, seed=0)
+    cell = SimCell('A', CASE1, seed=0, physics=physics)
     cell.step_to(0.5, START)
     x = cell.sheet.x
     cloud = cell.render_cloud()
@@ -48,7 +48,7 @@ def rest_figure(path) -> dict:
             .round(1).tolist(), 'rest_valid_pixels': float(np.isfinite(cloud[..., 2]).mean())}
 
 
-def swing_figure(path) -> dict:
+def swing_figure(path, physics=None) -> dict:
     """Plot theta and the lowest point along Table III case 1's trajectory, fabrics A-D, nominal."""
     plt = _plt()
     trajectory = make_trajectory(CASE1.paper_control)
@@ -56,7 +56,7 @@ def swing_figure(path) -> dict:
     numbers = {}
     for fabric in 'ABCD':
         result = run_trial(trajectory, None, 0, fabric, variation=0.0, camera=None,
-                           render=False)
+                           render=False, physics=physics)
         t = np.array([f.time for f in result.frames]) - REST_TIME
         theta = np.degrees([f.obb[6] for f in result.frames])
         lowest = np.array([f.mesh[..., 2].min() - f.endpoint[2] for f in result.frames])
@@ -81,10 +81,10 @@ def swing_figure(path) -> dict:
     return numbers
 
 
-def spread_figure(path, repeats=20) -> dict:
+def spread_figure(path, repeats=20, physics=None) -> dict:
     """Plot the observed d_min over `repeats` trials of a few trajectories past case 1."""
     plt = _plt()
-    cell = SimCell('A', CASE1, 0, camera=None)
+    cell = SimCell('A', CASE1, 0, camera=None, physics=physics)
     mesh, boxes, labels, numbers = [], [], [], {}
     for x, z in SPREAD_CONTROLS:
         trajectory = make_trajectory((x, START[1], z))
@@ -170,10 +170,10 @@ def physics_figure(path, models=('v1', 'v2')) -> dict:
     return numbers
 
 
-def camera_figure(path) -> dict:
+def camera_figure(path, physics=None) -> dict:
     """Plot six camera frames along case 1's trajectory (optical z), partial frames marked."""
     plt = _plt()
-    result = run_trial(make_trajectory(CASE1.paper_control), CASE1, seed=2)
+    result = run_trial(make_trajectory(CASE1.paper_control), CASE1, seed=2, physics=physics)
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
     picks = np.linspace(0, len(result.frames) - 1, 6).round().astype(int)
     for ax, k in zip(axes.flat, picks, strict=True):
@@ -190,15 +190,20 @@ def camera_figure(path) -> dict:
             'frames': len(result.frames)}
 
 
-def make_figures(out, repeats=20) -> dict:
-    """Write every twin_*.png into `out` and return the numbers quoted in the docs."""
+def make_figures(out, repeats=20, physics=None, suffix='') -> dict:
+    """Write every twin_*.png into `out` and return the numbers quoted in the docs.
+
+    physics: the cloth model (None: the default); suffix: appended to the file names
+    (twin_swing_v2.png), so figures of two models can stand side by side.
+    """
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     numbers = {}
     for name, make in (('rest', rest_figure), ('swing', swing_figure),
                        ('camera', camera_figure)):
-        numbers[name] = make(out / f'twin_{name}.png')
+        numbers[name] = make(out / f'twin_{name}{suffix}.png', physics=physics)
+    numbers['physics'] = physics_figure(out / 'twin_physics.png')
     begin = time.perf_counter()
-    numbers['spread'] = spread_figure(out / 'twin_spread.png', repeats)
+    numbers['spread'] = spread_figure(out / f'twin_spread{suffix}.png', repeats, physics)
     numbers['spread_wall_s'] = time.perf_counter() - begin
     return json.loads(json.dumps(numbers))

@@ -311,3 +311,50 @@ def table(physics=None, **kwargs):
             compare, tolerance = f'{c.ratio:.3f}', f'{c.tolerance:.0%}'
         yield (f'| {c.name} | {c.fabric} | {c.twin:.3f} {c.unit} | {c.textbook:.3f} {c.unit} '
                f'| {compare} | {tolerance} | {"yes" if c.ok else "NO"} |')
+
+
+def rigid_plate_swing(fabric='A', physics=None, duration=2.5) -> dict:
+    """Swing of a rigid hinged plate along case 1 (the paper's p_c), as an ODE: a cross-check.
+
+    The plate has the free hang's length, the fabric's mass and the model's added mass per
+    area; the hinge follows the endpoint. Torque per unit width about the hinge:
+    (mu + m_a) L^3 / 3 phi'' = -(mu + m_a) (a_c . n) L^2 / 2 - mu g sin(phi) L^2 / 2
+    - int_0^L 0.5 rho C_n |u_n| u_n s ds, with n = (cos phi, sin phi) in x-z and u_n the
+    normal velocity at s. Returns the peak tilt [deg] and its time [s since the motion start],
+    the tilt at t_c and the back-swing after the stop.
+    """
+    from scipy.integrate import solve_ivp
+
+    from obb_fabric.cell_geometry import PAPER_CASES
+    from obb_fabric_sim.collect import make_trajectory
+
+    trajectory = make_trajectory(PAPER_CASES[0].paper_control)
+    sheet = _sheet(fabric, physics)
+    length, mu = free_hang(sheet), sheet.spec.area_density
+    added = added_mass_per_area(sheet.spec, physics)
+    rho, cn = sheet.aero.air_density, sheet.aero.normal
+    s = np.linspace(0.0, length, 200)
+    h = 1e-4
+
+    def clamp(t):
+        t = min(max(t, 0.0), trajectory.duration)
+        v = trajectory.sample(np.array([t, min(t + h, trajectory.duration)]))[1][:, [0, 2]]
+        return v[0], (v[1] - v[0]) / h if t < trajectory.duration else np.zeros(2)
+
+    def rate(t, y):
+        phi, omega = y
+        velocity, acceleration = clamp(t)
+        n = np.array([np.cos(phi), np.sin(phi)])
+        u = velocity @ n + s * omega
+        drag = np.trapezoid(-0.5 * rho * cn * np.abs(u) * u * s, s)
+        torque = (drag - (mu + added) * (acceleration @ n) * length**2 / 2
+                  - mu * G * np.sin(phi) * length**2 / 2)
+        return [omega, torque / ((mu + added) * length**3 / 3)]
+
+    solution = solve_ivp(rate, [0.0, duration], [0.0, 0.0], max_step=0.005, rtol=1e-7)
+    t, tilt = solution.t, np.degrees(solution.y[0])
+    peak, after = int(np.argmax(tilt)), t >= trajectory.duration
+    return {'peak_tilt_deg': float(tilt[peak]), 'peak_time_s': float(t[peak]),
+            'tilt_at_t_c_deg': float(np.interp(trajectory.control_time, t, tilt)),
+            'back_swing_deg': float(-tilt[after].min()),
+            'back_swing_time_s': float(t[after][np.argmin(tilt[after])])}
