@@ -17,5 +17,3 @@ fabric_predictor:
     horizon: 1.0
     # Largest gap between consecutive observed boxes within one sequence [s] (1.5 frames).
     max_gap: 0.12
-    # how much nicer than the node the rolling-prediction thread runs (Linux thread niceness, 0: the same)
-    rollout_niceness: 5

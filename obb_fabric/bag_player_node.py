@@ -31,12 +31,16 @@ class BagPlayerNode(Node):
             'delay': (0.0, 'wait this long before playing, e.g. for subscribers to match [s]'),
             'topics': ([''], 'topics to replay; [""] = all'),
             'publish_clock': (True, 'publish rosgraph_msgs/Clock at the bag time on /clock'),
+            'clock_rate': (40.0, 'most /clock messages per second of bag time (rosbag2 plays '
+                                 '40 Hz): every node of a use_sim_time graph takes each one in '
+                                 'a Python callback [Hz]'),
         })
         self.finished = threading.Event()
         self.published = 0
         self._stop = threading.Event()
         self._topic_publishers = {}
         self._clock_publisher = None
+        self._last_clock_ns = None
         try:
             self._reader = BagReader(self.params.bag_path)
             self._channels = self._reader.channels()
@@ -80,6 +84,10 @@ class BagPlayerNode(Node):
         self._topic_publishers[topic].publish(data)
 
     def _publish_clock(self, log_time_ns: int):
+        last = self._last_clock_ns
+        if last is not None and 0 <= log_time_ns - last < 1e9 / self.params.clock_rate:
+            return
+        self._last_clock_ns = log_time_ns
         from rosgraph_msgs.msg import Clock
         msg = Clock()
         msg.clock.sec, msg.clock.nanosec = divmod(int(log_time_ns), 1_000_000_000)

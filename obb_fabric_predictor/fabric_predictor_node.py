@@ -7,14 +7,15 @@
   once L boxes are buffered, the boxes of the next `horizon` seconds assuming the endpoint
   keeps its current velocity (the latest `robot/endpoint` state), from the last L observed
   boxes, whose endpoint states are interpolated from `robot/endpoint` at their stamps. The
-  rollout runs on its own thread: the subscriber only buffers, so a rollout slower than the
-  camera never loses a box (which would restart the window); it then predicts from the
-  newest window when it is free, skipping the windows it could not keep up with.
+  subscriber only buffers; a timer (twice per camera period, same thread) rolls out the newest
+  window, so a rollout slower than the camera loses no box (which would restart the window):
+  it predicts from the newest window when it is free, skipping those it could not keep up
+  with. (A rollout thread of its own was tried: it competed for the GIL with the executor's
+  thread and gave fewer predictions.)
 The predictor (a checkpoint, 'rigid' or 'physics') is loaded once at start-up; a missing or
 incompatible checkpoint stops the node with the loader's message.
 """
 
-import threading
 from collections import deque
 
 import numpy as np
@@ -22,6 +23,7 @@ from builtin_interfaces.msg import Time
 from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries
 from obb_fabric_msgs.srv import PredictFabricMotion
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from obb_fabric.guard import finite_obb, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_from_msg, obb_to_msg
@@ -33,6 +35,8 @@ from obb_fabric_predictor.rollout import CAMERA_PERIOD, load_predictor
 
 #: Endpoint states kept for interpolation at box stamps (the endpoint streams at >= 125 Hz).
 ENDPOINT_HISTORY = 500
+#: Subscription depth of boxes and endpoint states: 2 s of the 125 Hz endpoint stream.
+INPUT_QUEUE = 250
 
 
 def stamp_seconds(stamp) -> float:
@@ -74,8 +78,6 @@ class FabricPredictorNode(Node):
             'horizon': (1.0, 'time span of the rolling prediction [s]'),
             'max_gap': (0.12, 'largest gap between consecutive observed boxes that still '
                               'counts as one sequence [s]'),
-            'rollout_niceness': (5, 'how much nicer than the node the rolling-prediction '
-                                    'thread runs (Linux thread niceness, 0: the same)'),
         })
         self.predictor = self._load_predictor()
         self.window = self.predictor.window
@@ -83,19 +85,18 @@ class FabricPredictorNode(Node):
         self.endpoints = deque(maxlen=ENDPOINT_HISTORY)
         self.publisher = self.create_publisher(FabricObbSeries, self.params.predicted_topic,
                                                RELIABLE_QOS)
+        # Deep queues: a rollout may take longer than a camera period (much longer on a loaded
+        # machine), and the boxes and 125 Hz endpoint states of that time must all come.
+        deep = QoSProfile(depth=INPUT_QUEUE, reliability=RELIABLE_QOS.reliability,
+                          durability=RELIABLE_QOS.durability)
         self.create_subscription(FabricObb, self.params.obb_topic,
-                                 guarded(self, self.params.obb_topic, self._on_box), RELIABLE_QOS)
+                                 guarded(self, self.params.obb_topic, self._on_box), deep)
         self.create_subscription(EndpointState, self.params.endpoint_topic,
                                  guarded(self, self.params.endpoint_topic, self._on_endpoint),
-                                 RELIABLE_QOS)
+                                 deep)
         self.create_service(PredictFabricMotion, self.params.service_name, self._on_request)
         self._latest = None                # the newest window waiting for its rollout
-        self._wake = threading.Condition()
-        self._stopping = False
-        self._predicting = threading.Lock()
-        self._worker = threading.Thread(target=self._rollouts, daemon=True,
-                                        name='fabric_predictor_rollout')
-        self._worker.start()
+        self.create_timer(CAMERA_PERIOD / 2, self._on_rollout_timer)
         self.get_logger().info(f'predictor {self.model_name} ready (L = {self.window})')
 
     def _load_predictor(self):
@@ -130,31 +131,14 @@ class FabricPredictorNode(Node):
         self.boxes.append((t, obb_from_msg(msg)))
         if len(self.boxes) < self.window or len(self.endpoints) < 2:
             return
-        with self._wake:
-            self._latest = (msg.header, list(self.boxes), list(self.endpoints))
-            self._wake.notify()
+        self._latest = (msg.header, list(self.boxes), list(self.endpoints))
 
-    def _rollouts(self) -> None:
-        """Predict from the newest buffered window whenever one waits (worker thread).
-
-        The thread runs `rollout_niceness` steps nicer than the node: where perception shares
-        the CPU (the in-process graph, a loaded machine), the boxes come first.
-        """
-        if self.params.rollout_niceness > 0:
-            import os
-            tid = threading.get_native_id()
-            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid)
-                           + self.params.rollout_niceness)
-        while True:
-            with self._wake:
-                self._wake.wait_for(lambda: self._latest is not None or self._stopping)
-                if self._stopping:
-                    return
-                window, self._latest = self._latest, None
-            try:
-                self._predict(*window)
-            except Exception as exc:  # noqa: BLE001 (log it; the node keeps running)
-                self.get_logger().error(f'rolling prediction failed: {exc}')
+    def _on_rollout_timer(self) -> None:
+        """Predict from the newest buffered window, if one waits."""
+        if self._latest is None:
+            return
+        window, self._latest = self._latest, None
+        self._predict(*window)
 
     def _predict(self, header, boxes, endpoints) -> None:
         """Publish the rolling prediction of one window of boxes."""
@@ -167,9 +151,8 @@ class FabricPredictorNode(Node):
                                 for b in boxes])
         steps = max(1, int(round(self.params.horizon / CAMERA_PERIOD)))
         future = constant_velocity_future(observed_pv[-1], steps)
-        with self._predicting:
-            predicted = self.predictor.rollout(np.array([b[1] for b in boxes]), observed_pv,
-                                               future[None])[0]
+        predicted = self.predictor.rollout(np.array([b[1] for b in boxes]), observed_pv,
+                                           future[None])[0]
         series = FabricObbSeries()
         series.header.stamp = header.stamp
         series.header.frame_id = header.frame_id or 'base_link'
@@ -191,11 +174,10 @@ class FabricPredictorNode(Node):
             response.message = 'no future endpoint state given'
             return response
         try:
-            with self._predicting:   # the rolling prediction's thread shares the model
-                predicted = self.predictor.rollout(
-                    np.array([obb_from_msg(b) for b in observed]),
-                    np.array([endpoint_pv(e) for e in endpoints]),
-                    np.array([endpoint_pv(e) for e in request.future_endpoint])[None])[0]
+            predicted = self.predictor.rollout(
+                np.array([obb_from_msg(b) for b in observed]),
+                np.array([endpoint_pv(e) for e in endpoints]),
+                np.array([endpoint_pv(e) for e in request.future_endpoint])[None])[0]
         except ValueError as exc:
             response.success = False
             response.message = str(exc)
@@ -206,14 +188,6 @@ class FabricPredictorNode(Node):
         response.success = True
         response.message = f'{len(predicted)} boxes predicted by {self.model_name}'
         return response
-
-    def destroy_node(self):
-        """Stop the rollout thread, then destroy the node."""
-        with self._wake:
-            self._stopping = True
-            self._wake.notify()
-        self._worker.join(timeout=5.0)
-        return super().destroy_node()
 
 
 def main(args=None) -> int:
