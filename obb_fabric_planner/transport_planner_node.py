@@ -47,6 +47,7 @@ from obb_fabric_msgs.srv import PredictFabricMotion
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -87,6 +88,11 @@ from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
 from obb_fabric_predictor.rollout import WINDOW
+
+#: The action's services: rclpy's default (reliable, depth 10) drops requests and answers of a
+#: burst beyond 10 that arrive before the executor takes them; 50 at once must all get one.
+GOAL_SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
 
 
 class _Cancelled(Exception):
@@ -234,7 +240,10 @@ class TransportPlannerNode(Node):
                                    execute_callback=self._execute, callback_group=self.group,
                                    goal_callback=self._on_goal,
                                    handle_accepted_callback=self._on_accepted,
-                                   cancel_callback=lambda _: CancelResponse.ACCEPT)
+                                   cancel_callback=lambda _: CancelResponse.ACCEPT,
+                                   goal_service_qos_profile=GOAL_SERVICE_QOS,
+                                   result_service_qos_profile=GOAL_SERVICE_QOS,
+                                   cancel_service_qos_profile=GOAL_SERVICE_QOS)
         self.get_logger().info(f'transport planner ready (predictor {self.predictor_name}, '
                                f'L = {self.window})')
 
