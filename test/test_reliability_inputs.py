@@ -288,3 +288,26 @@ def test_malformed_obstacles_keep_the_last_good_ones(ros):
     lines = node.input_log.logger.lines
     assert len(lines) == 1 and 'min x 0.5 > max x 0.0' in lines[0]
     assert node.input_log.counts['obstacles'] == 2
+
+
+def test_no_request_kills_the_prediction_service(ros):
+    from obb_fabric_predictor.fabric_predictor_node import FabricPredictorNode
+    node = FabricPredictorNode()
+    escaped = []
+    try:
+        service = next(s for s in node.services if s.srv_name.endswith('predict_fabric_motion'))
+
+        @settings(max_examples=100, deadline=None, database=None,
+                  suppress_health_check=list(HealthCheck))
+        @given(request=message(service.srv_type.Request))
+        def feed(request):
+            try:
+                service.callback(request, service.srv_type.Response())
+            except Exception as error:  # noqa: BLE001 (what this test counts)
+                escaped.append(f'{type(error).__name__}: {error}')
+                raise
+
+        feed()
+    finally:
+        node.destroy_node()
+    assert not escaped
