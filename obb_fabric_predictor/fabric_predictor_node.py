@@ -118,7 +118,12 @@ class FabricPredictorNode(Node):
         stamp_of(msg.header)
         finite_vector(msg.position, 'position')
         finite_vector(msg.velocity, 'velocity')
-        self.endpoints.append((stamp_seconds(msg.header.stamp), endpoint_pv(msg)))
+        t = stamp_seconds(msg.header.stamp)
+        if self.endpoints and t < self.endpoints[-1][0] - self.params.max_gap:
+            self.endpoints.clear()  # a jump back in time (a looped bag): a new history
+        elif self.endpoints and t < self.endpoints[-1][0]:
+            return                  # out of order: interpolation needs increasing stamps
+        self.endpoints.append((t, endpoint_pv(msg)))
 
     def _on_box(self, msg: FabricObb) -> None:
         if msg.partial:

@@ -62,16 +62,17 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
                 boxes.get_subscription_count() < 1 or endpoints.get_subscription_count() < 1:
             assert time.monotonic() < deadline
             time.sleep(0.05)
-        for t in (t0 - 0.05, t0 - 0.03):   # the robot's state streams before the boxes
-            endpoints.publish(_endpoint(t))
-        time.sleep(0.2)
-        for k in range(count):   # at the camera's rate
-            t = t0 + k * CAMERA_PERIOD
-            endpoints.publish(_endpoint(t - 0.01))
-            endpoints.publish(_endpoint(t + 0.01))
-            boxes.publish(obb_to_msg(state, seconds_stamp(t)))
-            time.sleep(CAMERA_PERIOD)
-        time.sleep(1.0 + 2 * slow_rollout)
+        for _loop in range(2):   # the same stamps twice: a looped bag jumps back in time
+            for t in (t0 - 0.05, t0 - 0.03):   # the robot's state streams before the boxes
+                endpoints.publish(_endpoint(t))
+            time.sleep(0.2)
+            for k in range(count):   # at the camera's rate
+                t = t0 + k * CAMERA_PERIOD
+                endpoints.publish(_endpoint(t - 0.01))
+                endpoints.publish(_endpoint(t + 0.01))
+                boxes.publish(obb_to_msg(state, seconds_stamp(t)))
+                time.sleep(CAMERA_PERIOD)
+            time.sleep(1.0 + 2 * slow_rollout)
     finally:
         executor.shutdown()
         for node in (predictor, probe):
@@ -79,13 +80,13 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
         rclpy.shutdown()
     stamps = [round(s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec - t0, 4) for s in series]
     due = [round(k * CAMERA_PERIOD, 4) for k in range(window - 1, count)]
-    # The window never restarted: the last box's prediction came, from a full window.
-    assert stamps and stamps[-1] == due[-1]
-    assert stamps == sorted(stamps) and set(stamps) <= set(due)
+    # The window never restarted: each loop's last box got its prediction, from a full window,
+    # also after the jump back in time.
+    assert stamps.count(due[-1]) == 2 and set(stamps) <= set(due)
     if not slow_rollout:
-        assert stamps == due                  # one per box
+        assert stamps == due + due            # one per box
     else:
-        assert 4 <= len(stamps) < len(due)    # one per rollout time, the newest window each
+        assert 8 <= len(stamps) < len(due)    # one per rollout time, the newest window each
 
 
 def test_probe_pairs_each_box_with_its_cloud_in_a_looped_replay():
