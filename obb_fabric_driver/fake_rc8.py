@@ -110,6 +110,7 @@ HANDLERS = {
     FuncId.ROBOT_GET_VARIABLE: lambda c, k, a: c.get_variable(k, a[0], a[1], 'robot'),
     FuncId.ROBOT_EXECUTE: lambda c, k, a: c.robot_execute(k, a[0], a[1], _arg(a, 2)),
     FuncId.ROBOT_HALT: lambda c, k, a: c.robot_halt(k, a[0]),
+    FuncId.ROBOT_MOVE: lambda c, k, a: c.robot_move(k, a[0], a[1], a[2], _arg(a, 3)),
     FuncId.ROBOT_RELEASE: lambda c, k, a: c.release(k, a[0], 'robot'),
     FuncId.VARIABLE_GET_VALUE: lambda c, k, a: c.get_value(k, a[0]),
     FuncId.VARIABLE_PUT_VALUE: lambda c, k, a: c.put_value(k, a[0], a[1]),

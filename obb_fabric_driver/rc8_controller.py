@@ -25,6 +25,7 @@ Units: P poses [mm, deg, fig], J [deg], T [mm, unit vectors, fig], positions in 
 """
 
 import logging
+import re
 import threading
 import time
 from collections import deque
@@ -48,6 +49,7 @@ E_OUT_OF_REACH = 0x84204053
 E_FIGURE_JUMP = 0x84204054
 E_MOTOR_OFF = 0x84204055
 E_CONNECTION_EXPIRED = 0x84204056
+E_MOVE_HALTED = 0x84204057
 ERROR_TEXT = {
     bp.E_BUF_EMPTY: 'Position command buffer is empty.',
     E_WORKSPACE: 'Command position out of the motion space.',
@@ -56,6 +58,7 @@ ERROR_TEXT = {
     E_FIGURE_JUMP: 'Command figure differs from the current figure.',
     E_MOTOR_OFF: 'Motor power is off.',
     E_CONNECTION_EXPIRED: 'The client holding the arm stopped communicating.',
+    E_MOVE_HALTED: 'The motion was halted.',
 }
 #: Slave-mode timing bits of the mode word, and the pose types.
 BUFFERED, ASYNC, SYNC = 0x000, 0x100, 0x200
@@ -263,6 +266,8 @@ class Rc8Controller:
         self._buffer = []
         self._latest = None
         self._sync = None  # (target, Deferred) of a synchronous slvMove
+        self._motion = None  # (path, Deferred) of a Robot_Move
+        self._motion_done = []
         self._tick = 0
         # The newest poses only (bounded: 2**20 cycles = 2.3 h at 8 ms).
         self._log_t, self._log_pose = deque(maxlen=LOG_SIZE), deque(maxlen=LOG_SIZE)
@@ -285,6 +290,7 @@ class Rc8Controller:
         with self._lock:
             self._handles = {h: v for h, v in self._handles.items() if v.client is not client}
             if self._holder is client:
+                self._end_motion(E_CONNECTION_EXPIRED if expired else E_MOVE_HALTED)
                 if expired and (self._mode or self._moving):
                     self._set_error(E_CONNECTION_EXPIRED)
                 elif self._mode and self._moving:
@@ -533,12 +539,88 @@ class Rc8Controller:
             return handler(client, param)
 
     def robot_halt(self, client, robot) -> None:
-        """Robot_Halt: stop the robot (a slave-mode stream is left, the arm kept)."""
+        """Robot_Halt from any client (DENSO's driver halts on its monitoring connection).
+
+        It stops the robot: a Robot_Move ends with E_MOVE_HALTED, a slave-mode stream is left.
+        """
         self._handle(client, robot, 'robot')
         with self._lock:
-            self._check_holder(client)
             if self._mode:
                 self._leave_mode()
+            self._end_motion(E_MOVE_HALTED)
+
+    def robot_move(self, client, robot, comp, pose, option) -> Deferred:
+        """Robot_Move in normal mode; -> a Deferred answered when the robot arrives.
+
+        comp 1: PTP (joints interpolated), 2: CP (a straight line, the orientation turned
+        evenly); pose: a BSTR such as "@P P(x, y, z, rx, ry, rz, fig)", "J(j1, .., j6)",
+        "T(...)", or a VARIANT array [values, type (1 P, 2 J, 3 T: UNVERIFIED), pass]. Speed:
+        ExtSpeed % of the joint speed limits (PTP) or of 250 mm/s and 60 deg/s (CP).
+        """
+        self._handle(client, robot, 'robot')
+        comp = as_int(comp)
+        with self._lock:
+            if self._mode:
+                raise bp.BcapError(bp.E_SLAVE_MODE_FORBIDDEN, 'Robot_Move')
+            if self._holder is not client:
+                raise bp.BcapError(bp.E_ACCESSDENIED, 'Robot_Move needs the arm (TakeArm)')
+            if not self._servo:
+                raise bp.BcapError(E_MOTOR_OFF)
+            if self._errors:
+                raise bp.BcapError(self.error_code)
+            if comp not in (1, 2):
+                raise bp.BcapError(bp.E_NOTIMPL, f'Robot_Move interpolation {comp}')
+            kind, values = _move_pose(pose)
+            path = self._move_path(comp, kind, values)
+            deferred = Deferred()
+            self._motion = (path, deferred)
+            return deferred
+
+    def _move_path(self, comp: int, kind: str, values) -> list:
+        """Plan the per-cycle targets [(q, pose, fig)] of a Robot_Move (lock held)."""
+        speed = self._ext_speed[0] / 100.0
+        if kind == 'J':
+            q1 = np.radians(values[:6])
+            pose1 = kin.forward(q1) if kin.within_limits(q1) else None
+            fig = kin.figure(q1)
+        else:
+            pose1 = kin.pose_from_p(values[:6]) if kind == 'P' else _pose_from_t(values)
+            size = 7 if kind == 'P' else 10
+            fig = int(values[size - 1]) if len(values) >= size else self._fig
+            try:
+                q1 = kin.inverse(pose1, self._q, fig=fig)
+            except kin.KinematicsError as exc:
+                raise bp.BcapError(E_OUT_OF_REACH, str(exc)) from None
+        if pose1 is None:
+            raise bp.BcapError(E_OUT_OF_REACH, 'Command joint angle out of range.')
+        self._check_workspace(pose1)
+        if comp == 1:
+            seconds = float(np.max(np.abs(q1 - self._q) / (JOINT_SPEED_LIMITS * speed)))
+            n = max(1, int(np.ceil(seconds / self.cycle_s)))
+            qs = [self._q + (q1 - self._q) * (i / n) for i in range(1, n + 1)]
+            return [(q, kin.forward(q), kin.figure(q)) for q in qs]
+        p0, p1 = self._flange[:3, 3], pose1[:3, 3]
+        axis, angle = _axis_angle(self._flange[:3, :3].T @ pose1[:3, :3])
+        seconds = max(np.linalg.norm(p1 - p0) / (0.25 * speed),
+                      np.degrees(angle) / (60.0 * speed))
+        n = max(1, int(np.ceil(seconds / self.cycle_s)))
+        path, q = [], self._q
+        for i in range(1, n + 1):
+            pose = np.eye(4)
+            pose[:3, :3] = self._flange[:3, :3] @ _rotation(axis, angle * i / n)
+            pose[:3, 3] = p0 + (p1 - p0) * (i / n)
+            try:
+                q = kin.inverse(pose, q, fig=fig)
+            except kin.KinematicsError as exc:
+                raise bp.BcapError(E_OUT_OF_REACH, f'CP path: {exc}') from None
+            path.append((q, pose, fig))
+        return path
+
+    def _end_motion(self, code: int) -> None:
+        """End a Robot_Move with `code` (lock held; its reply goes out after the lock)."""
+        if self._motion is not None:
+            self._motion_done.append((self._motion[1], code))
+            self._motion = None
 
     def _take_arm(self, client, param):
         if self._holder not in (None, client):
@@ -666,6 +748,9 @@ class Rc8Controller:
                 else:
                     values = self._buffer.pop(0) if self._buffer else None
                 applied = self._take(values, t_s)
+            elif self._motion is not None:
+                applied = self._step_motion(t_s)
+            done, self._motion_done = self._motion_done, []
             if sync is not None:
                 deferred = sync[1]
                 code = self.error_code or (bp.S_OK if self._mode else bp.E_NOT_SLAVE_MODE)
@@ -674,8 +759,25 @@ class Rc8Controller:
                 reply = (code, self._state())
         if deferred is not None:
             deferred.resolve(*reply)
+        for waiting, code in done:
+            waiting.resolve(code, None)
         if applied is not None and self.on_pose is not None:
             self.on_pose(t_s, applied)
+
+    def _step_motion(self, t: float):
+        """One cycle of a Robot_Move (lock held); -> the position taken [m] or None."""
+        if self._errors or not self._servo:
+            self._end_motion(self.error_code or E_MOTOR_OFF)
+            return None
+        path = self._motion[0]
+        q, pose, fig = path.pop(0)
+        self._q, self._flange, self._fig = q, pose, fig
+        self._p = tuple(kin.p_from_pose(pose, fig))
+        self._log_t.append(t)
+        self._log_pose.append(self._p)
+        if not path:
+            self._end_motion(bp.S_OK)
+        return pose[:3, 3].copy()
 
     def wait_for_sync_pose(self, timeout_s: float) -> bool:
         """Wait up to `timeout_s` [s, wall] for the client's next pose in synchronous mode.
@@ -873,6 +975,52 @@ def _global_name(text: str) -> tuple[str, int]:
             if rest.isdigit():
                 return kind, int(rest)
     raise bp.BcapError(bp.E_INVALIDARG, f'no variable {text}')
+
+
+def _move_pose(pose) -> tuple[str, np.ndarray]:
+    """('P' | 'J' | 'T', values) of a Robot_Move pose (BSTR or [values, type, pass])."""
+    if isinstance(pose, Variant) and pose.vt == VT.BSTR:
+        match = re.fullmatch(r'\s*(?:@\w+\s+)?([PJT])\s*\(([^)]*)\)\s*', pose.value, re.I)
+        if match is None:
+            raise bp.BcapError(bp.E_INVALIDARG, f'pose {pose.value!r}')
+        kind = match.group(1).upper()
+        try:
+            values = np.array([float(x) for x in match.group(2).split(',')])
+        except ValueError:
+            raise bp.BcapError(bp.E_INVALIDARG, f'pose {pose.value!r}') from None
+    elif isinstance(pose, Variant) and pose.vt == VT.ARRAY | VT.VARIANT and \
+            len(pose.value) >= 2:
+        kind = {1: 'P', 2: 'J', 3: 'T'}.get(as_int(pose.value[1]))
+        if kind is None:
+            raise bp.BcapError(bp.E_INVALIDARG, 'pose type 1 (P), 2 (J) or 3 (T)')
+        values = np.array(as_numbers(pose.value[0]))
+    else:
+        raise bp.BcapError(bp.DISP_E_TYPEMISMATCH, 'a pose is a BSTR or [values, type, pass]')
+    need = {'P': 6, 'J': 6, 'T': 9}[kind]
+    if not need <= len(values) <= need + 2 or not np.all(np.isfinite(values)):
+        raise bp.BcapError(bp.E_INVALIDARG, f'a {kind} pose takes {need} or more values')
+    return kind, values
+
+
+def _axis_angle(rotation: np.ndarray) -> tuple[np.ndarray, float]:
+    """Axis (3,) and angle [rad] of a 3x3 rotation."""
+    angle = float(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0)))
+    if angle < 1e-9:
+        return np.array([0.0, 0.0, 1.0]), 0.0
+    if np.pi - angle < 1e-6:  # a half turn: the axis from the symmetric part
+        axis = np.sqrt(np.maximum((np.diag(rotation) + 1) / 2, 0.0))
+        signs = np.sign(rotation[0, 1:3]) if axis[0] > 1e-6 else [1.0, np.sign(rotation[1, 2])]
+        axis[1:] *= np.where(np.asarray(signs) == 0, 1.0, signs)
+        return axis / np.linalg.norm(axis), angle
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
+                     rotation[1, 0] - rotation[0, 1]]) / (2 * np.sin(angle))
+    return axis, angle
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues: the 3x3 rotation about a unit `axis` by `angle` [rad]."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
 def _pose_from_t(values) -> np.ndarray:

@@ -210,8 +210,10 @@ def test_wrong_arguments_get_error_replies_and_the_link_survives(fake):
             client.call(bp.FuncId.ROBOT_GET_VARIABLE, [robot, 12, ''])
         with pytest.raises(bp.InvalidArgError):
             client.call(bp.FuncId.CONTROLLER_GET_ROBOT, [controller])
-        with pytest.raises(bp.NotImplementedBcapError):
+        with pytest.raises(bp.AccessDeniedError):  # Robot_Move needs the arm
             client.call(bp.FuncId.ROBOT_MOVE, [robot, 1, 'P(0,0,0)', ''])
+        with pytest.raises(bp.NotImplementedBcapError):
+            client.call(bp.FuncId.ROBOT_ACCELERATE, [robot, 1, 1.0, 1.0])
         with pytest.raises(bp.NotImplementedBcapError):
             client.robot_execute(robot, 'NoSuchCommand')
         assert client.read_variable(robot, '@TYPE_NAME') == 'VS-087'

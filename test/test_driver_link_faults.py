@@ -5,6 +5,7 @@ Over real sockets against the fake's server, and on the controller model directl
 
 import socket
 import struct
+import threading
 import time
 
 import numpy as np
@@ -19,6 +20,7 @@ from obb_fabric_driver.rc8_controller import (
     E_CONNECTION_EXPIRED,
     E_FIGURE_JUMP,
     E_MOTOR_OFF,
+    E_MOVE_HALTED,
     E_SPEED_LIMIT,
     Client,
     Deferred,
@@ -281,3 +283,48 @@ def test_t_type_and_asynchronous_modes_on_the_model():
     move(t_pose[:3] + [1.0, 0, 0, 1.0, 0, 0, 5.0])  # O and A not orthogonal
     ctrl.run_cycle(0.088)
     assert ctrl.error_code != 0
+
+
+def test_robot_move_ptp_and_cp_in_normal_mode_and_halt_from_another_client(fake):
+    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=3.0) as client, \
+            BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as monitor:
+        _, robot = open_robot(client)
+        client.robot_execute(robot, 'TakeArm', [0, 1])
+        client.robot_execute(robot, 'Motor', [1, 0])
+        client.robot_execute(robot, 'ExtSpeed', [100.0, 100.0, 100.0])
+        started = time.monotonic()
+        client.call(bp.FuncId.ROBOT_MOVE, [robot, 1, '@P P(250, 450, -950, 180, 0, 180, 5)', ''])
+        assert time.monotonic() - started > 0.05  # answered when the robot arrived
+        pose = client.read_variable(robot, '@CURRENT_POSITION')
+        np.testing.assert_allclose(pose[:3], [250, 450, -950], atol=1e-6)
+        target = Variant(VT.ARRAY | VT.VARIANT, (
+            Variant(VT.ARRAY | VT.R4, (300.0, 450.0, -1000.0, 180.0, 0.0, 180.0, 5.0)),
+            Variant(VT.I4, 1), Variant(VT.I4, -1)))
+        client.call(bp.FuncId.ROBOT_MOVE, [robot, 2, target, ''])  # a straight line
+        times, poses = fake.pose_log()
+        line = poses[-10:, :3] - [250, 450, -950]
+        direction = np.array([50.0, 0, -50]) / np.linalg.norm([50.0, 0, -50])
+        np.testing.assert_allclose(np.cross(line, direction), 0, atol=1e-6)
+        np.testing.assert_allclose(poses[-1, :3], [300, 450, -1000], atol=1e-6)
+        _, robot2 = open_robot(monitor)
+        client.robot_execute(robot, 'ExtSpeed', [5.0, 5.0, 5.0])
+        result = []
+        mover = threading.Thread(target=lambda: result.append(_move_or_error(
+            client, robot, '@P P(350, 450, -1000, 180, 0, 180, 5)')))
+        mover.start()
+        time.sleep(0.2)
+        monitor.call(bp.FuncId.ROBOT_HALT, [robot2, ''])  # DENSO halts on its WATCH service
+        mover.join(3.0)
+        assert result == [E_MOVE_HALTED]
+        stopped = fake.commanded_endpoint()
+        assert 0.300 < stopped[0] < 0.350
+        with pytest.raises(bp.AccessDeniedError):  # only the arm holder moves the robot
+            monitor.call(bp.FuncId.ROBOT_MOVE, [robot2, 1, 'J(0, 0, 90, 0, 90, 0)', ''])
+
+
+def _move_or_error(client, robot, pose):
+    try:
+        client.call(bp.FuncId.ROBOT_MOVE, [robot, 1, pose, ''])
+    except bp.BcapError as exc:
+        return exc.hresult
+    return bp.S_OK
