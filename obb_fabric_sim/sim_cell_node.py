@@ -154,6 +154,13 @@ class SimCellNode(Node):
         if stamp == self._last_plan_stamp or not msg.positions:
             return
         self._last_plan_stamp = stamp
+        from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
+        from obb_fabric_driver.trajectory_check import TrajectoryRejected
+        try:
+            trajectory_from_msg(msg)   # the bridge's sample checks: finite, time-ordered
+        except TrajectoryRejected as error:
+            self.get_logger().error(f'trajectory rejected: {error}')
+            return
         first = np.array([msg.positions[0].x, msg.positions[0].y, msg.positions[0].z])
         gap = float(np.linalg.norm(first - self.cell.endpoint))
         if gap > self.params.start_tolerance:

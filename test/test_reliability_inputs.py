@@ -120,7 +120,9 @@ def _nodes():
     from obb_fabric_perception.obstacle_detector_node import ObstacleDetectorNode
     from obb_fabric_planner.transport_planner_node import TransportPlannerNode
     from obb_fabric_predictor.fabric_predictor_node import FabricPredictorNode
+    from obb_fabric_sim.sim_cell_node import SimCellNode
     return {
+        'sim_cell': SimCellNode,
         'fabric_perception': FabricPerceptionNode,
         'obstacle_detector': ObstacleDetectorNode,
         'transport_planner': TransportPlannerNode,
@@ -137,7 +139,8 @@ def ros():
     rclpy.shutdown()
 
 
-NODE_NAMES = ['fabric_perception', 'obstacle_detector', 'transport_planner', 'fabric_predictor']
+NODE_NAMES = ['fabric_perception', 'obstacle_detector', 'transport_planner', 'fabric_predictor',
+              'sim_cell']
 
 
 @pytest.mark.parametrize('name', NODE_NAMES)
