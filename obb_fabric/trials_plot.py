@@ -16,14 +16,19 @@ def plot_trials(report: dict, path) -> None:
     for i, r in zip(positions, rows, strict=True):
         ax.scatter([i] * len(data[i - 1]), data[i - 1], s=10, color='tab:green', alpha=0.6,
                    label='observed' if i == 1 else None)
-        ax.scatter([i], [r['predicted_d_min'] * 1000], marker='h', s=80, color='cyan',
-                   edgecolor='k', label='predicted' if i == 1 else None)
+        naive = r.get('kind') == 'naive'
+        ax.scatter([i], [r['predicted_d_min'] * 1000], marker='h', s=80,
+                   color='lightgray' if naive else 'cyan', edgecolor='k',
+                   label=('predicted (naive path)' if naive else 'predicted')
+                   if not any((q.get('kind') == 'naive') == naive for q in rows[:i - 1]) else None)
         if r['collisions']:
             ax.annotate(f"{r['collisions']} coll.", (i, 0), color='red', ha='center',
                         va='bottom', fontsize=8)
     ax.axhline(0, color='red', lw=0.8)
     ax.set_xticks(list(positions))
-    ax.set_xticklabels([f"{r['case']}\nd*={r['margin'] * 1000:.1f}" for r in rows], fontsize=8)
+    ax.set_xticklabels([f"{r['case'].replace(' + ', chr(10))}\n{r.get('kind', '')}, "
+                        f"d*={r['margin'] * 1000:.1f}" for r in rows], fontsize=7, rotation=30,
+                       ha='right')
     ax.set_ylabel('minimum distance d_min [mm]')
     runs = sorted({len(r['observed_d_min']) for r in rows})
     ax.set_title(f"Observed ({'/'.join(map(str, runs))} executions per plan) and predicted d_min")
