@@ -53,7 +53,7 @@ _INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 _QOS_POLICIES = {
     'sensor': {'history': 'keep_last', 'depth': 5, 'reliability': 'best_effort',
                'durability': 'volatile'},
-    'reliable': {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
+    'reliable': {'history': 'keep_last', 'depth': 100, 'reliability': 'reliable',
                  'durability': 'volatile'},
     'latched': {'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
                 'durability': 'transient_local'},
