@@ -190,6 +190,8 @@ class SimCell:
             fraction = k / steps
             attach = self._attach(start + fraction * (target - start))
             now = self.time + fraction * (t - self.time)
+            if self.physics.tool_collision:
+                sheet.tool = self.tool_boxes(start + fraction * (target - start))
             sheet.substep(sheet.clamp_positions(attach, var.attach_yaw), var.airflow(now))
             if self.boxes and (k % every == 0 or k == steps):
                 distance = self.min_distance_to_obstacles()
@@ -240,13 +242,20 @@ class SimCell:
 
     # --- camera -------------------------------------------------------------------------------
 
-    def meshes(self) -> list:
-        """Every surface of the cell as (vertices (V, 3), triangles (T, 3)) [m, base_link]."""
-        tool = Box(self.endpoint + CLAMP_TOOL_OFFSET - CLAMP_TOOL_SIZE / 2,
-                   self.endpoint + CLAMP_TOOL_OFFSET + CLAMP_TOOL_SIZE / 2)
-        flange_base = self.endpoint + [0.0, 0.0, CLAMP_TOOL_OFFSET[2] + CLAMP_TOOL_SIZE[2] / 2]
+    @staticmethod
+    def tool_boxes(endpoint) -> list[Box]:
+        """Return the clamp tool and the robot flange on top of it at an endpoint [m]."""
+        endpoint = np.asarray(endpoint, dtype=float)
+        tool = Box(endpoint + CLAMP_TOOL_OFFSET - CLAMP_TOOL_SIZE / 2,
+                   endpoint + CLAMP_TOOL_OFFSET + CLAMP_TOOL_SIZE / 2)
+        flange_base = endpoint + [0.0, 0.0, CLAMP_TOOL_OFFSET[2] + CLAMP_TOOL_SIZE[2] / 2]
         flange = Box(flange_base - FLANGE_SIZE * [0.5, 0.5, 0.0],
                      flange_base + FLANGE_SIZE * [0.5, 0.5, 1.0])
+        return [tool, flange]
+
+    def meshes(self) -> list:
+        """Every surface of the cell as (vertices (V, 3), triangles (T, 3)) [m, base_link]."""
+        tool, flange = self.tool_boxes(self.endpoint)
         z, h, y = self.floor_z, _FLOOR_HALF, START[1]
         floor = _quad((-h, y - h, z), (h, y - h, z), (h, y + h, z), (-h, y + h, z))
         wall = _quad((_WALL_X, y - h, z), (_WALL_X, y + h, z), (_WALL_X, y + h, z + 2 * h),

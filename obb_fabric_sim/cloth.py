@@ -13,12 +13,14 @@ clamp's lip (row 1). Per substep of length `dt`:
 3. XPBD distance constraints (structural and shear, compliance = 1 / stiffness), solved as
    Gauss-Seidel over independent sets: every set is a matching of disjoint node pairs, so each
    set is a single vectorized update on strided views of the position array;
-4. the air's acceleration reaction (added mass, `SheetPhysics.added_mass`): the normal
-   component of each node's acceleration relative to the air is divided by 1 + m_a / m, i.e.
-   the force -m_a (a - a_air) . n n is taken implicitly (it is 5 times fabric A's own mass,
-   so an explicit force would be unstable); it acts on every force's normal part, the
-   constraints' included (the tension's normal component is a hanging sheet's restoring force);
-5. box obstacles push penetrating nodes out through the nearest face (no friction);
+4. the air's acceleration reaction (added mass, `SheetPhysics.added_mass`) through the
+   generalized inverse mass W = (I - kappa n n^T) / m of each free node, kappa = m_a / (m +
+   m_a): the forces' acceleration relative to the air loses kappa of its normal part, and the
+   XPBD passes move the nodes along W times the constraint gradient (taken implicitly: m_a is
+   5 times fabric A's mass, an explicit force would be unstable; through the constraints, the
+   tension's normal component, which swings a hanging sheet back, is resisted by it too);
+5. box obstacles (and with 'v2' the clamp tool and the flange) push penetrating nodes out
+   through the nearest face (no friction);
 6. velocities from the position change.
 
 Two models (`PHYSICS`): 'v1', the twin the shipped models were trained on (1 ms substeps, one
@@ -84,6 +86,8 @@ class SheetPhysics:
     force_every: int = 1
     #: Every how many substeps SimCell checks contact and clearance.
     contact_every: int = 1
+    #: Whether SimCell's fabric collides with the clamp tool and the robot flange.
+    tool_collision: bool = False
 
 
 PHYSICS = {
@@ -92,7 +96,8 @@ PHYSICS = {
                        normal_coefficient=1.2),
     'v2': SheetPhysics('v2', dt=2.5e-4, iterations=1, nx=15, ny=21, added_mass=1.0,
                        global_damping=0.0, clamp_band=CLAMP_BAND, edge_bending=True,
-                       normal_coefficient=1.17, force_every=4, contact_every=4),
+                       normal_coefficient=1.17, force_every=4, contact_every=4,
+                       tool_collision=True),
 }
 #: The twin's default model.
 DEFAULT_PHYSICS = 'v1'
@@ -218,10 +223,15 @@ class ClothSheet:
                  * self.hx * self.hy * np.outer(self._row_weights(), self._column_weights()))
         if model.added_mass and self.aero.air_density:
             self._added_mass_share = (added / (self.mass + added))[2:, :, None]
+            self._added_mass_ratio = (added / self.mass)[2:, :, None]
+            self._kappa_full = np.zeros((ny, nx, 1))
+            self._kappa_full[2:] = self._added_mass_share
         self._air_previous = None
         self._substeps = 0
-        self._force = self._normals = None
+        self._force = self._normals = self._normal_rate = None
         self.obstacles: list[Box] = []
+        #: Boxes the fabric is pushed out of but whose contact is no obstacle's (the tool).
+        self.tool: list[Box] = []
         self.contact_margin = 0.5 * spec.thickness + 2e-4
 
     def _row_weights(self) -> np.ndarray:
@@ -329,33 +339,45 @@ class ClothSheet:
         force[..., 2:, :, :] -= cols
 
     def node_normals(self) -> np.ndarray:
-        """Return unit normals (..., ny - 2, nx, 3) of the free rows (central differences)."""
+        """Return unit normals (..., ny - 2, nx, 3) of the free rows.
+
+        Each node's is the sum of its (up to four) cells' area vectors (the cross product of
+        the cell's diagonals), so that a zigzag of the nodes, which central differences do
+        not see, turns it.
+        """
         x = self.x[..., 1:, :, :]
-        across = np.empty_like(x)
-        across[..., 1:-1, :] = x[..., 2:, :] - x[..., :-2, :]
-        across[..., 0, :] = x[..., 1, :] - x[..., 0, :]
-        across[..., -1, :] = x[..., -1, :] - x[..., -2, :]
-        down = np.empty_like(x[..., 1:, :, :])
-        down[..., :-1, :, :] = x[..., 2:, :, :] - x[..., :-2, :, :]
-        down[..., -1, :, :] = x[..., -1, :, :] - x[..., -2, :, :]
-        normal = _cross(across[..., 1:, :, :], down)
+        cells = _cross(x[..., 1:, 1:, :] - x[..., :-1, :-1, :],
+                       x[..., 1:, :-1, :] - x[..., :-1, 1:, :])
+        normal = np.zeros_like(x)
+        normal[..., :-1, :-1, :] += cells
+        normal[..., :-1, 1:, :] += cells
+        normal[..., 1:, :-1, :] += cells
+        normal[..., 1:, 1:, :] += cells
+        normal = normal[..., 1:, :, :]
         return normal / np.sqrt(_dot(normal, normal))[..., None]
 
-    def substep(self, clamp_rows, air_velocity) -> None:
-        """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
-        dt = self.dt
-        v0 = self.v
-        fresh = self._substeps % self.physics.force_every == 0
-        self._substeps += 1
-        if fresh:
-            self._force = self._external_forces(air_velocity)
-        force = self._force.copy()
-        self._add_bending(force)
-        self.v = v0 + dt * force * self.inv_mass[..., None]
-        if self.damping:
-            self.v *= 1.0 - self.damping * dt
-        p = self.x + dt * self.v
-        p[..., :2, :, :] = clamp_rows
+    def _along_normal(self, vectors) -> np.ndarray:
+        """Return kappa (n . vectors) n per node (zero on the clamp rows): W's normal part."""
+        out = np.zeros_like(vectors)
+        free = vectors[..., 2:, :, :]
+        normal = self._normals
+        out[..., 2:, :, :] = self._added_mass_share * _dot(free, normal)[..., None] * normal
+        return out
+
+    def _turning_force(self) -> np.ndarray:
+        """Return -M'v / 2 per unit mass on the free nodes, M = m (I + r n n^T), r = m_a / m.
+
+        The added mass turns with the sheet; with this term the kinetic energy v^T M v / 2 of
+        sheet and air changes only by the forces' work (M v' = F - M' v / 2), where the
+        velocity form alone (M v' = F) gains or loses m_a v_n (v . n') as the normals turn.
+        """
+        v = self.v[..., 2:, :, :] - (0.0 if self._air_previous is None else self._air_previous)
+        n, rate = self._normals, self._normal_rate
+        return -0.5 * self._added_mass_ratio * (rate * _dot(v, n)[..., None]
+                                                + n * _dot(rate, v)[..., None])
+
+    def _project(self, p) -> None:
+        """XPBD passes over the constraint sets with the nodes' scalar inverse masses."""
         iterations = self.physics.iterations
         multipliers = [0.0] * len(self._constraints)
         for _ in range(iterations):
@@ -372,20 +394,72 @@ class ClothSheet:
                 correction = d * (step / length)[..., None]
                 a += wa * correction
                 b -= wb * correction
+
+    def _project_in_air(self, p) -> None:
+        """XPBD passes with the generalized inverse mass W = (I - kappa n n^T) / m per node.
+
+        For a distance constraint along u: w = u^T W u = (1 - kappa (n . u)^2) / m, and a node
+        moves along W u = (u - kappa (n . u) n) / m, so the constraint holds after the pass
+        while the air's added mass resists the normal part of the correction.
+        """
+        normal = np.zeros_like(p)
+        normal[..., 2:, :, :] = self._normals
+        kappa = self._kappa_full
+        iterations = self.physics.iterations
+        multipliers = [0.0] * len(self._constraints)
+        for _ in range(iterations):
+            for k, (sa, sb, rest, _scale, alpha, wa, wb) in enumerate(self._constraints):
+                a, b = p[sa], p[sb]
+                d = b - a
+                length = np.sqrt(_dot(d, d))[..., None]
+                u = d / length
+                na, nb = normal[sa], normal[sb]
+                ka, kb = kappa[sa], kappa[sb]
+                ca, cb = _dot(na, u)[..., None], _dot(nb, u)[..., None]
+                w = wa * (1.0 - ka * ca * ca) + wb * (1.0 - kb * cb * cb)
+                step = ((length - rest) + alpha * multipliers[k]) / (w + alpha)
+                if iterations > 1:
+                    multipliers[k] = multipliers[k] - step
+                a += (wa * step) * (u - ka * ca * na)
+                b -= (wb * step) * (u - kb * cb * nb)
+
+    def substep(self, clamp_rows, air_velocity) -> None:
+        """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
+        dt = self.dt
+        fresh = self._substeps % self.physics.force_every == 0
+        self._substeps += 1
+        if fresh:
+            self._force = self._external_forces(air_velocity)
+        force = self._force.copy()
+        self._add_bending(force)
         air = np.asarray(air_velocity, dtype=float)
-        if self._added_mass_share is not None:
-            air_change = 0.0 if self._air_previous is None else air - self._air_previous
-            # dt^2 times the free nodes' acceleration relative to the air, over this substep.
-            free = p[..., 2:, :, :]
-            relative = free - self.x[..., 2:, :, :] - dt * v0[..., 2:, :, :] - dt * air_change
+        if self._added_mass_share is None:
+            self.v = self.v + dt * force * self.inv_mass[..., None]
+        else:
             if fresh:
-                self._normals = self.node_normals()
-            normal = self._normals
-            free -= self._added_mass_share * _dot(relative, normal)[..., None] * normal
+                normals = self.node_normals()
+                self._normal_rate = (np.zeros_like(normals) if self._normals is None else
+                                     (normals - self._normals) / (self.physics.force_every * dt))
+                self._normals = normals
+            # The generalized inverse mass W = (I - kappa n n^T) / m of the sheet in air, on the
+            # forces' acceleration relative to the air's.
+            air_acceleration = (0.0 if self._air_previous is None
+                                else (air - self._air_previous) / dt)
+            relative = force * self.inv_mass[..., None] - air_acceleration
+            relative[..., 2:, :, :] += self._turning_force()
+            self.v = self.v + dt * (relative - self._along_normal(relative)) + dt * air_acceleration
         self._air_previous = air
-        if self.obstacles:
+        if self.damping:
+            self.v *= 1.0 - self.damping * dt
+        p = self.x + dt * self.v
+        p[..., :2, :, :] = clamp_rows
+        if self._added_mass_share is None:
+            self._project(p)
+        else:
+            self._project_in_air(p)
+        if self.obstacles or self.tool:
             free = p[..., 2:, :, :].reshape(-1, 3)
-            for box in self.obstacles:
+            for box in self.obstacles + self.tool:
                 box.push_out(free, self.contact_margin)
             p[..., 2:, :, :] = free.reshape(p[..., 2:, :, :].shape)
         self.v = (p - self.x) / dt
