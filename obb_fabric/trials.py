@@ -73,7 +73,8 @@ def case_name(case) -> str:
 class CaseResult:
     """One obstacle case planned with one margin and executed `trials` times [m].
 
-    kind: the trajectory executed, 'candidate' or 'naive' ('none' or 'refused': nothing).
+    kind: the trajectory executed, 'candidate' or 'naive' ('none', or 'refused' when the scene
+    check refuses an obstacle or an obstacle is not detected: nothing).
     """
 
     case: str
@@ -169,14 +170,19 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
     from obb_fabric_planner.search import plan
 
     cases = case_obstacles(case)
-    observed_s, observed_pv, obstacles = observe_at_rest(cases, scenario.fabric, scenario.seed)
+    nan = float('nan')
+    try:
+        observed_s, observed_pv, obstacles = observe_at_rest(cases, scenario.fabric,
+                                                             scenario.seed)
+    except RuntimeError as error:  # the cell cannot be surveyed: nothing is planned
+        return CaseResult(case_name(case), float(margin), False, f'not observed: {error}', [],
+                          nan, nan, nan, [], 0, nan, nan, [], 'refused')
     detected = [[o.x_min, o.x_max, o.z_max] for o in obstacles]
     settings = PlannerSettings(clearance_threshold=margin, search=scenario.search,
                                on_no_safe_candidate=scenario.on_no_safe_candidate)
     try:
         obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1], margin)
     except SceneError as error:
-        nan = float('nan')
         return CaseResult(case_name(case), float(margin), False, f'refused: {error}', [], nan,
                           nan, nan, [], 0, nan, nan, detected, 'refused')
     result = plan(predictor, START, GOAL, obstacles, (observed_s, observed_pv), settings)
