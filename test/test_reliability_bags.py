@@ -172,3 +172,19 @@ def test_a_corrupt_chunk_in_the_middle_stops_reading_there(tmp_path):
     reader = BagReader(bad)
     xs = [m.center.x for _, m, _ in reader.messages()]
     assert 0 < len(xs) < 500 and xs == list(range(len(xs))) and reader.damage
+
+
+def test_bag_player_skips_a_crafted_type_and_keeps_running(tmp_path):
+    import rclpy
+    path = tmp_path / 'crafted.mcap'
+    _crafted_bag(path, 'this/msg/PointCloud2')
+    os.environ['ROS_DOMAIN_ID'] = '130'
+    rclpy.init(args=['--ros-args', '-p', f'bag_player:bag_path:={path}'])
+    try:
+        from obb_fabric.bag_player_node import BagPlayerNode
+        node = BagPlayerNode()
+        assert node.finished.is_set() and node._topic_publishers == {}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    assert 'this' not in sys.modules
