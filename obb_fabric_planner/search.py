@@ -195,7 +195,8 @@ class TransportPlan:
 
     kind: 'candidate' (the shortest predicted-safe candidate), 'naive' (the naive path) or
     'none' (no safe candidate and on_no_safe_candidate 'fail': `trajectory` is then the closest
-    candidate, not to be executed). success: `trajectory` is predicted safe (d_min > d*_min).
+    candidate, not to be executed). success: `trajectory` is to be sent: predicted safe
+    (d_min > d*_min), or the naive fallback under on_no_safe_candidate 'naive'.
     search: the Plan over every candidate predicted; naive: the NaiveTransport, with its
     trajectory, predicted boxes and d_min [m]. predicted (K + 1, 7) at prediction_times [s].
     """
