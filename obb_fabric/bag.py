@@ -170,6 +170,11 @@ def qos_name(metadata: dict) -> str:
     return 'reliable'
 
 
+#: Chunk compressions by name (rosbag2 records uncompressed by default).
+COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE}
+
+
 class _ValidTailFile:
     """The file under mcap's Writer: committed bytes, then a Data End + Footer + magic.
 
@@ -181,22 +186,24 @@ class _ValidTailFile:
     def __init__(self, path):
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self._offset = 0
-        self._pending = bytearray()
+        self._pending: list = []
         builder = RecordBuilder()
         DataEnd(0).write(builder)
         Footer(0, 0, 0).write(builder)
         self._footer = bytes(builder.end()) + _MAGIC
+        self._size = 0   # bytes pending
 
     @property
     def closed(self) -> bool:
         return self._fd < 0
 
     def write(self, data) -> int:
-        self._pending += data
+        self._pending.append(data)
+        self._size += len(data)
         return len(data)
 
     def tell(self) -> int:
-        return self._offset + len(self._pending)
+        return self._offset + self._size
 
     def flush(self) -> None:
         """Nothing: the bytes reach the file in commit()."""
@@ -205,11 +212,16 @@ class _ValidTailFile:
         """Write the pending bytes (then the footer, unless the Writer wrote its own)."""
         if not self._pending and not final:
             return
-        data = bytes(self._pending) + (b'' if final else self._footer)
-        os.pwrite(self._fd, data, self._offset)
-        os.ftruncate(self._fd, self._offset + len(data))
-        self._offset += len(self._pending)
-        self._pending.clear()
+        if len(self._pending) > 256:   # pwritev takes at most IOV_MAX (1024) buffers
+            self._pending = [b''.join(self._pending)]
+        buffers = self._pending + ([] if final else [self._footer])
+        end = self._offset + sum(len(b) for b in buffers)
+        written = os.pwritev(self._fd, buffers, self._offset)   # one call, no copy
+        if written != end - self._offset:
+            raise OSError(f'short write to the bag: {written} of {end - self._offset} bytes')
+        os.ftruncate(self._fd, end)
+        self._offset += self._size
+        self._pending, self._size = [], 0
 
     def close(self) -> None:
         if self._fd >= 0:
@@ -225,12 +237,15 @@ class BagWriter:
     summary section (indexes and statistics).
     """
 
-    def __init__(self, path, chunk_size: int = 1024 * 1024):
-        """Open `path` for writing (zstd-compressed chunks of `chunk_size` bytes)."""
+    def __init__(self, path, chunk_size: int = 1024 * 1024, compression: str = 'zstd'):
+        """Open `path` for writing: chunks of `chunk_size` bytes, 'zstd', 'lz4' or 'none'."""
         self.path = pathlib.Path(path)
+        if compression not in COMPRESSIONS:
+            raise ValueError(f'compression must be one of {sorted(COMPRESSIONS)}, '
+                             f'got {compression!r}')
         self._file = _ValidTailFile(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD)
+                              compression=COMPRESSIONS[compression])
         self._writer.start(profile='ros2', library='obb_fabric')
         self._writer.add_metadata('rosbag2', {'ROS_DISTRO': ROS_DISTRO})
         self._file.commit()
@@ -261,7 +276,7 @@ class BagWriter:
         self._writer.add_message(channel_id=channel, log_time=int(stamp_ns), data=data,
                                  publish_time=int(stamp_ns), sequence=self._sequence)
         # Channel and schema records go out at once; a finished chunk makes a new tail.
-        if len(self._file._pending) > 0:
+        if self._file._pending:
             self._file.commit()
 
     @property

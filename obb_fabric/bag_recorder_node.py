@@ -7,18 +7,27 @@ and, written to the channel metadata, latched again on replay). A publisher that
 later with a weaker QoS makes it subscribe again with that QoS (logged).
 
 Messages are recorded raw (CDR bytes as received, no re-encoding), log time = receive time
-on the node clock. Every `flush_period` the chunk in progress is written, and after every
-chunk the file is a complete MCAP (obb_fabric.bag): a recorder killed with SIGKILL loses at
-most the last `flush_period` of messages and leaves a bag that any MCAP reader (rosbags,
-`ros2 bag`) opens, without the summary section. SIGINT and SIGTERM finish the file with its
-summary.
+on the node clock. The callbacks only queue them; a writer thread builds and writes the
+chunks, so that the executor keeps taking messages while a large cloud is written (rclpy
+takes one message per subscription per turn: with writing in the callback, a 10.75 MB cloud
+held up the 125 Hz endpoint stream until its queue overflowed). Every `flush_period` the
+chunk in progress is written, and after every chunk the file is a complete MCAP
+(obb_fabric.bag): a recorder killed with SIGKILL loses at most the last `flush_period` of
+messages and leaves a bag that any MCAP reader (rosbags, `ros2 bag`) opens, without the
+summary section. SIGINT and SIGTERM finish the file with its summary.
 """
 
+import queue
+import threading
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from obb_fabric.bag import BagWriter, UnknownTypeError, message_class
 from obb_fabric.ros_node import declare_parameters, run
+
+_FLUSH, _STOP = ('flush',), ('stop',)
 
 
 def offered_qos(publishers_info) -> tuple:
@@ -47,19 +56,29 @@ class BagRecorderNode(Node):
         self.params = declare_parameters(self, {
             'bag_path': ('recording.mcap', 'output MCAP file (overwritten)'),
             'topics': (['camera/points', 'robot/endpoint'], 'topics to record'),
-            'queue_depth': (100, 'subscription history depth per topic [messages]'),
+            'queue_depth': (1000, 'subscription history depth per topic: how far the recorder may '
+                                  'fall behind a burst (8 s at 125 Hz) [messages]'),
             'discovery_period': (0.1, 'how often to look for publishers of the topics [s]'),
             'flush_period': (1.0, 'write the chunk in progress at least this often; a SIGKILL '
                                   'loses at most this much [s]'),
+            'compression': ('lz4', "chunk compression: 'lz4' (fast), 'zstd' (smaller, about "
+                                   "ten times the CPU: full-size clouds outrun it) or 'none'"),
         })
-        self._writer = BagWriter(self.params.bag_path)
+        try:
+            self._writer = BagWriter(self.params.bag_path, compression=self.params.compression)
+        except (ValueError, OSError) as error:
+            raise SystemExit(f'bag_recorder: {error}') from None
         self._topic_subscriptions = {}
         self._qos = {}
         self.recorded = 0
         self.per_topic: dict[str, int] = {}
         self._names = {self.resolve_topic_name(t): t for t in self.params.topics}
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._count_lock = threading.Lock()
+        self._thread = threading.Thread(target=self._write_loop, name='bag_writer', daemon=True)
+        self._thread.start()
         self.create_timer(self.params.discovery_period, self._discover)
-        self.create_timer(self.params.flush_period, self._writer.flush)
+        self.create_timer(self.params.flush_period, lambda: self._queue.put(_FLUSH))
         self._discover()
 
     def _discover(self):
@@ -80,7 +99,8 @@ class BagRecorderNode(Node):
                     self.get_logger().error(f'not recording {topic}: {error}')
                     self._qos[topic] = qos
                 continue
-            channel = self._writer.add_topic(topic, msg_type, qos_name_of(publishers))
+            channel = self._call_writer(self._writer.add_topic, topic, msg_type,
+                                        qos_name_of(publishers))
             if topic in self._topic_subscriptions:
                 self.destroy_subscription(self._topic_subscriptions.pop(topic))
                 self.get_logger().warning(f'{topic}: a publisher offers a weaker QoS; '
@@ -89,19 +109,50 @@ class BagRecorderNode(Node):
                                  reliability=qos[0], durability=qos[1])
             self._topic_subscriptions[topic] = self.create_subscription(
                 cls, topic, lambda data, c=channel, t=topic: self._record(c, t, data), profile,
-                raw=True)
+                raw=True, callback_group=MutuallyExclusiveCallbackGroup())
             self._qos[topic] = qos
             self.per_topic.setdefault(topic, 0)
             self.get_logger().info(f'recording {topic} ({msg_type}, {qos_name_of(publishers)}, '
                                    f'{len(publishers)} publisher(s))')
 
     def _record(self, channel: int, topic: str, data: bytes):
-        self._writer.write_serialized(channel, data, self.get_clock().now().nanoseconds)
-        self.recorded += 1
-        self.per_topic[topic] += 1
+        self._queue.put((channel, data, self.get_clock().now().nanoseconds))
+        with self._count_lock:
+            self.recorded += 1
+            self.per_topic[topic] += 1
+
+    def _call_writer(self, function, *args):
+        """Run `function(*args)` on the writer thread (it owns the writer); return its value."""
+        done, box = threading.Event(), []
+        self._queue.put((lambda: box.append(function(*args)), done))
+        done.wait()
+        if not box:
+            raise RuntimeError(f'the bag writer failed in {function.__name__}')
+        return box[0]
+
+    def _write_loop(self):
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            try:
+                if item is _FLUSH:
+                    self._writer.flush()
+                elif len(item) == 2:
+                    item[0]()
+                else:
+                    self._writer.write_serialized(*item)
+            except Exception as error:  # noqa: BLE001 (log, keep recording what can be)
+                self.get_logger().error(f'bag write failed: {type(error).__name__}: {error}',
+                                        throttle_duration_sec=5.0)
+            finally:
+                if len(item) == 2 and item is not _FLUSH:
+                    item[1].set()
 
     def destroy_node(self):
-        """Finish the bag file (summary and footer), then destroy the node."""
+        """Write what is queued, finish the bag file (summary and footer), destroy the node."""
+        self._queue.put(_STOP)
+        self._thread.join()
         self._writer.close()
         self.get_logger().info(f'wrote {self.recorded} messages to {self.params.bag_path}: '
                                + ', '.join(f'{t} {n}' for t, n in sorted(self.per_topic.items())))
@@ -109,5 +160,5 @@ class BagRecorderNode(Node):
 
 
 def main(args=None):
-    """Record until SIGINT or SIGTERM."""
-    return run(BagRecorderNode, args)
+    """Record until SIGINT or SIGTERM (a thread per topic takes its messages)."""
+    return run(BagRecorderNode, args, multithreaded=True)

@@ -153,7 +153,7 @@ def run(seconds: float = 60.0, order: str = 'before', width: int = 280, height: 
     python = [sys.executable, '-m', 'obb_fabric.recorder_bench']
     topics = f"['{CLOUD_TOPIC}', '{ENDPOINT_TOPIC}', '{LATCHED_TOPIC}']"
     recorder_cmd = [str(bindir / 'bag_recorder'), '--ros-args', '-p', f'bag_path:={bag}',
-                    '-p', f'topics:={topics}', '-p', 'queue_depth:=200']
+                    '-p', f'topics:={topics}']
     counter = subprocess.Popen([*python, 'count', str(counted)], stdout=subprocess.PIPE,
                                text=True, env=env)
     assert counter.stdout.readline().strip() == 'ready'
