@@ -130,7 +130,7 @@ class MsdSheet:
         self.b = (p['drag'] * self.node_area)[:, None, None]
         self.x = attach[:, None, :] + self.rest[None]
         self.v = np.zeros_like(self.x)
-        # A node holds at most 4 springs of each kind: omega_max^2 <= 2 * 4 * sum(k + c/dt) / m.
+        # A node holds at most 4 springs of each kind: omega_max^2 <= 2 * 4 * sum(k) / m.
         omega2 = 8.0 * stiffness.sum(axis=1) / self.mass[:, 0, 0]
         self.max_dt = float(STABILITY_SHARE * 2.0 / np.sqrt(omega2.max()))
         ratio = 8.0 * 3 * p['damping'] / self.mass[:, 0, 0] + self.b[:, 0, 0] / self.mass[:, 0, 0]
@@ -247,7 +247,10 @@ SIGMA_DECAY = 0.7
 
 
 def _rollout_cases(dataset, split: str, count: int, seed: int, window: int = 5):
-    """(start pv (C, 6), observed last box (C, 7), future pv (C, T, 6), target (C, T, 7), mask)."""
+    """Return start pv (C, 6), last observed box (C, 7), future pv (C, T, 6), target (C, T, 7).
+
+    `count` segments of `split` drawn with `seed`; shorter ones are padded at rest (target NaN).
+    """
     segments = [s for s in dataset.segments(split) if len(s) > window]
     pick = np.random.default_rng(seed).permutation(len(segments))[:count]
     segments = [segments[k] for k in sorted(pick)]
