@@ -1,0 +1,199 @@
+"""Calibration pairs for the risk margin (obb_fabric_planner.risk), from the twin; no rclpy.
+
+`obb-fabric calibrate collect` draws random scenes (`draw_scene`): fabric A-D, one or two box
+obstacles anywhere along the path (x over the whole transport, tops 25-70 mm above the fabric
+at rest) or a placement of the coverage work (config/scenarios/placements.yaml), and plans each
+with the planner's own search (search.plan, the scene search, every candidate predicted in
+full) at a margin drawn from MARGINS, so the candidates refine around the boundary that margin
+sets. Of the candidates whose predicted d_min lies in WINDOW, `per_scene` are drawn uniformly
+across the predicted d_min (sorted, evenly spaced), the chosen one always among them, and each
+is executed once in the twin with its own seed (the hard-to-estimate factors drawn afresh).
+A pair is (predicted d_min, observed true-mesh d_min, contact), as the candidate-set
+evaluation (obb_fabric_predictor.candidate_set) records it: the scene observed at rest through
+the perception code (trials.observe_at_rest), the execution by trials' own _execute.
+
+Output: JSON lines, one per scene (its pairs, or why it gave none), appended as each scene
+ends: an interrupted run rerun with the same file skips the scenes already there. Scenes run
+in a process pool (`workers`). Units: m.
+"""
+
+import json
+import pathlib
+
+import numpy as np
+
+#: Margins d*_min the scenes are planned with [m]: 0, the configured one, a larger one.
+MARGINS = (0.0, 0.0156, 0.025)
+#: Predicted d_min of the candidates executed [m]: around any margin a plan could use.
+WINDOW = (-0.005, 0.045)
+#: Obstacle x range (x_min of the box) over the whole path, widths and tops [m].
+SCENE_X_MIN = (-0.16, 0.28)
+SCENE_WIDTH = (0.06, 0.22)
+SCENE_Z_MAX = (-1.375, -1.34)
+FABRICS = ('A', 'B', 'C', 'D')
+#: Smallest gap between two obstacles of a scene [m].
+GAP = 0.06
+#: Share of scenes that take a placement of the coverage work instead of a random box.
+PLACEMENT_SHARE = 0.25
+#: Execution seeds: scene seed * SEED_STRIDE + k (k < SEED_STRIDE).
+SEED_STRIDE = 100
+
+
+def _placements() -> list:
+    from obb_fabric.paths import config_dir
+    from obb_fabric.trials import Scenario
+    return list(Scenario.load(config_dir() / 'scenarios' / 'placements.yaml').cases)
+
+
+def draw_scene(seed: int) -> dict:
+    """Return scene `seed`: {'seed', 'fabric', 'case' (as trials take it), 'margin' [m]}."""
+    rng = np.random.default_rng([14, seed])
+    fabric = str(rng.choice(FABRICS))
+    margin = float(rng.choice(MARGINS))
+    if rng.uniform() < PLACEMENT_SHARE:
+        placements = _placements()
+        case = placements[int(rng.integers(len(placements)))]
+        case = case if isinstance(case, str) else list(case)
+    else:
+        boxes, spans = [], []
+        for _ in range(int(rng.integers(1, 3))):
+            x_min = rng.uniform(*SCENE_X_MIN)
+            x_max = x_min + rng.uniform(*SCENE_WIDTH)
+            # two boxes closer than the survey's SAME_OBSTACLE would be seen as one
+            if any(x_min < b + GAP and x_max > a - GAP for a, b in spans):
+                continue
+            spans.append((x_min, x_max))
+            boxes.append(f'{x_min:.4f},{x_max:.4f},{rng.uniform(*SCENE_Z_MAX):.4f}')
+        case = boxes[0] if len(boxes) == 1 else boxes
+    return {'seed': int(seed), 'fabric': fabric, 'case': case, 'margin': margin}
+
+
+def pick_candidates(predicted, chosen: int | None, count: int, window=WINDOW) -> list:
+    """Return up to `count` indices spread evenly over the sorted predicted d_min in `window`.
+
+    The chosen candidate (None: none) is always included when it lies in the window.
+    """
+    predicted = np.asarray(predicted, float)
+    inside = np.flatnonzero((predicted >= window[0]) & (predicted <= window[1]))
+    if count <= 0 or not len(inside):
+        return []
+    inside = inside[np.argsort(predicted[inside], kind='stable')]
+    picked = list(inside[np.unique(np.linspace(0, len(inside) - 1, count).round().astype(int))])
+    if chosen is not None and chosen in inside and chosen not in picked:
+        picked[-1 if len(picked) == count else len(picked):] = [chosen]
+    return [int(i) for i in picked]
+
+
+_PREDICTOR = {}
+
+
+def _predictor(spec: str, precision: str):
+    if (spec, precision) not in _PREDICTOR:
+        import torch
+        torch.set_num_threads(1)
+        from obb_fabric_predictor.rollout import load_predictor
+        _PREDICTOR[(spec, precision)] = load_predictor(spec, precision=precision)
+    return _PREDICTOR[(spec, precision)]
+
+
+def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
+                  precision: str = 'float32') -> dict:
+    """Draw, observe, plan and execute one scene; returns its JSON record (module docstring)."""
+    from obb_fabric.cell_geometry import GOAL, START
+    from obb_fabric.trials import _execute, case_obstacles, observe_at_rest
+    from obb_fabric_planner.planner import PlannerSettings
+    from obb_fabric_planner.scene_check import SceneError, check_obstacles
+    from obb_fabric_planner.search import plan
+    scene = draw_scene(seed)
+    record = {**scene, 'pairs': []}
+    cases = case_obstacles(scene['case'])
+    try:
+        observed_s, observed_pv, obstacles = observe_at_rest(cases, scene['fabric'], seed)
+        obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1], scene['margin'])
+    except (RuntimeError, SceneError) as error:
+        return {**record, 'skipped': str(error)}
+    settings = PlannerSettings(clearance_threshold=scene['margin'], prune=False)
+    result = plan(_predictor(predictor_spec, precision), START, GOAL, obstacles,
+                  (observed_s, observed_pv), settings)
+    search = result.search
+    chosen = search.chosen if result.kind == 'candidate' else None
+    for k, index in enumerate(pick_candidates(search.clearance.d_min, chosen, per_scene)):
+        trajectory = search.candidates[index]
+        d_min, contact = _execute((trajectory, cases, seed * SEED_STRIDE + k, scene['fabric']))
+        record['pairs'].append({
+            'control': [round(float(v), 5) for v in search.candidates.control[index]],
+            'path_length': float(search.path_lengths[index]), 'chosen': index == chosen,
+            'predicted': float(search.clearance.d_min[index]), 'observed': float(d_min),
+            'contact': bool(contact), 'exec_seed': seed * SEED_STRIDE + k})
+    return record
+
+
+def _run(job):
+    return collect_scene(*job)
+
+
+def done_seeds(path) -> set:
+    """Return the scene seeds already in the output file (a truncated last line is ignored)."""
+    path = pathlib.Path(path)
+    seeds = set()
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                seeds.add(int(json.loads(line)['seed']))
+            except (ValueError, KeyError, TypeError):
+                continue
+    return seeds
+
+
+def collect(path, seeds, predictor_spec: str, per_scene: int = 8, workers: int = 1,
+            precision: str = 'float32', progress: bool = True) -> int:
+    """Collect the scenes `seeds` not yet in `path` (JSON lines); returns the pairs added."""
+    import concurrent.futures
+
+    from tqdm import tqdm
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    todo = [s for s in seeds if s not in done_seeds(path)]
+    # a line cut short by an interrupt gets its newline, so the next record starts clean
+    if path.is_file() and path.stat().st_size and not path.read_bytes().endswith(b'\n'):
+        with open(path, 'a') as f:
+            f.write('\n')
+    added = 0
+    bar = tqdm(total=len(todo), unit='scene', disable=not progress)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool, \
+            open(path, 'a') as out:
+        futures = [pool.submit(_run, (s, predictor_spec, per_scene, precision)) for s in todo]
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                record = future.result()
+                out.write(json.dumps(record) + '\n')
+                out.flush()
+                added += len(record['pairs'])
+                bar.update(1)
+                bar.set_postfix(pairs=added)
+        except KeyboardInterrupt:
+            for future in futures:
+                future.cancel()
+            raise
+    bar.close()
+    return added
+
+
+def load_pairs(paths) -> dict:
+    """Return the pairs of collection files as arrays: predicted, observed [m], contact, ..."""
+    rows = []
+    for path in paths:
+        for line in pathlib.Path(path).read_text().splitlines():
+            try:
+                record = json.loads(line)
+            except ValueError:
+                continue
+            for pair in record.get('pairs', []):
+                rows.append((record['seed'], record['fabric'], record['margin'], pair))
+    return {'seed': np.array([r[0] for r in rows], int),
+            'fabric': np.array([r[1] for r in rows], str),
+            'margin': np.array([r[2] for r in rows], float),
+            'predicted': np.array([r[3]['predicted'] for r in rows], float),
+            'observed': np.array([r[3]['observed'] for r in rows], float),
+            'contact': np.array([r[3]['contact'] for r in rows], bool),
+            'chosen': np.array([r[3]['chosen'] for r in rows], bool)}
