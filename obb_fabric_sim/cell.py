@@ -127,7 +127,8 @@ class SimCell:
         physics_rng, camera_rng = np.random.default_rng(self.seed).spawn(2)
         self._camera_rng = camera_rng
         nx, ny = self.grid
-        self.variation = TrialVariation.draw(physics_rng, (ny, nx), self.variation_scale)
+        self.variation = TrialVariation.draw(physics_rng, (ny, nx),
+                                             self.variation_scale * self.physics.factor_scale)
         var = self.variation
         spec = self.fabric
         aero = AeroParams(normal=self.physics.normal_coefficient * var.drag_factor)

@@ -88,6 +88,9 @@ class SheetPhysics:
     contact_every: int = 1
     #: Whether SimCell's fabric collides with the clamp tool and the robot flange.
     tool_collision: bool = False
+    #: Size of the hard-to-estimate factors at variation 1, relative to disturbances.py's
+    #: (calibrated per model to the paper's Fig. 10 spread; docs/digital-twin.md).
+    factor_scale: float = 1.0
 
 
 PHYSICS = {

@@ -99,11 +99,12 @@ def test_every_bench_check_within_tolerance():
     assert not failed
 
 
-def test_swing_along_case1_follows_the_rigid_hinged_plate():
-    # Fabric B barely bends: its peak tilt along case 1 is the rigid plate's (ODE) within 15 %,
-    # and the added mass roughly doubles it against the old twin's.
+@pytest.mark.parametrize('fabric', ['A', 'B'])
+def test_swing_along_case1_follows_the_rigid_hinged_plate(fabric):
+    # The peak tilt along case 1 is the rigid hinged plate's (an ODE with the same added mass)
+    # within 15 %, and the added mass roughly doubles it against the old twin's.
     from obb_fabric_sim.figures import swing_history
-    rigid = V.rigid_plate_swing('B', PHYSICS)
-    _, tilt, _ = swing_history('B', PHYSICS, rate=50.0)
+    rigid = V.rigid_plate_swing(fabric, PHYSICS)
+    _, tilt, _ = swing_history(fabric, PHYSICS, rate=50.0)
     assert tilt.max() == pytest.approx(rigid['peak_tilt_deg'], rel=0.15)
-    assert rigid['peak_tilt_deg'] > 1.6 * V.rigid_plate_swing('B', 'v1')['peak_tilt_deg']
+    assert rigid['peak_tilt_deg'] > 1.6 * V.rigid_plate_swing(fabric, 'v1')['peak_tilt_deg']
