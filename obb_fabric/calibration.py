@@ -197,3 +197,52 @@ def load_pairs(paths) -> dict:
             'observed': np.array([r[3]['observed'] for r in rows], float),
             'contact': np.array([r[3]['contact'] for r in rows], bool),
             'chosen': np.array([r[3]['chosen'] for r in rows], bool)}
+
+
+#: Predicted-d_min bins of the fit's diagnostic table [m].
+BINS = (-np.inf, 0.0, 0.010, 0.020, 0.030, np.inf)
+
+
+def fit_pairs(pairs: dict, alpha: float, card: dict) -> dict:
+    """Return the calibration (risk.fit) of collected pairs, its card filled in.
+
+    Only pairs with predicted d_min >= 0 count: a candidate predicted to touch is never chosen
+    at a margin >= 0, and its error says nothing about the ones that are. The card gets the
+    data's counts, the Beta(n + 1 - rank, rank) 95% bound on the margin's true exceedance rate
+    (the training-conditional guarantee of split conformal), and per fabric and per predicted
+    d_min bin the share of pairs above the margin (the conditioning check).
+    """
+    from scipy.stats import beta
+
+    from obb_fabric_planner.risk import fit, scores
+    keep = pairs['predicted'] >= 0.0
+    if not keep.any():
+        raise ValueError('no pair with a predicted d_min >= 0')
+    sub = {k: v[keep] for k, v in pairs.items()}
+    data = fit(sub['predicted'], sub['observed'], alpha, card)
+    s = scores(sub['predicted'], sub['observed'])
+    n, rank = data['n'], data['rank']
+    groups = {}
+    for fabric in sorted(set(sub['fabric'])):
+        m = sub['fabric'] == fabric
+        groups[f'fabric {fabric}'] = _group(s[m], data['quantile'])
+    for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
+        m = (sub['predicted'] >= lo) & (sub['predicted'] < hi)
+        if m.any():
+            groups[f'predicted {lo * 1000:.0f}..{hi * 1000:.0f} mm'] = _group(s[m],
+                                                                             data['quantile'])
+    data['card'] = {**card, 'pairs': n, 'pairs_collected': int(len(keep)),
+                    'scenes': int(len(set(sub['seed']))),
+                    'fabrics': sorted(set(sub['fabric'])),
+                    'contacts': int(sub['contact'].sum()),
+                    'confidence': {'marginal': f'P(contact) <= alpha = {alpha:g} in expectation '
+                                   'over calibration sets (exchangeable scenes)',
+                                   'exceedance_upper_95': float(beta.ppf(0.95, n + 1 - rank,
+                                                                         rank))},
+                    'groups': groups}
+    return data
+
+
+def _group(s, q) -> dict:
+    return {'n': int(len(s)), 'above_margin': int(np.sum(s > q)),
+            'mean_mm': float(1000 * np.mean(s)), 'max_mm': float(1000 * np.max(s))}

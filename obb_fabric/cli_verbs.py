@@ -55,6 +55,30 @@ def register(subparsers, bench) -> None:
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
     trials.set_defaults(func=_trials)
 
+    calibrate = subparsers.add_parser(
+        'calibrate', help="the risk margin: collect twin pairs over the planner's candidates, "
+                          'fit the split-conformal margin (models/X.calibration.json)')
+    steps = calibrate.add_subparsers(dest='step', metavar='STEP', required=True)
+    collect = steps.add_parser('collect', help='random scenes A-D, candidates near the '
+                                               'boundary executed in the twin (resumable)')
+    collect.add_argument('--out', default='out/calibration/pairs.jsonl', metavar='FILE',
+                         help='JSON lines, appended; scenes already there are skipped')
+    collect.add_argument('--scenes', default='0:200', metavar='FIRST:END',
+                         help='scene seeds FIRST..END-1 (default 0:200)')
+    collect.add_argument('--per-scene', type=int, default=8,
+                         help='candidates executed per scene (default 8)')
+    collect.add_argument('--workers', type=int, default=2, help='processes (default 2)')
+    collect.add_argument('--model', default='models/obb_transformer.pt', metavar='CKPT')
+    collect.add_argument('--precision', choices=PRECISIONS, default='float32')
+    collect.set_defaults(func=_calibrate_collect)
+    fit = steps.add_parser('fit', help='write the calibration file beside the model')
+    fit.add_argument('pairs', nargs='+', metavar='FILE', help='collected JSON lines')
+    fit.add_argument('--alpha', type=float, default=0.001,
+                     help='risk of a contact per transport (default 0.001)')
+    fit.add_argument('--model', default='models/obb_transformer.pt', metavar='CKPT')
+    fit.add_argument('--out', metavar='FILE', help='default: beside the model')
+    fit.set_defaults(func=_calibrate_fit)
+
     graph = bench.add_parser('graph', help='rates and capture-to-box latency of `bringup --bag` '
                                            'over DDS, against the bag and the pipeline alone')
     graph.add_argument('--bag', default=None, metavar='BAG',
@@ -138,12 +162,58 @@ def _trials(args) -> int:
               f"{r['observed_mean'] * 1000:8.1f} "
               f"{r['observed_std'] * 1000:5.1f} {r['observed_min'] * 1000:6.1f} "
               f"{r['collisions']:3d}/{r['trials']:<3d}")
+    for row in report['summary']:
+        print(f"d*_min {row['margin'] * 1000:.1f} mm ({row['source']}): {row['collisions']} "
+              f"collisions in {row['executions']} executions over {row['scenes']} scenes, rate "
+              f"{row['rate'] * 100:.2f}%, Clopper-Pearson 95% upper bound "
+              f"{row['upper_95'] * 100:.2f}%; mean path {row['mean_path_length'] * 1000:.1f} mm "
+              f"({row['naive']} naive)")
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(report, f, indent=1)
     if args.plot:
         from obb_fabric.trials_plot import plot_trials
         plot_trials(report, args.plot)
+    return 0
+
+
+def _calibrate_collect(args) -> int:
+    from obb_fabric.calibration import collect
+    from obb_fabric.cli import CliError
+    from obb_fabric.trials import _resolve
+    try:
+        first, end = (int(v) for v in args.scenes.split(':'))
+    except ValueError:
+        raise CliError(f'--scenes: expected FIRST:END, got {args.scenes!r}') from None
+    added = collect(args.out, range(first, end), _resolve(args.model), args.per_scene,
+                    args.workers, args.precision)
+    print(f'{added} pairs added to {args.out}')
+    return 0
+
+
+def _calibrate_fit(args) -> int:
+    import shlex
+    import subprocess
+    import sys
+
+    from obb_fabric.calibration import fit_pairs, load_pairs
+    from obb_fabric.trials import _resolve
+    from obb_fabric_planner.risk import calibration_path, save_calibration
+    model = _resolve(args.model)
+    commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
+                            text=True).stdout.strip()
+    card = {'model': args.model, 'data': args.pairs, 'commit': commit,
+            'command': 'obb-fabric ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])}
+    data = fit_pairs(load_pairs(args.pairs), args.alpha, card)
+    path = save_calibration(args.out or calibration_path(model), data)
+    print(f"margin {data['margin'] * 1000:.1f} mm at alpha {args.alpha:g}: rank {data['rank']} "
+          f"of {data['n']} pairs ({data['card']['scenes']} scenes, "
+          f"{data['card']['contacts']} contacts); 95% bound on the exceedance "
+          f"{data['card']['confidence']['exceedance_upper_95'] * 100:.2f}%")
+    for name, g in data['card']['groups'].items():
+        print(f"  {name:24s} n {g['n']:4d}  above {g['above_margin']:3d}  mean "
+              f"{g['mean_mm']:6.1f} mm  max {g['max_mm']:6.1f} mm")
+    print(f'wrote {path}')
     return 0
 
 

@@ -1,0 +1,83 @@
+"""Calibration pairs from the twin: scenes, candidate picking, resumable output, the fit."""
+
+import json
+
+import numpy as np
+import pytest
+
+from obb_fabric import calibration
+from obb_fabric.cli import main
+from obb_fabric_planner import risk
+
+
+def test_scenes_cover_fabrics_placements_and_the_whole_path():
+    scenes = [calibration.draw_scene(s) for s in range(200)]
+    assert {s['fabric'] for s in scenes} == set(calibration.FABRICS)
+    assert {s['margin'] for s in scenes} == set(calibration.MARGINS)
+    placements = [str(c) for c in calibration._placements()]
+    assert sum(str(s['case']) in placements for s in scenes) > 20
+    boxes = [s['case'] for s in scenes if str(s['case']) not in placements]
+    two = [b for b in boxes if isinstance(b, list)]
+    assert two and all(len(b) == 2 for b in two)
+    x_min = [float(b.split(',')[0]) for c in boxes for b in ([c] if isinstance(c, str) else c)]
+    assert min(x_min) < -0.1 and max(x_min) > 0.2
+    assert calibration.draw_scene(7) == calibration.draw_scene(7)
+
+
+def test_candidates_are_spread_over_the_window_with_the_chosen_one():
+    predicted = np.array([-0.02, 0.0, 0.001, 0.002, 0.003, 0.01, 0.02, 0.03, 0.05, np.nan])
+    picked = calibration.pick_candidates(predicted, chosen=3, count=3)
+    assert 3 in picked and len(picked) == 3
+    assert all(-0.005 <= predicted[i] <= 0.045 for i in picked)
+    assert calibration.pick_candidates(predicted, None, 3) == [1, 4, 7]
+    assert calibration.pick_candidates(np.array([0.1]), None, 3) == []
+
+
+def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
+    out = tmp_path / 'pairs.jsonl'
+    seed = next(s for s in range(100) if calibration.draw_scene(s)['fabric'] == 'A'
+                and isinstance(calibration.draw_scene(s)['case'], str))
+    out.write_text('{"seed": 99999, "pairs": [')            # a line cut by an interrupt
+    assert calibration.done_seeds(out) == set()
+    calibration.collect(out, [seed], 'rigid', per_scene=2, workers=1, progress=False)
+    lines = out.read_text().splitlines()
+    record = json.loads(lines[-1])
+    assert record['seed'] == seed and calibration.done_seeds(out) == {seed}
+    assert calibration.collect(out, [seed], 'rigid', per_scene=2, workers=1,
+                               progress=False) == 0
+    assert out.read_text().splitlines() == lines
+    for pair in record['pairs']:
+        assert -0.005 <= pair['predicted'] <= 0.045 and np.isfinite(pair['observed'])
+
+    # the fit on known pairs: scores 0, 1, ..., 19 mm, alpha 0.1 -> rank 19 -> 18 mm
+    with open(out, 'a') as f:
+        f.write(json.dumps({'seed': 1, 'fabric': 'B', 'margin': 0.0, 'pairs': [
+            {'predicted': 0.02 + k * 1e-3, 'observed': 0.02, 'contact': False,
+             'chosen': False} for k in range(19)]}) + '\n')
+    model = tmp_path / 'm.pt'
+    model.write_bytes(b'')
+    record_pairs = [p for p in record['pairs'] if p['predicted'] >= 0]
+    n = 19 + len(record_pairs)
+    alpha = 0.1
+    assert main(['calibrate', 'fit', str(out), '--alpha', str(alpha), '--model',
+                 str(model)]) == 0
+    data = risk.load_calibration(risk.calibration_path(model))
+    assert data['n'] == n and data['rank'] == risk.conformal_rank(n, alpha)
+    assert data['card']['command'].startswith('obb-fabric ') and data['card']['pairs'] == n
+    assert 'fabric B' in data['card']['groups']
+    assert main(['calibrate', 'fit', str(out), '--model', str(model)]) == 1
+    assert 'too few' in capsys.readouterr().err
+
+
+def test_collision_summary_counts_and_bounds():
+    from obb_fabric.trials import collision_summary
+    rows = [{'margin': 0.01, 'trials': 500, 'collisions': 0, 'planned': True,
+             'path_length': 0.6, 'kind': 'candidate'},
+            {'margin': 0.01, 'trials': 500, 'collisions': 0, 'planned': True,
+             'path_length': 0.8, 'kind': 'naive'},
+            {'margin': 0.02, 'trials': 100, 'collisions': 1, 'planned': True,
+             'path_length': 0.7, 'kind': 'candidate'}]
+    a, b = collision_summary(rows, [0.01, 0.02], ['calibrated', 'auto'])
+    assert a['executions'] == 1000 and a['upper_95'] == pytest.approx(0.0029912, abs=1e-7)
+    assert a['mean_path_length'] == pytest.approx(0.7) and a['naive'] == 1
+    assert b['rate'] == 0.01 and b['upper_95'] == pytest.approx(0.04656, abs=1e-5)
