@@ -50,7 +50,13 @@ transport_planner:
     search_dy: 0.05
     # Endpoint x velocity at the control point v_c^x [m/s] (negative: towards the goal).
     control_velocity_x: -0.8
-    # Safety margin d*_min [m] (the paper: 15.6 mm, twice the largest std of observed d_min).
+    # Margin of goals that give none: 'calibrated' reads the calibration file beside the model
+    # checkpoint (models/obb_transformer.calibration.json: the split-conformal margin at its
+    # risk alpha, docs/planner.md); a model without one falls back, with a warning, to
+    # clearance_threshold; 'configured' always uses clearance_threshold.
+    clearance: calibrated
+    # Configured safety margin d*_min [m] (the paper: 15.6 mm, twice the largest std of observed
+    # d_min).
     clearance_threshold: 0.0156
     # Prediction continues this long after the robot stops at the goal [s].
     settle_time: 0.5

@@ -49,11 +49,16 @@ class DemoReport:
     #: Which trajectory was sent: 'candidate' or 'naive' ('none': nothing).
     kind: str = ''
     naive_predicted_d_min: float = float('nan')
+    #: The margin d*_min the planner used [m] and where it came from (clearance_source).
+    margin: float = float('nan')
+    margin_source: str = ''
 
     def lines(self) -> list[str]:
         """Return the human-readable report."""
         mm = 1000.0
         out = [f'plan: {"ok" if self.success else "FAILED"}: {self.message}']
+        if self.margin_source:
+            out.append(f'margin d*_min {self.margin * mm:.1f} mm ({self.margin_source})')
         for o in self.obstacles:
             out.append(f'obstacle detected from the camera: x {o[0] * mm:.1f}..{o[1] * mm:.1f}'
                        f' mm, top z {o[2] * mm:.1f} mm')
@@ -210,7 +215,8 @@ def _report(result, client: DemoClient) -> DemoReport:
         naive_height=naive.height, predicted_d_min=traj.predicted_min_distance,
         obstacles=[[o.x_min, o.x_max, o.z_max] for o in client.obstacles.obstacles],
         candidates_safe=result.candidates_safe, candidates_total=result.candidates_total,
-        kind=result.kind, naive_predicted_d_min=result.naive_predicted_min_distance)
+        kind=result.kind, naive_predicted_d_min=result.naive_predicted_min_distance,
+        margin=traj.clearance_threshold, margin_source=result.clearance_source)
     if client.execute and result.success:
         clearances = np.asarray(client.clearances, dtype=float)
         report.observed_d_min = float(clearances.min()) if len(clearances) else float('nan')

@@ -6,9 +6,12 @@ the planner (obb_fabric_planner.search.plan, the scene search by default) picks 
 candidate whose predicted d_min exceeds d*_min, or the naive path when no candidate is safe
 or it is shorter; that trajectory is executed N times in the twin with the hard-to-estimate
 factors (airflow, fabric properties) drawn afresh; each trial's observed d_min is the true
-mesh's smallest clearance, and contact is the physics' own contact test. With `margins` =
-[0, 'auto'], the first pass (d*_min = 0) gives the observed spread, and the second uses twice
-its largest standard deviation, as the paper chose 15.6 mm.
+mesh's smallest clearance, and contact is the physics' own contact test. A margin is a number
+[m], 'calibrated' (the default: the calibration file beside the model, obb_fabric_planner.risk;
+the configured 15.6 mm with a warning when it has none) or 'auto': with `margins` = [0, 'auto'],
+the first pass (d*_min = 0) gives the observed spread, and the second uses twice its largest
+standard deviation, as the paper chose 15.6 mm. `collision_summary` gives, per margin, the
+collision rate over all executions and its exact (Clopper-Pearson) 95% upper bound.
 """
 
 import concurrent.futures
@@ -39,7 +42,7 @@ class Scenario:
     precision: str = 'float32'
     trials: int = 20
     seed: int = 1000
-    margins: tuple = (0.0, 'auto')
+    margins: tuple = ('calibrated',)
     #: The planner's search ('scene' or 'paper') and what it does with no safe candidate.
     search: str = 'scene'
     on_no_safe_candidate: str = 'naive'
@@ -203,16 +206,25 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
 
 def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
     """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m]."""
+    from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
+    from obb_fabric_planner.risk import resolve_margin
     from obb_fabric_predictor.rollout import load_predictor
-    predictor = load_predictor(str(_resolve(scenario.predictor)), precision=scenario.precision)
-    results, margins_used = [], []
+    spec = str(_resolve(scenario.predictor))
+    predictor = load_predictor(spec, precision=scenario.precision)
+    results, margins_used, sources = [], [], []
     for margin in scenario.margins:
-        if margin == 'auto':
+        source = 'explicit'
+        if margin == 'calibrated':
+            margin, source = resolve_margin(spec, 'calibrated', CLEARANCE_THRESHOLD,
+                                            lambda m: progress and progress(f'warning: {m}'))
+        elif margin == 'auto':
             stds = [np.std(r.observed_d_min) for r in results if len(r.observed_d_min) > 1]
             if not stds:
                 raise ValueError("margin 'auto' needs an earlier margin with executed trials")
             margin = 2.0 * float(max(stds))
+            source = 'auto (2 x the largest observed std)'
         margins_used.append(float(margin))
+        sources.append(source)
         for case in scenario.cases:
             result = run_case(case, float(margin), scenario, predictor, workers)
             results.append(result)
@@ -222,8 +234,32 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
                 progress(f'{result.case} d*={margin * 1000:.1f} mm: {result.message}; '
                          f'{result.collisions}/{row["trials"]} collisions, observed d_min '
                          f'{mean:.1f} +- {std:.1f} mm')
+    rows = [r.summary() for r in results]
     return {'scenario': dataclasses.asdict(scenario), 'margins': margins_used,
-            'results': [r.summary() for r in results]}
+            'margin_sources': sources, 'results': rows,
+            'summary': collision_summary(rows, margins_used, sources)}
+
+
+def collision_summary(rows, margins, sources=None) -> list:
+    """Per margin: executions, collisions, rate, its Clopper-Pearson 95% upper bound, paths.
+
+    rows: CaseResult.summary() dicts. Executions count every trial of every planned case; the
+    mean path length [m] is over the cases planned (a trajectory sent).
+    """
+    from obb_fabric_planner.risk import clopper_pearson_upper
+    out = []
+    for k, margin in enumerate(margins):
+        mine = [r for r in rows if r['margin'] == margin]
+        n = sum(r['trials'] for r in mine)
+        collisions = sum(r['collisions'] for r in mine)
+        lengths = [r['path_length'] for r in mine if r['planned']]
+        out.append({'margin': margin, 'source': sources[k] if sources else '',
+                    'scenes': len(mine), 'executions': n, 'collisions': collisions,
+                    'rate': collisions / n if n else float('nan'),
+                    'upper_95': clopper_pearson_upper(collisions, n) if n else 1.0,
+                    'mean_path_length': float(np.mean(lengths)) if lengths else float('nan'),
+                    'naive': sum(r['kind'] == 'naive' for r in mine)})
+    return out
 
 
 def _resolve(spec: str) -> str:

@@ -4,6 +4,7 @@ Arguments are in SI units (m); reports print mm like the paper.
 """
 
 import argparse
+import sys
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES, SEARCH_DX, SEARCH_DZ
 from obb_fabric_planner.search import FALLBACKS, SEARCH_MODES
@@ -33,8 +34,10 @@ def register(subparsers, bench) -> None:
                       'models/obb_transformer.pt, else rigid)')
     plan.add_argument('--precision', default='float32', choices=PRECISIONS,
                       help='layers of a learned model in float32 or bfloat16 (faster with AMX)')
-    plan.add_argument('--clearance', type=float, default=CLEARANCE_THRESHOLD, metavar='M',
-                      help=f'safety margin d*_min [m] (default {CLEARANCE_THRESHOLD})')
+    plan.add_argument('--clearance', default='calibrated', metavar='M|calibrated',
+                      help="safety margin d*_min [m], or 'calibrated' (default): the model's "
+                      'calibration file (models/X.calibration.json), else, with a warning, '
+                      f'{CLEARANCE_THRESHOLD}')
     plan.add_argument('--search', default='scene', choices=SEARCH_MODES,
                       help="scene: a box from the scene searched coarse to fine (default); "
                       "paper: the paper's 25-candidate grid over ABCD")
@@ -103,6 +106,7 @@ def _plan(args) -> int:
     from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.predictor_source import load_model
+    from obb_fabric_planner.risk import resolve_margin
     from obb_fabric_planner.scene_check import SceneError, check_obstacles
     from obb_fabric_planner.search import plan as plan_scene
     from obb_fabric_predictor.baselines import at_rest_observation
@@ -113,6 +117,13 @@ def _plan(args) -> int:
         obstacles.append(BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor))
     predictor, model = load_model(args.model, precision=args.precision)
     window = max(predictor.window, 1)
+    try:
+        margin, margin_source = resolve_margin(
+            model, args.clearance, CLEARANCE_THRESHOLD,
+            lambda message: print(f'warning: {message}', file=sys.stderr))
+    except ValueError:
+        raise CliError(f"--clearance: a margin [m] or 'calibrated', got {args.clearance!r}") \
+            from None
     if args.three_d:
         scenario = TSHIRT_SCENARIO
         start, goal, controls = scenario.start, scenario.goal, scenario.controls()
@@ -128,15 +139,15 @@ def _plan(args) -> int:
         controls = grid_candidates(dx=args.dx, dz=args.dz)
         observed = at_rest_observation(start, window)
     try:
-        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1], args.clearance)
+        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1], margin)
     except SceneError as error:
         raise CliError(str(error)) from None
-    settings = PlannerSettings(clearance_threshold=args.clearance, planar=not args.three_d,
+    settings = PlannerSettings(clearance_threshold=margin, planar=not args.three_d,
                                prune=args.prune, early_stop=args.early_stop,
                                search='paper' if args.three_d else args.search,
                                on_no_safe_candidate=args.on_no_safe_candidate)
     result = plan_scene(predictor, start, goal, obstacles, observed, settings, controls)
-    summary = _summary(result, model)
+    summary = {**_summary(result, model), 'clearance_source': margin_source}
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -177,7 +188,8 @@ def _mm(values) -> str:
 
 def _print_summary(summary: dict) -> None:
     chosen, naive = summary['chosen'], summary['naive']
-    print(f'model: {summary["model"]}; d*_min = {summary["clearance_threshold"] * 1000:.1f} mm')
+    print(f'model: {summary["model"]}; d*_min = {summary["clearance_threshold"] * 1000:.1f} mm '
+          f'({summary.get("clearance_source", "explicit")})')
     print(summary['message'])
     label = {'candidate': 'chosen', 'naive': 'chosen: the naive path',
              'none': 'closest (unsafe)'}[summary['kind']]

@@ -167,7 +167,11 @@ class TransportPlannerNode(Node):
             'search_dy': (0.05, '3D only: grid step of the control points along y, between '
                                 'p_s^y and p_g^y [m]'),
             'control_velocity_x': (CONTROL_VELOCITY_X, 'endpoint x velocity at p_c, < 0 [m/s]'),
-            'clearance_threshold': (CLEARANCE_THRESHOLD, 'default safety margin d*_min [m]'),
+            'clearance': ('calibrated', "default margin: 'calibrated' (the calibration file "
+                                        "beside the model checkpoint; clearance_threshold, "
+                                        "with a warning, when it has none) or 'configured' "
+                                        '(clearance_threshold)'),
+            'clearance_threshold': (CLEARANCE_THRESHOLD, 'configured safety margin d*_min [m]'),
             'settle_time': (SETTLE_TIME, 'prediction time after the goal is reached [s]'),
             'batch_size': (0, 'candidates per predictor call (0 = all at once) [count]'),
             'prune': (True, 'stop predicting a candidate once it is unsafe (same plan, fewer '
@@ -205,6 +209,7 @@ class TransportPlannerNode(Node):
         self.group = ReentrantCallbackGroup()
         self.predictor = predictor if predictor is not None else self._make_predictor()
         self.window = max(int(self.predictor.window), 1)
+        self.margin, self.margin_source = self._default_margin()
         self.boxes = deque(maxlen=self.window)
         self.endpoint = None
         self.obstacles = []
@@ -245,7 +250,19 @@ class TransportPlannerNode(Node):
                                    result_service_qos_profile=GOAL_SERVICE_QOS,
                                    cancel_service_qos_profile=GOAL_SERVICE_QOS)
         self.get_logger().info(f'transport planner ready (predictor {self.predictor_name}, '
-                               f'L = {self.window})')
+                               f'L = {self.window}, d*_min = {self.margin * 1000:.1f} mm, '
+                               f'{self.margin_source})')
+
+    def _default_margin(self):
+        """Return (d*_min [m], source) of goals that give none (the clearance parameter)."""
+        from obb_fabric_planner.risk import resolve_margin
+        if self.params.clearance not in ('calibrated', 'configured'):
+            raise SystemExit("transport_planner: clearance must be 'calibrated' or "
+                             f"'configured', got {self.params.clearance!r}")
+        if self.params.clearance == 'configured':
+            return self.params.clearance_threshold, 'configured'
+        return resolve_margin(getattr(self, 'predictor_name', ''), 'calibrated',
+                              self.params.clearance_threshold, self.get_logger().warning)
 
     def _make_predictor(self):
         if self.params.predictor_mode == 'service':
@@ -418,8 +435,8 @@ class TransportPlannerNode(Node):
             result.message = 'no obstacles in the goal and none received on ' \
                              f'{self.params.obstacles_topic}'
             return result
-        threshold = goal.clearance_threshold if goal.clearance_threshold > 0 \
-            else self.params.clearance_threshold
+        threshold, result.clearance_source = (goal.clearance_threshold, 'explicit (goal)') \
+            if goal.clearance_threshold > 0 else (self.margin, self.margin_source)
         settings = PlannerSettings(self.params.control_velocity_x, threshold,
                                    settle_time=self.params.settle_time,
                                    batch_size=self.params.batch_size,
