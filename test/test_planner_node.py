@@ -145,6 +145,9 @@ def test_plan_with_obstacles_from_the_topic(client):
     assert result.success, result.message
     plan = result.trajectory
     assert plan.predicted_min_distance > plan.clearance_threshold == pytest.approx(0.0156)
+    # clearance: calibrated by default; 'rigid' has no calibration file: the configured margin
+    assert result.clearance_source == \
+        "configured (no calibration: predictor 'rigid' is not a checkpoint)"
     assert plan.start.x == pytest.approx(0.35) and plan.goal.x == pytest.approx(-0.25)
     assert 0.6 < plan.path_length < 0.66
     assert 0 < result.candidates_safe < 25
@@ -192,7 +195,7 @@ def test_goal_threshold_overrides_the_default(client):
                               clearance_threshold=0.1)
     result, _ = client.plan(goal)
     assert result.trajectory.clearance_threshold == pytest.approx(0.1)
-    assert 'd*_min = 100.0 mm' in result.message
+    assert 'd*_min = 100.0 mm' in result.message and result.clearance_source == 'explicit (goal)'
     # A margin wider than the gap to the fabric at rest is refused.
     result, _ = client.plan(PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)],
                                                clearance_threshold=0.5))
