@@ -25,7 +25,7 @@ import numpy as np
 #: Margins d*_min the scenes are planned with [m]: 0, the configured one, a larger one.
 MARGINS = (0.0, 0.0156, 0.025)
 #: Predicted d_min of the candidates executed [m]: around any margin a plan could use.
-WINDOW = (-0.005, 0.045)
+WINDOW = (0.0, 0.045)
 #: Obstacle x range (x_min of the box) over the whole path, widths and tops [m].
 SCENE_X_MIN = (-0.16, 0.28)
 SCENE_WIDTH = (0.06, 0.22)
@@ -45,10 +45,14 @@ def _placements() -> list:
     return list(Scenario.load(config_dir() / 'scenarios' / 'placements.yaml').cases)
 
 
-def draw_scene(seed: int) -> dict:
-    """Return scene `seed`: {'seed', 'fabric', 'case' (as trials take it), 'margin' [m]}."""
+def draw_scene(seed: int, fabrics=FABRICS) -> dict:
+    """Return scene `seed`: {'seed', 'fabric', 'case' (as trials take it), 'margin' [m]}.
+
+    fabrics: those drawn from (uniformly); the obstacles do not depend on it.
+    """
     rng = np.random.default_rng([14, seed])
     fabric = str(rng.choice(FABRICS))
+    fabric = fabric if fabric in fabrics else str(fabrics[seed % len(fabrics)])
     margin = float(rng.choice(MARGINS))
     if rng.uniform() < PLACEMENT_SHARE:
         placements = _placements()
@@ -97,14 +101,14 @@ def _predictor(spec: str, precision: str):
 
 
 def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
-                  precision: str = 'float32') -> dict:
+                  precision: str = 'float32', fabrics=FABRICS) -> dict:
     """Draw, observe, plan and execute one scene; returns its JSON record (module docstring)."""
     from obb_fabric.cell_geometry import GOAL, START
     from obb_fabric.trials import _execute, case_obstacles, observe_at_rest
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.scene_check import SceneError, check_obstacles
     from obb_fabric_planner.search import plan
-    scene = draw_scene(seed)
+    scene = draw_scene(seed, fabrics)
     record = {**scene, 'pairs': []}
     cases = case_obstacles(scene['case'])
     try:
@@ -146,7 +150,7 @@ def done_seeds(path) -> set:
 
 
 def collect(path, seeds, predictor_spec: str, per_scene: int = 8, workers: int = 1,
-            precision: str = 'float32', progress: bool = True) -> int:
+            precision: str = 'float32', progress: bool = True, fabrics=FABRICS) -> int:
     """Collect the scenes `seeds` not yet in `path` (JSON lines); returns the pairs added."""
     import concurrent.futures
 
@@ -162,7 +166,8 @@ def collect(path, seeds, predictor_spec: str, per_scene: int = 8, workers: int =
     bar = tqdm(total=len(todo), unit='scene', disable=not progress)
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool, \
             open(path, 'a') as out:
-        futures = [pool.submit(_run, (s, predictor_spec, per_scene, precision)) for s in todo]
+        futures = [pool.submit(_run, (s, predictor_spec, per_scene, precision, fabrics))
+                   for s in todo]
         try:
             for future in concurrent.futures.as_completed(futures):
                 record = future.result()
@@ -203,35 +208,39 @@ def load_pairs(paths) -> dict:
 BINS = (-np.inf, 0.0, 0.010, 0.020, 0.030, np.inf)
 
 
-def fit_pairs(pairs: dict, alpha: float, card: dict) -> dict:
+def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None) -> dict:
     """Return the calibration (risk.fit) of collected pairs, its card filled in.
 
     Only pairs with predicted d_min >= 0 count: a candidate predicted to touch is never chosen
     at a margin >= 0, and its error says nothing about the ones that are. The card gets the
     data's counts, the Beta(n + 1 - rank, rank) 95% bound on the margin's true exceedance rate
     (the training-conditional guarantee of split conformal), and per fabric and per predicted
-    d_min bin the share of pairs above the margin (the conditioning check).
+    d_min bin the share of pairs above the margin (the conditioning check). fabric: fit only
+    that fabric's pairs (conditioning on it); the groups still show every fabric.
     """
     from scipy.stats import beta
 
     from obb_fabric_planner.risk import fit, scores
-    keep = pairs['predicted'] >= 0.0
+    usable = pairs['predicted'] >= 0.0
+    keep = usable & (pairs['fabric'] == fabric) if fabric else usable
     if not keep.any():
-        raise ValueError('no pair with a predicted d_min >= 0')
+        raise ValueError(f'no pair with a predicted d_min >= 0 (fabric {fabric or "any"})')
     sub = {k: v[keep] for k, v in pairs.items()}
     data = fit(sub['predicted'], sub['observed'], alpha, card)
+    every = {k: v[usable] for k, v in pairs.items()}
+    s_every = scores(every['predicted'], every['observed'])
     s = scores(sub['predicted'], sub['observed'])
     n, rank = data['n'], data['rank']
     groups = {}
-    for fabric in sorted(set(sub['fabric'])):
-        m = sub['fabric'] == fabric
-        groups[f'fabric {fabric}'] = _group(s[m], data['quantile'])
+    for name in sorted(set(every['fabric'])):
+        groups[f'fabric {name}'] = _group(s_every[every['fabric'] == name], data['quantile'])
     for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
         m = (sub['predicted'] >= lo) & (sub['predicted'] < hi)
         if m.any():
             groups[f'predicted {lo * 1000:.0f}..{hi * 1000:.0f} mm'] = _group(s[m],
                                                                              data['quantile'])
     data['card'] = {**card, 'pairs': n, 'pairs_collected': int(len(keep)),
+                    'fabric': fabric or 'all',
                     'scenes': int(len(set(sub['seed']))),
                     'fabrics': sorted(set(sub['fabric'])),
                     'contacts': int(sub['contact'].sum()),

@@ -70,6 +70,8 @@ def register(subparsers, bench) -> None:
     collect.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     collect.add_argument('--model', default='models/obb_transformer.pt', metavar='CKPT')
     collect.add_argument('--precision', choices=PRECISIONS, default='float32')
+    collect.add_argument('--fabrics', default='A,B,C,D',
+                         help='fabrics the scenes draw from (default A,B,C,D)')
     collect.set_defaults(func=_calibrate_collect)
     fit = steps.add_parser('fit', help='write the calibration file beside the model')
     fit.add_argument('pairs', nargs='+', metavar='FILE', help='collected JSON lines')
@@ -77,6 +79,8 @@ def register(subparsers, bench) -> None:
                      help='risk of a contact per transport (default 0.001)')
     fit.add_argument('--model', default='models/obb_transformer.pt', metavar='CKPT')
     fit.add_argument('--out', metavar='FILE', help='default: beside the model')
+    fit.add_argument('--fabric', help='condition on one fabric: fit its pairs only (the '
+                                      'card still lists every fabric)')
     fit.set_defaults(func=_calibrate_fit)
 
     graph = bench.add_parser('graph', help='rates and capture-to-box latency of `bringup --bag` '
@@ -186,7 +190,7 @@ def _calibrate_collect(args) -> int:
     except ValueError:
         raise CliError(f'--scenes: expected FIRST:END, got {args.scenes!r}') from None
     added = collect(args.out, range(first, end), _resolve(args.model), args.per_scene,
-                    args.workers, args.precision)
+                    args.workers, args.precision, fabrics=tuple(args.fabrics.split(',')))
     print(f'{added} pairs added to {args.out}')
     return 0
 
@@ -204,7 +208,7 @@ def _calibrate_fit(args) -> int:
                             text=True).stdout.strip()
     card = {'model': args.model, 'data': args.pairs, 'commit': commit,
             'command': 'obb-fabric ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])}
-    data = fit_pairs(load_pairs(args.pairs), args.alpha, card)
+    data = fit_pairs(load_pairs(args.pairs), args.alpha, card, args.fabric)
     path = save_calibration(args.out or calibration_path(model), data)
     print(f"margin {data['margin'] * 1000:.1f} mm at alpha {args.alpha:g}: rank {data['rank']} "
           f"of {data['n']} pairs ({data['card']['scenes']} scenes, "

@@ -67,6 +67,12 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
     assert 'fabric B' in data['card']['groups']
     assert main(['calibrate', 'fit', str(out), '--model', str(model)]) == 1
     assert 'too few' in capsys.readouterr().err
+    # conditioned on fabric B: its 19 pairs only, rank 18 of 19 at alpha 0.1 -> 17 mm
+    assert main(['calibrate', 'fit', str(out), '--alpha', '0.1', '--fabric', 'B', '--model',
+                 str(model)]) == 0
+    data = risk.load_calibration(risk.calibration_path(model))
+    assert data['n'] == 19 and data['margin'] == pytest.approx(0.017)
+    assert data['card']['fabric'] == 'B' and 'fabric B' in data['card']['groups']
 
 
 def test_collision_summary_counts_and_bounds():
