@@ -65,11 +65,13 @@ def run_goal(node, client, msg, cancel_after=None):
 @contextlib.contextmanager
 def bridge_cell(execute_from_topic=False):
     """fake_rc8 here, denso_bridge in a subprocess, and a client node; -> (fake, node)."""
-    with FakeRc8(port=0, max_empty_cycles=10) as fake:  # tolerant of a loaded test machine
+    # Tolerant of a loaded test machine: this test is about the action and its reports over DDS;
+    # the strict controller's timing is test_driver_streaming's and bench driver's.
+    with FakeRc8(port=0, max_empty_cycles=50, holder_timeout_s=2.0) as fake:
         process = subprocess.Popen(
             [sys.executable, '-m', 'obb_fabric_driver.denso_bridge_node', '--ros-args',
              '-p', f'controller:=tcp:127.0.0.1:{fake.port}', '-p', 'poll_period:=0.05',
-             '-p', 'status_period:=0.2', '-p', 'cycle_timeout:=0.3',
+             '-p', 'status_period:=0.2', '-p', 'cycle_timeout:=1.0',
              '-p', f'execute_from_topic:={execute_from_topic}'],
             env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         rclpy.init()
