@@ -207,7 +207,10 @@ class TransportPlannerNode(Node):
             raise SystemExit('transport_planner: execute_via must be execute_trajectory or '
                              f'follow_joint_trajectory, got {self.params.execute_via!r}')
         self.group = ReentrantCallbackGroup()
-        self.predictor = predictor if predictor is not None else self._make_predictor()
+        if predictor is not None:
+            self.predictor, self.predictor_name = predictor, f'injected {type(predictor).__name__}'
+        else:
+            self.predictor = self._make_predictor()     # sets predictor_name
         self.window = max(int(self.predictor.window), 1)
         self.margin, self.margin_source = self._default_margin()
         self.boxes = deque(maxlen=self.window)
@@ -261,7 +264,7 @@ class TransportPlannerNode(Node):
                              f"'configured', got {self.params.clearance!r}")
         if self.params.clearance == 'configured':
             return self.params.clearance_threshold, 'configured'
-        return resolve_margin(getattr(self, 'predictor_name', ''), 'calibrated',
+        return resolve_margin(self.predictor_name, 'calibrated',
                               self.params.clearance_threshold, self.get_logger().warning)
 
     def _make_predictor(self):

@@ -8,11 +8,11 @@ trajectory_msgs/MultiDOFJointTrajectory and as a nav_msgs/Path stamped with real
 
 import os
 import threading
-import time
 
 import numpy as np
 import pytest
 from test_planner_doubles import rigid_low_top
+from wait_helpers import wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '46'
 
@@ -39,13 +39,6 @@ T_BASE_FIXTURE = transform_matrix([0.2, -0.1, 0.0], [0.0, 0.0, np.sqrt(0.5), np.
 
 def _seconds(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def _wait(predicate, timeout=60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not predicate():
-        time.sleep(0.05)
-    return predicate()
 
 
 def test_goal_in_a_tf_frame_runs_through_follow_joint_trajectory():
@@ -95,16 +88,16 @@ def test_goal_in_a_tf_frame_runs_through_follow_joint_trajectory():
     try:
         assert client.wait_for_server(timeout_sec=20.0)
         state = JointState(name=list(kinematics.JOINT_NAMES), position=q_start.tolist())
-        assert _wait(lambda: (joints.publish(state), planner.joint_executor.seed is not None)[1],
-                     10.0)
+        assert wait_until(lambda: (joints.publish(state),
+                                   planner.joint_executor.seed is not None)[1], 10.0, period=0.05)
         sent = client.send_goal_async(goal)
-        assert _wait(sent.done, 20.0) and sent.result().accepted
+        assert wait_until(sent.done, 20.0) and sent.result().accepted
         done = sent.result().get_result_async()
-        assert _wait(done.done)
+        assert wait_until(done.done, 60.0)
         result = done.result().result
         assert result.success, result.message
         assert 'controller: error code 0' in result.message
-        assert _wait(lambda: got['multi'] and got['path'] and got['plan'], 10.0)
+        assert wait_until(lambda: got['multi'] and got['path'] and got['plan'], 10.0)
     finally:
         executor.shutdown()
         for node in (planner, cell):
@@ -144,3 +137,46 @@ def test_goal_in_a_tf_frame_runs_through_follow_joint_trajectory():
         np.testing.assert_allclose(kinematics.forward(row)[:3, 3], p, atol=1e-9)
     assert np.abs(np.diff(q, axis=0)).max() < 0.05          # no configuration jump (rad/8 ms)
     assert [_seconds(p.time_from_start) for p in joint.points] == pytest.approx(times, abs=1e-9)
+
+
+def test_an_injected_predictor_is_the_one_that_plans():
+    """The test hook TransportPlannerNode(predictor=...): no model is loaded, the object plans."""
+    from obb_fabric_planner.transport_planner_node import TransportPlannerNode
+    from obb_fabric_predictor.baselines import RigidPredictor
+
+    class CountingRigid(RigidPredictor):
+        calls = 0
+
+        def rollout(self, *args, **kwargs):
+            self.calls += 1
+            return super().rollout(*args, **kwargs)
+
+    rclpy.init(args=['--ros-args', '-p', 'transport_planner:search:=paper'])
+    predictor = CountingRigid()
+    planner = TransportPlannerNode(predictor=predictor)
+    cell = rclpy.create_node('cell_stand_in')
+    executor = MultiThreadedExecutor(num_threads=4)
+    for node in (planner, cell):
+        executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    obstacle = Obstacle()
+    obstacle.header.frame_id = 'base_link'
+    obstacle.x_min, obstacle.x_max, obstacle.z_max = 0.0, 0.2, rigid_low_top()
+    client = ActionClient(cell, PlanTransport, 'plan_transport')
+    try:
+        assert planner.predictor is predictor and planner.window == 1
+        assert client.wait_for_server(timeout_sec=20.0)
+        sent = client.send_goal_async(PlanTransport.Goal(obstacles=[obstacle]))
+        assert wait_until(sent.done, 20.0) and sent.result().accepted
+        done = sent.result().get_result_async()
+        assert wait_until(done.done, 60.0)
+        result = done.result().result
+    finally:
+        executor.shutdown()
+        for node in (planner, cell):
+            node.destroy_node()
+        rclpy.shutdown()
+    assert result.success, result.message
+    assert 0 < result.candidates_safe < result.candidates_total == 25
+    assert predictor.calls > 0
+    assert "predictor 'injected CountingRigid' is not a checkpoint" in result.clearance_source
