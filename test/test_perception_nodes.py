@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from wait_helpers import wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '80'
 
@@ -74,17 +75,6 @@ def graph():
     rclpy.shutdown()
 
 
-def _wait(predicate, timeout=8.0, every=None):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        if every:
-            every()
-        time.sleep(0.1)
-    return predicate()
-
-
 def _send_endpoints(publisher, stamps):
     for t in stamps:
         msg = EndpointState()
@@ -96,12 +86,28 @@ def _send_endpoints(publisher, stamps):
 
 def _warned(warnings, publisher, cloud, words):
     before = len(warnings)
-    return _wait(lambda: any(words in w for w in warnings[before:]),
-                 every=lambda: publisher.publish(cloud))
+    return wait_until(lambda: any(words in w for w in warnings[before:]),
+                      every=lambda: publisher.publish(cloud), period=0.1)
+
+
+def _settled(perception, pubs, received, warnings, published, stamp):
+    """Wait until every cloud sent so far is handled and every OBB published has arrived.
+
+    The node handles clouds one at a time in arrival order (DDS keeps one writer's order), but
+    holds those newer than its endpoint states for up to endpoint_wait: once none is held and
+    the warning of an empty cloud of `stamp` [s] sent now is logged, the earlier ones are done.
+    """
+    assert wait_until(lambda: not perception.pending)
+    empty = make_cloud(np.empty((0, 3), np.float32), 'camera', _stamp(stamp))
+    assert _warned(warnings, pubs['cloud'], empty, 'empty cloud')
+    assert wait_until(lambda: len(received['obb']) == len(published))
 
 
 def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
     perception, _, pubs, received, warnings = graph
+    published = []      # the OBBs the node published, to tell arrivals still in flight
+    publish = perception.obb_pub.publish
+    perception.obb_pub.publish = lambda msg: (published.append(msg), publish(msg))
     cloud_points = CAMERA.render(SHEET)
     t0 = 1_700_000_100.25
     good = make_cloud(cloud_points, 'camera', _stamp(t0))
@@ -111,8 +117,9 @@ def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
     assert received['obb'] == []
 
     _send_endpoints(pubs['endpoint'], [t0 - 0.05, t0 + 0.05])
-    assert _wait(lambda: len(perception.endpoints) == 2)
-    assert _wait(lambda: received['obb'], every=lambda: pubs['cloud'].publish(good))
+    assert wait_until(lambda: len(perception.endpoints) == 2)
+    assert wait_until(lambda: received['obb'], every=lambda: pubs['cloud'].publish(good),
+                      period=0.1)
     obb = received['obb'][0]
     assert (obb.header.stamp.sec, obb.header.stamp.nanosec) == (good.header.stamp.sec,
                                                                 good.header.stamp.nanosec)
@@ -121,10 +128,12 @@ def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
     expected = fabric_obb(cloud_points, POSE, START)
     np.testing.assert_allclose(obb_from_msg(obb), expected.state, atol=1e-6)
     assert obb.point_count == expected.point_count and obb.partial == expected.partial
-    assert _wait(lambda: received['points'])
+    assert wait_until(lambda: received['points'])
     assert len(read_points(received['points'][0])) == expected.point_count
 
-    # Each bad input: its own warning, no OBB.
+    # Each bad input: its own warning, no OBB. The good cloud was sent until an OBB arrived:
+    # the copies still in flight give OBBs too, so count once they are all handled.
+    _settled(perception, pubs, received, warnings, published, t0)
     count = len(received['obb'])
     bad = {
         'empty cloud': make_cloud(np.empty((0, 3), np.float32), 'camera', _stamp(t0)),
@@ -140,12 +149,13 @@ def test_cloud_to_obb_with_capture_stamp_then_bad_inputs_then_recovery(graph):
     bad['missing field'] = no_z
     for words, cloud in bad.items():
         assert _warned(warnings, pubs['cloud'], cloud, words), (words, warnings[-3:])
-    time.sleep(0.3)
+    _settled(perception, pubs, received, warnings, published, t0)
     assert len(received['obb']) == count
 
     # Still running: the next good frame gives an OBB.
     again = make_cloud(cloud_points, 'camera', _stamp(t0 + 0.01))
-    assert _wait(lambda: len(received['obb']) > count, every=lambda: pubs['cloud'].publish(again))
+    assert wait_until(lambda: len(received['obb']) > count,
+                      every=lambda: pubs['cloud'].publish(again), period=0.1)
     assert received['obb'][-1].header.stamp.nanosec == again.header.stamp.nanosec
 
 
@@ -161,8 +171,8 @@ def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     received['obstacles'].clear()
     cloud = make_cloud(SyntheticCamera(width=560, height=400).render(SHEET, BOX), 'camera',
                        _stamp(1_700_000_200.0))
-    assert _wait(lambda: received['obstacles'], timeout=20.0,
-                 every=lambda: pubs['cloud'].publish(cloud))
+    assert wait_until(lambda: received['obstacles'], timeout=20.0,
+                      every=lambda: pubs['cloud'].publish(cloud), period=0.1)
     (obstacle,) = received['obstacles'][-1].obstacles
     case = PAPER_CASES[0]
     assert obstacle.z_max == pytest.approx(case.z_max, abs=2e-3)
@@ -171,4 +181,4 @@ def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     assert obstacle.min_corner.z == pytest.approx(case.z_floor)
     assert detector.get_parameter('redetect').value is False
     # The perception node took the latched boxes to cut them out of the fabric region.
-    assert _wait(lambda: len(perception.obstacles) == 1)
+    assert wait_until(lambda: len(perception.obstacles) == 1)

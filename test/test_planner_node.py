@@ -8,6 +8,7 @@ import time
 
 import pytest
 from test_planner_doubles import rigid_low_top
+from wait_helpers import future_result, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '91'
 
@@ -58,31 +59,23 @@ class Client:
         self.node.destroy_node()
 
 
-def wait(future, timeout):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, 'timed out'
-        time.sleep(0.01)
-    return future.result()
-
-
 def send_goal(action, goal, timeout=60.0, tries=3):
     """Send a goal and return (result, feedback messages).
 
     A goal request sent right after discovery is sometimes lost by DDS (the server has not yet
     matched the client): it is resent when not answered within 10 s.
     """
-    for attempt in range(tries):
+    for _ in range(tries):
         feedback = []
-        sent = action.send_goal_async(goal, feedback_callback=feedback.append)
-        try:
-            handle = wait(sent, 10.0)
+        handle = future_result(action.send_goal_async(goal, feedback_callback=feedback.append),
+                               10.0)
+        if handle is not None:
             break
-        except AssertionError:
-            if attempt == tries - 1:
-                raise
+    assert handle is not None, f'no answer to the goal in {tries} tries of 10 s'
     assert handle.accepted
-    return wait(handle.get_result_async(), timeout).result, feedback
+    outcome = future_result(handle.get_result_async(), timeout)
+    assert outcome is not None, f'no result within {timeout} s'
+    return outcome.result, feedback
 
 
 def stop(process):
@@ -93,13 +86,6 @@ def stop(process):
     except subprocess.TimeoutExpired:
         process.kill()
         return process.communicate()[0] + '\n(killed: no exit within 10 s of SIGTERM)'
-
-
-def wait_for(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not predicate() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    return predicate()
 
 
 @pytest.fixture(scope='module')
@@ -131,9 +117,15 @@ def test_impossible_obstacle_fails_and_publishes_no_plan(client):
     assert result.trajectory.predicted_min_distance <= result.trajectory.clearance_threshold
     assert len(result.trajectory.positions) == len(result.trajectory.time_from_start) > 100
     total = result.candidates_total
-    assert [f.feedback.candidates_evaluated for f in feedback if
-            f.feedback.stage == 'predicting'] == [min(n, total) for n in range(5, total + 5, 5)]
-    assert wait_for(lambda: client.received['markers'])
+    expected = [min(n, total) for n in range(5, total + 5, 5)]
+
+    def evaluated():
+        return [f.feedback.candidates_evaluated for f in feedback
+                if f.feedback.stage == 'predicting']
+    # Feedback has its own topic: under load its last messages can land after the result.
+    wait_until(lambda: len(evaluated()) >= len(expected))
+    assert evaluated() == expected
+    assert wait_until(lambda: client.received['markers'])
     time.sleep(0.5)
     assert client.received['trajectory'] == [] and client.received['path'] == []
 
@@ -152,7 +144,7 @@ def test_plan_with_obstacles_from_the_topic(client):
     assert 0.6 < plan.path_length < 0.66
     assert 0 < result.candidates_safe < 25
     assert len(plan.predicted.boxes) > 20
-    assert wait_for(lambda: client.received['trajectory'] and client.received['path'])
+    assert wait_until(lambda: client.received['trajectory'] and client.received['path'])
     latched = client.received['trajectory'][-1]
     assert latched.control == plan.control
     assert len(client.received['path'][-1].poses) == len(plan.positions)
@@ -175,7 +167,7 @@ def test_a_mid_path_obstacle_and_two_obstacles_plan_over_dds(client):
     assert result.success and result.kind in ('candidate', 'naive'), result.message
     assert result.trajectory.path_length <= result.naive_path_length + 1e-9
     assert result.naive_predicted_min_distance > 0.0
-    assert wait_for(lambda: len(client.received['markers']) > before)
+    assert wait_until(lambda: len(client.received['markers']) > before)
     boxes = [m for m in client.received['markers'][-1].markers if m.ns == 'obstacles']
     assert len(boxes) == 2
 

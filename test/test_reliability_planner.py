@@ -13,6 +13,7 @@ import time
 
 import pytest
 from test_planner_doubles import rigid_low_top
+from wait_helpers import future_result, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '125'
 
@@ -38,15 +39,6 @@ def obstacle(x_min, x_max, z_max):
 
 def good_goal(**fields):
     return PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)], **fields)
-
-
-def wait(future, timeout):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        if time.monotonic() > deadline:
-            return None
-        time.sleep(0.01)
-    return future.result()
 
 
 class Cell:
@@ -85,7 +77,7 @@ class Cell:
 
     def send(self, goal, timeout=30.0, feedback=None):
         """Return the goal handle (None: no answer within `timeout`)."""
-        return wait(self.action.send_goal_async(goal, feedback_callback=feedback), timeout)
+        return future_result(self.action.send_goal_async(goal, feedback_callback=feedback), timeout)
 
 
 @pytest.fixture(scope='module')
@@ -107,7 +99,7 @@ def cell(tmp_path_factory):
             handle = test_cell.send(good_goal(), timeout=10.0)
             if handle is not None:
                 break
-        assert handle is not None and wait(handle.get_result_async(), 60).result.success
+        assert handle is not None and future_result(handle.get_result_async(), 60).result.success
         yield test_cell
     finally:
         test_cell.executor.shutdown()
@@ -125,11 +117,11 @@ def cell(tmp_path_factory):
 
 def test_a_burst_of_50_goals_loses_none(cell):
     futures = [cell.action.send_goal_async(good_goal()) for _ in range(50)]
-    handles = [wait(f, 30.0) for f in futures]
+    handles = [future_result(f, 30.0) for f in futures]
     assert all(h is not None for h in handles), \
         f'{sum(h is None for h in handles)} of 50 goals got no answer within 30 s'
     assert all(h.accepted for h in handles)
-    results = [wait(h.get_result_async(), 300.0) for h in handles]
+    results = [future_result(h.get_result_async(), 300.0) for h in handles]
     assert all(r is not None for r in results)
     assert all(r.status == GoalStatus.STATUS_SUCCEEDED and r.result.success for r in results)
 
@@ -146,7 +138,7 @@ def test_a_malformed_goal_is_rejected_and_does_not_poison_the_next(cell, bad):
     handle = cell.send(goal, timeout=10.0)
     assert handle is not None and not handle.accepted
     handle = cell.send(good_goal(), timeout=10.0)
-    assert handle.accepted and wait(handle.get_result_async(), 60).result.success
+    assert handle.accepted and future_result(handle.get_result_async(), 60).result.success
 
 
 def test_a_malformed_latched_obstacle_is_dropped_on_arrival(cell):
@@ -156,7 +148,7 @@ def test_a_malformed_latched_obstacle_is_dropped_on_arrival(cell):
     cell.obstacles.publish(ObstacleArray(obstacles=[bad]))
     time.sleep(0.5)
     handle = cell.send(PlanTransport.Goal(), timeout=10.0)   # obstacles from the topic
-    result = wait(handle.get_result_async(), 60).result
+    result = future_result(handle.get_result_async(), 60).result
     assert result.success, result.message
 
 
@@ -171,7 +163,7 @@ def test_a_goal_outside_the_workspace_is_refused_and_nothing_published(cell, whe
         point = getattr(goal, name)
         point.x, point.y, point.z = x, y, z
     handle = cell.send(goal, timeout=10.0)
-    outcome = wait(handle.get_result_async(), 60)
+    outcome = future_result(handle.get_result_async(), 60)
     assert outcome.status == GoalStatus.STATUS_ABORTED
     assert "outside the bridge's workspace" in outcome.result.message
     time.sleep(0.5)
@@ -182,13 +174,11 @@ def test_cancel_during_planning(cell):
     feedback = []
     handle = cell.send(good_goal(), feedback=feedback.append)
     assert handle.accepted
-    deadline = time.monotonic() + 30
-    while not any(f.feedback.stage == 'predicting' for f in feedback):
-        assert time.monotonic() < deadline, 'no feedback'
-        time.sleep(0.005)
-    response = wait(handle.cancel_goal_async(), 10.0)
+    assert wait_until(lambda: any(f.feedback.stage == 'predicting' for f in feedback), 30.0,
+                      period=0.005), 'no feedback'
+    response = future_result(handle.cancel_goal_async(), 10.0)
     assert response is not None and len(response.goals_canceling) == 1
-    outcome = wait(handle.get_result_async(), 30)
+    outcome = future_result(handle.get_result_async(), 30)
     assert outcome.status == GoalStatus.STATUS_CANCELED, outcome.result.message
     assert 'cancelled during planning' in outcome.result.message
 
@@ -196,14 +186,12 @@ def test_cancel_during_planning(cell):
 def test_cancel_during_execution_reaches_the_driver(cell):
     handle = cell.send(good_goal(execute=True))
     assert handle.accepted
-    deadline = time.monotonic() + 60
     count = len(cell.executions)
-    while len(cell.executions) == count:
-        assert time.monotonic() < deadline, 'the plan never reached the driver'
-        time.sleep(0.02)
+    assert wait_until(lambda: len(cell.executions) > count, 60.0), \
+        'the plan never reached the driver'
     time.sleep(0.3)
-    wait(handle.cancel_goal_async(), 10.0)
-    outcome = wait(handle.get_result_async(), 30)
+    future_result(handle.cancel_goal_async(), 10.0)
+    outcome = future_result(handle.get_result_async(), 30)
     assert outcome.status == GoalStatus.STATUS_CANCELED, outcome.result.message
     assert 'cancelled during execution' in outcome.result.message
     assert 'braked on cancel' in outcome.result.message and cell.cancels
