@@ -11,7 +11,6 @@ import pathlib
 import signal
 import subprocess
 import sys
-import time
 
 os.environ['ROS_DOMAIN_ID'] = '44'
 
@@ -22,6 +21,7 @@ from rcl_interfaces.srv import GetParameters  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
+from wait_helpers import wait_until  # noqa: E402
 
 from obb_fabric.bag import BagReader  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS  # noqa: E402
@@ -80,9 +80,7 @@ def test_two_namespaced_bag_cells_run_side_by_side_without_cross_talk():
             return all(len(got[c]['obb']) >= 10 for c in CELLS) and got['cell1']['obstacles'] \
                 and any(m.obstacles for m in got['cell2']['obstacles'])
 
-        end = time.monotonic() + 60.0
-        while time.monotonic() < end and not ready():
-            rclpy.spin_once(probe, timeout_sec=0.1)
+        wait_until(ready, 60.0, every=lambda: rclpy.spin_once(probe, timeout_sec=0.1), period=0)
     finally:
         for process in cells.values():
             process.send_signal(signal.SIGINT)

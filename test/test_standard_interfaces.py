@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from wait_helpers import wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '45'
 
@@ -46,17 +47,6 @@ T0 = 1_700_000_200.0
 def _stamp(seconds: float) -> Time:
     ns = int(round(seconds * 1e9))
     return Time(sec=ns // 10**9, nanosec=ns % 10**9)
-
-
-def _wait(predicate, timeout=10.0, every=None):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        if every:
-            every()
-        time.sleep(0.1)
-    return predicate()
 
 
 @pytest.fixture(scope='module')
@@ -95,10 +85,10 @@ def test_a_cloud_in_a_tf_frame_with_padded_rows_gives_the_fallback_pose_obb(ros)
         msg.header.stamp, msg.header.frame_id = _stamp(t), 'base_link'
         msg.position.x, msg.position.y, msg.position.z = map(float, START)
         endpoint_pub.publish(msg)
-    assert _wait(lambda: len(perception.endpoints) == 2)
+    assert wait_until(lambda: len(perception.endpoints) == 2)
     cloud = _padded(make_cloud(points, 'camera_depth_optical_frame', _stamp(T0)), 12)
     try:
-        assert _wait(lambda: received, every=lambda: cloud_pub.publish(cloud))
+        assert wait_until(lambda: received, every=lambda: cloud_pub.publish(cloud), period=0.1)
         # The fallback parameters give the same pose as the TF chain: the same box.
         expected = fabric_obb(points, POSE, START)
         assert received[0].header.frame_id == 'base_link'
@@ -109,8 +99,8 @@ def test_a_cloud_in_a_tf_frame_with_padded_rows_gives_the_fallback_pose_obb(ros)
         original = perception.warn
         perception.warn = lambda text: (warnings.append(text), original(text))
         stray = make_cloud(points, 'camera_color_optical_frame', _stamp(T0 + 0.01))
-        assert _wait(lambda: any('unknown frame' in w for w in warnings),
-                     every=lambda: cloud_pub.publish(stray))
+        assert wait_until(lambda: any('unknown frame' in w for w in warnings),
+                          every=lambda: cloud_pub.publish(stray), period=0.1)
         time.sleep(0.3)
         assert all(box.header.stamp == _stamp(T0) for box in received)
     finally:
@@ -133,7 +123,7 @@ def test_endpoint_adapter_from_pose_and_twist_and_from_tf(ros):
     ros.add_node(probe)
     ros.add_node(adapter)
     try:
-        assert _wait(lambda: adapter.tf.can_transform('base_link', 'world'))
+        assert wait_until(lambda: adapter.tf.can_transform('base_link', 'world'))
         for k, (x, with_twist) in enumerate([(0.30, False), (0.32, False), (0.34, True)]):
             t = T0 + 0.1 * k
             if with_twist:
@@ -141,13 +131,13 @@ def test_endpoint_adapter_from_pose_and_twist_and_from_tf(ros):
                 twist.header.stamp = _stamp(t)
                 twist.twist.linear.x = -0.5
                 twist_pub.publish(twist)
-                assert _wait(lambda: adapter.twist is not None)
+                assert wait_until(lambda: adapter.twist is not None)
             pose = PoseStamped()
             pose.header.stamp, pose.header.frame_id = _stamp(t), 'world'
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, 0.45, -2.0
             pose.pose.orientation.w = 1.0
             pose_pub.publish(pose)
-            assert _wait(lambda n=k + 1: len(states) == n)
+            assert wait_until(lambda n=k + 1: len(states) == n)
         got = [(s.position.x, s.position.z, s.velocity.x) for s in states]
         assert got[0] == pytest.approx((0.30, -1.0, 0.0))
         assert got[1] == pytest.approx((0.32, -1.0, 0.2))   # (0.32 - 0.30) / 0.1 s
@@ -162,8 +152,8 @@ def test_endpoint_adapter_from_pose_and_twist_and_from_tf(ros):
         ros.add_node(adapter)
         states.clear()
         tool = transform_matrix([0.1, 0.45, -1.0], [1, 0, 0, 0])
-        assert _wait(lambda: len(states) >= 3, every=lambda: tf.send(
-            'base_link', 'tool0', tool, probe.get_clock().now().to_msg()))
+        assert wait_until(lambda: len(states) >= 3, every=lambda: tf.send(
+            'base_link', 'tool0', tool, probe.get_clock().now().to_msg()), period=0.1)
         assert (states[-1].position.x, states[-1].position.y, states[-1].position.z) == \
             pytest.approx((0.1, 0.45, -1.0))
         assert states[-1].velocity.x == pytest.approx(0.0)
