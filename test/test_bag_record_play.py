@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+from wait_helpers import wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '42'
 
@@ -48,13 +49,6 @@ def _stop(executor, *nodes):
     rclpy.shutdown()
 
 
-def _wait(predicate, timeout=10.0):
-    end = time.monotonic() + timeout
-    while not predicate() and time.monotonic() < end:
-        time.sleep(0.02)
-    return predicate()
-
-
 def _stamp(i):
     return Time(sec=1_700_000_000 + i // 10, nanosec=(i % 10) * 100_000_000)
 
@@ -69,15 +63,18 @@ def test_recorder_output_reads_back_with_rosbags(tmp_path):
     cloud_pub = source.create_publisher(PointCloud2, '/camera/points', SENSOR_QOS)
     recorder = BagRecorderNode()
     executor.add_node(recorder)
-    assert _wait(lambda: len(recorder.per_topic) == 2 and obb_pub.get_subscription_count()
-                 and cloud_pub.get_subscription_count())
+    assert wait_until(lambda: len(recorder.per_topic) == 2 and obb_pub.get_subscription_count()
+                      and cloud_pub.get_subscription_count())
     cloud = make_cloud(np.ones((20, 30, 3), np.float32), 'camera', _stamp(0))
     n = 60
     for i in range(n):  # 30 Hz, above the camera's 13 Hz
         obb_pub.publish(obb_to_msg([i, 0, 0, 0, 0, 0, 0], _stamp(i)))
         cloud_pub.publish(cloud)
         time.sleep(1 / 30)
-    assert _wait(lambda: recorder.recorded >= 2 * n - 2, 5)
+    # Every reliable OBB is awaited (the last may still be in flight), nearly every cloud.
+    wait_until(lambda: recorder.per_topic['/fabric/obb'] >= n
+               and recorder.recorded >= 2 * n - 2, 5)
+    assert recorder.recorded >= 2 * n - 2
     _stop(executor, recorder, source)
 
     from rosbags.highlevel import AnyReader
@@ -117,12 +114,12 @@ def test_bag_player_replays_with_qos_timing_and_clock(tmp_path):
     executor.add_node(sink)
     player = BagPlayerNode()
     executor.add_node(player)
-    assert _wait(player.finished.is_set, 10)
-    assert _wait(lambda: len(boxes) >= 19, 3)
+    assert wait_until(player.finished.is_set, 10)
+    assert wait_until(lambda: len(boxes) >= 19, 3)
     # A late-joining transient-local subscriber still gets the latched obstacles.
     late = []
     sink.create_subscription(ObstacleArray, '/obstacles', late.append, LATCHED_QOS)
-    assert _wait(lambda: late, 3)
+    assert wait_until(lambda: late, 3)
     _stop(executor, player, sink)
     assert [obb_from_msg(m)[0] for _, m in boxes][-5:] == [15, 16, 17, 18, 19]
     assert {float(read_points(c)[0, 0]) for c in clouds} <= {0.0, 5.0, 10.0, 15.0}
