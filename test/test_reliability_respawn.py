@@ -12,6 +12,8 @@ import textwrap
 import time
 import types
 
+from wait_helpers import wait_until
+
 os.environ['ROS_DOMAIN_ID'] = '118'
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -30,13 +32,9 @@ def _children(pid: int) -> list[int]:
 
 
 def _wait_child(pid: int, not_in=(), timeout=30.0) -> int:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        new = [c for c in _children(pid) if c not in not_in]
-        if new:
-            return new[0]
-        time.sleep(0.1)
-    raise AssertionError('no child process')
+    new = wait_until(lambda: [c for c in _children(pid) if c not in not_in], timeout, period=0.1)
+    assert new, 'no child process'
+    return new[0]
 
 
 def _bringup(duration, max_respawns):
