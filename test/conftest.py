@@ -1,4 +1,8 @@
-"""Shared pytest set-up: the venv is the ament prefix; each DDS test file picks its domain."""
+"""Shared pytest set-up: the venv is the ament prefix; each DDS test file picks its domain.
+
+The polling helpers (wait_until, future_result) live in wait_helpers.py, imported by the
+tests by name (a conftest is not meant to be imported).
+"""
 
 import os
 import sys
