@@ -100,7 +100,7 @@ PHYSICS = {
     'v2': SheetPhysics('v2', dt=2.5e-4, iterations=1, nx=15, ny=21, added_mass=1.0,
                        global_damping=0.0, clamp_band=CLAMP_BAND, edge_bending=True,
                        normal_coefficient=1.17, force_every=4, contact_every=4,
-                       tool_collision=True),
+                       tool_collision=True, factor_scale=0.25),
 }
 #: The twin's default model.
 DEFAULT_PHYSICS = 'v1'

@@ -12,6 +12,7 @@ from obb_fabric_sim.cloth import ClothSheet, physics_by_name
 from obb_fabric_sim.fabrics import fabric_by_name
 
 PHYSICS = 'v2'
+PHYSICS_NAMES = ('v1', 'v2')
 
 
 def test_hanging_chain_swing_in_vacuum():
@@ -108,3 +109,13 @@ def test_swing_along_case1_follows_the_rigid_hinged_plate(fabric):
     _, tilt, _ = swing_history(fabric, PHYSICS, rate=50.0)
     assert tilt.max() == pytest.approx(rigid['peak_tilt_deg'], rel=0.15)
     assert rigid['peak_tilt_deg'] > 1.6 * V.rigid_plate_swing(fabric, 'v1')['peak_tilt_deg']
+
+
+def test_v2_draws_the_factors_at_its_calibrated_size():
+    from obb_fabric_sim.cell import SimCell
+    drawn = {p: SimCell('A', None, seed=5, camera=None, physics=p).variation for p in PHYSICS_NAMES}
+    scale = physics_by_name(PHYSICS).factor_scale
+    assert 0.0 < scale < 1.0
+    np.testing.assert_allclose(drawn['v2'].attach_offset, scale * drawn['v1'].attach_offset)
+    assert np.log(drawn['v2'].bending_factor) == pytest.approx(
+        scale * np.log(drawn['v1'].bending_factor))
