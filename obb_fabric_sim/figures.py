@@ -160,8 +160,9 @@ def physics_figure(path, models=('v1', 'v2')) -> dict:
         ax.axvline(trajectory.duration, color='gray', ls='--')
         ax.axhline(0.0, color='k', lw=0.5)
         ax.grid(alpha=0.3)
-    axes[0].set(ylabel='tilt theta - 90 [deg]', title='case 1 (p_c = (50, 450, -940) mm), '
-                'nominal: dashed v1 (no added mass), solid v2; dotted t_c, dashed t_g')
+    axes[0].set(ylabel='tilt theta - 90 [deg]')
+    axes[0].set_title('case 1 (p_c = (50, 450, -940) mm), nominal: dashed v1 (no added mass), '
+                      'solid v2; dotted t_c, dashed t_g', fontsize=9)
     axes[1].set(ylabel='lowest point rise vs endpoint [mm]', xlabel='time since motion start [s]')
     axes[0].legend(fontsize=8)
     fig.tight_layout()
