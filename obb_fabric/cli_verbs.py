@@ -79,6 +79,8 @@ def register(subparsers, bench) -> None:
                      help='risk of a contact per transport (default 0.001)')
     fit.add_argument('--model', default='models/obb_transformer.pt', metavar='CKPT')
     fit.add_argument('--out', metavar='FILE', help='default: beside the model')
+    fit.add_argument('--note', default='', help="the data's provenance for the card (commit, "
+                                                "twin physics, collect commands)")
     fit.add_argument('--fabric', help='condition on one fabric: fit its pairs only (the '
                                       'card still lists every fabric)')
     fit.set_defaults(func=_calibrate_fit)
@@ -206,7 +208,7 @@ def _calibrate_fit(args) -> int:
     model = _resolve(args.model)
     commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
                             text=True).stdout.strip()
-    card = {'model': args.model, 'data': args.pairs, 'commit': commit,
+    card = {'model': args.model, 'data': args.pairs, 'commit': commit, 'note': args.note,
             'command': 'obb-fabric ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])}
     data = fit_pairs(load_pairs(args.pairs), args.alpha, card, args.fabric)
     path = save_calibration(args.out or calibration_path(model), data)

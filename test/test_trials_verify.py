@@ -1,0 +1,37 @@
+"""Smoke version of the calibrated margin's verification (config/scenarios/verify_calibrated.yaml).
+
+The full run (1,000 executions per margin) is the documented command in docs/results.md; this
+runs one of its held-out scenes twice per margin: 0, the paper's 2-sigma rule, calibrated.
+"""
+
+import dataclasses
+
+import pytest
+
+from obb_fabric.paths import config_dir, models_dir
+from obb_fabric.trials import Scenario, run_scenario
+from obb_fabric_planner import risk
+
+
+def test_the_shipped_model_has_its_calibration():
+    data = risk.load_calibration(risk.calibration_path(models_dir() / 'obb_transformer.pt'))
+    assert data['n'] >= risk.conformal_rank(data['n'], data['alpha'])
+    assert data['card']['command'].startswith('obb-fabric calibrate fit')
+
+
+def test_verification_smoke_calibrated_against_two_sigma():
+    scenario = Scenario.load(config_dir() / 'scenarios' / 'verify_calibrated.yaml')
+    assert len(scenario.cases) >= 20 and scenario.trials * len(scenario.cases) >= 1000
+    scenario = dataclasses.replace(scenario, cases=scenario.cases[:1], trials=2)
+    lines = []
+    report = run_scenario(scenario, progress=lines.append, workers=1)
+    zero, auto, calibrated = report['summary']
+    calibration = risk.load_calibration(risk.calibration_path(models_dir() /
+                                                              'obb_transformer.pt'))
+    assert calibrated['margin'] == pytest.approx(calibration['margin'])
+    assert calibrated['source'].startswith('calibrated: obb_transformer.calibration.json')
+    assert auto['source'].startswith('auto')
+    for row in (zero, auto, calibrated):
+        if row['executions']:
+            assert row['upper_95'] == pytest.approx(
+                risk.clopper_pearson_upper(row['collisions'], row['executions']))
