@@ -61,4 +61,6 @@ def test_the_main_job_with_two_obstacles_given_on_the_command_line(tmp_path):
     assert sorted(round(o[0], 2) for o in report['obstacles']) == [-0.05, 0.17]
     assert report['success'] and report['contact'] is False
     assert report['kind'] in ('candidate', 'naive')
+    # the node's default margin: the shipped model's calibration (issue 14)
+    assert report['margin_source'].startswith('calibrated: obb_transformer.calibration.json')
     assert report['path_length'] <= report['naive_path_length'] + 1e-9
