@@ -47,6 +47,10 @@ PUBLISHER = textwrap.dedent("""
         boxes.publish(msg)
         clouds.publish(cloud)
         time.sleep(0.02)
+    # A reliable writer that exits drops what its reader has not acknowledged yet: wait for
+    # the recorder's acks first, so that what this test counts is the recorder's own loss.
+    from rclpy.duration import Duration
+    boxes.wait_for_all_acked(Duration(seconds=20))
     time.sleep(float(sys.argv[2]))
 """)
 
@@ -79,7 +83,7 @@ def test_started_before_the_publisher_records_with_its_qos_and_finishes_on_signa
     time.sleep(2.0)                     # no publisher yet: the recorder must wait for one
     publisher = _publish(200)
     assert publisher.stdout.readline().strip() == 'publishing'
-    publisher.wait(timeout=60)
+    assert publisher.wait(timeout=60) == 0
     recorder.send_signal(stop)
     _, log = recorder.communicate(timeout=30)
     assert recorder.returncode == 0, log
