@@ -78,3 +78,12 @@ def rigid_low_top(depth=0.015):
     from obb_fabric.cell_geometry import START
     from obb_fabric.obb import obb_corners_3d
     return float(obb_corners_3d(AT_REST + np.r_[START, np.zeros(4)])[:, 2].min() + depth)
+
+
+def obstacle(x_min, x_max, z_max):
+    """Build an obstacle message in base_link from the paper's 2D description [m]."""
+    from obb_fabric_msgs.msg import Obstacle
+    msg = Obstacle()
+    msg.header.frame_id = 'base_link'
+    msg.x_min, msg.x_max, msg.z_max = x_min, x_max, z_max
+    return msg

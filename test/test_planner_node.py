@@ -7,7 +7,7 @@ import threading
 import time
 
 import pytest
-from test_planner_doubles import rigid_low_top
+from test_planner_doubles import obstacle, rigid_low_top
 from wait_helpers import future_result, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '91'
@@ -15,7 +15,7 @@ os.environ['ROS_DOMAIN_ID'] = '91'
 import rclpy  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
 from obb_fabric_msgs.action import PlanTransport  # noqa: E402
-from obb_fabric_msgs.msg import Obstacle, ObstacleArray, PlannedTrajectory  # noqa: E402
+from obb_fabric_msgs.msg import ObstacleArray, PlannedTrajectory  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -23,13 +23,6 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS  # noqa: E402
 
 LOW_TOP = rigid_low_top()
-
-
-def obstacle(x_min, x_max, z_max):
-    msg = Obstacle()
-    msg.header.frame_id = 'base_link'
-    msg.x_min, msg.x_max, msg.z_max = x_min, x_max, z_max
-    return msg
 
 
 class Client:

@@ -12,7 +12,7 @@ import threading
 import time
 
 import pytest
-from test_planner_doubles import rigid_low_top
+from test_planner_doubles import obstacle, rigid_low_top
 from wait_helpers import future_result, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '125'
@@ -20,7 +20,7 @@ os.environ['ROS_DOMAIN_ID'] = '125'
 import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
 from obb_fabric_msgs.action import ExecuteTrajectory, PlanTransport  # noqa: E402
-from obb_fabric_msgs.msg import Obstacle, ObstacleArray, PlannedTrajectory  # noqa: E402
+from obb_fabric_msgs.msg import ObstacleArray, PlannedTrajectory  # noqa: E402
 from rclpy.action import ActionClient, ActionServer, CancelResponse  # noqa: E402
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
@@ -28,13 +28,6 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS  # noqa: E402
 
 LOW_TOP = rigid_low_top()
-
-
-def obstacle(x_min, x_max, z_max):
-    msg = Obstacle()
-    msg.header.frame_id = 'base_link'
-    msg.x_min, msg.x_max, msg.z_max = x_min, x_max, z_max
-    return msg
 
 
 def good_goal(**fields):
