@@ -16,7 +16,9 @@ the way DENSO's reference server (bcap_core `bcap_server.c`) does, with the diff
 - an arm holder silent for longer than its WDT (ServiceStart; `holder_timeout_s` when it set
   none) is expired: its connection closed (TCP) or forgotten (UDP), its handles, arm and mode
   released, the robot stopped; idle UDP peers without the arm are forgotten after 10 s
-  (the reference's UDP_LIFELIMIT); at most 20 clients of each kind (BCAP_CLIENT_MAX);
+  (the reference's UDP_LIFELIMIT); at most 20 clients of each kind (BCAP_CLIENT_MAX). Silence
+  is measured on the controller's clock: wall time when self-paced, the owner's simulation
+  time (`run_cycle`) when not, so a twin slower than real time never expires its client;
 - buffers are bounded: a request is at most `max_request` bytes, UDP datagrams 504.
 
 The robot tracks its command exactly; P-pose X, Y, Z [mm] = base_link position [m] x 1000, so
@@ -142,7 +144,7 @@ class _Connection:
 
     def submit(self, packet: bp.Packet) -> None:
         """Run a request, answer a retry, or E_BUSY_PROC while another call runs."""
-        self.client.last_seen = time.monotonic()
+        self.client.last_seen = self.server.now()
         first = packet.reserved or packet.serial
         with self._lock:
             if self.addr is not None and packet.reserved:
@@ -177,7 +179,7 @@ class _Connection:
                 hresult, args = bp.E_TOO_MUCH_DATA, []
                 data = bp.encode_packet(self.serial, hresult)
             self.last_reply = (self.first_serial, hresult, args)
-            self.client.last_seen = time.monotonic()
+            self.client.last_seen = self.server.now()
             self.send(replace if replace is not None else prefix + data)
 
     def tick(self, now: float) -> None:
@@ -194,8 +196,10 @@ class _Connection:
 
     @property
     def idle_s(self) -> float:
-        """Seconds since the client was last heard or answered (0 while a call runs)."""
-        return 0.0 if self.busy_since is not None else time.monotonic() - self.client.last_seen
+        """Seconds since the client was last heard or answered, controller clock (0: busy)."""
+        if self.busy_since is not None:
+            return 0.0
+        return self.server.now() - self.client.last_seen
 
 
 class FakeRc8:
@@ -205,7 +209,8 @@ class FakeRc8:
     'deadline' or the naive 'sleep' (benchmark baseline); self_paced: run the control cycle on
     a thread (False: the owner calls `run_cycle`); max_request [bytes]: largest request;
     frame_timeout_s [s]: longest a started packet may take to arrive; holder_timeout_s [s]:
-    how long an arm holder that set no WDT may stay silent. Other keyword arguments go to
+    how long an arm holder that set no WDT may stay silent (like the WDT, on the controller's
+    clock: simulation time when not self-paced). Other keyword arguments go to
     `Rc8Controller` (cycle_s, workspace, speed limits, max_empty_cycles, on_pose, ...).
     """
 
@@ -224,6 +229,7 @@ class FakeRc8:
         self._faults = []
         self._moves = 0
         self._t0 = time.perf_counter()
+        self._sim_time = 0.0
         self._running = False
         self.killed = False
         self._sockets, self._threads = [], []
@@ -233,6 +239,14 @@ class FakeRc8:
         self.malformed = 0
 
     # --- life cycle --------------------------------------------------------------------------
+    def now(self) -> float:
+        """Return the controller's clock [s], on which the arm holder's and UDP peers' rules run.
+
+        Wall time (monotonic) when self-paced, else the time of the last `run_cycle` (the
+        owner's simulation clock, which stands still while the owner does).
+        """
+        return time.monotonic() if self._self_paced else self._sim_time
+
     @property
     def port(self) -> int:
         """The port TCP (and UDP) listen on."""
@@ -344,7 +358,8 @@ class FakeRc8:
             def send(data, sock=sock, lock=lock):
                 with lock:
                     sock.sendall(data)
-            conn = _Connection(self, Client(f'tcp:{addr[0]}:{addr[1]}'), send, sock=sock)
+            conn = _Connection(self, Client(f'tcp:{addr[0]}:{addr[1]}', last_seen=self.now()),
+                               send, sock=sock)
             with self._lock:
                 self._tcp.append(conn)
             self._spawn(self._serve_tcp, conn)
@@ -396,7 +411,8 @@ class FakeRc8:
                 if conn is None and len(self._udp) >= MAX_CLIENTS:
                     conn = False
                 elif conn is None:
-                    conn = _Connection(self, Client(f'udp:{addr[0]}:{addr[1]}'),
+                    conn = _Connection(self, Client(f'udp:{addr[0]}:{addr[1]}',
+                                                    last_seen=self.now()),
                                        lambda d, a=addr: sock.sendto(d, a), addr=addr)
                     self._udp[addr] = conn
             serial = _serial_of(data)
@@ -511,8 +527,10 @@ class FakeRc8:
         """Run one control cycle at controller time `t_s` [s] (see `Rc8Controller.run_cycle`).
 
         The cycle thread calls it every `cycle_s` of wall time; with `self_paced=False` the
-        owner (the digital twin, on its simulation clock) calls it instead.
+        owner (the digital twin, on its simulation clock) calls it instead, and `t_s` is then
+        the controller's clock for the link rules too (`now`).
         """
+        self._sim_time = max(self._sim_time, t_s)
         self.controller.run_cycle(t_s)
 
     def wait_for_sync_pose(self, timeout_s: float) -> bool:

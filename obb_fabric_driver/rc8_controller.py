@@ -161,7 +161,8 @@ class Client:
     """One b-CAP client (a TCP connection or a UDP peer), as the controller sees it.
 
     wdt_s [s]: ServiceStart's WDT (keep-alive interval, and how long an arm holder may stay
-    silent); invoke_timeout_s [s]: longest call; last_seen [s, time.monotonic].
+    silent); invoke_timeout_s [s]: longest call; last_seen [s]: when last heard, on the
+    server's controller clock (wall time, or simulation time when the owner paces it).
     """
 
     name: str

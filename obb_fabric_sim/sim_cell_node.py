@@ -123,10 +123,9 @@ class SimCellNode(Node):
             self.fake_rc8 = FakeRc8(host=p.fake_rc8_host, port=p.fake_rc8_port,
                                     cycle_s=1.0 / p.endpoint_rate, initial_position_m=START,
                                     max_empty_cycles=p.fake_rc8_max_empty_cycles,
-                                    # The holder watchdog runs on wall time: a physics tick
-                                    # slower than real time keeps the bridge waiting for its
-                                    # reply, which must not count as a vanished client.
-                                    holder_timeout_s=5.0, self_paced=False).start()
+                                    # Sim-paced: its arm-holder watchdog runs on simulation
+                                    # time too, so a slow physics tick never expires the bridge.
+                                    self_paced=False).start()
             self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
         elif p.endpoint_source == 'trajectory':
             self.create_subscription(PlannedTrajectory, p.trajectory_topic, self.on_trajectory,

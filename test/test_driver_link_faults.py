@@ -85,6 +85,26 @@ def test_a_silent_arm_holder_is_expired_after_its_wdt(fake, protocol):
         other.robot_execute(robot, 'GiveArm')
 
 
+@pytest.mark.parametrize('protocol', ['udp', 'tcp'])
+def test_a_sim_paced_fake_times_the_arm_holder_on_the_simulation_clock(protocol):
+    """A twin slower than real time (or paused) must not expire its client on wall time."""
+    with FakeRc8(port=0, self_paced=False) as fake:
+        client = BcapClient(f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0,
+                            service_option=',WDT=100').open()
+        _, robot = open_robot(client)
+        enter_slave(client, robot)
+        time.sleep(0.5)  # five WDTs of wall time, but no simulated time: kept
+        assert fake.arm_taken and fake.expired == 0
+        for k in range(1, 11):  # 80 ms of simulated time over another 0.4 s of wall time
+            fake.run_cycle(k * 0.008)
+            time.sleep(0.04)
+        assert fake.arm_taken and fake.expired == 0
+        fake.run_cycle(0.2)  # 200 ms of simulated silence: past the WDT
+        assert wait_until(lambda: not fake.arm_taken, timeout_s=1.0)
+        assert fake.expired == 1 and fake.slave_mode == 0
+        client.close()
+
+
 def test_an_idle_client_without_the_arm_is_kept(fake):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0,
                     service_option=',WDT=100') as client:
