@@ -13,7 +13,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Obstacle.msg"
   "msg/ObstacleArray.msg"
   "msg/PlannedTrajectory.msg"
+  "msg/MonitorDecision.msg"
   "srv/PredictFabricMotion.srv"
+  "srv/SpliceTrajectory.srv"
   "action/PlanTransport.action"
   "action/ExecuteTrajectory.action"
   DEPENDENCIES std_msgs geometry_msgs

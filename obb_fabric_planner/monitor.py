@@ -1,0 +1,258 @@
+"""The motion monitor (issue 15): re-predict a running transport from each new fabric box.
+
+The paper plans once, with the fabric at rest, and executes blind. The monitor closes the loop
+during the motion. On every new observed box it predicts the rest of the running motion from
+the last L observed boxes and endpoint states (the predictor's window, docs/predictor.md) and
+its d_min against the obstacles; when that falls below the margin it weighs, in ONE batched
+rollout with the running motion:
+
+- replanned tails (`LiftTail`): the running motion with an extra lift that starts at the splice
+  point, so position, velocity and acceleration stay continuous there (more lift before the
+  obstacle), lowered again straight down above the goal;
+- controlled stops (`StopTail`): the running motion slowed to rest along its own path, its
+  clock ramped from 1 to 0 by a smoothstep (continuous p, v, a), over a few stopping times;
+- going on.
+
+`Monitor.decide` returns a `Decision`: a replanned tail when one is predicted safe (the
+transport still reaches the goal), else the predicted safest of the best tail, the best stop
+and going on (ties go on). Every motion here has `duration` [s] and `sample(times) ->
+(p, v, a)` (T, 3) each, like `TransportTrajectory` and `LiftMoveLower`; times are seconds since
+the start of the running trajectory, positions metres in base_link. No rclpy: the node
+(motion_monitor_node), the twin's monitored trials (obb_fabric.monitored_trial) and `obb-fabric
+bench monitor` share this module.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
+from obb_fabric_planner.clearance import RunningClearance
+from obb_fabric_planner.planner import SETTLE_TIME
+from obb_fabric_predictor.rollout import CAMERA_PERIOD
+
+#: Actions of a decision (the constants of obb_fabric_msgs/MonitorDecision).
+CONTINUE, REPLAN, STOP = 'continue', 'replan', 'stop'
+#: Sampling rate of the numerical path length and of the acceleration check [Hz].
+CHECK_RATE = 500.0
+
+
+def smoothstep(u):
+    """Return the quintic smoothstep s(u) and its derivatives s', s'' on u clipped to [0, 1].
+
+    s(0) = 0, s(1) = 1, and s', s'' vanish at both ends, so a motion blended with it keeps
+    its position, velocity and acceleration continuous.
+    """
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    return (u**3 * (10 - 15 * u + 6 * u**2), 30 * u**2 * (1 - u) ** 2,
+            60 * u * (1 - u) * (1 - 2 * u))
+
+
+def path_length(motion, rate: float = CHECK_RATE) -> float:
+    """Length of a motion's endpoint path [m], a polyline of samples at `rate` [Hz]."""
+    times = np.append(np.arange(0.0, motion.duration, 1.0 / rate), motion.duration)
+    return float(np.linalg.norm(np.diff(motion.sample(times)[0], axis=0), axis=1).sum())
+
+
+class LiftTail:
+    """`base` with an extra lift from `start` [s]: it rises by `lift` [m] over `rise` [s].
+
+    The lift holds until the base motion ends (at rest at its goal), then falls back over
+    `fall` [s], so the tail lowers straight down onto the base's goal: duration = the base's
+    + `fall` (or later, when the rise ends after the base). Before `start` it is the base
+    exactly; at `start` the added lift and its first two derivatives are zero.
+    """
+
+    def __init__(self, base, start: float, lift: float, rise: float, fall: float):
+        self.base, self.start_time = base, float(start)
+        self.lift, self.rise, self.fall = float(lift), float(rise), float(fall)
+        self.fall_start = max(float(base.duration), self.start_time + self.rise)
+        self.duration = self.fall_start + self.fall
+        self.start, self.goal = base.start, base.goal
+
+    def sample(self, times):
+        """Positions, velocities, accelerations (T, 3) at `times` (T,) [s]."""
+        t = np.asarray(times, dtype=float)
+        p, v, a = (np.array(x, dtype=float) for x in self.base.sample(t))
+        up, dup, ddup = smoothstep((t - self.start_time) / self.rise)
+        down, ddown, dddown = smoothstep((t - self.fall_start) / self.fall)
+        p[..., 2] += self.lift * (up - down)
+        v[..., 2] += self.lift * (dup / self.rise - ddown / self.fall)
+        a[..., 2] += self.lift * (ddup / self.rise**2 - dddown / self.fall**2)
+        return p, v, a
+
+    def describe(self) -> str:
+        """Return a short label, e.g. 'lift 60 mm over 0.30 s'."""
+        return f'lift {self.lift * 1000:.0f} mm over {self.rise:.2f} s'
+
+
+class StopTail:
+    """`base` slowed to rest along its own path from `start` [s] over `stop_time` [s].
+
+    Its clock tau runs at the rate r = 1 - s((t - start) / stop_time) (s the smoothstep), so
+    p(t) = base(tau(t)), v = base'(tau) r, a = base''(tau) r^2 + base'(tau) r'; the arm comes
+    to rest at start + stop_time, at the base's position of time start + stop_time / 2, and
+    never leaves the planned path. Peak deceleration about 1.9 |v| / stop_time.
+    """
+
+    def __init__(self, base, start: float, stop_time: float):
+        self.base, self.start_time, self.stop_time = base, float(start), float(stop_time)
+        self.duration = self.start_time + self.stop_time
+        self.start = base.start
+        self.goal = np.asarray(base.sample(np.array([self.start_time + 0.5 * self.stop_time]))[0]
+                               ).reshape(-1, 3)[0]
+
+    def sample(self, times):
+        """Positions, velocities, accelerations (T, 3) at `times` (T,) [s]."""
+        t = np.asarray(times, dtype=float)
+        x = np.clip(t - self.start_time, 0.0, self.stop_time)
+        u = x / self.stop_time
+        # integral of s(u) du = u^4 (5/2 - 3u + u^2): the distance the clock lost so far
+        tau = np.where(t < self.start_time, t,
+                       self.start_time + x - self.stop_time * u**4 * (2.5 - 3 * u + u**2))
+        s, ds, _ = smoothstep(u)
+        rate = np.where(t < self.start_time, 1.0, 1.0 - s)[..., None]
+        drate = np.where(t < self.start_time, 0.0, -ds / self.stop_time)[..., None]
+        p, v, a = (np.asarray(q, dtype=float) for q in self.base.sample(tau))
+        return p, v * rate, a * rate**2 + v * drate
+
+    def describe(self) -> str:
+        """Return a short label, e.g. 'stop over 0.40 s'."""
+        return f'stop over {self.stop_time:.2f} s'
+
+
+@dataclasses.dataclass(frozen=True)
+class MonitorSettings:
+    """What the monitor weighs, and against what.
+
+    margin [m]: the predicted d_min below which it acts; lead_time [s]: from the camera
+    frame's stamp to the splice point (more than the decision's latency plus the bridge's
+    splice lead); lifts [m] x rise_times [s]: the replanned tails; fall_time [s]: their
+    lowering onto the goal; stop_times [s]: the controlled stops; settle_time [s]: how long
+    after the arm stops the fabric is still predicted (it swings); period [s]: the predictor's
+    step; max_acceleration [m/s^2] and max_height [m, base_link]: tails beyond the bridge's
+    acceleration limit or the workspace's top are left out.
+    """
+
+    margin: float = CLEARANCE_THRESHOLD
+    lead_time: float = 0.1
+    lifts: tuple = (0.03, 0.06, 0.1)
+    rise_times: tuple = (0.3,)
+    fall_time: float = 0.6
+    stop_times: tuple = (0.3, 0.6)
+    settle_time: float = SETTLE_TIME
+    period: float = CAMERA_PERIOD
+    max_acceleration: float = 15.0
+    max_height: float = -0.7
+
+    def __post_init__(self):
+        """Reject settings no monitor can run with, naming them."""
+        for name in ('lead_time', 'fall_time', 'period', 'max_acceleration'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'monitor setting {name} must be > 0, got {getattr(self, name)}')
+        if any(not x > 0 for x in (*self.rise_times, *self.stop_times, *self.lifts)):
+            raise ValueError('monitor lifts, rise_times and stop_times must all be > 0')
+
+
+@dataclasses.dataclass
+class Decision:
+    """One decision: at frame time `time` [s since the running trajectory's start].
+
+    action: CONTINUE, REPLAN or STOP; d_min [m]: predicted for the rest of the running
+    motion; chosen_d_min [m]: of the chosen action; motion: what runs from now on (the running
+    motion itself to continue); splice_time [s]: where the new motion leaves the old one
+    (nan to continue); alternatives: (label, predicted d_min [m]) of everything weighed;
+    compute_time [s]: wall time of the decision.
+    """
+
+    time: float
+    action: str
+    d_min: float
+    chosen_d_min: float
+    motion: object
+    splice_time: float
+    reason: str
+    alternatives: list
+    compute_time: float = 0.0
+
+
+class Monitor:
+    """Re-predicts a running motion and chooses between a new tail, a stop and going on."""
+
+    def __init__(self, predictor, settings: MonitorSettings = MonitorSettings()):
+        self.predictor = predictor
+        self.settings = settings
+
+    def alternatives(self, motion, splice_time: float) -> list:
+        """Return the tails and stops from `splice_time` [s] within the limits."""
+        cfg = self.settings
+        out = []
+        if splice_time < motion.duration:
+            for lift in cfg.lifts:
+                for rise in cfg.rise_times:
+                    tail = LiftTail(motion, splice_time, lift, rise, cfg.fall_time)
+                    if self._within_limits(tail, splice_time):
+                        out.append(tail)
+            speed = np.linalg.norm(motion.sample(np.array([splice_time]))[1])
+            if speed > 1e-3:
+                out += [StopTail(motion, splice_time, s) for s in cfg.stop_times]
+        return out
+
+    def _within_limits(self, motion, begin: float) -> bool:
+        times = np.arange(begin, motion.duration, 1.0 / CHECK_RATE)
+        p, _, a = motion.sample(times)
+        return bool(np.all(np.linalg.norm(a, axis=-1) <= self.settings.max_acceleration)
+                    and np.all(p[..., 2] <= self.settings.max_height))
+
+    def decide(self, motion, frame_time: float, observed_s, observed_pv, obstacles) -> Decision:
+        """Decide on the frame at `frame_time` [s since the running trajectory's start].
+
+        observed_s (L, 7), observed_pv (L, 6): the last L observed boxes and endpoint states,
+        one camera period apart, the newest at frame_time; obstacles: BoxObstacles. The rest
+        of `motion` and every alternative are predicted in one batched rollout.
+        """
+        began = time.perf_counter()
+        cfg = self.settings
+        splice_time = frame_time + cfg.lead_time
+        candidates = [motion, *self.alternatives(motion, splice_time)]
+        end = max(c.duration for c in candidates) + cfg.settle_time
+        steps = int(np.ceil((end - frame_time) / cfg.period - 1e-9))
+        if steps <= 0 or not obstacles:
+            d_min = np.inf if not obstacles else float('nan')
+            return Decision(frame_time, CONTINUE, d_min, d_min, motion, float('nan'),
+                            'nothing left to predict' if obstacles else 'no obstacle', [],
+                            time.perf_counter() - began)
+        times = frame_time + cfg.period * np.arange(1, steps + 1)
+        future = np.stack([np.concatenate(c.sample(times)[:2], axis=-1) for c in candidates])
+        observed_s = np.asarray(observed_s, dtype=float)
+        # A candidate stops being predicted once it touches (d_min <= 0): it is then beaten
+        # by anything that does not, and its d_min is an upper bound.
+        running = RunningClearance(observed_s[-1], len(candidates), obstacles, 0.0)
+        boxes = self.predictor.rollout(observed_s, observed_pv, future, stop=running.update)
+        d_min = running.result(boxes).d_min
+        labels = ['continue'] + [c.describe() for c in candidates[1:]]
+        alternatives = [(label, float(d)) for label, d in zip(labels, d_min, strict=True)]
+        chosen, reason = self._choose(candidates, d_min, labels)
+        action = CONTINUE if chosen == 0 else (
+            STOP if isinstance(candidates[chosen], StopTail) else REPLAN)
+        return Decision(frame_time, action, float(d_min[0]), float(d_min[chosen]),
+                        candidates[chosen], float('nan') if chosen == 0 else splice_time,
+                        reason, alternatives, time.perf_counter() - began)
+
+    def _choose(self, candidates, d_min, labels) -> tuple:
+        """Return the index of the chosen candidate and why (see the module docstring)."""
+        margin = self.settings.margin
+        mm = [f'{label} {d * 1000:.1f} mm' for label, d in zip(labels, d_min, strict=True)]
+        if d_min[0] >= margin:
+            return 0, f'predicted d_min {d_min[0] * 1000:.1f} mm >= margin {margin * 1000:.1f} mm'
+        tails = [i for i, c in enumerate(candidates) if isinstance(c, LiftTail)]
+        stops = [i for i, c in enumerate(candidates) if isinstance(c, StopTail)]
+        best_tail = max(tails, key=lambda i: d_min[i], default=None)
+        best_stop = max(stops, key=lambda i: d_min[i], default=None)
+        why = f'predicted d_min below the margin {margin * 1000:.1f} mm: ' + ', '.join(mm)
+        if best_tail is not None and d_min[best_tail] >= margin:
+            return best_tail, why
+        options = [i for i in (0, best_tail, best_stop) if i is not None]
+        # max() keeps the first of equals: going on wins a tie.
+        return max(options, key=lambda i: d_min[i]), why

@@ -1,0 +1,106 @@
+"""The motion monitor (obb_fabric_planner.monitor): tails, stops and decisions, no ROS graph."""
+
+import numpy as np
+import pytest
+
+from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric_planner.clearance import BoxObstacle
+from obb_fabric_planner.monitor import (
+    CONTINUE,
+    REPLAN,
+    STOP,
+    LiftTail,
+    Monitor,
+    MonitorSettings,
+    StopTail,
+    path_length,
+)
+from obb_fabric_planner.trajectory import TransportTrajectory
+from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
+
+PLAN = TransportTrajectory(START, [0.05, START[1], -0.96], GOAL)
+
+
+def _state(motion, t):
+    return [np.asarray(x).reshape(-1, 3)[0] for x in motion.sample(np.array([t]))]
+
+
+@pytest.mark.parametrize('tail', [LiftTail(PLAN, 0.4, 0.06, 0.3, 0.6), StopTail(PLAN, 0.4, 0.4)])
+def test_tails_continue_the_motion_in_position_velocity_and_acceleration(tail):
+    before = np.linspace(0.0, 0.4, 50)
+    for a, b in zip(tail.sample(before), PLAN.sample(before), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    for eps in (1e-4, 1e-3):  # just after the splice point: no jump in p, v or a
+        for a, b in zip(_state(tail, 0.4 + eps), _state(PLAN, 0.4 + eps), strict=True):
+            assert np.linalg.norm(a - b) < 200 * eps
+    p, v, a = _state(tail, tail.duration + 0.1)
+    assert np.linalg.norm(v) < 1e-9 and np.linalg.norm(a) < 1e-9
+
+
+def test_tail_derivatives_match_finite_differences():
+    for tail in (LiftTail(PLAN, 0.3, 0.08, 0.3, 0.5), StopTail(PLAN, 0.5, 0.3)):
+        t = np.linspace(0.0, tail.duration, 4001)
+        p, v, a = tail.sample(t)
+        dt = t[1] - t[0]
+        np.testing.assert_allclose(np.gradient(p, dt, axis=0)[2:-2], v[2:-2], atol=2e-3)
+        np.testing.assert_allclose(np.gradient(v, dt, axis=0)[2:-2], a[2:-2], atol=0.1)
+
+
+def test_lift_tail_ends_at_the_goal_and_stop_on_the_path():
+    lift = LiftTail(PLAN, 0.3, 0.05, 0.3, 0.6)
+    np.testing.assert_allclose(_state(lift, lift.duration)[0], GOAL, atol=1e-12)
+    assert max(lift.sample(np.linspace(0, lift.duration, 500))[0][:, 2]) > PLAN.control[2] + 0.04
+    assert path_length(lift) > PLAN.path_length() + 0.05  # at least the lowering
+    assert path_length(PLAN) == pytest.approx(PLAN.path_length(), abs=1e-4)
+    stop = StopTail(PLAN, 0.5, 0.4)
+    np.testing.assert_allclose(_state(stop, 2.0)[0], _state(PLAN, 0.7)[0], atol=1e-12)
+    # the peak deceleration is about 1.9 |v| / stop time
+    speed = np.linalg.norm(_state(PLAN, 0.5)[1])
+    peak = np.abs(stop.sample(np.linspace(0.5, 0.9, 400))[2]).max()
+    assert peak < 1.9 * speed / 0.4 + np.abs(PLAN.sample(np.linspace(0, 1.5, 400))[2]).max()
+
+
+def _observed_at(motion, t):
+    """Return a rigidly hanging fabric's last box and endpoint state at time t of a motion."""
+    s, pv = at_rest_observation(START)
+    p, v, _ = _state(motion, t)
+    s = s.copy()
+    s[:, :3] += p - START
+    pv = np.tile(np.concatenate([p, v]), (len(s), 1))
+    return s, pv
+
+
+def test_monitor_goes_on_when_clear_and_lifts_before_a_predicted_contact():
+    monitor = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156))
+    s, pv = _observed_at(PLAN, 0.2)
+    lowest = (s[-1, 2] - 0.5 * s[-1, 3])  # bottom of the rigid box (theta = pi/2)
+    clear = BoxObstacle(-0.05, 0.05, lowest - 0.2)
+    decision = monitor.decide(PLAN, 0.2, s, pv, [clear])
+    assert decision.action == CONTINUE and decision.motion is PLAN
+    assert decision.d_min > 0.15
+    # an obstacle whose top the rigid fabric under the plan grazes: a lift clears it
+    bottom_at_x = lowest + (PLAN.control[2] - START[2])
+    low = BoxObstacle(-0.05, 0.05, bottom_at_x + 0.005)
+    decision = monitor.decide(PLAN, 0.2, s, pv, [low])
+    assert decision.d_min < 0.0156
+    assert decision.action == REPLAN and isinstance(decision.motion, LiftTail)
+    assert decision.chosen_d_min >= 0.0156
+    assert decision.splice_time == pytest.approx(0.2 + monitor.settings.lead_time)
+    assert len(decision.alternatives) == 1 + 3 + 2
+
+
+def test_monitor_stops_when_no_tail_is_safe():
+    # a wall too high to lift over, ahead of the fabric: only stopping keeps clear of it
+    monitor = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156, lifts=(0.03,)))
+    s, pv = _observed_at(PLAN, 0.2)
+    wall = BoxObstacle(-0.1, 0.0, -0.75)
+    decision = monitor.decide(PLAN, 0.2, s, pv, [wall])
+    assert decision.action == STOP and isinstance(decision.motion, StopTail)
+    assert decision.chosen_d_min > decision.d_min
+
+
+def test_settings_are_checked():
+    with pytest.raises(ValueError, match='lead_time'):
+        MonitorSettings(lead_time=0.0)
+    with pytest.raises(ValueError, match='lifts'):
+        MonitorSettings(lifts=(-0.01,))
