@@ -1,4 +1,4 @@
-"""ament_python package obb_fabric: nodes, algorithms, digital twin and the obb-fabric CLI."""
+"""ament_python package obb_fabric: the foundation, the algorithm packages, the twin and the app."""
 
 from glob import glob
 
@@ -41,6 +41,6 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
-        + ['obb-fabric = obb_fabric.cli:main'],
+        + ['obb-fabric = obb_fabric_app.cli:main'],
     },
 )

@@ -5,7 +5,7 @@
         [remappings:='camera/points:=/camera/depth/points;robot/endpoint:=/arm/endpoint']
 
 The nodes of each mode, the parameter files and the sim-time rule are the same as
-`obb-fabric bringup` uses (obb_fabric.bringup.MODES, config/*.yaml, uses_sim_time), so both
+`obb-fabric bringup` uses (obb_fabric_app.bringup.MODES, config/*.yaml, uses_sim_time), so both
 ways of starting agree. Each node's parameters are passed as a dictionary, which launch_ros
 applies to that node under any namespace (a file's `fabric_perception:` key would only match
 /fabric_perception). In a namespace, tf2_ros's absolute /tf and /tf_static and /clock are
@@ -20,11 +20,11 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from obb_fabric.bringup import (
+from obb_fabric.ros_node import config_parameters
+from obb_fabric_app.bringup import (
     CLOCK_SOURCES,
     MODES,
     RESPAWN_DELAY,
-    config_parameters,
     uses_sim_time,
 )
 

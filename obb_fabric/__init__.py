@@ -1,3 +1,3 @@
-"""obb_fabric: shared plumbing of the obb_fabric nodes (clouds, bags, parameters, bring-up, CLI)."""
+"""obb_fabric: the foundation of every package: state, cell geometry, clouds, bags, QoS."""
 
 __version__ = '0.1.0'

@@ -1,5 +1,6 @@
 """What every obb_fabric node's `main()` shares: parameters from YAML, spin, clean shutdown."""
 
+import pathlib
 import sys
 from types import SimpleNamespace
 
@@ -16,6 +17,17 @@ def default_parameter_args() -> list[str]:
     for path in sorted(config_dir().glob('*.yaml')):
         args += ['--params-file', str(path)]
     return args
+
+
+def config_parameters(config=None) -> dict:
+    """Node name -> its parameters, from every config/*.yaml (or those of folder `config`)."""
+    import yaml
+
+    nodes = {}
+    for path in sorted(pathlib.Path(config or config_dir()).glob('*.yaml')):
+        for name, section in (yaml.safe_load(path.read_text()) or {}).items():
+            nodes.setdefault(name, {}).update(section.get('ros__parameters', {}))
+    return nodes
 
 
 def ros_args_with_defaults(args: list[str] | None, extra: list[str] = ()) -> list[str]:

@@ -101,7 +101,7 @@ def _plan(args) -> int:
     import json
 
     from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric.cli import CliError
+    from obb_fabric_app.cli import CliError
     from obb_fabric_planner.candidates import TSHIRT_SCENARIO, grid_candidates
     from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_planner.planner import PlannerSettings

@@ -73,7 +73,7 @@ from obb_fabric.guard import (
 )
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.ros_node import config_parameters, declare_parameters, run
 from obb_fabric.tf_buffer import TransformError
 from obb_fabric.tf_io import TfListener
 from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
@@ -104,7 +104,6 @@ def bridge_limits():
 
     The planner checks its plans against exactly what the bridge would accept.
     """
-    from obb_fabric.bringup import config_parameters
     from obb_fabric_driver.trajectory_check import MotionLimits
     bridge = config_parameters().get('denso_bridge', {})
     defaults = MotionLimits()

@@ -30,7 +30,7 @@ def shipped_checkpoint() -> pathlib.Path:
 
 def _load_dataset(path):
     """Return the FabricDataset at `path`, or raise CliError saying why it is not one."""
-    from obb_fabric.cli import CliError
+    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.dataset import FabricDataset
     path = pathlib.Path(path)
     if not path.is_file():
@@ -45,7 +45,7 @@ def _load_dataset(path):
 
 def _load_predictor(spec: str, device: str, precision: str):
     """Return the predictor `spec` names, or raise CliError saying why it cannot load."""
-    from obb_fabric.cli import CliError
+    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.rollout import load_predictor
     try:
         return load_predictor(spec, device, precision)
@@ -78,7 +78,7 @@ def _dataset_build(args) -> int:
 
 
 def _train(args) -> int:
-    from obb_fabric.cli import CliError
+    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.checkpoint import load_checkpoint, resolve_device, save_checkpoint
     from obb_fabric_predictor.config import ModelConfig, TrainConfig
     from obb_fabric_predictor.evaluate import evaluate
@@ -136,7 +136,7 @@ def _train(args) -> int:
 
 
 def _evaluate(args) -> int:
-    from obb_fabric.cli import CliError
+    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.evaluate import evaluate
     dataset = _load_dataset(args.data)
     if not len(dataset.trajectory_ids(args.split)):
@@ -147,7 +147,7 @@ def _evaluate(args) -> int:
                   for name in args.model}
     results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
     if args.candidates:
-        from obb_fabric_predictor import candidate_set
+        from obb_fabric_app import candidate_set
         data = candidate_set.load(args.candidates)
         for name, p in predictors.items():
             results[name]['candidates'] = candidate_set.evaluate(p, data)
@@ -224,7 +224,7 @@ def _point_lstm_train(args) -> int:
 
 
 def _candidates_build(args) -> int:
-    from obb_fabric_predictor import candidate_set
+    from obb_fabric_app import candidate_set
     seeds = range(args.seed, args.seed + args.scenes)
     data = candidate_set.build(seeds, args.fabric, args.workers,
                                progress=lambda m: print(m, file=sys.stderr))

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from obb_fabric import calibration
-from obb_fabric.cli import main
+from obb_fabric_app import calibration
+from obb_fabric_app.cli import main
 from obb_fabric_planner import risk
 
 
@@ -76,7 +76,7 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
 
 
 def test_collision_summary_counts_and_bounds():
-    from obb_fabric.trials import collision_summary
+    from obb_fabric_app.trials import collision_summary
     rows = [{'margin': 0.01, 'trials': 500, 'collisions': 0, 'planned': True,
              'path_length': 0.6, 'kind': 'candidate'},
             {'margin': 0.01, 'trials': 500, 'collisions': 0, 'planned': True,

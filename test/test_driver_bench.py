@@ -1,6 +1,6 @@
 """`obb-fabric bench driver` runs end to end (short runs: the real one streams 3 x 10 s)."""
 
-from obb_fabric.cli import main
+from obb_fabric_app.cli import main
 
 
 def test_bench_driver_reports_every_row_with_its_aborted_streams(capsys):

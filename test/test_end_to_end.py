@@ -11,7 +11,7 @@ import pytest
 
 os.environ['ROS_DOMAIN_ID'] = '43'
 
-from obb_fabric.main_job import run_demo  # noqa: E402
+from obb_fabric_app.main_job import run_demo  # noqa: E402
 
 BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
 
@@ -48,7 +48,7 @@ def test_a_missing_model_stops_the_job_with_a_clear_error():
 def test_the_main_job_with_two_obstacles_given_on_the_command_line(tmp_path):
     import json
 
-    from obb_fabric.cli import main
+    from obb_fabric_app.cli import main
     report_path = tmp_path / 'demo.json'
     # The shipped model: a box near the start and one mid-path, which no candidate of the
     # family clears (docs/planner.md): the naive path goes, and touches nothing.

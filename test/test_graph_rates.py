@@ -19,10 +19,10 @@ import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 
-from obb_fabric.graph_bench import ProbeRecord, run_graph, summarize  # noqa: E402
 from obb_fabric.obb import obb_to_msg  # noqa: E402
 from obb_fabric.paths import bags_dir  # noqa: E402
 from obb_fabric.qos import RELIABLE_QOS  # noqa: E402
+from obb_fabric_app.graph_bench import ProbeRecord, run_graph, summarize  # noqa: E402
 from obb_fabric_predictor.baselines import at_rest_observation  # noqa: E402
 from obb_fabric_predictor.fabric_predictor_node import seconds_stamp  # noqa: E402
 from obb_fabric_predictor.rollout import CAMERA_PERIOD  # noqa: E402

@@ -4,7 +4,7 @@ import json
 
 from test_planner_doubles import rigid_low_top
 
-from obb_fabric.cli import main
+from obb_fabric_app.cli import main
 
 LOW_TOP = rigid_low_top()
 

@@ -122,7 +122,7 @@ def test_fit_is_seeded_beats_its_start_and_loads_as_a_predictor(tmp_path):
 
 
 def test_the_shipped_fit_loads_by_name_in_evaluate_plan_and_trials():
-    from obb_fabric.trials import _resolve
+    from obb_fabric_app.trials import _resolve
     from obb_fabric_planner.predictor_source import resolve_model
     from obb_fabric_predictor.msd import PARAM_NAMES, shipped_params
     assert resolve_model('msd') == 'msd' and _resolve('msd') == 'msd'

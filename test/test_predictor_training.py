@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from obb_fabric.cli import main as cli_main
+from obb_fabric_app.cli import main as cli_main
 from obb_fabric_predictor.checkpoint import (
     LearnedPredictor,
     load_checkpoint,

@@ -69,7 +69,7 @@ def test_a_crafted_schema_is_refused_by_name(tmp_path):
     with pytest.raises(UnknownTypeError, match="'this/msg/PointCloud2'"):
         list(BagReader(path).messages())
     assert 'this' not in sys.modules
-    out = subprocess.run([sys.executable, '-m', 'obb_fabric.cli', 'perceive', str(path)],
+    out = subprocess.run([sys.executable, '-m', 'obb_fabric_app.cli', 'perceive', str(path)],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 1, out
     assert 'this/msg/PointCloud2' in out.stderr and 'Traceback' not in out.stderr

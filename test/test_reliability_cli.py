@@ -15,7 +15,7 @@ BAG = ROOT / 'bags' / 'twin_A_none_s1_0000.mcap'
 
 
 def _cli(*args, timeout=180):
-    return subprocess.run([sys.executable, '-m', 'obb_fabric.cli', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'obb_fabric_app.cli', *map(str, args)],
                           capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 

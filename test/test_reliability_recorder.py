@@ -3,7 +3,7 @@
 QoS taken from the publishers, started before them, finished on SIGINT and SIGTERM, readable by
 rosbags after SIGKILL, nothing lost.
 
-Loss is counted by obb_fabric.recorder_bench (an independent publisher and counter); the
+Loss is counted by obb_fabric_app.recorder_bench (an independent publisher and counter); the
 60 s figures are in docs/results.md (`obb-fabric bench recorder`).
 """
 
@@ -20,7 +20,7 @@ import pytest
 os.environ['ROS_DOMAIN_ID'] = '124'
 
 from obb_fabric.bag import BagReader  # noqa: E402
-from obb_fabric.recorder_bench import CLOUD_TOPIC, ENDPOINT_TOPIC, run  # noqa: E402
+from obb_fabric_app.recorder_bench import CLOUD_TOPIC, ENDPOINT_TOPIC, run  # noqa: E402
 
 BIN = pathlib.Path(sys.executable).parent
 

@@ -20,7 +20,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 BRINGUP = textwrap.dedent("""
     import sys
-    from obb_fabric.bringup import run_processes
+    from obb_fabric_app.bringup import run_processes
     sys.exit(run_processes(['obstacle_detector'], duration=float(sys.argv[1]),
                            respawn_delay=0.2, max_respawns=int(sys.argv[2])))
 """)
@@ -104,6 +104,6 @@ def test_the_launch_file_respawns_every_node(monkeypatch):
          namespace)
     opaque = namespace['generate_launch_description']()[-1]
     opaque(None)
-    from obb_fabric.bringup import MODES
+    from obb_fabric_app.bringup import MODES
     assert [n['name'] for n in made] == MODES['sim']
     assert all(n['respawn'] is True and n['respawn_delay'] > 0 for n in made)

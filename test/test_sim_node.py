@@ -13,7 +13,6 @@ from obb_fabric_msgs.msg import EndpointState, FabricObb, PlannedTrajectory  # n
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
-from obb_fabric.bringup import NodeThreads  # noqa: E402
 from obb_fabric.cell_geometry import (  # noqa: E402
     CAMERA_POSITION,
     CAMERA_QUATERNION,
@@ -24,6 +23,7 @@ from obb_fabric.cell_geometry import (  # noqa: E402
 from obb_fabric.pointcloud import read_points  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from obb_fabric.tf_io import TfListener  # noqa: E402
+from obb_fabric_app.bringup import NodeThreads  # noqa: E402
 from obb_fabric_perception.camera_model import pose_matrix  # noqa: E402
 from obb_fabric_planner.trajectory import TransportTrajectory  # noqa: E402
 from obb_fabric_planner.trajectory_msg import trajectory_to_msg  # noqa: E402

@@ -2,7 +2,7 @@
 
 import pytest
 
-from obb_fabric.trials import Scenario
+from obb_fabric_app.trials import Scenario
 
 
 def test_a_scenario_file_sets_its_fields(tmp_path):
@@ -21,7 +21,7 @@ def test_an_unknown_key_is_named(tmp_path):
 
 
 def test_a_case_may_hold_several_obstacles(tmp_path):
-    from obb_fabric.trials import case_name, case_obstacles
+    from obb_fabric_app.trials import case_name, case_obstacles
     path = tmp_path / 's.yaml'
     path.write_text("cases: [case1, ['0.18,0.30,-1.345', '-0.10,0.0,-1.335']]\n"
                     'search: paper\non_no_safe_candidate: fail\n')
@@ -37,7 +37,7 @@ def test_a_case_may_hold_several_obstacles(tmp_path):
 
 def test_the_shipped_placements_cover_the_path():
     from obb_fabric.paths import config_dir
-    from obb_fabric.trials import case_obstacles
+    from obb_fabric_app.trials import case_obstacles
     scenario = Scenario.load(config_dir() / 'scenarios' / 'placements.yaml')
     obstacles = [case_obstacles(c) for c in scenario.cases]
     assert len(obstacles) >= 10 and scenario.trials * len(obstacles) >= 200

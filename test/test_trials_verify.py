@@ -9,7 +9,7 @@ import dataclasses
 import pytest
 
 from obb_fabric.paths import config_dir, models_dir
-from obb_fabric.trials import Scenario, run_scenario
+from obb_fabric_app.trials import Scenario, run_scenario
 from obb_fabric_planner import risk
 
 

@@ -1,6 +1,6 @@
 # Verification of the calibrated margin (issue 14) on scenes NOT in the calibration set:
 # 25 scenes drawn like `obb-fabric calibrate collect`'s random boxes
-# (obb_fabric.calibration.draw_scene, seeds 100000-100029, the coverage work's placements left
+# (obb_fabric_app.calibration.draw_scene, seeds 100000-100029, the coverage work's placements left
 # out), fabric A, observed with seed 90000, executed with seeds 90001.. (the calibration
 # observes with its scene seeds 0..N and executes with seed * 100 + k). Margins: 0, the
 # paper's 2-sigma rule on the same scenes ('auto'), the calibrated one. The full run,

@@ -120,7 +120,7 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
     executor.add_node(probe)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    program = [sys.executable, '-m', 'obb_fabric.cli'] if tree else \
+    program = [sys.executable, '-m', 'obb_fabric_app.cli'] if tree else \
         [str(os.path.join(os.path.dirname(sys.executable), 'obb-fabric'))]
     command = [*program, 'bringup', '--bag', os.path.abspath(bag),
                '--duration', str(duration + 15.0),

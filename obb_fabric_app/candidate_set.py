@@ -7,7 +7,7 @@ measures exactly that, on held-out scenes:
 
 - `build`: for each scene (an obstacle drawn with the scene's seed, the paper's grid of 25
   control points), the twin observes the fabric at rest through the perception code
-  (obb_fabric.trials.observe_at_rest: the boxes and the detected obstacle a plan gets), then
+  (obb_fabric_app.trials.observe_at_rest: the boxes and the detected obstacle a plan gets), then
   executes every candidate once with that seed's hard-to-estimate factors, and records the
   true mesh's smallest clearance (the observed d_min of the closed-loop trials).
 - `evaluate`: the predictor's d_min of every candidate, by the planner's own code
@@ -59,7 +59,7 @@ def build(seeds, fabric: str = 'A', workers: int = 1, progress=print) -> dict:
     import concurrent.futures
 
     from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric.trials import observe_at_rest
+    from obb_fabric_app.trials import observe_at_rest
     from obb_fabric_planner.candidates import grid_candidates
     from obb_fabric_sim.scene import parse_obstacle
     controls = grid_candidates()

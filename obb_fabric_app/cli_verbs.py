@@ -108,7 +108,7 @@ def _demo(args) -> int:
     import dataclasses
     import json
 
-    from obb_fabric.main_job import run_demo
+    from obb_fabric_app.main_job import run_demo
     report = run_demo(args.obstacle or ['case1'], args.bag, args.model, args.plot, args.seed,
                       args.timeout)
     if args.json:
@@ -118,7 +118,7 @@ def _demo(args) -> int:
 
 
 def _bringup(args) -> int:
-    from obb_fabric.bringup import (
+    from obb_fabric_app.bringup import (
         MODES,
         SIM_OVERRIDES,
         graph_args,
@@ -139,8 +139,8 @@ def _bringup(args) -> int:
 
 
 def _bench_graph(args) -> int:
-    from obb_fabric.graph_bench import run
     from obb_fabric.paths import bags_dir
+    from obb_fabric_app.graph_bench import run
     bag = args.bag or str(bags_dir() / 'twin_A_case1_s2_0000.mcap')
     return run(bag, args.duration, args.processes, args.param, args.baseline_tree)
 
@@ -150,7 +150,7 @@ def _trials(args) -> int:
     import json
 
     from obb_fabric.paths import config_dir
-    from obb_fabric.trials import Scenario, run_scenario
+    from obb_fabric_app.trials import Scenario, run_scenario
     scenario = Scenario.load(args.scenario or config_dir() / 'scenarios' / 'paper_table3.yaml')
     changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor),
                                  ('precision', args.precision)) if v}
@@ -178,15 +178,15 @@ def _trials(args) -> int:
         with open(args.json, 'w') as f:
             json.dump(report, f, indent=1)
     if args.plot:
-        from obb_fabric.trials_plot import plot_trials
+        from obb_fabric_app.trials_plot import plot_trials
         plot_trials(report, args.plot)
     return 0
 
 
 def _calibrate_collect(args) -> int:
-    from obb_fabric.calibration import collect
-    from obb_fabric.cli import CliError
-    from obb_fabric.trials import _resolve
+    from obb_fabric_app.calibration import collect
+    from obb_fabric_app.cli import CliError
+    from obb_fabric_app.trials import _resolve
     try:
         first, end = (int(v) for v in args.scenes.split(':'))
     except ValueError:
@@ -202,8 +202,8 @@ def _calibrate_fit(args) -> int:
     import subprocess
     import sys
 
-    from obb_fabric.calibration import fit_pairs, load_pairs
-    from obb_fabric.trials import _resolve
+    from obb_fabric_app.calibration import fit_pairs, load_pairs
+    from obb_fabric_app.trials import _resolve
     from obb_fabric_planner.risk import calibration_path, save_calibration
     model = _resolve(args.model)
     commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,

@@ -12,7 +12,7 @@ import subprocess
 import sys
 import time
 
-from obb_fabric.ros_node import ros_args_with_defaults
+from obb_fabric.ros_node import config_parameters, ros_args_with_defaults
 
 #: Node name -> its class, 'module:Class'; the console script has the node's name.
 NODE_CLASSES = {
@@ -113,18 +113,6 @@ def graph_args(mode: str, namespace: str = '', use_sim_time: bool | None = None,
             raise ValueError(f'remapping {rule!r} is not FROM:=TO')
         args += ['-r', rule]
     return args
-
-
-def config_parameters(config=None) -> dict:
-    """Node name -> its parameters, from every config/*.yaml (or those of folder `config`)."""
-    import yaml
-
-    from obb_fabric.paths import config_dir
-    nodes = {}
-    for path in sorted(pathlib.Path(config or config_dir()).glob('*.yaml')):
-        for name, section in (yaml.safe_load(path.read_text()) or {}).items():
-            nodes.setdefault(name, {}).update(section.get('ros__parameters', {}))
-    return nodes
 
 
 def namespaced_parameters(ns: str, overrides=()) -> pathlib.Path:

@@ -276,7 +276,8 @@ def run_demo(obstacle='case1', bag: str | None = None, model: str = '',
     obstacles = [obstacle] if isinstance(obstacle, str) else list(obstacle)
     import rclpy
 
-    from obb_fabric.bringup import (
+    from obb_fabric.ros_node import ros_args_with_defaults
+    from obb_fabric_app.bringup import (
         MODES,
         MULTITHREADED,
         SIM_OVERRIDES,
@@ -284,7 +285,6 @@ def run_demo(obstacle='case1', bag: str | None = None, model: str = '',
         node_class,
         override_args,
     )
-    from obb_fabric.ros_node import ros_args_with_defaults
     mode = 'bag' if bag else 'sim'
     overrides = [f'{node}:model:={model}' for node in ('transport_planner', 'fabric_predictor')
                  if model]

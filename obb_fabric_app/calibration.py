@@ -9,7 +9,7 @@ sets. Of the candidates whose predicted d_min lies in WINDOW, `per_scene` are dr
 across the predicted d_min (sorted, evenly spaced), the chosen one always among them, and each
 is executed once in the twin with its own seed (the hard-to-estimate factors drawn afresh).
 A pair is (predicted d_min, observed true-mesh d_min, contact), as the candidate-set
-evaluation (obb_fabric_predictor.candidate_set) records it: the scene observed at rest through
+evaluation (obb_fabric_app.candidate_set) records it: the scene observed at rest through
 the perception code (trials.observe_at_rest), the execution by trials' own _execute.
 
 Output: JSON lines, one per scene (its pairs, or why it gave none), appended as each scene
@@ -41,7 +41,7 @@ SEED_STRIDE = 100
 
 def _placements() -> list:
     from obb_fabric.paths import config_dir
-    from obb_fabric.trials import Scenario
+    from obb_fabric_app.trials import Scenario
     return list(Scenario.load(config_dir() / 'scenarios' / 'placements.yaml').cases)
 
 
@@ -104,7 +104,7 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
                   precision: str = 'float32', fabrics=FABRICS) -> dict:
     """Draw, observe, plan and execute one scene; returns its JSON record (module docstring)."""
     from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric.trials import _execute, case_obstacles, observe_at_rest
+    from obb_fabric_app.trials import _execute, case_obstacles, observe_at_rest
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.scene_check import SceneError, check_obstacles
     from obb_fabric_planner.search import plan

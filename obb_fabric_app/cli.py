@@ -19,13 +19,13 @@ from obb_fabric import __version__
 
 #: Modules that contribute verbs, in the order their verbs appear in --help.
 VERB_MODULES = (
-    'obb_fabric.cli_verbs',
+    'obb_fabric_app.cli_verbs',
     'obb_fabric_sim.cli',
     'obb_fabric_perception.cli',
     'obb_fabric_predictor.cli',
     'obb_fabric_planner.cli',
     'obb_fabric_driver.cli',
-    'obb_fabric.recorder_bench',
+    'obb_fabric_app.recorder_bench',
 )
 
 

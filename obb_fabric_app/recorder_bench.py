@@ -150,7 +150,7 @@ def run(seconds: float = 60.0, order: str = 'before', width: int = 280, height: 
     work.mkdir(parents=True, exist_ok=True)
     bag, sent, counted = work / 'bench.mcap', work / 'sent.json', work / 'counted.json'
     bindir = pathlib.Path(sys.executable).parent
-    python = [sys.executable, '-m', 'obb_fabric.recorder_bench']
+    python = [sys.executable, '-m', 'obb_fabric_app.recorder_bench']
     topics = f"['{CLOUD_TOPIC}', '{ENDPOINT_TOPIC}', '{LATCHED_TOPIC}']"
     recorder_cmd = [str(bindir / 'bag_recorder'), '--ros-args', '-p', f'bag_path:={bag}',
                     '-p', f'topics:={topics}']
@@ -231,7 +231,7 @@ def register(subparsers, bench) -> None:
 
 
 def _bench(args) -> int:
-    from obb_fabric.cli import CliError
+    from obb_fabric_app.cli import CliError
     try:
         width, height = (int(v) for v in args.size.lower().split('x'))
     except ValueError:
