@@ -77,8 +77,12 @@ def _back_to_start(session, limits, attempts: int = 10) -> None:
 
 
 def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams: int = 1,
-            soak_s: float = 0.0, stream_mode: str = 'sync', realtime: bool = False) -> dict:
-    """Stream `streams` times (or for `soak_s` [s]) to a fake paced by `pacing`; -> figures."""
+            soak_s: float = 0.0, stream_mode: str = 'sync', realtime: bool = False,
+            buffer_lead: int | None = None) -> dict:
+    """Stream `streams` times (or for `soak_s` [s]) to a fake paced by `pacing`; -> figures.
+
+    buffer_lead: poses the buffered bridge keeps queued (None: SessionConfig's default).
+    """
     process, port = start_fake(pacing, cycle_s, protocol, realtime)
     limits = MotionLimits()
     periods, missed, late, aborts, poses, started = [], 0, 0, [], 0, time.monotonic()
@@ -86,6 +90,8 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams:
     try:
         config = SessionConfig(connection=f'{protocol}:127.0.0.1:{port}', cycle_s=cycle_s,
                                stream_mode=stream_mode)
+        if buffer_lead is not None:
+            config = replace(config, buffer_lead=buffer_lead)
         with DensoSession(config) as session:
             while count < streams or time.monotonic() - started < soak_s:
                 _back_to_start(session, limits)
@@ -111,7 +117,8 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams:
         process.wait(timeout=5)
     periods = np.concatenate(periods) if periods else np.full(1, np.nan)
     return {
-        'pacing': pacing, 'mode': stream_mode, 'streams': count, 'aborted': len(aborts),
+        'pacing': pacing, 'mode': stream_mode, 'lead': config.buffer_lead, 'streams': count,
+        'aborted': len(aborts),
         'aborts': aborts, 'poses': poses, 'wall_s': time.monotonic() - started,
         'p1': np.percentile(periods, 1), 'p50': np.percentile(periods, 50),
         'p99': np.percentile(periods, 99), 'max': np.max(periods),
@@ -129,7 +136,7 @@ def report(row: dict, cycle_s: float) -> str:
             f"|period-{cycle_s * 1e3:g}| p99 {row['jitter_p99'] * 1e3:6.3f} ms  "
             f"late (>1.5 cycles) {row['late']:4d}  missed cycles "
             + (f"{row['missed']:5d}" if row['mode'] == 'sync' else
-               'n/a (buffered: a starved cycle is an abort)'))
+               f"n/a (buffered, {row['lead']} poses queued: a starved cycle is an abort)"))
     reasons = '; '.join(row['aborts'][:3]) + (' ...' if len(row['aborts']) > 3 else '')
     return line + (f'\n{"":>18}aborted: {reasons}' if reasons else '')
 
@@ -153,10 +160,11 @@ def run_bench(args) -> int:
     try:
         if args.soak:
             rows = [measure('deadline', args.seconds, cycle_s, args.transport,
-                            soak_s=args.soak, stream_mode=args.stream_mode, realtime=realtime)]
+                            soak_s=args.soak, stream_mode=args.stream_mode, realtime=realtime,
+                            buffer_lead=args.buffer_lead)]
         else:
             rows = [measure('deadline', args.seconds, cycle_s, args.transport, args.streams,
-                            stream_mode=mode, realtime=realtime)
+                            stream_mode=mode, realtime=realtime, buffer_lead=args.buffer_lead)
                     for mode in ('sync', 'buffered')]
             rows.append(measure('sleep', args.baseline_seconds, cycle_s, args.transport,
                                 args.streams, realtime=realtime))

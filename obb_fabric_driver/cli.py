@@ -1,5 +1,7 @@
 """Verbs of obb_fabric_driver for the `obb-fabric` CLI: `fake-rc8` and `bench driver`."""
 
+from obb_fabric_driver.cycle_clock import CYCLE_S
+
 
 def _fake_rc8(args) -> int:
     from obb_fabric_driver.fake_rc8 import serve
@@ -25,7 +27,7 @@ def register(subparsers, bench) -> None:
                         'must stay under the 1.5 m/s limit)')
     driver.add_argument('--baseline-seconds', type=float, default=10.0,
                         help='streaming time of the baseline [s] (2 s at least, as --seconds)')
-    driver.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
+    driver.add_argument('--cycle', type=float, default=CYCLE_S, help='control cycle [s]')
     driver.add_argument('--transport', choices=('tcp', 'udp'), default='tcp')
     driver.add_argument('--streams', type=int, default=3,
                         help='streams per row (each --seconds long) [count]')
@@ -33,6 +35,9 @@ def register(subparsers, bench) -> None:
                         help='stream back to back for this long [s] (default 600 = 10 min)')
     driver.add_argument('--stream-mode', choices=('sync', 'buffered'), default='sync',
                         help='bridge stream mode of the soak')
+    driver.add_argument('--buffer-lead', type=int, default=None,
+                        help='poses the buffered bridge keeps queued [count] (default: the '
+                        "bridge's default)")
     driver.add_argument('--fuzz', type=int, default=0,
                         help='instead: this many fuzzed inputs to the codec and a fake')
     driver.add_argument('--realtime', action='store_true',

@@ -4,10 +4,21 @@
 deadline and spins the rest, so neither the loop's own work nor sleep overshoot accumulates.
 A late loop skips the deadlines it missed (and counts them) instead of bursting to catch up.
 `SleepPacer` is the naive baseline, `time.sleep(period)` after each pass, kept for the benchmark.
+`realtime_section` keeps the interpreter's own pauses out of a streaming loop, `make_realtime`
+asks the kernel for real-time priority.
 """
 
+import gc
 import os
+import sys
 import time
+from contextlib import contextmanager
+
+#: The RC8's control cycle [s] (125 Hz; DENSO's driver refuses any other period).
+CYCLE_S = 0.008
+#: GIL switch interval inside a real-time section [s] (CPython's default is 5 ms, most of a
+#: cycle: a streaming thread woken by its reply could wait that long for another thread).
+SWITCH_INTERVAL_S = 0.0005
 
 
 class DeadlinePacer:
@@ -54,6 +65,30 @@ class SleepPacer:
 
 
 PACERS = {'deadline': DeadlinePacer, 'sleep': SleepPacer}
+
+
+@contextmanager
+def realtime_section():
+    """Keep CPython's own pauses out of a time-critical loop (the 8 ms stream).
+
+    A full cyclic garbage collection takes 8 ms in the bridge's process and 21 ms with rclpy
+    loaded (measured on the shared test machine), one or two whole cycles. Inside the
+    section garbage collection is off: it collects once on entry, freezes what exists
+    (so a later collection skips it), and switches the GIL every SWITCH_INTERVAL_S
+    instead of 5 ms. On exit everything is as it was. Process-wide: for one stream at a time.
+    """
+    was_enabled, interval = gc.isenabled(), sys.getswitchinterval()
+    gc.disable()
+    gc.collect()
+    gc.freeze()
+    sys.setswitchinterval(min(interval, SWITCH_INTERVAL_S))
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(interval)
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
 
 
 def make_realtime(priority: int = 50) -> bool:

@@ -28,6 +28,7 @@ instead of a reply, an error reply, slow replies, E_BUF_FULL. It binds to loopba
 """
 
 import argparse
+import gc
 import logging
 import socket
 import struct
@@ -38,7 +39,7 @@ from dataclasses import dataclass
 
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bcap_protocol import VT, FuncId
-from obb_fabric_driver.cycle_clock import PACERS, make_realtime
+from obb_fabric_driver.cycle_clock import CYCLE_S, PACERS, SWITCH_INTERVAL_S, make_realtime
 from obb_fabric_driver.rc8_controller import (  # noqa: F401 (re-exported for tests and twin)
     DEFAULT_ORIENTATION,
     E_SPEED_LIMIT,
@@ -672,7 +673,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--host', default='127.0.0.1', help='address to bind (default loopback)')
     parser.add_argument('--port', type=int, default=5007, help='TCP and UDP port (0: any free)')
     parser.add_argument('--no-udp', action='store_true', help='serve TCP only')
-    parser.add_argument('--cycle', type=float, default=0.008, help='control cycle [s]')
+    parser.add_argument('--cycle', type=float, default=CYCLE_S, help='control cycle [s]')
     parser.add_argument('--pacing', choices=sorted(PACERS), default='deadline',
                         help='control-cycle pacing (sleep: the naive baseline)')
     parser.add_argument('--max-empty-cycles', type=int, default=0,
@@ -691,6 +692,11 @@ def serve(options) -> int:
                      cycle_s=options.cycle, pacing=options.pacing,
                      max_empty_cycles=options.max_empty_cycles)
     with server:
+        # Like a controller's firmware, no pauses of its own: what exists now is left out of
+        # every garbage collection (a full one took 8 ms here), and its threads hand the
+        # interpreter lock over within SWITCH_INTERVAL_S instead of CPython's 5 ms.
+        gc.freeze()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         print(f'fake_rc8 listening on {options.host}:{server.port}', flush=True)
         try:
             while not server.killed:

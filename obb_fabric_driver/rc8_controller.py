@@ -37,6 +37,7 @@ from obb_fabric.cell_geometry import START
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver import vs087_kinematics as kin
 from obb_fabric_driver.bcap_protocol import VT, Variant
+from obb_fabric_driver.cycle_clock import CYCLE_S
 from obb_fabric_driver.p_pose import MM_PER_M
 
 LOG = logging.getLogger(__name__)
@@ -227,7 +228,7 @@ class Rc8Controller:
     on_pose(t_s, position_m): called with every position the robot takes (cycle thread).
     """
 
-    def __init__(self, cycle_s: float = 0.008, workspace_min_m=(-0.8, -0.2, -1.4),
+    def __init__(self, cycle_s: float = CYCLE_S, workspace_min_m=(-0.8, -0.2, -1.4),
                  workspace_max_m=(0.8, 1.2, -0.5), max_speed_m_s: float = 2.0,
                  max_rotation_deg_s: float = 360.0, initial_position_m=START,
                  orientation=DEFAULT_ORIENTATION, type_name: str = 'VS-087',

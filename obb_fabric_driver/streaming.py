@@ -28,7 +28,7 @@ import numpy as np
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver import vs087_kinematics as kin
 from obb_fabric_driver.bcap_client import DEFAULT_SERVICE_OPTION, BcapClient
-from obb_fabric_driver.cycle_clock import DeadlinePacer
+from obb_fabric_driver.cycle_clock import CYCLE_S, DeadlinePacer, realtime_section
 from obb_fabric_driver.p_pose import orientation, p_pose, position_m
 from obb_fabric_driver.trajectory_check import (
     MotionLimits,
@@ -71,7 +71,7 @@ class SessionConfig:
     connection: str = 'tcp:127.0.0.1:5007'
     timeout_s: float = 3.0
     retries: int = 5
-    cycle_s: float = 0.008
+    cycle_s: float = CYCLE_S
     cycle_timeout_s: float = 0.05
     motion_retries: int = 3
     max_buf_full_retries: int = 25
@@ -341,9 +341,10 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
     fault = None
     stream = _stream_buffered if cfg.stream_mode == 'buffered' else _stream
     try:
-        session.enter_slave_mode()
-        fault = stream(session, planned, command, limits, result,
-                       should_cancel or (lambda: False), on_cycle)
+        with realtime_section():  # no garbage collection pause inside the stream
+            session.enter_slave_mode()
+            stream(session, planned, _mover(session, command), limits, result,
+                   should_cancel or (lambda: False), on_cycle)
     except Exception as exc:  # any failure: stop, whatever it was
         fault = exc
     finally:
@@ -388,6 +389,35 @@ def _commands(planned: np.ndarray, orient: tuple, seed):
     return joints
 
 
+def _mover(session, command):
+    """Return move(position) -> (stamp, reported), or None for a tolerated E_BUF_FULL.
+
+    E_BUF_FULL means the pose was not taken; more than `max_buf_full_retries` in a row
+    raise it (a fault).
+    """
+    limit = session.config.max_buf_full_retries
+    full_in_row = 0
+
+    def move(position):
+        nonlocal full_in_row
+        try:
+            reply = session.move(command(position))
+        except bp.BufferFullError:
+            full_in_row += 1
+            if full_in_row > limit:
+                raise
+            return None
+        full_in_row = 0
+        return reply
+    return move
+
+
+def _braking(planned, k, limits, cycle_s, result) -> np.ndarray:
+    """Return the controlled stop from pose k - 1 along the plan (a cancel), noted in `result`."""
+    result.reason = 'cancelled: stopped along the path'
+    return braking_stream(planned, k - 1, limits.max_accel, cycle_s)
+
+
 def _record(session, result, k, position, stamp, reported, on_cycle) -> None:
     result.sent.append(position)
     result.received.append(reported)
@@ -398,40 +428,32 @@ def _record(session, result, k, position, stamp, reported, on_cycle) -> None:
         on_cycle(k, position, reported, stamp)
 
 
-def _stream(session, planned, command, limits, result, should_cancel, on_cycle):
-    """Stream synchronously: one pose per controller cycle; -> the fault that stopped it or None."""
-    cfg = session.config
-    stream, k, full_in_row = planned, 0, 0
+def _stream(session, planned, move, limits, result, should_cancel, on_cycle) -> None:
+    """Stream synchronously: one pose per controller cycle (a fault raises)."""
+    stream, k = planned, 0
     while k < len(stream):
         if stream is planned and should_cancel():
-            stream, k = braking_stream(planned, k - 1, limits.max_accel, cfg.cycle_s), 0
-            result.reason = 'cancelled: stopped along the path'
+            stream, k = _braking(planned, k, limits, session.config.cycle_s, result), 0
             continue
-        try:
-            stamp, reported = session.move(command(stream[k]))
-        except bp.BufferFullError as exc:
-            full_in_row += 1
-            if full_in_row > cfg.max_buf_full_retries:
-                return exc
-            continue  # the pose was not taken: send it again
-        full_in_row = 0
-        _record(session, result, k, stream[k], stamp, reported, on_cycle)
+        reply = move(stream[k])
+        if reply is None:
+            continue  # E_BUF_FULL: the pose was not taken, send it again
+        _record(session, result, k, stream[k], *reply, on_cycle)
         k += 1
-    return None
 
 
-def _stream_buffered(session, planned, command, limits, result, should_cancel, on_cycle):
+def _stream_buffered(session, planned, move, limits, result, should_cancel, on_cycle) -> None:
     """Buffered: keep `buffer_lead` poses queued, paced on the bridge's own 8 ms deadlines.
 
     How many poses the controller has taken comes from its own clock (the last reply's
     stamp, plus the cycles since that reply), so the queue neither drains nor overflows when
     the two clocks drift; a bridge late by up to `buffer_lead` cycles catches up without
     starving the controller. S_BUF_FULL (taken, now full) or E_BUF_FULL (not taken) wait for
-    the next cycle. Returns the fault that stopped it, or None.
+    the next cycle. A fault raises.
     """
     cfg = session.config
     pacer = DeadlinePacer(cfg.cycle_s)
-    stream, k, full_in_row, first_stamp, last_stamp = planned, 0, 0, None, None
+    stream, k, first_stamp, last_stamp = planned, 0, None, None
     skipped = 0
 
     def queued() -> float:
@@ -441,8 +463,7 @@ def _stream_buffered(session, planned, command, limits, result, should_cancel, o
         return k - min(k, (last_stamp - first_stamp) / cfg.cycle_s + since)
     while k < len(stream):
         if stream is planned and should_cancel():
-            stream, k = braking_stream(planned, k - 1, limits.max_accel, cfg.cycle_s), 0
-            result.reason = 'cancelled: stopped along the path'
+            stream, k = _braking(planned, k, limits, cfg.cycle_s, result), 0
             first_stamp = None
             continue
         # One pose per deadline, one more per deadline the bridge was too late for, and a
@@ -452,21 +473,15 @@ def _stream_buffered(session, planned, command, limits, result, should_cancel, o
         while k < len(stream) and queued() < cfg.buffer_lead + 1 and (
                 sent < budget or queued() < cfg.buffer_lead - 1):
             sent += 1
-            try:
-                stamp, reported = session.move(command(stream[k]))
-            except bp.BufferFullError as exc:
-                full_in_row += 1
-                if full_in_row > cfg.max_buf_full_retries:
-                    return exc
-                break
-            full_in_row = 0
-            last_stamp = stamp
+            reply = move(stream[k])
+            if reply is None:
+                break  # E_BUF_FULL: try again next cycle
+            last_stamp = reply[0]
             if first_stamp is None:
-                first_stamp = stamp
-            _record(session, result, k, stream[k], stamp, reported, on_cycle)
+                first_stamp = last_stamp
+            _record(session, result, k, stream[k], *reply, on_cycle)
             k += 1
             if session.streamer.last_hresult == bp.S_BUF_FULL:
                 break
         pacer.wait()
     time.sleep((cfg.buffer_lead + 1) * cfg.cycle_s)  # let the controller run its queue out
-    return None
