@@ -95,7 +95,7 @@ def _predictor(spec: str, precision: str):
     if (spec, precision) not in _PREDICTOR:
         import torch
         torch.set_num_threads(1)
-        from obb_fabric_predictor.rollout import load_predictor
+        from obb_fabric_predictor.registry import load_predictor
         _PREDICTOR[(spec, precision)] = load_predictor(spec, precision=precision)
     return _PREDICTOR[(spec, precision)]
 

@@ -208,7 +208,7 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
     """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m]."""
     from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
     from obb_fabric_planner.risk import resolve_margin
-    from obb_fabric_predictor.rollout import load_predictor
+    from obb_fabric_predictor.registry import load_predictor
     spec = str(_resolve(scenario.predictor))
     predictor = load_predictor(spec, precision=scenario.precision)
     results, margins_used, sources = [], [], []
@@ -264,7 +264,7 @@ def collision_summary(rows, margins, sources=None) -> list:
 
 def _resolve(spec: str) -> str:
     """Return the predictor spec with a relative checkpoint path made absolute (share dir)."""
-    from obb_fabric_predictor.rollout import is_named_predictor
+    from obb_fabric_predictor.registry import is_named_predictor
     if is_named_predictor(spec) or pathlib.Path(spec).is_absolute():
         return spec
     from obb_fabric.paths import share_dir

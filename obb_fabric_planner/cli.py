@@ -105,11 +105,11 @@ def _plan(args) -> int:
     from obb_fabric_planner.candidates import TSHIRT_SCENARIO, grid_candidates
     from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_planner.planner import PlannerSettings
-    from obb_fabric_planner.predictor_source import load_model
     from obb_fabric_planner.risk import resolve_margin
     from obb_fabric_planner.scene_check import SceneError, check_obstacles
     from obb_fabric_planner.search import plan as plan_scene
     from obb_fabric_predictor.baselines import at_rest_observation
+    from obb_fabric_predictor.registry import load_model
 
     obstacles = list(args.obstacle) + list(args.box)
     if args.case:
@@ -224,7 +224,7 @@ def _bench(args) -> int:
         print_search_verdict,
         print_verdict,
     )
-    from obb_fabric_planner.predictor_source import load_model
+    from obb_fabric_predictor.registry import load_model
     predictor, model = load_model(args.model, precision=args.precision)
     if 'torch' in sys.modules:
         sys.modules['torch'].set_num_threads(args.threads)

@@ -277,7 +277,7 @@ class TransportPlannerNode(Node):
         if self.params.predictor_mode != 'in_process':
             raise SystemExit(f"transport_planner: predictor_mode must be 'in_process' or "
                              f"'service', got {self.params.predictor_mode!r}")
-        from obb_fabric_planner.predictor_source import load_model
+        from obb_fabric_predictor.registry import load_model
         try:
             predictor, self.predictor_name = load_model(self.params.model, self.params.device,
                                                          self.params.precision)

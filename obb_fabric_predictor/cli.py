@@ -18,15 +18,6 @@ from obb_fabric_predictor.config import (
     RESIDUAL_UNITS,
 )
 
-#: File name of the shipped OBB-Transformer checkpoint in models/.
-SHIPPED_CHECKPOINT = 'obb_transformer.pt'
-
-
-def shipped_checkpoint() -> pathlib.Path:
-    """Return the path of the shipped checkpoint (it may not exist in a fresh checkout)."""
-    from obb_fabric.paths import models_dir
-    return models_dir() / SHIPPED_CHECKPOINT
-
 
 def _load_dataset(path):
     """Return the FabricDataset at `path`, or raise CliError saying why it is not one."""
@@ -46,7 +37,7 @@ def _load_dataset(path):
 def _load_predictor(spec: str, device: str, precision: str):
     """Return the predictor `spec` names, or raise CliError saying why it cannot load."""
     from obb_fabric_app.cli import CliError
-    from obb_fabric_predictor.rollout import load_predictor
+    from obb_fabric_predictor.registry import load_predictor
     try:
         return load_predictor(spec, device, precision)
     except (FileNotFoundError, ValueError, NotImplementedError) as error:
@@ -239,7 +230,7 @@ def _bench(args) -> int:
     import torch
 
     from obb_fabric_predictor.bench import bench_rollout
-    from obb_fabric_predictor.rollout import load_predictor
+    from obb_fabric_predictor.registry import load_predictor, shipped_checkpoint
     torch.set_num_threads(args.threads)
     model = args.model or str(shipped_checkpoint())
     rows = bench_rollout(load_predictor(model, args.device, args.precision),

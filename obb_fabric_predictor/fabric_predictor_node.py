@@ -31,7 +31,8 @@ from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
 from obb_fabric_predictor.dataset import interpolate_endpoint
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, load_predictor
+from obb_fabric_predictor.registry import load_predictor
+from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Endpoint states kept for interpolation at box stamps (the endpoint streams at >= 125 Hz).
 ENDPOINT_HISTORY = 500
@@ -105,7 +106,7 @@ class FabricPredictorNode(Node):
         if self.params.model:
             self.model_name = self.params.model
         else:
-            from obb_fabric_predictor.cli import shipped_checkpoint
+            from obb_fabric_predictor.registry import shipped_checkpoint
             self.model_name = str(shipped_checkpoint())
         try:
             return load_predictor(self.model_name, self.params.device, self.params.precision)

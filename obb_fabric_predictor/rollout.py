@@ -1,4 +1,4 @@
-"""The rollout interface every fabric-motion predictor implements, and `load_predictor`.
+"""The rollout interface every fabric-motion predictor implements (registry.py loads them).
 
 A predictor turns the last L observed fabric OBBs and endpoint states plus a batch of candidate
 future endpoint trajectories into predicted OBBs along each candidate (paper IV-B):
@@ -104,42 +104,3 @@ class WindowedPredictor:
                     break
                 alive, past_s, past_pv = alive[keep], past_s[keep], past_pv[keep]
         return out
-
-
-#: Predictors named by a word rather than a checkpoint path (optionally 'NAME:ARGUMENT').
-NAMED_PREDICTORS = ('rigid', 'physics', 'msd')
-
-
-def is_named_predictor(spec: str) -> bool:
-    """Tell 'rigid', 'physics[:FABRIC]' and 'msd[:FILE]' (no path to resolve) from a path."""
-    return spec.partition(':')[0] in NAMED_PREDICTORS
-
-
-def load_predictor(spec: str, device: str = 'cpu', precision: str = 'float32') -> Predictor:
-    """Return the predictor named by `spec`.
-
-    'rigid': the fabric hanging rigidly from the endpoint (baselines.RigidPredictor);
-    'physics' or 'physics:FABRIC' (B, C, D, 'B-L', ...; default A): the digital twin's cloth
-    physics with nominal parameters;
-    'msd' or 'msd:FILE': the fitted mass-spring-damper sheet (msd.MsdPredictor; parameters from
-    models/msd.json or FILE);
-    a PointLSTM checkpoint (point_lstm.save_point_lstm): point_lstm.PointLSTMPredictor;
-    anything else: the path of a checkpoint written by `obb-fabric train`, its layers run in
-    `precision` ('float32' or 'bfloat16', see checkpoint.LearnedPredictor).
-    Raises FileNotFoundError or ValueError with a clear message for a missing or incompatible
-    checkpoint.
-    """
-    if spec == 'rigid':
-        from obb_fabric_predictor.baselines import RigidPredictor
-        return RigidPredictor()
-    if spec == 'physics' or spec.startswith('physics:'):
-        from obb_fabric_predictor.baselines import PhysicsPredictor
-        return PhysicsPredictor(spec.partition(':')[2] or 'A')
-    if spec == 'msd' or spec.startswith('msd:'):
-        from obb_fabric_predictor.msd import load_msd, shipped_params
-        return load_msd(spec.partition(':')[2] or shipped_params())
-    from obb_fabric_predictor.point_lstm import is_point_lstm_checkpoint, load_point_lstm
-    if is_point_lstm_checkpoint(spec):
-        return load_point_lstm(spec, device)
-    from obb_fabric_predictor.checkpoint import load_learned_predictor
-    return load_learned_predictor(spec, device=device, precision=precision)

@@ -7,7 +7,7 @@ from obb_fabric.cell_geometry import START
 from obb_fabric_app import candidate_set
 from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_predictor.baselines import AT_REST, at_rest_observation
-from obb_fabric_predictor.rollout import load_predictor
+from obb_fabric_predictor.registry import load_predictor
 
 
 def test_score_of_known_errors():

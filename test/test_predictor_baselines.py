@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from obb_fabric_predictor.baselines import AT_REST, RigidPredictor, at_rest_observation
-from obb_fabric_predictor.rollout import WINDOW, WindowedPredictor, load_predictor
+from obb_fabric_predictor.registry import load_predictor
+from obb_fabric_predictor.rollout import WINDOW, WindowedPredictor
 
 
 def test_at_rest_observation_hangs_under_endpoint():

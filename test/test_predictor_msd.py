@@ -17,7 +17,8 @@ from obb_fabric_predictor.msd import (
     load_msd,
     save_params,
 )
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, load_predictor
+from obb_fabric_predictor.registry import load_predictor
+from obb_fabric_predictor.rollout import CAMERA_PERIOD
 from obb_fabric_predictor.synthetic import synthetic_dataset
 
 ATTACH = (START + FABRIC_ATTACH_OFFSET)[None]
@@ -123,8 +124,8 @@ def test_fit_is_seeded_beats_its_start_and_loads_as_a_predictor(tmp_path):
 
 def test_the_shipped_fit_loads_by_name_in_evaluate_plan_and_trials():
     from obb_fabric_app.trials import _resolve
-    from obb_fabric_planner.predictor_source import resolve_model
     from obb_fabric_predictor.msd import PARAM_NAMES, shipped_params
+    from obb_fabric_predictor.registry import resolve_model
     assert resolve_model('msd') == 'msd' and _resolve('msd') == 'msd'
     predictor = load_predictor('msd')
     assert isinstance(predictor, MsdPredictor)

@@ -22,7 +22,8 @@ from obb_fabric_predictor.checkpoint import save_checkpoint  # noqa: E402
 from obb_fabric_predictor.config import ModelConfig  # noqa: E402
 from obb_fabric_predictor.fabric_predictor_node import seconds_stamp  # noqa: E402
 from obb_fabric_predictor.model import build_model  # noqa: E402
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, load_predictor  # noqa: E402
+from obb_fabric_predictor.registry import load_predictor  # noqa: E402
+from obb_fabric_predictor.rollout import CAMERA_PERIOD  # noqa: E402
 
 START = np.array([0.35, 0.45, -1.0])
 

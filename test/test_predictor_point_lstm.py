@@ -16,7 +16,7 @@ from obb_fabric_predictor.point_lstm import (
     subsample,
     train_point_lstm,
 )
-from obb_fabric_predictor.rollout import load_predictor
+from obb_fabric_predictor.registry import load_predictor
 from obb_fabric_predictor.synthetic import synthetic_dataset
 
 TINY = PointLSTMConfig(points=12, neighbours=4, states=(8, 8), epochs=1, batch_size=8)
