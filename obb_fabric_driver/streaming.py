@@ -314,13 +314,16 @@ def _describe(exc: BaseException) -> str:
 
 
 def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits, *,
-                   dry_run: bool = False, should_cancel=None, on_cycle=None) -> StreamResult:
+                   dry_run: bool = False, should_cancel=None, on_cycle=None,
+                   splicer=None) -> StreamResult:
     """Validate `traj` against the robot's position, then stream it (unless `dry_run`).
 
     should_cancel() -> bool is polled every cycle; on_cycle(k, commanded_m, reported_pose,
     controller_time_s) runs after each accepted pose and must return within a fraction of
     a cycle. With pose_type 'J' every pose is turned into joints (the VS-087 model, seeded
     with the robot's joints, in its figure) before any motion; one out of reach rejects it.
+    splicer: a `splice.StreamSplicer` through which another thread may replace the rest of
+    the stream while it runs (a new tail or a stop; issue 15), polled before every pose.
     """
     cfg = session.config
     try:
@@ -340,14 +343,18 @@ def run_trajectory(session: DensoSession, traj: Trajectory, limits: MotionLimits
     result = StreamResult(False, '', planned=planned)
     fault = None
     stream = _stream_buffered if cfg.stream_mode == 'buffered' else _stream
+    if splicer is not None:
+        splicer.begin(traj, planned)
     try:
         with realtime_section():  # no garbage collection pause inside the stream
             session.enter_slave_mode()
             stream(session, planned, _mover(session, command), limits, result,
-                   should_cancel or (lambda: False), on_cycle)
+                   should_cancel or (lambda: False), on_cycle, splicer)
     except Exception as exc:  # any failure: stop, whatever it was
         fault = exc
     finally:
+        if splicer is not None:
+            splicer.end()
         result.leave_errors = session.leave_slave_mode()
     if fault is not None:
         result.faulted = True
@@ -428,10 +435,26 @@ def _record(session, result, k, position, stamp, reported, on_cycle) -> None:
         on_cycle(k, position, reported, stamp)
 
 
-def _stream(session, planned, move, limits, result, should_cancel, on_cycle) -> None:
+def _spliced(splicer, k, stream, planned) -> tuple:
+    """Return (stream, planned), replaced by a splice the splicer hands over before pose k.
+
+    While braking for a cancel no splice is taken (the splicer refuses what is pending).
+    """
+    if splicer is None:
+        return stream, planned
+    if stream is not planned:
+        splicer.end()
+        return stream, planned
+    stream = splicer.poll(k, planned)
+    return stream, stream
+
+
+def _stream(session, planned, move, limits, result, should_cancel, on_cycle,
+            splicer=None) -> None:
     """Stream synchronously: one pose per controller cycle (a fault raises)."""
     stream, k = planned, 0
     while k < len(stream):
+        stream, planned = _spliced(splicer, k, stream, planned)
         if stream is planned and should_cancel():
             stream, k = _braking(planned, k, limits, session.config.cycle_s, result), 0
             continue
@@ -442,7 +465,8 @@ def _stream(session, planned, move, limits, result, should_cancel, on_cycle) -> 
         k += 1
 
 
-def _stream_buffered(session, planned, move, limits, result, should_cancel, on_cycle) -> None:
+def _stream_buffered(session, planned, move, limits, result, should_cancel, on_cycle,
+                     splicer=None) -> None:
     """Buffered: keep `buffer_lead` poses queued, paced on the bridge's own 8 ms deadlines.
 
     How many poses the controller has taken comes from its own clock (the last reply's
@@ -473,6 +497,7 @@ def _stream_buffered(session, planned, move, limits, result, should_cancel, on_c
         while k < len(stream) and queued() < cfg.buffer_lead + 1 and (
                 sent < budget or queued() < cfg.buffer_lead - 1):
             sent += 1
+            stream, planned = _spliced(splicer, k, stream, planned)
             reply = move(stream[k])
             if reply is None:
                 break  # E_BUF_FULL: try again next cycle

@@ -109,6 +109,9 @@ class SimCell:
         self.grid = (nx or self.physics.nx, ny or self.physics.ny)
         self.dt = dt or self.physics.dt
         self.camera = DepthCamera(camera) if camera is not None else None
+        #: Extra air velocity on top of the drawn airflow, a function of the cell's time [s]
+        #: -> (3,) [m/s, base_link] (a gust, disturbances.Gust), or None.
+        self.gust = None
         self.reset(seed, fabric, obstacles, endpoint)
 
     # --- set-up -------------------------------------------------------------------------------
@@ -193,7 +196,8 @@ class SimCell:
             now = self.time + fraction * (t - self.time)
             if self.physics.tool_collision:
                 sheet.tool = self.tool_boxes(start + fraction * (target - start))
-            sheet.substep(sheet.clamp_positions(attach, var.attach_yaw), var.airflow(now))
+            air = var.airflow(now) if self.gust is None else var.airflow(now) + self.gust(now)
+            sheet.substep(sheet.clamp_positions(attach, var.attach_yaw), air)
             if self.boxes and (k % every == 0 or k == steps):
                 distance = self.min_distance_to_obstacles()
                 self.min_distance_seen = min(self.min_distance_seen, distance)

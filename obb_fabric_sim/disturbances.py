@@ -85,3 +85,32 @@ class TrialVariation:
             'attach_yaw': self.attach_yaw,
             'air_mean': self.airflow.mean.tolist(),
         }
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A draught stronger than the calibration saw: air rising to `speed` [m/s] at `time` [s].
+
+    The air velocity (3,) [m/s, base_link] along the unit `direction` ramps from 0 at `time`
+    to `speed` at `time + rise` (a smoothstep) and stays there; times are those of the caller
+    (the monitored trials: seconds since the start of the motion). A SimCell adds it to the
+    drawn airflow (`SimCell.gust`).
+    """
+
+    speed: float
+    time: float = 0.0
+    rise: float = 0.2
+    direction: tuple = (-1.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        """Reject a rise <= 0 or a zero direction."""
+        if not self.rise > 0:
+            raise ValueError(f'gust rise must be > 0 s, got {self.rise}')
+        if not np.linalg.norm(self.direction) > 0:
+            raise ValueError('gust direction must not be zero')
+
+    def __call__(self, t: float) -> np.ndarray:
+        """Air velocity (3,) [m/s] at time t [s]."""
+        u = min(max((t - self.time) / self.rise, 0.0), 1.0)
+        unit = np.asarray(self.direction, dtype=float) / np.linalg.norm(self.direction)
+        return self.speed * u**3 * (10 - 15 * u + 6 * u**2) * unit
