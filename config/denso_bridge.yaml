@@ -1,4 +1,5 @@
-# Parameters of the denso_bridge node (obb_fabric_driver/denso_bridge_node.py); docs/driver.md.
+# Parameters of the denso_bridge node, defined (unit, range, description) in obb_fabric_driver/bridge_params.py;
+# test_driver_config checks this file against it. docs/driver.md.
 denso_bridge:
   ros__parameters:
     # b-CAP address of the RC8, tcp|udp:ip:port. The bridge talks to this address only.

@@ -33,44 +33,11 @@ from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric.tf_io import TfBroadcaster
 from obb_fabric_driver import bcap_protocol as bp
-from obb_fabric_driver.bcap_client import parse_connection
+from obb_fabric_driver.bridge_params import BridgeParams, ros_specs
 from obb_fabric_driver.p_pose import position_m
-from obb_fabric_driver.streaming import DensoSession, SessionConfig, StreamResult, run_trajectory
-from obb_fabric_driver.trajectory_check import MotionLimits, TrajectoryRejected, make_trajectory
+from obb_fabric_driver.streaming import DensoSession, StreamResult, run_trajectory
+from obb_fabric_driver.trajectory_check import TrajectoryRejected, make_trajectory
 from obb_fabric_driver.vs087_kinematics import pose_from_p
-
-PARAMETERS = {
-    'controller': ('tcp:127.0.0.1:5007', 'b-CAP address of the RC8, tcp|udp:ip:port'),
-    'timeout': (3.0, 'reply timeout of ordinary b-CAP calls [s]'),
-    'retries': (5, 'UDP re-sends of ordinary calls [count]'),
-    'cycle_period': (0.008, 'controller control cycle [s] (8 ms on RC8)'),
-    'cycle_timeout': (0.05, 'hard limit on one slvMove reply [s]; more is a fault'),
-    'motion_retries': (3, 'UDP re-sends of a slvMove within cycle_timeout [count]'),
-    'stream_connection': ('', 'second b-CAP address for the motion session, e.g. '
-                          'udp:ip:port (empty: stream on controller)'),
-    'pose_type': ('P', 'streamed pose type: P (Cartesian) or J (joints, VS-087 model)'),
-    'stream_mode': ('sync', 'sync (controller-paced) or buffered (bridge-paced, '
-                    'buffer_lead poses queued)'),
-    'buffer_lead': (3, 'poses kept queued in buffered mode [count] (= cycles of lag)'),
-    'max_buf_full_retries': (25, 'E_BUF_FULL replies in a row tolerated [count]'),
-    'settle_cycles': (3, 'cycles the goal pose is held before leaving slave mode [count]'),
-    'workspace_min': ([-0.6, 0.0, -1.2], 'workspace box lower corner [m, base_link]'),
-    'workspace_max': ([0.6, 0.9, -0.7], 'workspace box upper corner [m, base_link]'),
-    'max_speed': (1.5, 'largest endpoint speed of the stream [m/s]'),
-    'max_accel': (15.0, 'largest endpoint acceleration of the stream [m/s^2]'),
-    'start_tolerance': (0.001, 'largest distance of the first pose from the robot [m]'),
-    'end_speed': (0.01, 'largest speed at the last sample [m/s]'),
-    'dry_run': (False, 'validate and report only, never move (every goal) [bool]'),
-    'execute_from_topic': (False, 'execute trajectories arriving on the topic [bool]'),
-    'poll_period': (0.1, 'period of @CURRENT_POSITION polls while idle [s]'),
-    'status_period': (1.0, 'period of /robot/status [s]'),
-    'feedback_every': (10, 'action feedback every this many cycles [count]'),
-    'trajectory_topic': ('planner/trajectory', 'PlannedTrajectory input topic'),
-    'endpoint_topic': ('robot/endpoint', 'EndpointState output topic'),
-    'status_topic': ('robot/status', 'DiagnosticArray output topic'),
-    'action_name': ('execute_trajectory', 'ExecuteTrajectory action name'),
-    'frame_id': ('base_link', 'frame of trajectories and endpoint states'),
-}
 
 
 def trajectory_from_msg(msg: PlannedTrajectory):
@@ -86,20 +53,10 @@ class DensoBridgeNode(Node):
 
     def __init__(self):
         super().__init__('denso_bridge')
-        p = self.params = declare_parameters(self, PARAMETERS)
-        parse_connection(p.controller)  # a malformed address stops the node here
-        self.session_config = SessionConfig(
-            connection=p.controller, timeout_s=p.timeout, retries=p.retries,
-            cycle_s=p.cycle_period, cycle_timeout_s=p.cycle_timeout,
-            motion_retries=p.motion_retries, max_buf_full_retries=p.max_buf_full_retries,
-            settle_cycles=p.settle_cycles, stream_connection=p.stream_connection,
-            pose_type=p.pose_type, stream_mode=p.stream_mode, buffer_lead=p.buffer_lead)
-        if p.stream_connection:
-            parse_connection(p.stream_connection)
-        self.limits = MotionLimits(
-            workspace_min=tuple(p.workspace_min), workspace_max=tuple(p.workspace_max),
-            max_speed=p.max_speed, max_accel=p.max_accel, start_tolerance=p.start_tolerance,
-            end_speed=p.end_speed)
+        # A value out of its range or a malformed address stops the node here, saying which.
+        p = self.params = BridgeParams.from_values(declare_parameters(self, ros_specs()))
+        self.session_config = p.session_config()
+        self.limits = p.motion_limits()
         self._motion = threading.Lock()  # one trajectory at a time
         self._link = threading.Lock()  # the idle session
         self._session = None
