@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from driver_helpers import enter_slave, holder_and_other, open_robot
 
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bcap_client import BcapClient, ReplyTimeoutError, parse_connection
@@ -19,19 +20,6 @@ def fake():
         yield server
 
 
-def robot_session(client):
-    controller = client.controller_connect()
-    return controller, client.controller_get_robot(controller)
-
-
-def enter_slave(client, robot, mode=0x201):
-    client.write_variable(robot, '@SERVO_ON', True)
-    client.robot_execute(robot, 'slvSendFormat', 0)
-    client.robot_execute(robot, 'slvRecvFormat', [0x11, 1])
-    client.robot_execute(robot, 'TakeArm', [0, 1])
-    client.robot_execute(robot, 'slvChangeMode', mode)
-
-
 def test_connection_strings():
     assert str(parse_connection('udp')) == 'udp:127.0.0.1:5007'
     assert str(parse_connection('tcp:10.0.0.2:5008')) == 'tcp:10.0.0.2:5008'
@@ -42,7 +30,7 @@ def test_connection_strings():
 @pytest.mark.parametrize('protocol', ['tcp', 'udp'])
 def test_variables_and_release_of_every_handle(fake, protocol):
     with BcapClient(f'{protocol}:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
-        controller, robot = robot_session(client)
+        controller, robot = open_robot(client)
         assert client.read_variable(robot, '@TYPE_NAME') == 'VS-087'
         assert client.read_variable(robot, '@CURRENT_POSITION') == [
             350.0, 450.0, -1000.0, 180.0, 0.0, 180.0, 5.0]
@@ -63,7 +51,7 @@ def test_variables_and_release_of_every_handle(fake, protocol):
 
 def test_slave_mode_commands_need_their_preconditions(fake):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
-        _, robot = robot_session(client)
+        _, robot = open_robot(client)
         with pytest.raises(bp.NotSlaveModeError):
             client.robot_execute(robot, 'slvMove', [350.0, 450, -1000, 180, 0, 180, 5])
         client.robot_execute(robot, 'TakeArm', [0, 1])
@@ -84,7 +72,7 @@ def test_slave_mode_commands_need_their_preconditions(fake):
 
 def test_synchronous_slvmove_answers_on_the_cycle_and_starving_stops_the_robot(fake):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
-        controller, robot = robot_session(client)
+        controller, robot = open_robot(client)
         enter_slave(client, robot)
         pose = client.read_variable(robot, '@CURRENT_POSITION')
         stamps = []
@@ -109,7 +97,7 @@ def test_synchronous_slvmove_answers_on_the_cycle_and_starving_stops_the_robot(f
 @pytest.mark.parametrize('step_mm, error', [(20.0, E_SPEED_LIMIT), (None, E_WORKSPACE)])
 def test_controller_limits_raise_controller_errors(fake, step_mm, error):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
-        controller, robot = robot_session(client)
+        controller, robot = open_robot(client)
         enter_slave(client, robot)
         pose = client.read_variable(robot, '@CURRENT_POSITION')
         if step_mm is None:
@@ -126,7 +114,7 @@ def test_controller_limits_raise_controller_errors(fake, step_mm, error):
 def test_keep_alives_stretch_a_slow_call_and_a_hard_deadline_cuts_it(fake):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=0.3,
                     service_option=',WDT=80') as client:
-        _, robot = robot_session(client)
+        _, robot = open_robot(client)
         enter_slave(client, robot)
         pose = client.read_variable(robot, '@CURRENT_POSITION')
         fake.inject('slow', delay_s=0.7)
@@ -179,7 +167,7 @@ def test_udp_retries_carry_the_first_serial_and_recover_lost_datagrams(fake):
     proxy = _LossyProxy(fake.port, drop=2)
     try:
         with BcapClient(f'udp:127.0.0.1:{proxy.port}', timeout_s=0.1, retries=3) as client:
-            assert client.read_variable(robot_session(client)[1], '@TYPE_NAME') == 'VS-087'
+            assert client.read_variable(open_robot(client)[1], '@TYPE_NAME') == 'VS-087'
         proxy.drop = 10
         client = BcapClient(f'udp:127.0.0.1:{proxy.port}', timeout_s=0.05, retries=2)
         with pytest.raises(ReplyTimeoutError):
@@ -191,7 +179,7 @@ def test_udp_retries_carry_the_first_serial_and_recover_lost_datagrams(fake):
 
 def test_a_killed_controller_is_a_lost_link_and_nothing_more_is_sent(fake):
     client = BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0).open()
-    _, robot = robot_session(client)
+    _, robot = open_robot(client)
     enter_slave(client, robot)
     pose = client.read_variable(robot, '@CURRENT_POSITION')
     fake.inject('kill')
@@ -205,7 +193,7 @@ def test_a_killed_controller_is_a_lost_link_and_nothing_more_is_sent(fake):
 
 def test_wrong_arguments_get_error_replies_and_the_link_survives(fake):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
-        controller, robot = robot_session(client)
+        controller, robot = open_robot(client)
         with pytest.raises(bp.InvalidArgError):
             client.call(bp.FuncId.ROBOT_GET_VARIABLE, [robot, 12, ''])
         with pytest.raises(bp.InvalidArgError):
@@ -220,11 +208,7 @@ def test_wrong_arguments_get_error_replies_and_the_link_survives(fake):
 
 
 def test_a_second_client_cannot_take_the_arm_or_stop_slave_mode(fake):
-    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as owner, \
-            BcapClient(f'udp:127.0.0.1:{fake.port}', timeout_s=1.0) as other:
-        _, robot = robot_session(owner)
-        enter_slave(owner, robot)
-        _, robot2 = robot_session(other)
+    with holder_and_other(fake.port) as (_, _, other, robot2):
         with pytest.raises(bp.AccessDeniedError):
             other.robot_execute(robot2, 'slvChangeMode', 0)
         with pytest.raises(bp.AccessDeniedError):

@@ -10,6 +10,8 @@ import time
 
 import numpy as np
 import pytest
+from driver_helpers import enter_slave, holder_and_other, open_robot
+from wait_helpers import wait_until
 
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver import vs087_kinematics as kin
@@ -33,25 +35,6 @@ from obb_fabric_driver.rc8_controller import (
 def fake():
     with FakeRc8(port=0, max_empty_cycles=10, frame_timeout_s=0.2) as server:
         yield server
-
-
-def open_robot(client):
-    controller = client.controller_connect()
-    return controller, client.controller_get_robot(controller)
-
-
-def enter_slave(client, robot, mode=0x201):
-    client.write_variable(robot, '@SERVO_ON', True)
-    client.robot_execute(robot, 'slvRecvFormat', [0x11, 1])
-    client.robot_execute(robot, 'TakeArm', [0, 1])
-    client.robot_execute(robot, 'slvChangeMode', mode)
-
-
-def wait_until(condition, timeout_s=3.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    return condition()
 
 
 @pytest.mark.parametrize('protocol', ['udp', 'tcp'])
@@ -100,7 +83,7 @@ def test_a_sim_paced_fake_times_the_arm_holder_on_the_simulation_clock(protocol)
             time.sleep(0.04)
         assert fake.arm_taken and fake.expired == 0
         fake.run_cycle(0.2)  # 200 ms of simulated silence: past the WDT
-        assert wait_until(lambda: not fake.arm_taken, timeout_s=1.0)
+        assert wait_until(lambda: not fake.arm_taken, timeout=1.0)
         assert fake.expired == 1 and fake.slave_mode == 0
         client.close()
 
@@ -190,11 +173,7 @@ def test_malformed_udp_datagrams_get_an_error_reply(fake):
 
 
 def test_only_the_arm_holder_switches_the_servo_and_servo_off_stops_motion(fake):
-    with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as owner, \
-            BcapClient(f'udp:127.0.0.1:{fake.port}', timeout_s=1.0) as other:
-        controller, robot = open_robot(owner)
-        enter_slave(owner, robot)
-        _, robot2 = open_robot(other)
+    with holder_and_other(fake.port) as (owner, robot, other, robot2):
         with pytest.raises(bp.AccessDeniedError):
             other.write_variable(robot2, '@SERVO_ON', False)
         with pytest.raises((bp.AccessDeniedError, bp.SlaveModeForbiddenError)):
@@ -213,7 +192,7 @@ def test_only_the_arm_holder_switches_the_servo_and_servo_off_stops_motion(fake)
             owner.robot_execute(robot, 'slvMove', pose)
         assert raised.value.hresult == E_MOTOR_OFF
         np.testing.assert_array_equal(fake.commanded_endpoint(), stopped)
-        code, _ = owner.controller_execute(controller, 'GetCurErrorInfo', 0)
+        code, _ = owner.controller_execute(owner.controller_connect(), 'GetCurErrorInfo', 0)
         assert code & 0xFFFFFFFF == E_MOTOR_OFF
 
 
