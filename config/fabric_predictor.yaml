@@ -5,10 +5,15 @@ fabric_predictor:
     model: ''
     # torch device: cpu, cuda or auto.
     device: cpu
-    # torch CPU threads [count].
-    threads: 2
-    # layers of a learned model: float32 or bfloat16 (several times faster with AMX).
+    # torch CPU threads [count], in the node's own thread (one prediction gains nothing from two).
+    threads: 1
+    # layers of a learned model in the service: float32 or bfloat16 (several times faster with AMX).
     precision: float32
+    # layers of the rolling /fabric/predicted series (0.5 mm from float32 over 1 s; use float32
+    # on a CPU without AMX or AVX512-BF16).
+    rolling_precision: bfloat16
+    # A box that waited longer than this in the queue is buffered, not rolled out [s] (1 frame).
+    max_box_wait: 0.0769
     obb_topic: fabric/obb
     endpoint_topic: robot/endpoint
     predicted_topic: fabric/predicted

@@ -6,16 +6,24 @@
 - topic `fabric/predicted` (FabricObbSeries): on every new non-partial box on `fabric/obb`
   once L boxes are buffered, the boxes of the next `horizon` seconds assuming the endpoint
   keeps its current velocity (the latest `robot/endpoint` state), from the last L observed
-  boxes, whose endpoint states are interpolated from `robot/endpoint` at their stamps. The
-  subscriber only buffers; a timer (twice per camera period, same thread) rolls out the newest
-  window, so a rollout slower than the camera loses no box (which would restart the window):
-  it predicts from the newest window when it is free, skipping those it could not keep up
-  with. (A rollout thread of its own was tried: it competed for the GIL with the executor's
-  thread and gave fewer predictions.)
+  boxes, whose endpoint states are interpolated from `robot/endpoint` at their stamps. Every
+  box is buffered (deep queues: a slow rollout loses none, which would restart the window);
+  a box is rolled out at once when it waited at most `max_box_wait` in the subscription's
+  queue, else it is stale (the rollouts fell behind) and only buffered: the node predicts the
+  newest window it has caught up with instead of working through a backlog. A stale window
+  still waiting one camera period later (the stream paused or ended) is rolled out by a timer.
+  (A rollout thread of its own was tried: it competed for the GIL with the executor's thread
+  and gave fewer predictions.)
 The predictor (a checkpoint, 'rigid' or 'physics') is loaded once at start-up; a missing or
-incompatible checkpoint stops the node with the loader's message.
+incompatible checkpoint stops the node with the loader's message. The rolling prediction runs
+in `rolling_precision` (bfloat16 by default: 4x less CPU per box than float32 with one thread,
+0.5 mm apart over its 1 s horizon, docs/results.md), the service in `precision`, and torch
+uses `threads` threads in the node's own executor thread (torch's thread count is per thread,
+so in the one-process bring-up the planner's setting does not apply to it).
 """
 
+import sys
+import time
 from collections import deque
 
 import numpy as np
@@ -31,7 +39,7 @@ from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
 from obb_fabric_predictor.dataset import interpolate_endpoint
-from obb_fabric_predictor.registry import load_predictor
+from obb_fabric_predictor.registry import is_named_predictor, load_predictor
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Endpoint states kept for interpolation at box stamps (the endpoint streams at >= 125 Hz).
@@ -72,6 +80,15 @@ class FabricPredictorNode(Node):
             'model': ('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
                           'shipped models/obb_transformer.pt'),
             **RUNTIME_PARAMETERS,
+            # One prediction (batch 1) gains nothing from a second thread, whose spinning
+            # costs the rest of the graph the CPU (docs/results.md, the running graph).
+            'threads': (1, 'torch CPU threads of a learned model in this node [count]'),
+            'rolling_precision': ('bfloat16', "matrix products of the rolling prediction "
+                                              "('float32' or 'bfloat16'; the service uses "
+                                              '`precision`)'),
+            'max_box_wait': (CAMERA_PERIOD, 'longest a box may wait in the queue and still be '
+                                            'rolled out at once; later ones are buffered only '
+                                            '(the newest is predicted when caught up) [s]'),
             'obb_topic': ('fabric/obb', 'observed fabric boxes (FabricObb)'),
             'endpoint_topic': ('robot/endpoint', 'endpoint states (EndpointState)'),
             'predicted_topic': ('fabric/predicted', 'rolling prediction (FabricObbSeries)'),
@@ -80,7 +97,11 @@ class FabricPredictorNode(Node):
             'max_gap': (0.12, 'largest gap between consecutive observed boxes that still '
                               'counts as one sequence [s]'),
         })
-        self.predictor = self._load_predictor()
+        self.predictor = self._load_predictor(self.params.precision)
+        same = self.params.rolling_precision == self.params.precision or \
+            is_named_predictor(self.model_name)          # no precision to choose
+        self.rolling = self.predictor if same else \
+            self._load_predictor(self.params.rolling_precision)
         self.window = self.predictor.window
         self.boxes = deque(maxlen=self.window)
         self.endpoints = deque(maxlen=ENDPOINT_HISTORY)
@@ -96,20 +117,18 @@ class FabricPredictorNode(Node):
                                  guarded(self, self.params.endpoint_topic, self._on_endpoint),
                                  deep)
         self.create_service(PredictFabricMotion, self.params.service_name, self._on_request)
-        self._latest = None                # the newest window waiting for its rollout
-        self.create_timer(CAMERA_PERIOD / 2, self._on_rollout_timer)
+        self._stale = None        # (window, monotonic time) of a stale box not yet rolled out
+        self.create_timer(CAMERA_PERIOD, self._on_stale_timer)
         self.get_logger().info(f'predictor {self.model_name} ready (L = {self.window})')
 
-    def _load_predictor(self):
-        import torch
-        torch.set_num_threads(self.params.threads)
+    def _load_predictor(self, precision: str):
         if self.params.model:
             self.model_name = self.params.model
         else:
             from obb_fabric_predictor.registry import shipped_checkpoint
             self.model_name = str(shipped_checkpoint())
         try:
-            return load_predictor(self.model_name, self.params.device, self.params.precision)
+            return load_predictor(self.model_name, self.params.device, precision)
         except (FileNotFoundError, ValueError, NotImplementedError) as exc:
             self.get_logger().fatal(f'cannot load the predictor: {exc}')
             raise SystemExit(f'fabric_predictor: cannot load the predictor: {exc}') from exc
@@ -126,7 +145,7 @@ class FabricPredictorNode(Node):
             return                  # out of order: interpolation needs increasing stamps
         self.endpoints.append((t, endpoint_pv(msg)))
 
-    def _on_box(self, msg: FabricObb) -> None:
+    def _on_box(self, msg: FabricObb, info: dict) -> None:
         if msg.partial:
             return
         stamp_of(msg.header)
@@ -137,17 +156,29 @@ class FabricPredictorNode(Node):
         self.boxes.append((t, obb_from_msg(msg)))
         if len(self.boxes) < self.window or len(self.endpoints) < 2:
             return
-        self._latest = (msg.header, list(self.boxes), list(self.endpoints))
-
-    def _on_rollout_timer(self) -> None:
-        """Predict from the newest buffered window, if one waits."""
-        if self._latest is None:
+        window = (msg.header, list(self.boxes), list(self.endpoints))
+        waited = 1e-9 * (time.time_ns() - info['received_timestamp'])
+        if waited > self.params.max_box_wait:
+            self._stale = (window, time.monotonic())
             return
-        window, self._latest = self._latest, None
+        self._stale = None
         self._predict(*window)
+
+    def _use_threads(self) -> None:
+        """Give torch `threads` threads in the calling thread (torch's count is per thread)."""
+        torch = sys.modules.get('torch')      # loaded by a checkpoint, not by the baselines
+        if torch is not None and torch.get_num_threads() != self.params.threads:
+            torch.set_num_threads(self.params.threads)
+
+    def _on_stale_timer(self) -> None:
+        """Predict a stale window that no fresher box followed within a camera period."""
+        if self._stale is not None and time.monotonic() - self._stale[1] >= CAMERA_PERIOD:
+            window, self._stale = self._stale[0], None
+            self._predict(*window)
 
     def _predict(self, header, boxes, endpoints) -> None:
         """Publish the rolling prediction of one window of boxes."""
+        self._use_threads()
         t = stamp_seconds(header.stamp)
         stamps = np.array([e[0] for e in endpoints])
         if not stamps[0] <= boxes[0][0]:
@@ -157,8 +188,8 @@ class FabricPredictorNode(Node):
                                 for b in boxes])
         steps = max(1, int(round(self.params.horizon / CAMERA_PERIOD)))
         future = constant_velocity_future(observed_pv[-1], steps)
-        predicted = self.predictor.rollout(np.array([b[1] for b in boxes]), observed_pv,
-                                           future[None])[0]
+        predicted = self.rolling.rollout(np.array([b[1] for b in boxes]), observed_pv,
+                                         future[None])[0]
         series = FabricObbSeries()
         series.header.stamp = header.stamp
         series.header.frame_id = header.frame_id or 'base_link'
@@ -179,6 +210,7 @@ class FabricPredictorNode(Node):
             response.success = False
             response.message = 'no future endpoint state given'
             return response
+        self._use_threads()
         try:
             predicted = self.predictor.rollout(
                 np.array([obb_from_msg(b) for b in observed]),

@@ -43,8 +43,8 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
     from obb_fabric_predictor.fabric_predictor_node import FabricPredictorNode
     predictor = FabricPredictorNode()
     if slow_rollout:   # a rollout 2.6 camera periods long, as on a loaded machine
-        rollout = predictor.predictor.rollout
-        predictor.predictor.rollout = lambda *a: (time.sleep(slow_rollout), rollout(*a))[1]
+        rollout = predictor.rolling.rollout
+        predictor.rolling.rollout = lambda *a: (time.sleep(slow_rollout), rollout(*a))[1]
     probe = rclpy.create_node('rate_probe')
     executor = MultiThreadedExecutor(num_threads=3)
     for node in (predictor, probe):

@@ -8,9 +8,11 @@ caught nothing but rejected messages (a check for every bad input, not only the 
 """
 
 import array
+import inspect
 import math
 import os
 import re
+import time
 
 import numpy as np
 import pytest
@@ -167,8 +169,11 @@ def test_no_message_kills_a_node(ros, name):
                     state.position.x, state.position.z = 0.4, 0.45
                     endpoint.callback(state)
             msg = data.draw(_strategy(node, sub))
+            # A callback that takes rclpy's message info too gets one, as from a fresh take.
+            info = {'source_timestamp': time.time_ns(), 'received_timestamp': time.time_ns()}
+            args = (msg, info) if len(inspect.signature(sub.callback).parameters) == 2 else (msg,)
             try:
-                sub.callback(msg)
+                sub.callback(*args)
             except Exception as error:  # noqa: BLE001 (what this test counts)
                 escaped.append(f'{sub.topic_name}: {type(error).__name__}: {error}')
                 raise
