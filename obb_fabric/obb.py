@@ -7,7 +7,11 @@ e_f^z = (sin t, 0, -cos t).
 
 import numpy as np
 
-STATE_SIZE = 7
+from obb_fabric.geometry import rotate
+
+#: Dimensions of the state S and of an endpoint state (p, v) = (px, py, pz, vx, vy, vz).
+STATE_DIM = 7
+PV_DIM = 6
 
 # Unit-box corner signs along (e_f^x, e_f^z), counter-clockwise in the x-z plane.
 _SIGNS_XZ = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
@@ -44,6 +48,31 @@ def obb_corners_3d(state) -> np.ndarray:
     half = 0.5 * state[..., 3:6]                        # (..., 3)
     offsets = (_SIGNS_3D * half[..., None, :]) @ axes   # (..., 8, 3)
     return state[..., None, 0:3] + offsets
+
+
+def obb_from_points(points: np.ndarray) -> np.ndarray:
+    """Return S = (p_obb, l_obb, theta_obb) (7,) of the fabric points (N, 3) [m, base_link].
+
+    Eq. 1: theta = atan2(z, x) of PCA's first eigenvector, signed so that z > 0 (a horizontal
+    one, z = 0, signed so that x > 0: theta = 0, not pi); eq. 2: the box axes; eqs 3 and 5:
+    extents and mid-points of the projections on each axis; eq. 4: the center. The one
+    implementation: perception, the twin's ground truth and the baselines all use it.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    centered = points - points.mean(axis=0)
+    # The scatter matrix by its six sums (no BLAS: see obb_fabric.geometry.rotate).
+    scatter = np.array([[np.dot(centered[:, i], centered[:, j]) for j in range(3)]
+                        for i in range(3)])
+    _, vectors = np.linalg.eigh(scatter)
+    first = vectors[:, -1]
+    if first[2] < 0 or (first[2] == 0 and first[0] < 0):
+        first = -first
+    theta = np.arctan2(first[2], first[0])
+    axes = obb_axes(theta)                       # rows e_f^x, e_f^y, e_f^z
+    projections = rotate(axes, points)
+    low, high = projections.min(axis=0), projections.max(axis=0)
+    center = axes.T.dot(0.5 * (low + high))      # eq. 4: sum of d_i e_f^i
+    return np.concatenate([center, high - low, [theta]])
 
 
 def obb_to_msg(state, stamp, frame_id: str = 'base_link', point_count: int = 0,

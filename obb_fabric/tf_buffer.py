@@ -13,7 +13,7 @@ from collections import deque
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from obb_fabric_perception.camera_model import pose_matrix
+from obb_fabric.geometry import pose_matrix
 
 
 class TransformError(LookupError):

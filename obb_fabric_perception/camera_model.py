@@ -1,8 +1,9 @@
 """Camera pose and pinhole model of an organized cloud (no rclpy).
 
 The camera pose is the optical frame `camera` (z forward, x right, y down) in base_link, a
-4x4 homogeneous matrix T_base_camera [m]. tf2 is not available here, so the pose is a
-parameter (CAMERA_POSITION / CAMERA_QUATERNION in obb_fabric.cell_geometry by default).
+4x4 homogeneous matrix T_base_camera [m] (obb_fabric.geometry: pose_matrix, transform_points).
+tf2 is not available here, so the pose is a parameter (CAMERA_POSITION / CAMERA_QUATERNION in
+obb_fabric.cell_geometry by default).
 
 An organized cloud does not carry its intrinsics, but each valid pixel (u, v) holds the 3D
 point it saw, so the pinhole projection u = fx x/z + cx, v = fy y/z + cy is fitted from the
@@ -12,46 +13,12 @@ cloud itself; a crop box in space then becomes a pixel window.
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 #: Pixel stride of the sample used to fit the pinhole model (a 1120 x 800 frame: ~3,500 px).
 FIT_STRIDE = 16
 #: Largest fit residual [px] for which the cloud counts as a pinhole image (noise in the
 #: points moves their projection by a fraction of a pixel; a window is padded by the residual).
 FIT_MAX_RESIDUAL_PX = 5.0
-
-
-def pose_matrix(position, quaternion_xyzw) -> np.ndarray:
-    """Return the 4x4 pose from a position [m] and a quaternion (x, y, z, w)."""
-    pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_quat(np.asarray(quaternion_xyzw, dtype=float)).as_matrix()
-    pose[:3, 3] = np.asarray(position, dtype=float)
-    return pose
-
-
-def rotate(matrix: np.ndarray, points: np.ndarray, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Return matrix @ p + offset for points (..., 3), in the points' float dtype.
-
-    Written out per column: a (N, 3) @ (3, 3) product goes through multi-threaded BLAS,
-    which on a loaded 2-core machine costs 5-50 times more than these nine multiply-adds.
-    """
-    x, y, z = points[..., 0], points[..., 1], points[..., 2]
-    dtype = points.dtype if np.issubdtype(points.dtype, np.floating) else np.float64
-    m = np.asarray(matrix, dtype=dtype)
-    o = np.asarray(offset, dtype=dtype)
-    return np.stack([m[i, 0] * x + m[i, 1] * y + m[i, 2] * z + o[i] for i in range(3)], axis=-1)
-
-
-def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply the 4x4 `pose` to points (..., 3); returns float64 [m]."""
-    return rotate(pose[:3, :3], np.asarray(points, dtype=np.float64), pose[:3, 3])
-
-
-def box_corners(lower, upper) -> np.ndarray:
-    """Return the 8 corners (8, 3) of the axis-aligned box [lower, upper]."""
-    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
-    return np.array([[(lower, upper)[i][0], (lower, upper)[j][1], (lower, upper)[k][2]]
-                     for i in (0, 1) for j in (0, 1) for k in (0, 1)])
 
 
 @dataclass(frozen=True)

@@ -25,13 +25,9 @@ from obb_fabric.cell_geometry import (
     FABRIC_ATTACH_OFFSET,
     FABRIC_SIZES,
 )
-from obb_fabric.obb import obb_axes, obb_corners_3d
-from obb_fabric_perception.camera_model import (
-    box_corners,
-    fit_pinhole,
-    rotate,
-    transform_points,
-)
+from obb_fabric.geometry import box_corners, transform_points
+from obb_fabric.obb import obb_corners_3d, obb_from_points
+from obb_fabric_perception.camera_model import fit_pinhole
 from obb_fabric_perception.cloud_filters import (
     radius_outlier_mask,
     radius_outlier_open3d,
@@ -196,30 +192,6 @@ def attached_mask(points: np.ndarray, endpoint, params: FabricObbParams) -> np.n
     lip = endpoint[2] + params.clamp_offset[2] - 0.5 * params.clamp_size[2]
     seeds = np.unique(point_labels[points[:, 2] >= lip - params.attach_band])
     return np.isin(point_labels, seeds)
-
-
-def obb_from_points(points: np.ndarray) -> np.ndarray:
-    """Return S = (p_obb, l_obb, theta_obb) (7,) of the fabric points (N, 3) [m, base_link].
-
-    Eq. 1: theta = atan2(z, x) of PCA's first eigenvector, signed so that z > 0; eq. 2: the
-    box axes; eqs 3 and 5: extents and mid-points of the projections on each axis; eq. 4:
-    the center.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    centered = points - points.mean(axis=0)
-    # The scatter matrix by its six sums (no BLAS: see camera_model.rotate).
-    scatter = np.array([[np.dot(centered[:, i], centered[:, j]) for j in range(3)]
-                        for i in range(3)])
-    _, vectors = np.linalg.eigh(scatter)
-    first = vectors[:, -1]
-    if first[2] < 0 or (first[2] == 0 and first[0] < 0):
-        first = -first
-    theta = np.arctan2(first[2], first[0])
-    axes = obb_axes(theta)                       # rows e_f^x, e_f^y, e_f^z
-    projections = rotate(axes, points)
-    low, high = projections.min(axis=0), projections.max(axis=0)
-    center = axes.T.dot(0.5 * (low + high))      # eq. 4: sum of d_i e_f^i
-    return np.concatenate([center, high - low, [theta]])
 
 
 def _finish(fabric: np.ndarray, params: FabricObbParams, camera_pose, pinhole) -> FabricObbResult:

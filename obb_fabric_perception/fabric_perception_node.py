@@ -14,13 +14,13 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, check_box, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_to_msg
 from obb_fabric.pointcloud import make_cloud
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric.tf_io import TfListener
-from obb_fabric_perception.camera_model import pose_matrix
 from obb_fabric_perception.cloud_input import (
     BASE_FRAME,
     CloudInputError,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from obb_fabric.cell_geometry import PAPER_CASES
-from obb_fabric_perception.camera_model import transform_points
+from obb_fabric.geometry import transform_points
 
 
 @dataclass(frozen=True)

@@ -14,11 +14,11 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, guarded, stamp_of
 from obb_fabric.qos import LATCHED_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric.tf_io import TfListener
-from obb_fabric_perception.camera_model import pose_matrix
 from obb_fabric_perception.cloud_input import BASE_FRAME, CloudInputError, cloud_points
 from obb_fabric_perception.obstacle import ObstacleParams, average_obstacles, detect_obstacles
 from obb_fabric_perception.parameter_specs import (

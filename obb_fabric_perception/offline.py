@@ -18,8 +18,8 @@ import numpy as np
 
 from obb_fabric.bag import BagReader
 from obb_fabric.cell_geometry import CAMERA_POSITION, CAMERA_QUATERNION
+from obb_fabric.geometry import pose_matrix
 from obb_fabric.obb import obb_from_msg
-from obb_fabric_perception.camera_model import pose_matrix
 from obb_fabric_perception.cloud_input import CloudInputError, cloud_points, stamp_seconds
 from obb_fabric_perception.endpoint_buffer import EndpointBuffer
 from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb

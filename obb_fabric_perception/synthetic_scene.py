@@ -21,7 +21,7 @@ from obb_fabric.cell_geometry import (
     PAPER_CASES,
     START,
 )
-from obb_fabric_perception.camera_model import pose_matrix
+from obb_fabric.geometry import pose_matrix
 
 #: Full-resolution frame of the paper's camera class [px].
 FRAME_WIDTH, FRAME_HEIGHT = 1120, 800

@@ -12,7 +12,8 @@ All in SI units, base_link; shapes as in obb_fabric_predictor.rollout.
 
 import numpy as np
 
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, STATE_DIM, WINDOW, check_rollout_inputs
+from obb_fabric.obb import STATE_DIM, obb_from_points
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, WINDOW, check_rollout_inputs
 
 #: Fabric A's size [m] (paper V-A: 280 x 415 mm incl. the clamped part).
 FABRIC_A_HEIGHT = 0.415
@@ -87,7 +88,6 @@ def cloud_boxes(clouds) -> np.ndarray:
 
     For the predictors whose state is a mesh or a cloud (msd, point_lstm).
     """
-    from obb_fabric_perception.fabric_obb import obb_from_points
     clouds = np.asarray(clouds)
     flat = clouds.reshape(-1, *clouds.shape[-2:])
     return np.array([obb_from_points(c) for c in flat]).reshape(clouds.shape[:-2] + (STATE_DIM,))

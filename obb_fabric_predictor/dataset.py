@@ -225,8 +225,8 @@ def perception_step(fabric_size=None, camera_pose=None):
     """
     import yaml
 
+    from obb_fabric.geometry import pose_matrix
     from obb_fabric.paths import config_dir
-    from obb_fabric_perception.camera_model import pose_matrix
     from obb_fabric_perception.cloud_input import cloud_points
     from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
     from obb_fabric_perception.parameter_specs import (

@@ -28,10 +28,9 @@ import warnings
 import torch
 from torch import nn
 
+from obb_fabric.obb import PV_DIM, STATE_DIM
 from obb_fabric_predictor.config import ModelConfig
 
-STATE_DIM = 7
-PV_DIM = 6
 TOKEN_DIM = STATE_DIM + PV_DIM
 
 

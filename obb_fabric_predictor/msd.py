@@ -18,7 +18,7 @@ collisions, no bending model beyond the bend springs.
 As a predictor (`MsdPredictor`, `load_predictor('msd')`): the sheet settles at rest under the
 last observed endpoint position, follows each candidate (cubic Hermite between the 13 Hz
 samples), and at every camera frame its nodes give a box through perception's own eqs 1-6
-(obb_fabric_perception.fabric_obb.obb_from_points), shifted, like the twin-physics baseline,
+(obb_fabric.obb.obb_from_points), shifted, like the twin-physics baseline,
 by the difference between the last observed box and the simulated one at the start. SI units,
 base_link.
 """
@@ -30,8 +30,9 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET, FABRIC_SIZES
+from obb_fabric.obb import STATE_DIM
 from obb_fabric_predictor.baselines import cloud_boxes, hermite_path
-from obb_fabric_predictor.rollout import CAMERA_PERIOD, STATE_DIM, check_rollout_inputs
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, check_rollout_inputs
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 #: Fabric A's areal density [kg/m^2] (paper Table I).

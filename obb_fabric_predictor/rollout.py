@@ -22,13 +22,12 @@ from typing import Protocol
 
 import numpy as np
 
+from obb_fabric.obb import PV_DIM, STATE_DIM
+
 #: Camera period [s]: the depth camera runs at 13 Hz (paper V-A); every model step is one frame.
 CAMERA_PERIOD = 1.0 / 13.0
 #: Number of observed and predicted steps per window (paper V-B: L = 5).
 WINDOW = 5
-#: Dimensions of an OBB state S and of an endpoint state (p, v).
-STATE_DIM = 7
-PV_DIM = 6
 
 
 class Predictor(Protocol):

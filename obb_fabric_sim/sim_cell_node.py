@@ -24,9 +24,9 @@ from obb_fabric.cell_geometry import (
     TOOL_FRAME,
     TOOL_QUATERNION,
 )
+from obb_fabric.geometry import pose_matrix
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric.tf_io import TfBroadcaster
-from obb_fabric_perception.camera_model import pose_matrix
 
 #: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
 MAX_STEP = 0.1

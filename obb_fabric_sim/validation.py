@@ -26,9 +26,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from obb_fabric.obb import obb_from_points
 from obb_fabric_sim.cloth import GRAVITY, AeroParams, ClothSheet, physics_by_name
 from obb_fabric_sim.fabrics import FabricSpec, fabric_by_name
-from obb_fabric_sim.ground_truth import obb_from_points
 
 G = -GRAVITY[2]
 #: First zero of J0 over 2: the hanging chain's f1 = CHAIN_ROOT / (2 pi) sqrt(g / L).

@@ -22,14 +22,17 @@ from obb_fabric_msgs.msg import EndpointState, FabricObb, Obstacle, ObstacleArra
 from obb_fabric.bag import BagReader, BagWriter  # noqa: E402
 from obb_fabric.bag_player_node import BagPlayerNode  # noqa: E402
 from obb_fabric.cell_geometry import PAPER_CASES, START  # noqa: E402
-from obb_fabric.obb import obb_from_msg, obb_to_msg  # noqa: E402
+from obb_fabric.obb import (  # noqa: E402
+    obb_from_msg,
+    obb_from_points,  # noqa: E402
+    obb_to_msg,
+)
 from obb_fabric.paths import bags_dir  # noqa: E402
 from obb_fabric.pointcloud import make_cloud  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS  # noqa: E402
 from obb_fabric_app.bringup import NodeThreads  # noqa: E402
 from obb_fabric_app.cli import main as cli_main  # noqa: E402
 from obb_fabric_perception import offline  # noqa: E402
-from obb_fabric_perception.fabric_obb import obb_from_points  # noqa: E402
 from obb_fabric_perception.fabric_perception_node import FabricPerceptionNode  # noqa: E402
 from obb_fabric_perception.synthetic_scene import (  # noqa: E402
     SheetPose,

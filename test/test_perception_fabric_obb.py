@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from obb_fabric.cell_geometry import CLAMP_TOOL_OFFSET, CLAMP_TOOL_SIZE, PAPER_CASES, START
+from obb_fabric.geometry import transform_points
 from obb_fabric.obb import obb_corners_3d
-from obb_fabric_perception.camera_model import transform_points
 from obb_fabric_perception.cloud_filters import (
     radius_outlier_mask,
     radius_outlier_open3d,

@@ -134,7 +134,7 @@ def test_shipped_bag_builds_a_trajectory_that_tracks_the_twin():
 
 def test_camera_pose_recorded_in_the_bag_is_used(sheet_bag, tmp_path):
     """A bag rendered from the T-shirt scenario's camera is perceived with that camera's pose."""
-    from obb_fabric_perception.camera_model import pose_matrix
+    from obb_fabric.geometry import pose_matrix
     from obb_fabric_perception.offline import recorded_camera_pose
     from obb_fabric_perception.synthetic_scene import SyntheticCamera
     from obb_fabric_predictor.dataset import perception_step

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET, GOAL, PAPER_CASES, START
+from obb_fabric.obb import obb_from_points
 from obb_fabric_planner.trajectory import TransportTrajectory
 from obb_fabric_sim.cell import SimCell, run_trial
 from obb_fabric_sim.cloth import Box
-from obb_fabric_sim.ground_truth import obb_from_points
 
 CASE1 = PAPER_CASES[0]
 
