@@ -5,9 +5,13 @@ VS-087's joints by its inverse kinematics (standard_msgs.joint_trajectory), goes
 FollowJointTrajectory action server, such as ros2_control's joint_trajectory_controller that
 DENSO's ROS 2 driver (denso_robot_ros2) runs. The IK seed is the robot's latest
 sensor_msgs/JointState on `joint_states`, else the zero pose (first solution in figure 5).
+Cancelling the PlanTransport goal while the controller runs the trajectory cancels the
+controller's goal (`follow_result`, shared with the DENSO bridge's route): the controller
+brings the arm to rest, and its result is awaited before the planner reports the cancel.
 """
 
 import threading
+import time
 
 import numpy as np
 from control_msgs.action import FollowJointTrajectory
@@ -24,6 +28,22 @@ def wait_future(future, timeout: float):
     done = threading.Event()
     future.add_done_callback(lambda _: done.set())
     return future.result() if done.wait(timeout) else None
+
+
+def follow_result(goal, timeout: float, cancelled, stop_timeout: float = 10.0):
+    """Wait for the result of an accepted action `goal`; cancel it once `cancelled()` is true.
+
+    Returns (response or None on timeout [s], whether it was cancelled). A cancelled goal's
+    result is awaited `stop_timeout` s more: the server reports it once the robot is at rest.
+    """
+    future = goal.get_result_async()
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        if cancelled():
+            wait_future(goal.cancel_goal_async(), 5.0)
+            return wait_future(future, stop_timeout), True
+        time.sleep(0.02)
+    return (future.result() if future.done() else None), False
 
 
 class JointTrajectoryExecutor:
@@ -45,8 +65,12 @@ class JointTrajectoryExecutor:
                 len(msg.position) == len(msg.name):
             self.seed = np.array([msg.position[index[name]] for name in self.joint_names])
 
-    def execute(self, plan, timeout: float) -> tuple:
-        """Send `plan` (PlannedTrajectory) as a joint trajectory; return (ok, message)."""
+    def execute(self, plan, timeout: float, cancelled=lambda: False) -> tuple:
+        """Send `plan` (PlannedTrajectory) as a joint trajectory; return (ok, message).
+
+        `cancelled()` is polled while the controller runs it: once true, the controller's goal
+        is cancelled (the arm brought to rest) and (False, 'cancelled during execution; ...').
+        """
         try:
             trajectory = joint_trajectory(plan, self.seed, self.joint_names)
         except KinematicsError as error:
@@ -58,7 +82,11 @@ class JointTrajectoryExecutor:
         accepted = wait_future(self.client.send_goal_async(goal), 5.0)
         if accepted is None or not accepted.accepted:
             return False, 'the controller rejected the joint trajectory'
-        response = wait_future(accepted.get_result_async(), timeout)
+        response, was_cancelled = follow_result(accepted, timeout, cancelled)
+        if was_cancelled:
+            said = f'; controller: {response.result.error_string}' if response else \
+                '; the controller did not confirm the stop'
+            return False, f'cancelled during execution{said}'
         if response is None:
             return False, f'the controller did not finish within {timeout} s'
         outcome = response.result

@@ -36,7 +36,6 @@ Goals (obb_fabric.guard, obb_fabric_driver.trajectory_check):
 
 import sys
 import threading
-import time
 from collections import deque
 
 import numpy as np
@@ -78,7 +77,11 @@ from obb_fabric.tf_buffer import TransformError
 from obb_fabric.tf_io import TfListener
 from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
 from obb_fabric_planner.candidates import Box3, box_candidates, grid_candidates
-from obb_fabric_planner.joint_execution import JointTrajectoryExecutor, wait_future
+from obb_fabric_planner.joint_execution import (
+    JointTrajectoryExecutor,
+    follow_result,
+    wait_future,
+)
 from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
 from obb_fabric_planner.planner import MAX_ACCELERATION, SETTLE_TIME, PlannerSettings
 from obb_fabric_planner.scene_check import SceneError, check_obstacles
@@ -501,7 +504,8 @@ class TransportPlannerNode(Node):
                     return result
                 send = self._send_to_driver if self.joint_executor is None else \
                     self.joint_executor.execute
-                result.success, message = send(result.trajectory, self.params.execute_timeout)
+                result.success, message = send(result.trajectory, self.params.execute_timeout,
+                                               self._goal_cancelled)
                 result.message = f'{plan.message}; {message}'
         return result
 
@@ -519,24 +523,21 @@ class TransportPlannerNode(Node):
                       (p.search_x_max, max(start[1], end[1]), low_z + p.search_lift))
         return box_candidates(start, end, search, (p.search_dx, p.search_dy, p.search_dz))
 
-    def _send_to_driver(self, trajectory, timeout: float) -> tuple:
-        """Send the plan to the driver's ExecuteTrajectory action; return (ok, message)."""
+    def _send_to_driver(self, trajectory, timeout: float, cancelled) -> tuple:
+        """Send the plan to the driver's ExecuteTrajectory action; return (ok, message).
+
+        Once `cancelled()`, the driver's goal is cancelled (the robot brakes).
+        """
         if not self.execute_client.wait_for_server(timeout_sec=5.0):
             return False, f'driver action {self.params.execute_action} not available'
         goal = ExecuteTrajectory.Goal(trajectory=trajectory, dry_run=False)
         accepted = self._wait(self.execute_client.send_goal_async(goal), 5.0)
         if accepted is None or not accepted.accepted:
             return False, 'the driver rejected the trajectory'
-        future = accepted.get_result_async()
-        end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            if self._goal_cancelled():
-                self._wait(accepted.cancel_goal_async(), 5.0)
-                response = self._wait(future, 10.0)
-                said = f'; driver: {response.result.message}' if response else ''
-                return False, f'cancelled during execution{said}'
-            time.sleep(0.02)
-        response = future.result() if future.done() else None
+        response, was_cancelled = follow_result(accepted, timeout, cancelled)
+        if was_cancelled:
+            said = f'; driver: {response.result.message}' if response else ''
+            return False, f'cancelled during execution{said}'
         if response is None:
             return False, f'the driver did not finish within {timeout} s'
         outcome = response.result
