@@ -9,8 +9,9 @@ send and receive formats, the current errors, ExtSpeed, and the robot: a DENSO V
 Rules (docs/driver.md has the table and where each comes from):
 - only the arm holder may change the servo, the slave mode or the speed while the arm is held;
   with the arm free anyone may switch the servo (DENSO's driver sets @SERVO_ON before TakeArm);
-- servo off, an error or leaving slave mode stops the robot where it is; every later slvMove
-  fails with the controller's code (E_NOT_SLAVE_MODE, the current error, E_MOTOR_OFF);
+- servo off, an error or leaving slave mode stops the robot where it is, and an error (servo
+  off while moving raises E_MOTOR_OFF) also leaves slave mode, as the RC8 does; every later
+  slvMove fails with the controller's code (E_NOT_SLAVE_MODE, the current error, E_MOTOR_OFF);
 - every commanded pose is checked like the controller does before the robot takes it: inside
   the reach and joint limits, inside the motion space, Cartesian, rotation and joint speed,
   and no figure jump (a P pose whose figure differs from the robot's current one);
@@ -42,22 +43,31 @@ from obb_fabric_driver.p_pose import MM_PER_M
 
 LOG = logging.getLogger(__name__)
 
-# Controller errors of the fake's checks. UNVERIFIED placeholders: the RC8's own codes were not
-# found in public sources (docs/driver.md).
-E_WORKSPACE = 0x84204051
-E_SPEED_LIMIT = 0x84204052
-E_OUT_OF_REACH = 0x84204053
-E_FIGURE_JUMP = 0x84204054
-E_MOTOR_OFF = 0x84204055
-E_CONNECTION_EXPIRED = 0x84204056
-E_MOVE_HALTED = 0x84204057
+# Controller errors (docs/driver.md says where each comes from). The RC8's own codes, as
+# public drivers run against real controllers read them: motor off; joint j's command speed
+# too large (E_JOINT_SPEED + j - 1, j = 1..8); joint j beyond its software limit
+# (E_JOINT_RANGE + j - 1). E_BUF_EMPTY and E_NOT_SLAVE_MODE are in DENSO's own b-Cap.h.
+E_MOTOR_OFF = 0x81501003
+E_JOINT_SPEED = 0x84204051
+E_JOINT_RANGE = 0x83204071
+# Placeholders of the fake's own (ours, in a range no public DENSO source uses): checks whose
+# RC8 codes are not public.
+E_WORKSPACE = 0x84FF0001
+E_SPEED_LIMIT = 0x84FF0002
+E_OUT_OF_REACH = 0x84FF0003
+E_FIGURE_JUMP = 0x84FF0004
+E_CONNECTION_EXPIRED = 0x84FF0005
+E_MOVE_HALTED = 0x84FF0006
 ERROR_TEXT = {
     bp.E_BUF_EMPTY: 'Position command buffer is empty.',
+    bp.E_NOT_SLAVE_MODE: 'Slave move command was executed while slave mode was off.',
+    E_MOTOR_OFF: 'Motor power is off.',
+    **{E_JOINT_SPEED + j: f'Command speed of J{j + 1} is too large.' for j in range(8)},
+    **{E_JOINT_RANGE + j: f'J{j + 1} is beyond its software limit.' for j in range(8)},
     E_WORKSPACE: 'Command position out of the motion space.',
     E_SPEED_LIMIT: 'Command speed exceeds the limit.',
     E_OUT_OF_REACH: 'Command position out of reach or joint range.',
     E_FIGURE_JUMP: 'Command figure differs from the current figure.',
-    E_MOTOR_OFF: 'Motor power is off.',
     E_CONNECTION_EXPIRED: 'The client holding the arm stopped communicating.',
     E_MOVE_HALTED: 'The motion was halted.',
 }
@@ -464,7 +474,7 @@ class Rc8Controller:
     @property
     def error_code(self) -> int:
         """The latest current error (0: none)."""
-        return self._errors[-1][0] if self._errors else 0
+        return self._errors[0][0] if self._errors else 0
 
     def raise_error(self, code: int, text: str = '') -> None:
         """Enter an error (the robot stops where it is); also for fault injection."""
@@ -474,9 +484,9 @@ class Rc8Controller:
     def _set_error(self, code: int, text: str = '') -> None:
         code &= 0xFFFFFFFF
         text = text or ERROR_TEXT.get(code, f'Controller error {bp.hresult_name(code)}.')
-        self._errors.append((code, text))
-        del self._errors[:-MAX_ERRORS]
-        self._stop_motion()
+        self._errors.insert(0, (code, text))  # GetCurErrorInfo(0) is the newest
+        del self._errors[MAX_ERRORS:]
+        self._leave_mode()  # an error ends slave mode: later slvMoves get E_NOT_SLAVE_MODE
         LOG.info('fake RC8 error 0x%08X: %s', code, text)
 
     def _stop_motion(self) -> None:
@@ -823,7 +833,8 @@ class Rc8Controller:
         if kind == POSE_J:
             q = np.radians(values[:6])
             if not kin.within_limits(q):
-                raise bp.BcapError(E_OUT_OF_REACH, 'Command joint angle out of range.')
+                j = int(np.argmax((q < kin.JOINT_LIMITS[:, 0]) | (q > kin.JOINT_LIMITS[:, 1])))
+                raise bp.BcapError(E_JOINT_RANGE + j)
             pose, fig = kin.forward(q), kin.figure(q)
         else:
             if kind == POSE_P:
@@ -845,8 +856,9 @@ class Rc8Controller:
             raise bp.BcapError(E_SPEED_LIMIT)
         if kin.rotation_angle(pose, self._flange) > self._max_turn_rad:
             raise bp.BcapError(E_SPEED_LIMIT, 'Command rotation speed exceeds the limit.')
-        if np.any(np.abs(q - self._q) > self._max_joint_step):
-            raise bp.BcapError(E_SPEED_LIMIT, 'Command joint speed exceeds the limit.')
+        too_fast = np.abs(q - self._q) > self._max_joint_step
+        if np.any(too_fast):
+            raise bp.BcapError(E_JOINT_SPEED + int(np.argmax(too_fast)))
         p = tuple(map(float, values[:7])) if kind == POSE_P else \
             tuple(kin.p_from_pose(pose, fig))
         return _Target(q, pose, p, fig)

@@ -84,8 +84,9 @@ def test_synchronous_slvmove_answers_on_the_cycle_and_starving_stops_the_robot(f
         ticks = np.diff(stamps) / 8000.0  # microsecond timestamps, one cycle apart
         assert np.all(ticks >= 1) and np.median(ticks) == 1
         time.sleep(0.3)  # the stream starves (> 10 cycles) while the robot moves
-        with pytest.raises(bp.BufferEmptyError):
+        with pytest.raises(bp.NotSlaveModeError):  # the error ended slave mode
             client.robot_execute(robot, 'slvMove', pose)
+        assert client.robot_execute(robot, 'slvGetMode') == 0
         code, text = client.controller_execute(controller, 'GetCurErrorInfo')
         assert code & 0xFFFFFFFF == bp.E_BUF_EMPTY and 'buffer is empty' in text
         np.testing.assert_allclose(fake.commanded_endpoint(), np.array(pose[:3]) / 1000)

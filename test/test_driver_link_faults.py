@@ -21,6 +21,8 @@ from obb_fabric_driver.fake_rc8 import FakeRc8
 from obb_fabric_driver.rc8_controller import (
     E_CONNECTION_EXPIRED,
     E_FIGURE_JUMP,
+    E_JOINT_RANGE,
+    E_JOINT_SPEED,
     E_MOTOR_OFF,
     E_MOVE_HALTED,
     E_SPEED_LIMIT,
@@ -187,10 +189,9 @@ def test_only_the_arm_holder_switches_the_servo_and_servo_off_stops_motion(fake)
             owner.robot_execute(robot, 'slvMove', pose)  # the owner still moves the robot
         owner.write_variable(robot, '@SERVO_ON', False)  # the owner switches it off
         stopped = fake.commanded_endpoint()
-        with pytest.raises(bp.BcapError) as raised:
+        with pytest.raises(bp.NotSlaveModeError):  # the error ended slave mode
             pose[0] -= 1.0
             owner.robot_execute(robot, 'slvMove', pose)
-        assert raised.value.hresult == E_MOTOR_OFF
         np.testing.assert_array_equal(fake.commanded_endpoint(), stopped)
         code, _ = owner.controller_execute(owner.controller_connect(), 'GetCurErrorInfo', 0)
         assert code & 0xFFFFFFFF == E_MOTOR_OFF
@@ -246,6 +247,32 @@ def test_joint_streaming_on_the_model_reports_forward_kinematics():
     np.testing.assert_allclose(reported[:3] / 1000, expected[:3, 3], atol=1e-9)
     np.testing.assert_allclose(reported[7:13], q, atol=1e-9)
     np.testing.assert_allclose(ctrl.commanded_endpoint(), expected[:3, 3], atol=1e-12)
+
+
+@pytest.mark.parametrize('joint, target, code', [(4, 'step 2.5', E_JOINT_SPEED + 3),
+                                                 (5, -121.0, E_JOINT_RANGE + 4)])
+def test_joint_errors_carry_the_rc8_code_of_their_joint_and_end_slave_mode(joint, target, code):
+    ctrl, client = Rc8Controller(), Client('model')
+    move = session(ctrl, client, 0x202)
+    q = np.degrees(ctrl.joints())
+    # J4 may turn 4.32 rad/s = 1.98 deg per cycle (the flange turns 2.5 deg and moves 4 mm:
+    # within the flange's own limits); J5's range is +-120 deg
+    q[joint - 1] = q[joint - 1] + 2.5 if target == 'step 2.5' else target
+    replies = []
+    move([*q, 0, 0]).then(lambda hresult, _: replies.append(hresult))
+    ctrl.run_cycle(0.008)
+    assert replies == [code] and ctrl.error_code == code and ctrl.slave_mode == 0
+    with pytest.raises(bp.BcapError) as raised:  # the error ended slave mode
+        move([*q, 0, 0])
+    assert raised.value.hresult == bp.E_NOT_SLAVE_MODE
+    h = ctrl.connect(client, '', '', '', '')
+    text = ctrl.controller_execute(client, h, Variant(VT.BSTR, 'GetErrorDescription'),
+                                   Variant(VT.I4, code - (1 << 32)))
+    assert f'J{joint}' in text.value
+    ctrl.raise_error(bp.E_BUF_EMPTY)
+    newest = ctrl.controller_execute(client, h, Variant(VT.BSTR, 'GetCurErrorInfo'),
+                                     Variant(VT.I4, 0))
+    assert newest.value[0].value & 0xFFFFFFFF == bp.E_BUF_EMPTY  # index 0: the newest
 
 
 def test_buffered_mode_reports_s_buf_full_then_refuses_with_e_buf_full():

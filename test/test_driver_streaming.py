@@ -251,7 +251,7 @@ def _stall_once(at, seconds):
 def test_a_late_bridge_aborts_a_strict_synchronous_stream_but_not_a_buffered_one():
     with FakeRc8(port=0, max_empty_cycles=0) as strict:
         late = stream(strict, on_cycle=_stall_once(40, 0.03))
-        assert late.faulted and 'E_BUF_EMPTY' in late.reason + late.controller_error
+        assert late.faulted and f'0x{bp.E_BUF_EMPTY:08X}' in late.controller_error
     with FakeRc8(port=0, max_empty_cycles=0) as strict:
         buffered = stream(strict, config={'stream_mode': 'buffered', 'buffer_lead': 8},
                           on_cycle=_stall_once(40, 0.03))
