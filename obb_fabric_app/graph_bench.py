@@ -120,7 +120,10 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
     executor.add_node(probe)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    program = [sys.executable, '-m', 'obb_fabric_app.cli'] if tree else \
+    # An older checkout may predate obb_fabric_app (its CLI was obb_fabric.cli).
+    cli = 'obb_fabric_app.cli' if tree is None or \
+        os.path.exists(os.path.join(tree, 'obb_fabric_app', 'cli.py')) else 'obb_fabric.cli'
+    program = [sys.executable, '-m', cli] if tree else \
         [str(os.path.join(os.path.dirname(sys.executable), 'obb-fabric'))]
     command = [*program, 'bringup', '--bag', os.path.abspath(bag),
                '--duration', str(duration + 15.0),
