@@ -6,20 +6,31 @@ the last L observed boxes and endpoint states (the predictor's window, docs/pred
 its d_min against the obstacles; when that falls below the margin it weighs, in ONE batched
 rollout with the running motion:
 
-- replanned tails (`LiftTail`): the running motion with an extra lift that starts at the splice
-  point, so position, velocity and acceleration stay continuous there (more lift before the
-  obstacle), lowered again straight down above the goal;
+- replanned tails, more lift before the obstacle: a two-quintic plan is blended
+  (`BlendTail`) into the same transport through a higher control point, from the splice
+  point, so position, velocity and acceleration stay continuous there and the motion becomes
+  one of the family the predictor was trained on; any other motion (the naive path) gets an
+  extra lift (`LiftTail`), lowered again straight down above the goal;
 - controlled stops (`StopTail`): the running motion slowed to rest along its own path, its
   clock ramped from 1 to 0 by a smoothstep (continuous p, v, a), over a few stopping times;
 - going on.
 
-`Monitor.decide` returns a `Decision`: a replanned tail when one is predicted safe (the
-transport still reaches the goal), else the predicted safest of the best tail, the best stop
-and going on (ties go on). Every motion here has `duration` [s] and `sample(times) ->
-(p, v, a)` (T, 3) each, like `TransportTrajectory` and `LiftMoveLower`; times are seconds since
-the start of the running trajectory, positions metres in base_link. No rclpy: the node
-(motion_monitor_node), the twin's monitored trials (obb_fabric.monitored_trial) and `obb-fabric
-bench monitor` share this module.
+The stops and going on are predicted by the predictor itself. The replanned tails are
+predicted, by default, as the running motion's predicted boxes carried along by the tail's
+extra endpoint displacement (`tail_prediction: displaced`): the shipped Transformer, asked for
+a tail blended in mid-flight (a motion it never saw in training), predicts every extra lift
+to bring the fabric closer to the obstacle (case 2 under a gust, the frame at 0.35 s: going on
+19.8 mm, 20 / 40 / 70 mm more lift 13.2 / 8.1 / 3.0 mm), where the twin's nominal physics
+and the fitted mass-spring-damper sheet both predict 15-20 mm more clearance for them.
+
+`Monitor.decide` returns a `Decision`: the replanned tail with the least extra lift among
+those predicted safe (the transport still reaches the goal, on the shortest safe path), else
+the predicted safest of the best tail, the best stop and going on (ties go on). Every motion
+here has `duration` [s] and `sample(times) -> (p, v, a)` (T, 3) each, like
+`TransportTrajectory` and `LiftMoveLower`; times are seconds since the start of the running
+trajectory, positions metres in base_link. No rclpy: the node (motion_monitor_node), the
+twin's monitored trials (obb_fabric_app.monitored_trial) and `obb-fabric bench monitor` share
+this module.
 """
 
 import dataclasses
@@ -28,12 +39,15 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
-from obb_fabric_planner.clearance import RunningClearance
+from obb_fabric_planner.clearance import clearance
 from obb_fabric_planner.planner import SETTLE_TIME
+from obb_fabric_planner.trajectory import TransportTrajectory
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Actions of a decision (the constants of obb_fabric_msgs/MonitorDecision).
 CONTINUE, REPLAN, STOP = 'continue', 'replan', 'stop'
+#: How replanned tails are predicted (MonitorSettings.tail_prediction).
+TAIL_PREDICTIONS = ('displaced', 'rollout')
 #: Sampling rate of the numerical path length and of the acceleration check [Hz].
 CHECK_RATE = 500.0
 
@@ -87,6 +101,40 @@ class LiftTail:
         return f'lift {self.lift * 1000:.0f} mm over {self.rise:.2f} s'
 
 
+class BlendTail:
+    """`base` blended into another transport `target` from `start` [s] over `rise` [s].
+
+    p = base + s (target - base) with s = smoothstep((t - start) / rise), so position,
+    velocity and acceleration are the base's at `start` and the target's from start + rise:
+    the running plan turns into another candidate of its own family (two quintics through a
+    higher control point, the motions the predictor was trained on) and ends at its goal.
+    lift [m]: how much higher the target's control point is than the base's (its label).
+    """
+
+    def __init__(self, base, target, start: float, rise: float, lift: float = 0.0):
+        self.base, self.target, self.lift = base, target, float(lift)
+        self.start_time, self.rise = float(start), float(rise)
+        self.duration = max(float(base.duration), float(target.duration),
+                            self.start_time + self.rise)
+        self.start, self.goal = base.start, target.goal
+        self.control = target.control
+
+    def sample(self, times):
+        """Positions, velocities, accelerations (T, 3) at `times` (T,) [s]."""
+        t = np.asarray(times, dtype=float)
+        pb, vb, ab = (np.asarray(x, dtype=float) for x in self.base.sample(t))
+        pt, vt, at = (np.asarray(x, dtype=float) for x in self.target.sample(t))
+        s, ds, dds = (x[..., None] for x in smoothstep((t - self.start_time) / self.rise))
+        ds, dds = ds / self.rise, dds / self.rise**2
+        dp, dv, da = pt - pb, vt - vb, at - ab
+        return (pb + s * dp, vb + s * dv + ds * dp, ab + s * da + 2 * ds * dv + dds * dp)
+
+    def describe(self) -> str:
+        """Return a short label, e.g. 'control (50, 450, -940) mm over 0.25 s'."""
+        c = np.round(np.asarray(self.control) * 1000).astype(int).tolist()
+        return f'control ({c[0]}, {c[1]}, {c[2]}) mm over {self.rise:.2f} s'
+
+
 class StopTail:
     """`base` slowed to rest along its own path from `start` [s] over `stop_time` [s].
 
@@ -122,32 +170,47 @@ class StopTail:
         return f'stop over {self.stop_time:.2f} s'
 
 
+def plan_of(motion):
+    """Return the plan a (possibly spliced) motion started from: the base of every tail."""
+    while isinstance(motion, LiftTail | BlendTail | StopTail):
+        motion = motion.base
+    return motion
+
+
 @dataclasses.dataclass(frozen=True)
 class MonitorSettings:
     """What the monitor weighs, and against what.
 
     margin [m]: the predicted d_min below which it acts; lead_time [s]: from the camera
     frame's stamp to the splice point (more than the decision's latency plus the bridge's
-    splice lead); lifts [m] x rise_times [s]: the replanned tails; fall_time [s]: their
-    lowering onto the goal; stop_times [s]: the controlled stops; settle_time [s]: how long
-    after the arm stops the fabric is still predicted (it swings); period [s]: the predictor's
-    step; max_acceleration [m/s^2] and max_height [m, base_link]: tails beyond the bridge's
-    acceleration limit or the workspace's top are left out.
+    splice lead); lifts [m] x rise_times [s]: the replanned tails (the control point that
+    much higher, reached over that time); fall_time [s]: a LiftTail's lowering onto the
+    goal; stop_times [s]: the controlled stops; settle_time [s]: how long after the arm
+    stops the fabric is still predicted (it swings); period [s]: the predictor's step;
+    max_acceleration [m/s^2] and max_height [m, base_link]: tails beyond the bridge's
+    acceleration limit or the workspace's top are left out; tail_prediction: how the
+    replanned tails are predicted, 'displaced' (the running motion's predicted boxes moved by
+    the tail's extra endpoint displacement: the fabric carried along with the clamp) or
+    'rollout' (the predictor on the tail itself; see the module docstring).
     """
 
     margin: float = CLEARANCE_THRESHOLD
     lead_time: float = 0.1
-    lifts: tuple = (0.03, 0.06, 0.1)
-    rise_times: tuple = (0.3,)
+    lifts: tuple = (0.02, 0.04, 0.07)
+    rise_times: tuple = (0.25,)
     fall_time: float = 0.6
     stop_times: tuple = (0.3, 0.6)
     settle_time: float = SETTLE_TIME
     period: float = CAMERA_PERIOD
     max_acceleration: float = 15.0
     max_height: float = -0.7
+    tail_prediction: str = 'displaced'
 
     def __post_init__(self):
         """Reject settings no monitor can run with, naming them."""
+        if self.tail_prediction not in TAIL_PREDICTIONS:
+            raise ValueError(f'monitor tail_prediction {self.tail_prediction!r}: one of '
+                             f'{TAIL_PREDICTIONS}')
         for name in ('lead_time', 'fall_time', 'period', 'max_acceleration'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'monitor setting {name} must be > 0, got {getattr(self, name)}')
@@ -191,13 +254,29 @@ class Monitor:
         if splice_time < motion.duration:
             for lift in cfg.lifts:
                 for rise in cfg.rise_times:
-                    tail = LiftTail(motion, splice_time, lift, rise, cfg.fall_time)
-                    if self._within_limits(tail, splice_time):
+                    tail = self._tail(motion, splice_time, lift, rise)
+                    if tail is not None and self._within_limits(tail, splice_time):
                         out.append(tail)
             speed = np.linalg.norm(motion.sample(np.array([splice_time]))[1])
             if speed > 1e-3:
                 out += [StopTail(motion, splice_time, s) for s in cfg.stop_times]
         return out
+
+    def _tail(self, motion, splice_time, lift, rise):
+        """Return the replanned tail with `lift` [m] more, over `rise` [s] (None: none).
+
+        A two-quintic transport (or a blend into one) is blended into the same transport
+        through a control point `lift` higher; any other motion (the naive path) gets a lift.
+        """
+        family = motion.target if isinstance(motion, BlendTail) else motion
+        if not isinstance(family, TransportTrajectory):
+            return LiftTail(motion, splice_time, lift, rise, self.settings.fall_time)
+        control = np.asarray(family.control, dtype=float) + [0.0, 0.0, lift]
+        if control[2] > self.settings.max_height:
+            return None
+        target = TransportTrajectory(family.start, control, family.goal,
+                                     family.control_velocity_x, family.planar)
+        return BlendTail(motion, target, splice_time, rise, lift)
 
     def _within_limits(self, motion, begin: float) -> bool:
         times = np.arange(begin, motion.duration, 1.0 / CHECK_RATE)
@@ -224,13 +303,32 @@ class Monitor:
                             'nothing left to predict' if obstacles else 'no obstacle', [],
                             time.perf_counter() - began)
         times = frame_time + cfg.period * np.arange(1, steps + 1)
-        future = np.stack([np.concatenate(c.sample(times)[:2], axis=-1) for c in candidates])
         observed_s = np.asarray(observed_s, dtype=float)
-        # A candidate stops being predicted once it touches (d_min <= 0): it is then beaten
-        # by anything that does not, and its d_min is an upper bound.
-        running = RunningClearance(observed_s[-1], len(candidates), obstacles, 0.0)
-        boxes = self.predictor.rollout(observed_s, observed_pv, future, stop=running.update)
-        d_min = running.result(boxes).d_min
+        predicted = np.full((len(candidates), steps, 7), np.nan)
+        if cfg.tail_prediction == 'rollout':
+            future = np.stack([np.concatenate(c.sample(times)[:2], axis=-1)
+                               for c in candidates])
+            predicted[:] = self.predictor.rollout(observed_s, observed_pv, future)
+        else:
+            # The plan the running motion was spliced from, moved to where the endpoint is,
+            # is rolled out (the motions the predictor knows); going on and every tail are
+            # that prediction carried along by their own displacement from it. Stops: rolled.
+            root = plan_of(motion)
+            p_root, v_root, _ = root.sample(times)
+            offset = (np.asarray(motion.sample(np.array([frame_time]))[0]).reshape(3)
+                      - np.asarray(root.sample(np.array([frame_time]))[0]).reshape(3))
+            stops = [i for i, c in enumerate(candidates) if isinstance(c, StopTail)]
+            future = np.stack([np.concatenate([p_root + offset, v_root], axis=-1)]
+                              + [np.concatenate(candidates[i].sample(times)[:2], axis=-1)
+                                 for i in stops])
+            rolled = self.predictor.rollout(observed_s, observed_pv, future)
+            for i, c in enumerate(candidates):
+                if i not in stops:
+                    predicted[i] = rolled[0]
+                    predicted[i, :, :3] += c.sample(times)[0] - p_root - offset
+            predicted[stops] = rolled[1:]
+        first = np.broadcast_to(observed_s[-1], (len(candidates), 1, 7))
+        d_min = clearance(np.concatenate([first, predicted], axis=1), obstacles).d_min
         labels = ['continue'] + [c.describe() for c in candidates[1:]]
         alternatives = [(label, float(d)) for label, d in zip(labels, d_min, strict=True)]
         chosen, reason = self._choose(candidates, d_min, labels)
@@ -246,13 +344,15 @@ class Monitor:
         mm = [f'{label} {d * 1000:.1f} mm' for label, d in zip(labels, d_min, strict=True)]
         if d_min[0] >= margin:
             return 0, f'predicted d_min {d_min[0] * 1000:.1f} mm >= margin {margin * 1000:.1f} mm'
-        tails = [i for i, c in enumerate(candidates) if isinstance(c, LiftTail)]
+        tails = [i for i, c in enumerate(candidates)
+                 if i and isinstance(c, LiftTail | BlendTail)]
         stops = [i for i, c in enumerate(candidates) if isinstance(c, StopTail)]
         best_tail = max(tails, key=lambda i: d_min[i], default=None)
         best_stop = max(stops, key=lambda i: d_min[i], default=None)
         why = f'predicted d_min below the margin {margin * 1000:.1f} mm: ' + ', '.join(mm)
-        if best_tail is not None and d_min[best_tail] >= margin:
-            return best_tail, why
+        safe = [i for i in tails if d_min[i] >= margin]
+        if safe:  # the least extra lift predicted safe: the shortest safe tail
+            return min(safe, key=lambda i: candidates[i].lift), why
         options = [i for i in (0, best_tail, best_stop) if i is not None]
         # max() keeps the first of equals: going on wins a tie.
         return max(options, key=lambda i: d_min[i]), why

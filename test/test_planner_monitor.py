@@ -9,13 +9,15 @@ from obb_fabric_planner.monitor import (
     CONTINUE,
     REPLAN,
     STOP,
+    BlendTail,
     LiftTail,
     Monitor,
     MonitorSettings,
     StopTail,
     path_length,
+    plan_of,
 )
-from obb_fabric_planner.trajectory import TransportTrajectory
+from obb_fabric_planner.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 
 PLAN = TransportTrajectory(START, [0.05, START[1], -0.96], GOAL)
@@ -25,7 +27,11 @@ def _state(motion, t):
     return [np.asarray(x).reshape(-1, 3)[0] for x in motion.sample(np.array([t]))]
 
 
-@pytest.mark.parametrize('tail', [LiftTail(PLAN, 0.4, 0.06, 0.3, 0.6), StopTail(PLAN, 0.4, 0.4)])
+HIGHER = TransportTrajectory(START, [0.05, START[1], -0.92], GOAL)
+
+
+@pytest.mark.parametrize('tail', [LiftTail(PLAN, 0.4, 0.06, 0.3, 0.6), StopTail(PLAN, 0.4, 0.4),
+                                  BlendTail(PLAN, HIGHER, 0.4, 0.25, 0.04)])
 def test_tails_continue_the_motion_in_position_velocity_and_acceleration(tail):
     before = np.linspace(0.0, 0.4, 50)
     for a, b in zip(tail.sample(before), PLAN.sample(before), strict=True):
@@ -38,7 +44,8 @@ def test_tails_continue_the_motion_in_position_velocity_and_acceleration(tail):
 
 
 def test_tail_derivatives_match_finite_differences():
-    for tail in (LiftTail(PLAN, 0.3, 0.08, 0.3, 0.5), StopTail(PLAN, 0.5, 0.3)):
+    for tail in (LiftTail(PLAN, 0.3, 0.08, 0.3, 0.5), StopTail(PLAN, 0.5, 0.3),
+                 BlendTail(PLAN, HIGHER, 0.4, 0.25, 0.04)):
         t = np.linspace(0.0, tail.duration, 4001)
         p, v, a = tail.sample(t)
         dt = t[1] - t[0]
@@ -83,8 +90,18 @@ def test_monitor_goes_on_when_clear_and_lifts_before_a_predicted_contact():
     low = BoxObstacle(-0.05, 0.05, bottom_at_x + 0.005)
     decision = monitor.decide(PLAN, 0.2, s, pv, [low])
     assert decision.d_min < 0.0156
-    assert decision.action == REPLAN and isinstance(decision.motion, LiftTail)
+    assert decision.action == REPLAN and isinstance(decision.motion, BlendTail)
     assert decision.chosen_d_min >= 0.0156
+    # the least extra lift predicted safe (rigid: d_min rises one for one with the lift)
+    safe = [lift for lift, (_, d) in zip(monitor.settings.lifts, decision.alternatives[1:4],
+                                         strict=True) if d >= 0.0156]
+    assert decision.motion.lift == min(safe) < max(monitor.settings.lifts)
+    assert plan_of(decision.motion) is PLAN
+    # the same decision when every tail is rolled out (the rigid predictor follows any motion)
+    rolled = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156, tail_prediction='rollout'))
+    again = rolled.decide(PLAN, 0.2, s, pv, [low])
+    np.testing.assert_allclose([d for _, d in again.alternatives],
+                               [d for _, d in decision.alternatives], atol=1e-9)
     assert decision.splice_time == pytest.approx(0.2 + monitor.settings.lead_time)
     assert len(decision.alternatives) == 1 + 3 + 2
 
@@ -97,6 +114,16 @@ def test_monitor_stops_when_no_tail_is_safe():
     decision = monitor.decide(PLAN, 0.2, s, pv, [wall])
     assert decision.action == STOP and isinstance(decision.motion, StopTail)
     assert decision.chosen_d_min > decision.d_min
+
+
+def test_the_naive_path_gets_a_lift_and_a_blend_ends_on_its_target():
+    naive = LiftMoveLower([START, START + [0, 0, 0.1], GOAL + [0, 0, 0.1], GOAL])
+    monitor = Monitor(RigidPredictor())
+    tails = monitor.alternatives(naive, 1.0)
+    assert [type(t) for t in tails] == [LiftTail] * 3 + [StopTail] * 2
+    blend = BlendTail(PLAN, HIGHER, 0.4, 0.25, 0.04)
+    late = np.linspace(0.7, 1.5, 20)
+    np.testing.assert_allclose(blend.sample(late)[0], HIGHER.sample(late)[0], atol=1e-12)
 
 
 def test_settings_are_checked():
