@@ -34,7 +34,7 @@ def corpus() -> list[bytes]:
         (f.CONTROLLER_EXECUTE, [1, 'GetCurErrorCount', None]),
         (f.ROBOT_EXECUTE, [2, 'slvGetMode', None]),
         (f.ROBOT_EXECUTE, [2, 'slvRecvFormat', [0x124, 1]]),
-        (f.ROBOT_EXECUTE, [2, 'slvMove', [350.0, 450.0, -1000.0, 180.0, 0.0, 180.0, 5.0, 0.0]]),
+        (f.ROBOT_EXECUTE, [2, 'slvMove', [350.0, 450.0, -1000.0, 180.0, 0.0, 0.0, 5.0, 0.0]]),
         (f.ROBOT_EXECUTE, [2, 'slvMove', Variant(VT.ARRAY | VT.VARIANT, (
             Variant(VT.ARRAY | VT.R8, (0.0,) * 9), Variant(VT.I4, 0), Variant(VT.I4, 0)))]),
         (f.ROBOT_EXECUTE, [2, 'HighCurJntEx', None]),

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from obb_fabric.cell_geometry import START
+from obb_fabric.cell_geometry import START, TOOL_QUATERNION
+from obb_fabric.geometry import pose_matrix
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver import vs087_kinematics as kin
 from obb_fabric_driver.bcap_protocol import VT, Variant
@@ -88,8 +89,10 @@ BUFFER_SIZE = 10
 MAX_ERRORS = 20
 #: Poses `pose_log` keeps.
 LOG_SIZE = 1 << 20
-#: Tool pointing down, figure 5 (Righty, Above, Flip): the fake's start (RX, RY, RZ [deg], FIG).
-DEFAULT_ORIENTATION = (180.0, 0.0, 180.0, 5.0)
+#: The cell's tool orientation (cell_geometry.TOOL_QUATERNION, a half turn about x: tool down)
+#: in figure 5 (Righty, Above, Flip): the fake's start (RX, RY, RZ [deg], FIG) = (180, 0, 0, 5).
+DEFAULT_ORIENTATION = tuple(
+    round(v, 9) + 0.0 for v in kin.p_from_pose(pose_matrix(START, TOOL_QUATERNION), 5.0)[3:])
 CONTROLLER_VERSION = '2.16.0'
 #: Global variable kinds of the RC8 (name prefix -> VARIANT type, elements).
 GLOBALS = {'IO': (VT.BOOL, 0), 'I': (VT.I4, 0), 'F': (VT.R4, 0), 'D': (VT.R8, 0),

@@ -33,7 +33,7 @@ def test_variables_and_release_of_every_handle(fake, protocol):
         controller, robot = open_robot(client)
         assert client.read_variable(robot, '@TYPE_NAME') == 'VS-087'
         assert client.read_variable(robot, '@CURRENT_POSITION') == [
-            350.0, 450.0, -1000.0, 180.0, 0.0, 180.0, 5.0]
+            350.0, 450.0, -1000.0, 180.0, 0.0, 0.0, 5.0]
         assert len(client.read_variable(robot, '@CURRENT_ANGLE')) == 8
         assert client.read_variable(robot, '@SERVO_ON') is False
         client.write_variable(robot, '@SERVO_ON', True)
@@ -53,7 +53,7 @@ def test_slave_mode_commands_need_their_preconditions(fake):
     with BcapClient(f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0) as client:
         _, robot = open_robot(client)
         with pytest.raises(bp.NotSlaveModeError):
-            client.robot_execute(robot, 'slvMove', [350.0, 450, -1000, 180, 0, 180, 5])
+            client.robot_execute(robot, 'slvMove', [350.0, 450, -1000, 180, 0, 0, 5])
         client.robot_execute(robot, 'TakeArm', [0, 1])
         with pytest.raises(bp.BcapError) as raised:  # servo off
             client.robot_execute(robot, 'slvChangeMode', 0x201)
@@ -213,7 +213,7 @@ def test_a_second_client_cannot_take_the_arm_or_stop_slave_mode(fake):
         with pytest.raises(bp.AccessDeniedError):
             other.robot_execute(robot2, 'slvChangeMode', 0)
         with pytest.raises(bp.AccessDeniedError):
-            other.robot_execute(robot2, 'slvMove', [350.0, 450, -1000, 180, 0, 180, 5])
+            other.robot_execute(robot2, 'slvMove', [350.0, 450, -1000, 180, 0, 0, 5])
         assert other.robot_execute(robot2, 'slvGetMode') == 0x201
     deadline = time.monotonic() + 2.0  # the owner's disconnect releases the arm
     while (fake.slave_mode or fake.arm_taken) and time.monotonic() < deadline:

@@ -6,7 +6,7 @@ import pytest
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START
 from obb_fabric_driver import vs087_kinematics as kin
 
-TOOL_DOWN = (180.0, 0.0, 180.0)
+TOOL_DOWN = (180.0, 0.0, 0.0)  # cell_geometry.TOOL_QUATERNION: a half turn about x
 
 
 def test_zero_pose_points_straight_down_from_the_ceiling():

@@ -319,12 +319,12 @@ def test_robot_move_ptp_and_cp_in_normal_mode_and_halt_from_another_client(fake)
         client.robot_execute(robot, 'Motor', [1, 0])
         client.robot_execute(robot, 'ExtSpeed', [100.0, 100.0, 100.0])
         started = time.monotonic()
-        client.call(bp.FuncId.ROBOT_MOVE, [robot, 1, '@P P(250, 450, -950, 180, 0, 180, 5)', ''])
+        client.call(bp.FuncId.ROBOT_MOVE, [robot, 1, '@P P(250, 450, -950, 180, 0, 0, 5)', ''])
         assert time.monotonic() - started > 0.05  # answered when the robot arrived
         pose = client.read_variable(robot, '@CURRENT_POSITION')
         np.testing.assert_allclose(pose[:3], [250, 450, -950], atol=1e-6)
         target = Variant(VT.ARRAY | VT.VARIANT, (
-            Variant(VT.ARRAY | VT.R4, (300.0, 450.0, -1000.0, 180.0, 0.0, 180.0, 5.0)),
+            Variant(VT.ARRAY | VT.R4, (300.0, 450.0, -1000.0, 180.0, 0.0, 0.0, 5.0)),
             Variant(VT.I4, 1), Variant(VT.I4, -1)))
         client.call(bp.FuncId.ROBOT_MOVE, [robot, 2, target, ''])  # a straight line
         times, poses = fake.pose_log()
@@ -336,7 +336,7 @@ def test_robot_move_ptp_and_cp_in_normal_mode_and_halt_from_another_client(fake)
         client.robot_execute(robot, 'ExtSpeed', [5.0, 5.0, 5.0])
         result = []
         mover = threading.Thread(target=lambda: result.append(_move_or_error(
-            client, robot, '@P P(350, 450, -1000, 180, 0, 180, 5)')))
+            client, robot, '@P P(350, 450, -1000, 180, 0, 0, 5)')))
         mover.start()
         time.sleep(0.2)
         monitor.call(bp.FuncId.ROBOT_HALT, [robot2, ''])  # DENSO halts on its WATCH service

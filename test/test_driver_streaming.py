@@ -56,7 +56,7 @@ def test_streamed_poses_are_the_plan(fake, protocol):
     times, poses = fake.pose_log()
     assert len(poses) == result.poses_sent == len(result.planned) == 129
     np.testing.assert_allclose(poses[:, :3] / 1000, result.planned, atol=1e-9)
-    np.testing.assert_array_equal(poses[:, 3:], np.tile([180.0, 0, 180, 5], (len(poses), 1)))
+    np.testing.assert_array_equal(poses[:, 3:], np.tile([180.0, 0, 0, 5], (len(poses), 1)))
     np.testing.assert_allclose(result.planned[0], start, atol=1e-12)
     np.testing.assert_allclose(fake.commanded_endpoint(), start + OFFSET, atol=1e-12)
     np.testing.assert_allclose(np.array(result.received)[:, :3], poses[:, :3])
@@ -227,7 +227,7 @@ def test_joint_streaming_follows_the_plan_through_the_vs087_model(fake):
     assert result.success, result.reason
     _, poses = fake.pose_log()
     np.testing.assert_allclose(poses[:, :3] / 1000, result.planned, atol=1e-9)
-    down = kin.pose_from_p([0, 0, 0, 180.0, 0, 180])  # the orientation kept, via the joints
+    down = kin.pose_from_p([0, 0, 0, 180.0, 0, 0])  # the orientation kept, via the joints
     assert max(kin.rotation_angle(kin.pose_from_p(p), down) for p in poses) < 1e-9
     assert set(poses[:, 6]) == {5.0}
 
