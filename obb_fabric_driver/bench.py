@@ -153,6 +153,8 @@ def run_bench(args) -> int:
     """Run the chosen benchmark; 0 when it ran (aborted streams are figures, not failures)."""
     if args.fuzz:
         return run_fuzz(args.fuzz)
+    if args.wakeup:
+        return run_wakeup(args.wakeup, args.realtime and make_realtime())
     cycle_s = args.cycle
     realtime = args.realtime and make_realtime()
     if args.realtime and not realtime:
@@ -189,6 +191,33 @@ def run_bench(args) -> int:
           f"({verdict(over <= 1e-3)}); no abort: {verdict(ours['aborted'] == 0)}; no missed "
           f"cycle: {verdict(ours['missed'] == 0)} ({ours['mode']}, "
           f"{'SCHED_FIFO' if realtime else 'normal priority'})")
+    return 0
+
+
+def wakeup_lateness(seconds: float, period_s: float = 0.002) -> np.ndarray:
+    """Sleep to absolute deadlines every `period_s` [s] for `seconds`; -> lateness [s] of each.
+
+    What this machine grants a thread that only sleeps: the floor under any cycle loop.
+    """
+    late, deadline = [], time.perf_counter()
+    end = deadline + seconds
+    while deadline < end:
+        deadline += period_s
+        pause = deadline - time.perf_counter()
+        if pause > 0:
+            time.sleep(pause)
+        late.append(time.perf_counter() - deadline)
+    return np.asarray(late)
+
+
+def run_wakeup(seconds: float, realtime: bool) -> int:
+    """Print the wakeup lateness of a sleeping thread at the calling priority [ms]."""
+    late = wakeup_lateness(seconds) * 1e3
+    print(f"wakeup lateness, {'SCHED_FIFO' if realtime else 'normal priority'}, 2 ms deadlines "
+          f"for {seconds:g} s, load average {os.getloadavg()[0]:.2f}: p50 "
+          f"{np.percentile(late, 50):.3f} p99 {np.percentile(late, 99):.3f} max "
+          f"{late.max():.2f} ms; later than one 8 ms cycle: {int(np.sum(late > 8))} of "
+          f"{late.size}")
     return 0
 
 

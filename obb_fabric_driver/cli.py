@@ -38,6 +38,9 @@ def register(subparsers, bench) -> None:
     driver.add_argument('--buffer-lead', type=int, default=None,
                         help='poses the buffered bridge keeps queued [count] (default: the '
                         "bridge's default)")
+    driver.add_argument('--wakeup', type=float, default=0.0,
+                        help="instead: this machine's wakeup lateness for a thread sleeping to "
+                        '2 ms deadlines, for this long [s] (with --realtime: SCHED_FIFO)')
     driver.add_argument('--fuzz', type=int, default=0,
                         help='instead: this many fuzzed inputs to the codec and a fake')
     driver.add_argument('--realtime', action='store_true',

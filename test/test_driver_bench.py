@@ -25,3 +25,10 @@ def test_bench_driver_soak_and_fuzz_options(capsys):
     assert 'soak 1 s' in capsys.readouterr().out
     assert main(['bench', 'driver', '--fuzz', '300']) == 0
     assert 'no crash and no stall: yes' in capsys.readouterr().out
+
+
+def test_bench_driver_wakeup_probe_reports_the_machines_lateness(capsys):
+    assert main(['bench', 'driver', '--wakeup', '0.2']) == 0
+    out = capsys.readouterr().out
+    assert 'wakeup lateness, normal priority, 2 ms deadlines for 0.2 s' in out
+    assert 'later than one 8 ms cycle:' in out
