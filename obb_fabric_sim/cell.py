@@ -19,11 +19,11 @@ from obb_fabric.cell_geometry import (
     START,
     ObstacleCase,
 )
+from obb_fabric.obb import obb_from_points
 from obb_fabric_sim.camera import CameraModel, DepthCamera
 from obb_fabric_sim.cloth import AeroParams, Box, ClothSheet, physics_by_name
 from obb_fabric_sim.disturbances import TrialVariation
 from obb_fabric_sim.fabrics import FabricSpec, fabric_by_name
-from obb_fabric_sim.ground_truth import obb_from_points
 from obb_fabric_sim.scene import box_triangles, floor_height, obstacle_box, parse_obstacle
 
 #: Orientations of the fabric face: the clamped edge's direction in base_link.
