@@ -52,3 +52,9 @@ denso_bridge:
     status_topic: robot/status
     action_name: execute_trajectory
     frame_id: base_link
+    # SpliceTrajectory service (issue 15): a new tail or a stop for the running goal, starting
+    # at least splice_lead_cycles [count] after the next pose; a request waits at most
+    # splice_timeout [s] for the stream to take it.
+    splice_service: splice_trajectory
+    splice_lead_cycles: 2
+    splice_timeout: 0.5

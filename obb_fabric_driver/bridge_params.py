@@ -89,6 +89,12 @@ class BridgeParams:
     status_topic: str = _param('robot/status', '', 'DiagnosticArray output topic')
     action_name: str = _param('execute_trajectory', '', 'ExecuteTrajectory action name')
     frame_id: str = _param('base_link', '', 'frame of trajectories and endpoint states')
+    splice_service: str = _param('splice_trajectory', '', 'SpliceTrajectory service: a new '
+                                 'tail or a stop for the running goal (issue 15)')
+    splice_lead_cycles: int = _param(2, 'count', 'a splice must start at least this many '
+                                     'cycles after the next pose to send', 1, 1000)
+    splice_timeout: float = _param(0.5, 's', 'how long a splice request waits for the stream '
+                                   'to take it', 1e-3, 10.0)
 
     def __post_init__(self):
         """Check every value against its type, range, choices or address form."""

@@ -23,6 +23,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from obb_fabric_msgs.action import ExecuteTrajectory
 from obb_fabric_msgs.msg import EndpointState, PlannedTrajectory
+from obb_fabric_msgs.srv import SpliceTrajectory
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -35,6 +36,7 @@ from obb_fabric.tf_io import TfBroadcaster
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bridge_params import BridgeParams, ros_specs
 from obb_fabric_driver.p_pose import position_m
+from obb_fabric_driver.splice import StreamSplicer
 from obb_fabric_driver.streaming import DensoSession, StreamResult, run_trajectory
 from obb_fabric_driver.trajectory_check import TrajectoryRejected, make_trajectory
 from obb_fabric_driver.vs087_kinematics import pose_from_p
@@ -76,6 +78,11 @@ class DensoBridgeNode(Node):
             self, ExecuteTrajectory, p.action_name, execute_callback=self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
             callback_group=motion)
+        # Splices come while the goal's callback streams: their own group, its own thread.
+        self.splicer = StreamSplicer(self.limits, p.cycle_period, p.settle_cycles,
+                                     p.splice_lead_cycles)
+        self.create_service(SpliceTrajectory, p.splice_service, self._on_splice,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         idle = MutuallyExclusiveCallbackGroup()
         self.create_timer(p.poll_period, self._poll, callback_group=idle)
         self.create_timer(p.status_period, self._publish_status, callback_group=idle)
@@ -115,6 +122,31 @@ class DensoBridgeNode(Node):
         return ExecuteTrajectory.Result(success=result.success, message=result.reason,
                                         controller_error=result.controller_error,
                                         poses_sent=result.poses_sent)
+
+    def _on_splice(self, request, response):
+        """Hand a new tail or a stop to the running stream (splice.StreamSplicer)."""
+        timeout = self.params.splice_timeout
+        if request.stop:
+            answer = self.splicer.request_stop(request.splice_time, request.stop_deceleration,
+                                               timeout)
+        else:
+            try:
+                tail = trajectory_from_msg(request.tail)
+            except TrajectoryRejected as exc:
+                answer = None
+                response.accepted, response.message = False, f'splice rejected: {exc}'
+            else:
+                answer = self.splicer.request_tail(request.splice_time, tail, timeout)
+        if answer is not None:
+            response.accepted, response.message = answer.accepted, answer.message
+            response.splice_time, response.duration = answer.splice_time, answer.duration
+        text = (f'splice at {request.splice_time:.3f} s ({"stop" if request.stop else "tail"})'
+                f': {response.message}')
+        if response.accepted:  # rclpy wants one severity per call site
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warn(text)
+        return response
 
     def _on_trajectory(self, msg: PlannedTrajectory) -> None:
         if not self.params.execute_from_topic:
@@ -183,7 +215,8 @@ class DensoBridgeNode(Node):
                         or (should_cancel is not None and should_cancel()))
             try:
                 return run_trajectory(session, traj, self.limits, dry_run=dry_run,
-                                      should_cancel=cancel, on_cycle=cycle)
+                                      should_cancel=cancel, on_cycle=cycle,
+                                      splicer=self.splicer)
             finally:
                 self._previous_endpoint = None  # controller stamps: another time base
 
