@@ -44,7 +44,7 @@ def draw_scene(seed: int) -> str:
 
 
 def _execute(job):
-    from obb_fabric_planner.trajectory import TransportTrajectory
+    from obb_fabric.trajectory import TransportTrajectory
     from obb_fabric_sim.cell import run_trial
     from obb_fabric_sim.scene import parse_obstacle
     start, control, goal, obstacle, seed, fabric = job

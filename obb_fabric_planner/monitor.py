@@ -25,7 +25,9 @@ and the fitted mass-spring-damper sheet both predict 15-20 mm more clearance for
 
 `Monitor.decide` returns a `Decision`: the replanned tail with the least extra lift among
 those predicted safe (the transport still reaches the goal, on the shortest safe path), else
-the predicted safest of the best tail, the best stop and going on (ties go on). Every motion
+the predicted safest of the best tail, the best stop and going on, where an alternative must
+be predicted clearly better (`min_gain`) and a stop, which abandons the transport, is taken
+only when going on is predicted to touch and the stop is not. Every motion
 here has `duration` [s] and `sample(times) -> (p, v, a)` (T, 3) each, like
 `TransportTrajectory` and `LiftMoveLower`; times are seconds since the start of the running
 trajectory, positions metres in base_link. No rclpy: the node (motion_monitor_node), the
@@ -39,9 +41,9 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_planner.clearance import clearance
 from obb_fabric_planner.planner import SETTLE_TIME
-from obb_fabric_planner.trajectory import TransportTrajectory
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Actions of a decision (the constants of obb_fabric_msgs/MonitorDecision).
@@ -191,7 +193,10 @@ class MonitorSettings:
     acceleration limit or the workspace's top are left out; tail_prediction: how the
     replanned tails are predicted, 'displaced' (the running motion's predicted boxes moved by
     the tail's extra endpoint displacement: the fabric carried along with the clamp) or
-    'rollout' (the predictor on the tail itself; see the module docstring).
+    'rollout' (the predictor on the tail itself; see the module docstring); min_gain [m]:
+    with no alternative predicted safe, how much better than going on one must be predicted
+    to be chosen; stop_below [m]: a stop only when going on is predicted this close or
+    closer (0: touching) and the stop is predicted not to touch.
     """
 
     margin: float = CLEARANCE_THRESHOLD
@@ -205,6 +210,8 @@ class MonitorSettings:
     max_acceleration: float = 15.0
     max_height: float = -0.7
     tail_prediction: str = 'displaced'
+    min_gain: float = 0.003
+    stop_below: float = 0.0
 
     def __post_init__(self):
         """Reject settings no monitor can run with, naming them."""
@@ -353,6 +360,14 @@ class Monitor:
         safe = [i for i in tails if d_min[i] >= margin]
         if safe:  # the least extra lift predicted safe: the shortest safe tail
             return min(safe, key=lambda i: candidates[i].lift), why
-        options = [i for i in (0, best_tail, best_stop) if i is not None]
-        # max() keeps the first of equals: going on wins a tie.
+        # None safe: whichever is predicted clearly better than going on (by min_gain); a stop
+        # (the transport abandoned) only when going on is predicted to touch (stop_below)
+        # and the stop is predicted not to.
+        cfg = self.settings
+        options = [0]
+        if best_tail is not None and d_min[best_tail] >= d_min[0] + cfg.min_gain:
+            options.append(best_tail)
+        if (best_stop is not None and d_min[0] <= cfg.stop_below and d_min[best_stop] > 0
+                and d_min[best_stop] >= d_min[0] + cfg.min_gain):
+            options.append(best_stop)
         return max(options, key=lambda i: d_min[i]), why

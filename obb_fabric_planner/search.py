@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from obb_fabric.cell_geometry import SEARCH_DX, SEARCH_DZ, SEARCH_X, SEARCH_Z
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.clearance import clearance
 from obb_fabric_planner.planner import (
@@ -40,7 +41,6 @@ from obb_fabric_planner.planner import (
     prediction_times,
 )
 from obb_fabric_planner.scene_check import WORKSPACE_MAX
-from obb_fabric_planner.trajectory import TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
 
 SEARCH_MODES = ('scene', 'paper')

@@ -12,7 +12,7 @@ from geometry_msgs.msg import Point, Vector3
 from obb_fabric_msgs.msg import PlannedTrajectory
 
 from obb_fabric.obb import obb_from_msg, obb_to_msg
-from obb_fabric_planner.trajectory import TransportTrajectory
+from obb_fabric.trajectory import TransportTrajectory
 
 #: Default sample rate of a plan message [Hz]: the RC8's b-CAP slave-mode cycle of 8 ms.
 COMMAND_RATE_HZ = 125.0

@@ -283,7 +283,7 @@ def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
     """Execute one endpoint trajectory in the twin and observe it like the paper's trials.
 
     trajectory: anything with `duration` [s] and `sample(times) -> (positions, velocities, ...)`
-    (obb_fabric_planner.trajectory.TransportTrajectory); it starts after `rest` seconds at its
+    (obb_fabric.trajectory.TransportTrajectory); it starts after `rest` seconds at its
     start point (the L observed frames before the motion) and is followed by `settle` seconds
     at the goal. Endpoint samples come at `endpoint_rate` [Hz], camera frames at the camera's
     rate (13 Hz) with the ground truth at each stamp; clouds only with `render` and a camera.

@@ -81,7 +81,7 @@ def draw_controls(count: int, seed: int, three_d=False) -> np.ndarray:
 
 def make_trajectory(control, three_d=False):
     """Return the transport trajectory p_s -> p_c -> p_g of the scenario (paper IV-A)."""
-    from obb_fabric_planner.trajectory import TransportTrajectory
+    from obb_fabric.trajectory import TransportTrajectory
     start, goal, _ = scenario_endpoints(three_d)
     return TransportTrajectory(start, control, goal, planar=not three_d)
 

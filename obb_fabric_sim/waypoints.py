@@ -2,7 +2,7 @@
 
 Each leg is a straight line timed by a rest-to-rest quintic (minimum jerk), so the endpoint
 stops at every waypoint; a leg of length D takes 1.875 D / peak_speed, which makes its peak
-speed `peak_speed`. Same interface as obb_fabric_planner.trajectory.TransportTrajectory:
+speed `peak_speed`. Same interface as obb_fabric.trajectory.TransportTrajectory:
 `duration`, `start`, `goal`, `sample(times)`. Units: m, s, base_link.
 """
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_driver.fake_rc8 import FakeRc8
 from obb_fabric_driver.splice import StreamSplicer, hermite_state
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
 from obb_fabric_driver.trajectory_check import MotionLimits, make_trajectory, resample
 from obb_fabric_planner.monitor import LiftTail
-from obb_fabric_planner.trajectory import TransportTrajectory
 
 LIMITS = MotionLimits()
 CYCLE = 0.008

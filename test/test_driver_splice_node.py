@@ -15,9 +15,9 @@ from rclpy.action import ActionClient
 from test_driver_node import bridge_cell, spin_until, trajectory_msg
 
 from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_driver.trajectory_check import MotionLimits, make_trajectory
 from obb_fabric_planner.monitor import BlendTail
-from obb_fabric_planner.trajectory import TransportTrajectory
 
 #: This file's DDS domain, set when its test runs (test_driver_node, whose cell it uses, sets
 #: its own on import).

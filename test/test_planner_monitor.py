@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.monitor import (
     CONTINUE,
@@ -17,7 +18,6 @@ from obb_fabric_planner.monitor import (
     path_length,
     plan_of,
 )
-from obb_fabric_planner.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 
 PLAN = TransportTrajectory(START, [0.05, START[1], -0.96], GOAL)

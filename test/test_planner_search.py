@@ -5,6 +5,7 @@ import pytest
 from test_planner_doubles import SwingPredictor
 
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START
+from obb_fabric.trajectory import LiftMoveLower
 from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
@@ -16,7 +17,6 @@ from obb_fabric_planner.search import (
     plan,
     scene_box,
 )
-from obb_fabric_planner.trajectory import LiftMoveLower
 from obb_fabric_predictor.baselines import AT_REST, RigidPredictor, at_rest_observation
 
 REST = at_rest_observation(START, 1)[0][-1]

@@ -5,7 +5,7 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from obb_fabric.cell_geometry import CONTROL_VELOCITY_X, GOAL, PAPER_CASES, START
-from obb_fabric_planner.trajectory import TrajectoryConstraintError, TransportTrajectory
+from obb_fabric.trajectory import TrajectoryConstraintError, TransportTrajectory
 from obb_fabric_planner.trajectory_msg import (
     predicted_from_msg,
     samples_from_msg,

@@ -13,8 +13,8 @@ from obb_fabric.cell_geometry import (
     SEARCH_Z,
     START,
 )
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_planner.planner import naive_transport
-from obb_fabric_planner.trajectory import TransportTrajectory
 from obb_fabric_sim.cell import SimCell, run_trial
 from obb_fabric_sim.waypoints import WaypointTrajectory
 

@@ -24,8 +24,8 @@ from obb_fabric.geometry import pose_matrix  # noqa: E402
 from obb_fabric.pointcloud import read_points  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from obb_fabric.tf_io import TfListener  # noqa: E402
+from obb_fabric.trajectory import TransportTrajectory  # noqa: E402
 from obb_fabric_app.bringup import NodeThreads  # noqa: E402
-from obb_fabric_planner.trajectory import TransportTrajectory  # noqa: E402
 from obb_fabric_planner.trajectory_msg import trajectory_to_msg  # noqa: E402
 from obb_fabric_sim.sim_cell_node import SimCellNode  # noqa: E402
 

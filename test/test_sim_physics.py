@@ -5,7 +5,7 @@ import pytest
 
 from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET, GOAL, PAPER_CASES, START
 from obb_fabric.obb import obb_from_points
-from obb_fabric_planner.trajectory import TransportTrajectory
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_sim.cell import SimCell, run_trial
 from obb_fabric_sim.cloth import Box
 
