@@ -84,3 +84,66 @@ CAMERA_POSITION = np.array([1.100, 0.900, -0.800])
 #: The depth camera's working range along its optical axis [m] (a MotionCam-3D M+'s).
 CAMERA_DEPTH_RANGE = (0.5, 1.45)
 CAMERA_QUATERNION = np.array([0.44637, 0.70535, -0.46532, -0.29447])
+
+#: Apparent thickness of the at-rest box [m] (camera noise and slight curl).
+AT_REST_THICKNESS = 0.008
+
+#: Fabric A at rest as the camera pipeline sees it: S with the center given as an offset from
+#: the endpoint [m, base_link axes]; theta = pi/2 (e_f^x = +z: l_x is the visible height, l_y
+#: the width). Measured: mean of the first 5 frames (at rest) of the 100 twin trajectories of
+#: out/A_train.npz through the perception (std 0.5-2 mm, 0.3 deg); the clamped part is hidden,
+#: so the visible height is 0.390 m of the 0.415 m.
+AT_REST = np.array([0.060, 0.000, -0.201, 0.390, FABRIC_SIZES['M'][0],
+                    AT_REST_THICKNESS, np.pi / 2])
+
+
+@dataclass(frozen=True)
+class Box3:
+    """An axis-aligned box [m, base_link]: min and max corners."""
+
+    min_corner: tuple
+    max_corner: tuple
+
+
+@dataclass(frozen=True)
+class Scenario3D:
+    """A 3D transport scenario [m, base_link].
+
+    start, goal, the control points' search box and grid steps (dx, dy, dz), the obstacle
+    boxes, and the fabric's hanging height and width.
+    """
+
+    start: tuple
+    goal: tuple
+    search: Box3
+    steps: tuple
+    obstacles: tuple
+    fabric_size: tuple
+
+    def rest_box(self) -> np.ndarray:
+        """Return the fabric's box S (7,) hanging still under the start [m, rad].
+
+        Like AT_REST, with this scenario's fabric size.
+        """
+        height, width = self.fabric_size
+        box = AT_REST.copy()
+        box[2] = FABRIC_ATTACH_OFFSET[2] - height / 2
+        box[3], box[4] = height, width
+        box[:3] += self.start
+        return box
+
+
+#: The T-shirt front panel transport over a sewing machine (paper V-C4). The paper gives p_s, p_g
+#: and the chosen p_c = (0.200, 0.350, -0.760) m but not the machine's geometry: the obstacle is
+#: our envelope of a sewing machine's head and arm (0.25 m along x, 0.40 m along y), its top
+#: 0.42 m below p_s, so a T-shirt panel (0.45 m) hanging still under the straight path hits it.
+#: The search box holds the paper's p_c: x 0.0-0.4 m, y 0.25-0.45 m, z up to 0.16 m above p_s.
+#: The fabric is the paper's T-shirt front panel (fabric D), 0.450 m tall and 0.335 m wide.
+TSHIRT_SCENARIO = Scenario3D(
+    start=(0.450, 0.250, -0.880),
+    goal=(-0.150, 0.450, -0.880),
+    search=Box3((0.000, 0.250, -0.880), (0.400, 0.450, -0.720)),
+    steps=(0.100, 0.050, 0.020),
+    obstacles=(Box3((0.050, 0.250, -1.650), (0.300, 0.650, -1.300)),),
+    fabric_size=(0.450, 0.335),
+)

@@ -1,4 +1,4 @@
-"""Control-point candidates p_c (paper IV-B, eq. 10) and the 3D T-shirt scenario (V-C4).
+"""Control-point candidates p_c (paper IV-B, eq. 10); the 3D scenario is in cell_geometry.
 
 2D: a grid over the search area ABCD in the robot working space (the x-z plane through p_s),
 x from x_min^pla to x_max^pla in steps of dx and z from z_min^pla = p_s^z (eq. 10b) up to
@@ -8,20 +8,17 @@ z_max^pla in steps of dz, both ends included: the paper's ABCD with dx = 0.1 m, 
 Units: m, frame base_link.
 """
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from obb_fabric.cell_geometry import (
-    FABRIC_ATTACH_OFFSET,
     GOAL,
     SEARCH_DX,
     SEARCH_DZ,
     SEARCH_X,
     SEARCH_Z,
     START,
+    Box3,
 )
-from obb_fabric_predictor.baselines import AT_REST
 
 
 class SearchAreaError(ValueError):
@@ -61,62 +58,6 @@ def grid_candidates(start=START, goal=GOAL, x_range=SEARCH_X,
     zs = axis_values(start[2], z_max, dz)
     x, z = np.meshgrid(xs, zs, indexing='ij')
     return np.stack([x.ravel(), np.full(x.size, start[1]), z.ravel()], axis=1)
-
-
-@dataclass(frozen=True)
-class Box3:
-    """An axis-aligned box [m, base_link]: min and max corners."""
-
-    min_corner: tuple
-    max_corner: tuple
-
-
-@dataclass(frozen=True)
-class Scenario3D:
-    """A 3D transport scenario [m, base_link].
-
-    start, goal, the control points' search box and grid steps (dx, dy, dz), the obstacle
-    boxes, and the fabric's hanging height and width.
-    """
-
-    start: tuple
-    goal: tuple
-    search: Box3
-    steps: tuple
-    obstacles: tuple
-    fabric_size: tuple
-
-    def controls(self) -> np.ndarray:
-        """Return the scenario's control-point candidates (B, 3) [m]."""
-        return box_candidates(self.start, self.goal, self.search, self.steps)
-
-    def rest_box(self) -> np.ndarray:
-        """Return the fabric's box S (7,) hanging still under the start [m, rad].
-
-        Like obb_fabric_predictor.baselines.AT_REST, with this scenario's fabric size.
-        """
-        height, width = self.fabric_size
-        box = AT_REST.copy()
-        box[2] = FABRIC_ATTACH_OFFSET[2] - height / 2
-        box[3], box[4] = height, width
-        box[:3] += self.start
-        return box
-
-
-#: The T-shirt front panel transport over a sewing machine (paper V-C4). The paper gives p_s, p_g
-#: and the chosen p_c = (0.200, 0.350, -0.760) m but not the machine's geometry: the obstacle is
-#: our envelope of a sewing machine's head and arm (0.25 m along x, 0.40 m along y), its top
-#: 0.42 m below p_s, so a T-shirt panel (0.45 m) hanging still under the straight path hits it.
-#: The search box holds the paper's p_c: x 0.0-0.4 m, y 0.25-0.45 m, z up to 0.16 m above p_s.
-#: The fabric is the paper's T-shirt front panel (fabric D), 0.450 m tall and 0.335 m wide.
-TSHIRT_SCENARIO = Scenario3D(
-    start=(0.450, 0.250, -0.880),
-    goal=(-0.150, 0.450, -0.880),
-    search=Box3((0.000, 0.250, -0.880), (0.400, 0.450, -0.720)),
-    steps=(0.100, 0.050, 0.020),
-    obstacles=(Box3((0.050, 0.250, -1.650), (0.300, 0.650, -1.300)),),
-    fabric_size=(0.450, 0.335),
-)
 
 
 def box_candidates(start, goal, search: Box3, steps) -> np.ndarray:

@@ -100,9 +100,9 @@ def _box(text: str):
 def _plan(args) -> int:
     import json
 
-    from obb_fabric.cell_geometry import GOAL, START
+    from obb_fabric.cell_geometry import GOAL, START, TSHIRT_SCENARIO
     from obb_fabric_app.cli import CliError
-    from obb_fabric_planner.candidates import TSHIRT_SCENARIO, grid_candidates
+    from obb_fabric_planner.candidates import box_candidates, grid_candidates
     from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.risk import resolve_margin
@@ -126,7 +126,8 @@ def _plan(args) -> int:
             from None
     if args.three_d:
         scenario = TSHIRT_SCENARIO
-        start, goal, controls = scenario.start, scenario.goal, scenario.controls()
+        start, goal = scenario.start, scenario.goal
+        controls = box_candidates(start, goal, scenario.search, scenario.steps)
         obstacles = obstacles or [BoxObstacle.from_corners(b.min_corner, b.max_corner)
                                   for b in scenario.obstacles]
         rest = scenario.rest_box()

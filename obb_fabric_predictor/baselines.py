@@ -4,29 +4,17 @@
   (which, before a transport, is the fabric at rest): that box translated with the endpoint.
 - `PhysicsPredictor`: the digital twin's cloth physics with nominal parameters (the paper's
   mass-spring-damper baseline, V-C2).
-- `AT_REST` / `at_rest_observation`: the box of fabric A hanging at rest as perception sees
-  it, for callers (planner, tests) that have no observed boxes yet.
+- `at_rest_observation`: the boxes of a fabric hanging at rest (obb_fabric.cell_geometry.AT_REST)
+  as perception sees it, for callers (planner, tests) that have no observed boxes yet.
 
 All in SI units, base_link; shapes as in obb_fabric_predictor.rollout.
 """
 
 import numpy as np
 
+from obb_fabric.cell_geometry import AT_REST
 from obb_fabric.obb import STATE_DIM, obb_from_points
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, WINDOW, check_rollout_inputs
-
-#: Fabric A's size [m] (paper V-A: 280 x 415 mm incl. the clamped part).
-FABRIC_A_HEIGHT = 0.415
-FABRIC_A_WIDTH = 0.280
-#: Apparent thickness of the at-rest box [m] (camera noise and slight curl).
-AT_REST_THICKNESS = 0.008
-
-#: Fabric A at rest as the camera pipeline sees it: S with the center given as an offset from
-#: the endpoint [m, base_link axes]; theta = pi/2 (e_f^x = +z: l_x is the visible height, l_y
-#: the width). Measured: mean of the first 5 frames (at rest) of the 100 twin trajectories of
-#: out/A_train.npz through the perception (std 0.5-2 mm, 0.3 deg); the clamped part is hidden,
-#: so the visible height is 0.390 m of the 0.415 m.
-AT_REST = np.array([0.060, 0.000, -0.201, 0.390, FABRIC_A_WIDTH, AT_REST_THICKNESS, np.pi / 2])
 
 
 def at_rest_observation(endpoint, window: int = WINDOW, at_rest=AT_REST):

@@ -8,10 +8,20 @@ shapes, units and a learnable dependence on the future endpoint motion, in milli
 
 import numpy as np
 
-from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET, GOAL, SEARCH_X, SEARCH_Z, START
-from obb_fabric_predictor.baselines import AT_REST_THICKNESS, FABRIC_A_HEIGHT, FABRIC_A_WIDTH
+from obb_fabric.cell_geometry import (
+    AT_REST_THICKNESS,
+    FABRIC_ATTACH_OFFSET,
+    FABRIC_SIZES,
+    GOAL,
+    SEARCH_X,
+    SEARCH_Z,
+    START,
+)
 from obb_fabric_predictor.dataset import FabricDataset, assign_splits
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
+
+#: Fabric A's width and height [m] (paper V-A).
+FABRIC_A_WIDTH, FABRIC_A_HEIGHT = FABRIC_SIZES['M']
 
 GRAVITY = 9.81
 #: Drag gain of the toy plate [1/m] (tilt ~35 deg at 0.8 m/s, like fabric A) and damping [1/s].

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from obb_fabric.cell_geometry import GOAL, SEARCH_X, SEARCH_Z, START
+from obb_fabric.cell_geometry import GOAL, SEARCH_X, SEARCH_Z, START, TSHIRT_SCENARIO
 from obb_fabric_sim.camera import TSHIRT_CAMERA, CameraModel
 
 #: Rest before and settle after the motion [s] (REST_TIME holds 7 camera frames at 13 Hz).
@@ -64,7 +64,7 @@ def trajectory_seed(seed: int, index: int) -> int:
 def scenario_endpoints(three_d: bool):
     """(p_s, p_g, (low, high) of p_c) of the 2D paper scenario or the 3D T-shirt one [m]."""
     if three_d:
-        from obb_fabric_planner.candidates import TSHIRT_SCENARIO as s
+        s = TSHIRT_SCENARIO
         return (np.array(s.start), np.array(s.goal),
                 (np.array(s.search.min_corner), np.array(s.search.max_corner)))
     low = np.array([SEARCH_X[0], START[1], SEARCH_Z[0]])
@@ -90,7 +90,6 @@ def scenario_obstacles(obstacle: str | None, three_d: bool):
     """Return the obstacle argument for SimCell: a 2D case, or the T-shirt scenario's boxes."""
     if not three_d or obstacle in (None, 'none'):
         return obstacle
-    from obb_fabric_planner.candidates import TSHIRT_SCENARIO
     from obb_fabric_sim.cloth import Box
     return [Box(b.min_corner, b.max_corner) for b in TSHIRT_SCENARIO.obstacles]
 

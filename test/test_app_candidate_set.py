@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from obb_fabric.cell_geometry import START
+from obb_fabric.cell_geometry import AT_REST, START
 from obb_fabric_app import candidate_set
 from obb_fabric_planner.candidates import grid_candidates
-from obb_fabric_predictor.baselines import AT_REST, at_rest_observation
+from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.registry import load_predictor
 
 

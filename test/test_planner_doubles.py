@@ -10,9 +10,11 @@ all of the 25 candidates.
 
 import numpy as np
 
-from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET
-from obb_fabric_predictor.baselines import AT_REST, FABRIC_A_HEIGHT, FABRIC_A_WIDTH
+from obb_fabric.cell_geometry import AT_REST, FABRIC_ATTACH_OFFSET, FABRIC_SIZES
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, WindowedPredictor, check_rollout_inputs
+
+#: Fabric A's width and height [m] (paper V-A).
+FABRIC_A_WIDTH, FABRIC_A_HEIGHT = FABRIC_SIZES['M']
 
 AIR_DENSITY = 1.2
 NORMAL_COEFFICIENT = 1.2

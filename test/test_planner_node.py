@@ -232,9 +232,8 @@ def test_service_predictor_mode(client):
 def test_observed_boxes_seed_the_prediction(client):
     from obb_fabric_msgs.msg import EndpointState, FabricObb
 
-    from obb_fabric.cell_geometry import START
+    from obb_fabric.cell_geometry import AT_REST, START
     from obb_fabric.obb import obb_corners_3d, obb_to_msg
-    from obb_fabric_predictor.baselines import AT_REST
 
     # The observed fabric hangs 0.1 m shorter than the at-rest box: the straight path clears.
     box = AT_REST.copy()

@@ -5,22 +5,23 @@ import pytest
 from test_planner_doubles import SwingPredictor
 
 from obb_fabric.cell_geometry import (
+    AT_REST,
     CLEARANCE_THRESHOLD,
     FABRIC_ATTACH_OFFSET,
     GOAL,
     PAPER_CASES,
     START,
+    TSHIRT_SCENARIO,
 )
 from obb_fabric.obb import obb_corners_3d
 from obb_fabric_planner.candidates import (
-    TSHIRT_SCENARIO,
     SearchAreaError,
     box_candidates,
     grid_candidates,
 )
 from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
-from obb_fabric_predictor.baselines import AT_REST, RigidPredictor, at_rest_observation
+from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 
 
 def case_obstacle(case):
@@ -128,10 +129,8 @@ def test_naive_baseline_height_and_length():
 
 def test_3d_tshirt_scenario_plans_with_a_pluggable_predictor():
     scenario = TSHIRT_SCENARIO
-    controls = scenario.controls()
+    controls = box_candidates(scenario.start, scenario.goal, scenario.search, scenario.steps)
     assert controls.shape == (5 * 5 * 9, 3)
-    np.testing.assert_allclose(controls, box_candidates(scenario.start, scenario.goal,
-                                                        scenario.search, scenario.steps))
     rest = scenario.rest_box()
     assert rest[3] == 0.45
     assert rest[2] == pytest.approx(-0.88 + FABRIC_ATTACH_OFFSET[2] - 0.225)

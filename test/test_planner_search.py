@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from test_planner_doubles import SwingPredictor
 
-from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START
+from obb_fabric.cell_geometry import AT_REST, GOAL, PAPER_CASES, START
 from obb_fabric.trajectory import LiftMoveLower
 from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.clearance import BoxObstacle
@@ -17,7 +17,7 @@ from obb_fabric_planner.search import (
     plan,
     scene_box,
 )
-from obb_fabric_predictor.baselines import AT_REST, RigidPredictor, at_rest_observation
+from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 
 REST = at_rest_observation(START, 1)[0][-1]
 THRESHOLD = 0.0179

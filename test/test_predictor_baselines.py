@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from obb_fabric_predictor.baselines import AT_REST, RigidPredictor, at_rest_observation
+from obb_fabric.cell_geometry import AT_REST
+from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 from obb_fabric_predictor.registry import load_predictor
 from obb_fabric_predictor.rollout import WINDOW, WindowedPredictor
 

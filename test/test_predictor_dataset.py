@@ -110,9 +110,9 @@ def test_interpolation_is_linear():
 
 def test_shipped_bag_builds_a_trajectory_that_tracks_the_twin():
     from obb_fabric.bag import BagReader
+    from obb_fabric.cell_geometry import AT_REST
     from obb_fabric.obb import obb_from_msg
     from obb_fabric.paths import bags_dir
-    from obb_fabric_predictor.baselines import AT_REST
     bag = bags_dir() / 'twin_A_none_s1_0000.mcap'
     dataset = build_dataset([bag], val_fraction=0, progress=False)
     assert list(dataset.traj_name) == ['twin_A_none_s1_0000']
