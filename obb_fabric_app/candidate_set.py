@@ -110,7 +110,7 @@ def load(path) -> dict:
 def predicted_d_min(predictor, data: dict, threshold: float) -> np.ndarray:
     """Return the planner's predicted d_min (scenes, candidates) [m] of every candidate."""
     from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric.clearance import BoxObstacle
     from obb_fabric_planner.planner import PlannerSettings, plan_transport
     settings = PlannerSettings(clearance_threshold=threshold, prune=False)
     out = []

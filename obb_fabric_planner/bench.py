@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, SEARCH_DX, SEARCH_DZ, START
+from obb_fabric.clearance import BoxObstacle
 from obb_fabric_planner.candidates import grid_candidates
-from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import PlannerSettings, plan_transport
 
 #: Target latency of a whole plan on 2 cores [s] (issues 6 and 13).

@@ -76,7 +76,7 @@ def register(subparsers, bench) -> None:
 
 def _obstacle(text: str):
     """Parse 'XMIN,XMAX,ZMAX' [m] into a 2D BoxObstacle."""
-    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric.clearance import BoxObstacle
     try:
         x_min, x_max, z_max = (float(v) for v in text.split(','))
         return BoxObstacle(x_min, x_max, z_max)
@@ -86,7 +86,7 @@ def _obstacle(text: str):
 
 def _box(text: str):
     """Parse 'XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX' [m] into a 3D BoxObstacle."""
-    from obb_fabric_planner.clearance import BoxObstacle
+    from obb_fabric.clearance import BoxObstacle
     try:
         values = [float(v) for v in text.split(',')]
         if len(values) != 6:
@@ -101,9 +101,9 @@ def _plan(args) -> int:
     import json
 
     from obb_fabric.cell_geometry import GOAL, START, TSHIRT_SCENARIO
+    from obb_fabric.clearance import BoxObstacle
     from obb_fabric_app.cli import CliError
     from obb_fabric_planner.candidates import box_candidates, grid_candidates
-    from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.risk import resolve_margin
     from obb_fabric_planner.scene_check import SceneError, check_obstacles

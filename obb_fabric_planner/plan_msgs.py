@@ -16,8 +16,8 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from obb_fabric.cell_geometry import TOOL_QUATERNION
+from obb_fabric.clearance import BoxObstacle
 from obb_fabric.obb import obb_axes
-from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.plot import DISPLAY_DEPTH, DISPLAY_HALF_Y
 from obb_fabric_planner.trajectory_msg import add_seconds
 

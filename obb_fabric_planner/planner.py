@@ -18,9 +18,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, CONTROL_VELOCITY_X
+from obb_fabric.clearance import Clearance, RunningClearance
 from obb_fabric.obb import obb_corners_3d
 from obb_fabric.trajectory import LiftMoveLower, TransportTrajectory
-from obb_fabric_planner.clearance import Clearance, RunningClearance
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 

@@ -18,7 +18,7 @@ Units: m, base_link.
 
 import numpy as np
 
-from obb_fabric_planner.clearance import BoxObstacle, clearance
+from obb_fabric.clearance import BoxObstacle, clearance
 
 #: Where obstacles may be [m, base_link]: x and y the robot's reach (the driver bridge's
 #: workspace), z from the floor of the deepest cell to the endpoint's highest reach.

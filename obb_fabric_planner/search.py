@@ -30,9 +30,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from obb_fabric.cell_geometry import SEARCH_DX, SEARCH_DZ, SEARCH_X, SEARCH_Z
+from obb_fabric.clearance import clearance
 from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_planner.candidates import grid_candidates
-from obb_fabric_planner.clearance import clearance
 from obb_fabric_planner.planner import (
     Plan,
     PlannerSettings,

@@ -84,7 +84,7 @@ class TrialResult:
     contact: bool
     variation: dict = field(default_factory=dict)
     #: d_min of the true OBBs at the camera frames against the obstacles, computed like the
-    #: planner's predicted d_min (obb_fabric_planner.clearance) [m] (+inf without obstacle).
+    #: planner's predicted d_min (obb_fabric.clearance) [m] (+inf without obstacle).
     obb_min_distance: float = float('inf')
 
 
@@ -331,7 +331,7 @@ def _obb_clearance(frames, boxes) -> float:
     """Planner-style d_min of the frames' true OBBs against the boxes [m]."""
     if not boxes:
         return float('inf')
-    from obb_fabric_planner.clearance import BoxObstacle, clearance
+    from obb_fabric.clearance import BoxObstacle, clearance
     obstacles = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in boxes]
     return float(clearance(np.array([[f.obb for f in frames]]), obstacles).d_min[0])
 

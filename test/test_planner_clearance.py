@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from obb_fabric_planner.clearance import BoxObstacle, clearance
+from obb_fabric.clearance import BoxObstacle, clearance
 
 #: A thin box hanging straight down (theta = pi/2): 0.4 m tall, 0.28 m wide, 0.01 m thick.
 HANGING = np.array([0.0, 0.45, -1.2, 0.4, 0.28, 0.01, np.pi / 2])
@@ -89,7 +89,7 @@ def test_no_obstacle_is_infinitely_clear():
 
 
 def test_running_clearance_over_chunks_equals_the_whole_and_flags_the_unsafe():
-    from obb_fabric_planner.clearance import RunningClearance
+    from obb_fabric.clearance import RunningClearance
     clear = moving(np.linspace(-0.3, 0.05, 9))                     # stays 45 mm away
     crossing = moving(np.linspace(-0.3, 0.5, 9), z_center=-1.2)    # dips 50 mm into it
     states = np.concatenate([clear, crossing])
@@ -108,7 +108,7 @@ def test_running_clearance_over_chunks_equals_the_whole_and_flags_the_unsafe():
 
 
 def test_running_clearance_checks_what_a_predictor_that_ignores_stop_predicted():
-    from obb_fabric_planner.clearance import RunningClearance
+    from obb_fabric.clearance import RunningClearance
     states = np.concatenate([moving(np.linspace(-0.3, 0.05, 9)),
                              moving(np.linspace(-0.3, 0.5, 9))])
     running = RunningClearance(states[0, 0], 2, [OBSTACLE], threshold=0.0156)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.clearance import BoxObstacle
 from obb_fabric.trajectory import LiftMoveLower, TransportTrajectory
-from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.monitor import (
     CONTINUE,
     REPLAN,

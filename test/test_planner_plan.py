@@ -13,13 +13,13 @@ from obb_fabric.cell_geometry import (
     START,
     TSHIRT_SCENARIO,
 )
+from obb_fabric.clearance import BoxObstacle
 from obb_fabric.obb import obb_corners_3d
 from obb_fabric_planner.candidates import (
     SearchAreaError,
     box_candidates,
     grid_candidates,
 )
-from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
 from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 

@@ -5,9 +5,9 @@ import pytest
 from test_planner_doubles import SwingPredictor
 
 from obb_fabric.cell_geometry import AT_REST, GOAL, PAPER_CASES, START
+from obb_fabric.clearance import BoxObstacle
 from obb_fabric.trajectory import LiftMoveLower
 from obb_fabric_planner.candidates import grid_candidates
-from obb_fabric_planner.clearance import BoxObstacle
 from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
 from obb_fabric_planner.scene_check import SceneError, check_obstacles
 from obb_fabric_planner.search import (
