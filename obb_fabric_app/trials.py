@@ -46,6 +46,32 @@ class Scenario:
     #: The planner's search ('scene' or 'paper') and what it does with no safe candidate.
     search: str = 'scene'
     on_no_safe_candidate: str = 'naive'
+    #: Issue 15: execute every seed also with the motion monitor (obb_fabric_planner.monitor)
+    #: in the loop, beside the open-loop execution of the same seed.
+    monitor: bool = False
+    #: The monitor's margin [m], or 'plan': the margin the plan was made with.
+    monitor_margin: object = 'plan'
+    #: Disturbances the plan does not know (obb_fabric_app.monitored_trial.Disturbance):
+    #: a gust {speed [m/s], time [s since the motion's start], rise [s], direction [x, y, z]};
+    #: the fabric executed (A..D; '' = `fabric`, which the plan observed at rest); obstacles
+    #: in the cell that the survey did not see (cases' syntax), which the monitor learns
+    #: `late_obstacle_time` [s since the motion's start].
+    gust: object = None
+    executed_fabric: str = ''
+    late_obstacles: tuple = ()
+    late_obstacle_time: float = 0.0
+
+    @property
+    def disturbance(self):
+        """The scenario's monitored_trial.Disturbance."""
+        from obb_fabric_app.monitored_trial import Disturbance
+        from obb_fabric_sim.disturbances import Gust
+        gust = None
+        if self.gust is not None:
+            gust = Gust(**{k: tuple(v) if isinstance(v, list) else v
+                           for k, v in dict(self.gust).items()})
+        late = tuple(o for case in self.late_obstacles for o in case_obstacles(case))
+        return Disturbance(gust, self.executed_fabric, late, float(self.late_obstacle_time))
 
     @classmethod
     def load(cls, path) -> 'Scenario':
@@ -54,10 +80,15 @@ class Scenario:
         unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise ValueError(f'{path}: unknown scenario keys {sorted(unknown)}')
-        for key in ('cases', 'margins'):
+        for key in ('cases', 'margins', 'late_obstacles'):
             if key in data:
                 data[key] = tuple(tuple(v) if isinstance(v, list) else v for v in data[key])
-        return cls(**data)
+        scenario = cls(**data)
+        try:  # a malformed gust or late obstacle fails here
+            scenario.disturbance.active  # noqa: B018
+        except (TypeError, ValueError) as error:
+            raise ValueError(f'{path}: gust or late_obstacles: {error}') from None
+        return scenario
 
 
 def case_obstacles(case) -> list:
@@ -96,6 +127,9 @@ class CaseResult:
     kind: str = 'candidate'
     naive_predicted_d_min: float = float('nan')
     candidates_predicted: int = 0
+    #: With the monitor or a disturbance: every execution (monitored_trial rows, open loop
+    #: and monitored); observed_d_min and collisions are then the open-loop ones.
+    executions: list = dataclasses.field(default_factory=list)
 
     def summary(self) -> dict:
         """Return the row of the results table (observed statistics included)."""
@@ -189,8 +223,25 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
         return CaseResult(case_name(case), float(margin), False, f'refused: {error}', [], nan,
                           nan, nan, [], 0, nan, nan, detected, 'refused')
     result = plan(predictor, START, GOAL, obstacles, (observed_s, observed_pv), settings)
-    observed, collisions = [], 0
-    if result.success:
+    observed, collisions, executions = [], 0, []
+    disturbance = scenario.disturbance
+    if result.success and (scenario.monitor or disturbance.active):
+        from obb_fabric_app.monitored_trial import execute_pair
+        from obb_fabric_planner.monitor import MonitorSettings
+        monitor_margin = margin if scenario.monitor_margin == 'plan' else float(
+            scenario.monitor_margin)
+        jobs = [(result.trajectory, cases, scenario.seed + 1 + i, scenario.fabric, obstacles,
+                 disturbance, str(_resolve(scenario.predictor)), scenario.precision,
+                 MonitorSettings(margin=monitor_margin), scenario.monitor)
+                for i in range(scenario.trials)]
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+            for rows in pool.map(execute_pair, jobs):
+                for row in rows:
+                    row['case'] = case_name(case)
+                executions += rows
+                observed.append(rows[0]['min_distance'])
+                collisions += int(rows[0]['contact'])
+    elif result.success:
         jobs = [(result.trajectory, cases, scenario.seed + 1 + i, scenario.fabric)
                 for i in range(scenario.trials)]
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
@@ -201,7 +252,7 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
                       result.trajectory.control.tolist(), result.path_length,
                       result.max_height, result.d_min, observed, collisions,
                       result.naive.path_length, result.naive.height, detected, result.kind,
-                      result.naive_d_min, len(result.search.candidates))
+                      result.naive_d_min, len(result.search.candidates), executions)
 
 
 def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
@@ -235,9 +286,14 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
                          f'{result.collisions}/{row["trials"]} collisions, observed d_min '
                          f'{mean:.1f} +- {std:.1f} mm')
     rows = [r.summary() for r in results]
-    return {'scenario': dataclasses.asdict(scenario), 'margins': margins_used,
-            'margin_sources': sources, 'results': rows,
-            'summary': collision_summary(rows, margins_used, sources)}
+    report = {'scenario': dataclasses.asdict(scenario), 'margins': margins_used,
+              'margin_sources': sources, 'results': rows,
+              'summary': collision_summary(rows, margins_used, sources)}
+    executions = [e for r in results for e in r.executions]
+    if executions:
+        from obb_fabric_app.monitored_trial import monitor_summary
+        report['monitor'] = monitor_summary(executions)
+    return report
 
 
 def collision_summary(rows, margins, sources=None) -> list:
