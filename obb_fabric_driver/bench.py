@@ -20,6 +20,8 @@ figures; `--fuzz N` sends N fuzzed inputs to the codec and to a fake (obb_fabric
 """
 
 import os
+import re
+import signal
 import subprocess
 import sys
 import time
@@ -52,6 +54,18 @@ def start_fake(pacing: str, cycle_s: float, protocol: str,
         process.kill()
         raise RuntimeError(f'fake_rc8 did not start: {line!r}')
     return process, int(line.rsplit(':', 1)[1])
+
+
+def _stop_fake(process: subprocess.Popen) -> int | None:
+    """Stop the fake with SIGINT; -> how often its own cycle ran late (None: not reported)."""
+    process.send_signal(signal.SIGINT)
+    try:
+        out, _ = process.communicate(timeout=5)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, _ = process.communicate()
+    found = re.search(r'ran late (\d+) times', out or '')
+    return int(found.group(1)) if found else None
 
 
 class Rejected(RuntimeError):
@@ -113,8 +127,7 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams:
                     ticks = np.round(np.diff(result.controller_times) / cycle_s).astype(int)
                     missed += int(np.sum(np.maximum(ticks - 1, 0)))
     finally:
-        process.terminate()
-        process.wait(timeout=5)
+        fake_late = _stop_fake(process)
     periods = np.concatenate(periods) if periods else np.full(1, np.nan)
     return {
         'pacing': pacing, 'mode': stream_mode, 'lead': config.buffer_lead, 'streams': count,
@@ -123,7 +136,7 @@ def measure(pacing: str, seconds: float, cycle_s: float, protocol: str, streams:
         'p1': np.percentile(periods, 1), 'p50': np.percentile(periods, 50),
         'p99': np.percentile(periods, 99), 'max': np.max(periods),
         'jitter_p99': np.percentile(np.abs(periods - cycle_s), 99), 'late': late,
-        'missed': missed,
+        'missed': missed, 'fake_late': fake_late,
     }
 
 
@@ -136,7 +149,8 @@ def report(row: dict, cycle_s: float) -> str:
             f"|period-{cycle_s * 1e3:g}| p99 {row['jitter_p99'] * 1e3:6.3f} ms  "
             f"late (>1.5 cycles) {row['late']:4d}  missed cycles "
             + (f"{row['missed']:5d}" if row['mode'] == 'sync' else
-               f"n/a (buffered, {row['lead']} poses queued: a starved cycle is an abort)"))
+               f"n/a (buffered, {row['lead']} poses queued: a starved cycle is an abort)")
+            + f"  the fake's own cycle late {row['fake_late']} times")
     reasons = '; '.join(row['aborts'][:3]) + (' ...' if len(row['aborts']) > 3 else '')
     return line + (f'\n{"":>18}aborted: {reasons}' if reasons else '')
 

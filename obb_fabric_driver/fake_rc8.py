@@ -703,6 +703,8 @@ def serve(options) -> int:
                 time.sleep(0.5)
         except KeyboardInterrupt:
             pass
+    print(f'fake_rc8 stopped: its own control cycle ran late {server.late_cycles} times',
+          flush=True)
     return 0
 
 
