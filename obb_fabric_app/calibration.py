@@ -208,7 +208,8 @@ def load_pairs(paths) -> dict:
 BINS = (-np.inf, 0.0, 0.010, 0.020, 0.030, np.inf)
 
 
-def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None) -> dict:
+def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
+              model_sha256: str | None = None) -> dict:
     """Return the calibration (risk.fit) of collected pairs, its card filled in.
 
     Only pairs with predicted d_min >= 0 count: a candidate predicted to touch is never chosen
@@ -216,7 +217,8 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None) 
     data's counts, the Beta(n + 1 - rank, rank) 95% bound on the margin's true exceedance rate
     (the training-conditional guarantee of split conformal), and per fabric and per predicted
     d_min bin the share of pairs above the margin (the conditioning check). fabric: fit only
-    that fabric's pairs (conditioning on it); the groups still show every fabric.
+    that fabric's pairs (conditioning on it); the groups still show every fabric. model_sha256:
+    the checkpoint the pairs' predictions came from (risk.checkpoint_digest), which binds the file.
     """
     from scipy.stats import beta
 
@@ -226,7 +228,7 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None) 
     if not keep.any():
         raise ValueError(f'no pair with a predicted d_min >= 0 (fabric {fabric or "any"})')
     sub = {k: v[keep] for k, v in pairs.items()}
-    data = fit(sub['predicted'], sub['observed'], alpha, card)
+    data = fit(sub['predicted'], sub['observed'], alpha, card, model_sha256)
     every = {k: v[usable] for k, v in pairs.items()}
     s_every = scores(every['predicted'], every['observed'])
     s = scores(sub['predicted'], sub['observed'])

@@ -204,13 +204,14 @@ def _calibrate_fit(args) -> int:
 
     from obb_fabric_app.calibration import fit_pairs, load_pairs
     from obb_fabric_app.trials import _resolve
-    from obb_fabric_planner.risk import calibration_path, save_calibration
+    from obb_fabric_planner.risk import calibration_path, checkpoint_digest, save_calibration
     model = _resolve(args.model)
     commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
                             text=True).stdout.strip()
     card = {'model': args.model, 'data': args.pairs, 'commit': commit, 'note': args.note,
             'command': 'obb-fabric ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])}
-    data = fit_pairs(load_pairs(args.pairs), args.alpha, card, args.fabric)
+    data = fit_pairs(load_pairs(args.pairs), args.alpha, card, args.fabric,
+                     checkpoint_digest(model))
     path = save_calibration(args.out or calibration_path(model), data)
     print(f"margin {data['margin'] * 1000:.1f} mm at alpha {args.alpha:g}: rank {data['rank']} "
           f"of {data['n']} pairs ({data['card']['scenes']} scenes, "

@@ -12,9 +12,13 @@ Clopper-Pearson: the exact one-sided upper bound on a collision rate from k coll
 executions, the `confidence` quantile of Beta(k + 1, n - k) (k = 0: 1 - (1 - c)^(1/n)).
 
 The calibration file (`<model>.calibration.json`, beside the checkpoint) holds the margin, its
-alpha, n, the rank, the scores and its card (data, command). Units: m.
+alpha, n, the rank, the scores, its card (data, command) and the SHA-256 of the checkpoint it
+was fitted for (`model_sha256`): a retrained checkpoint errs differently, so a file bound to
+another checkpoint (or to none) is not used, and the planner falls back to its configured
+d*_min with a warning. Units: m.
 """
 
+import hashlib
 import json
 import math
 import pathlib
@@ -84,16 +88,28 @@ def calibration_path(model) -> pathlib.Path:
     return model.with_name(model.stem + '.calibration.json')
 
 
-def fit(predicted, observed, alpha: float = DEFAULT_ALPHA, card: dict | None = None) -> dict:
+def checkpoint_digest(model) -> str:
+    """Return the SHA-256 (hex) of checkpoint file `model`: what binds a calibration to it."""
+    digest = hashlib.sha256()
+    with open(model, 'rb') as stream:
+        for chunk in iter(lambda: stream.read(1 << 20), b''):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def fit(predicted, observed, alpha: float = DEFAULT_ALPHA, card: dict | None = None,
+        model_sha256: str | None = None) -> dict:
     """Return the calibration of pairs (predicted, observed) [m] at risk `alpha`.
 
     The margin is max(q, 0): a pessimistic model gets no negative margin (a larger margin only
-    lowers the risk). card: what made it (data, command), stored as given.
+    lowers the risk). card: what made it (data, command), stored as given; model_sha256: the
+    checkpoint_digest of the model whose predictions these are (resolve_margin uses the file
+    only beside that checkpoint).
     """
     score = scores(predicted, observed)
     q, rank = conformal_margin(score, alpha)
     return {'version': CALIBRATION_VERSION, 'margin': max(q, 0.0), 'quantile': q,
-            'alpha': alpha, 'n': int(len(score)), 'rank': rank,
+            'alpha': alpha, 'n': int(len(score)), 'rank': rank, 'model_sha256': model_sha256,
             'scores': [round(float(v), 7) for v in np.sort(score)], 'card': card or {}}
 
 
@@ -144,6 +160,7 @@ def resolve_margin(model, clearance, configured: float, warn=None) -> tuple:
     else:
         try:
             data = load_calibration(path)
+            _check_bound(data, path, model)
         except CalibrationError as error:
             reason = str(error)
         else:
@@ -154,3 +171,19 @@ def resolve_margin(model, clearance, configured: float, warn=None) -> tuple:
     if warn is not None:
         warn(message)
     return float(configured), f'configured (no calibration: {reason})'
+
+
+def _check_bound(data: dict, path, model) -> None:
+    """Raise CalibrationError unless calibration `data` was fitted for checkpoint `model`."""
+    bound = data.get('model_sha256')
+    if not bound:
+        raise CalibrationError(f'calibration {pathlib.Path(path).name} names no checkpoint '
+                               '(model_sha256)')
+    try:
+        actual = checkpoint_digest(model)
+    except OSError as error:
+        raise CalibrationError(f'checkpoint {model}: {error}') from None
+    if bound != actual:
+        raise CalibrationError(f'calibration {pathlib.Path(path).name} was fitted for another '
+                               f'checkpoint (sha256 {bound[:12]}, {pathlib.Path(model).name} '
+                               f'is {actual[:12]})')

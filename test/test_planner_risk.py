@@ -74,7 +74,8 @@ def test_calibration_beside_the_model_and_its_fallback(tmp_path):
     rng = np.random.default_rng(2)
     predicted = rng.uniform(0, 0.04, 200)
     observed = predicted - rng.normal(0.002, 0.004, 200)
-    data = risk.fit(predicted, observed, alpha=0.01, card={'command': 'test'})
+    data = risk.fit(predicted, observed, alpha=0.01, card={'command': 'test'},
+                    model_sha256=risk.checkpoint_digest(model))
     assert data['rank'] == 199 and data['n'] == 200
     assert data['margin'] == pytest.approx(np.sort(risk.scores(predicted, observed))[198])
     risk.save_calibration(risk.calibration_path(model), data)
@@ -97,3 +98,28 @@ def test_calibration_beside_the_model_and_its_fallback(tmp_path):
 def test_a_pessimistic_model_gets_no_negative_margin():
     data = risk.fit([0.0, 0.01, 0.02], [0.01, 0.02, 0.03], alpha=0.25)
     assert data['quantile'] < 0 and data['margin'] == 0.0
+
+
+def test_a_calibration_of_another_checkpoint_is_not_used(tmp_path):
+    model = tmp_path / 'net.pt'
+    model.write_bytes(b'the checkpoint the pairs came from')
+    rng = np.random.default_rng(3)
+    predicted = rng.uniform(0, 0.04, 200)
+    observed = predicted - rng.normal(0.002, 0.004, 200)
+    data = risk.fit(predicted, observed, alpha=0.01, model_sha256=risk.checkpoint_digest(model))
+    risk.save_calibration(risk.calibration_path(model), data)
+    warnings = []
+    assert risk.resolve_margin(model, 'calibrated', 0.0156, warnings.append)[0] == (
+        pytest.approx(data['margin']))
+    assert not warnings
+
+    model.write_bytes(b'a retrained checkpoint')  # the same name, other weights
+    margin, source = risk.resolve_margin(model, 'calibrated', 0.0156, warnings.append)
+    assert margin == 0.0156 and source.startswith('configured (no calibration')
+    assert 'fitted for another checkpoint' in warnings[-1] and '15.6 mm' in warnings[-1]
+
+    unbound = {k: v for k, v in data.items() if k != 'model_sha256'}
+    risk.save_calibration(risk.calibration_path(model), unbound)
+    margin, _ = risk.resolve_margin(model, 'calibrated', 0.0156, warnings.append)
+    assert margin == 0.0156 and 'names no checkpoint' in warnings[-1]
+
