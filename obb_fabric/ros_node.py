@@ -1,5 +1,6 @@
 """What every obb_fabric node's `main()` shares: parameters from YAML, spin, clean shutdown."""
 
+import math
 import pathlib
 import sys
 from types import SimpleNamespace
@@ -56,6 +57,45 @@ def declare_parameters(node, specs: dict) -> SimpleNamespace:
         descriptor = ParameterDescriptor(description=description)
         values[name] = node.declare_parameter(name, default, descriptor).value
     return SimpleNamespace(**values)
+
+
+def declare_dataclass(node, cls):
+    """Declare every field of the settings dataclass `cls` (obb_fabric.parameters) on `node`.
+
+    Each parameter gets the field's description with its unit, and its range as the
+    ParameterDescriptor's floating-point or integer range, so that rclpy itself refuses an
+    out-of-range value set later. Returns the `cls` instance built from the declared values
+    (YAML, command line, else the defaults), checked: a bad value raises SystemExit naming
+    the node, the parameter and what it must be.
+    """
+    import dataclasses
+
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    from obb_fabric.parameters import describe, from_values, ros_default, ros_range
+    values = {}
+    for f in dataclasses.fields(cls):
+        descriptor = ParameterDescriptor(description=describe(f))
+        bounds = ros_range(f)
+        if bounds is not None:
+            low, high = bounds
+            if isinstance(f.default, float):
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=-math.inf if low is None else float(low),
+                    to_value=math.inf if high is None else float(high))]
+            else:
+                descriptor.integer_range = [IntegerRange(
+                    from_value=-2**63 if low is None else int(low),
+                    to_value=2**63 - 1 if high is None else int(high))]
+        try:
+            values[f.name] = node.declare_parameter(f.name, ros_default(f.default),
+                                                    descriptor).value
+        except Exception as exc:  # noqa: BLE001 (rclpy's range and type errors)
+            raise SystemExit(f'{node.get_name()}: parameter {f.name}: {exc}') from None
+    try:
+        return from_values(cls, values)
+    except ValueError as exc:
+        raise SystemExit(f'{node.get_name()}: {exc}') from None
 
 
 def run(node_class, args: list[str] | None = None, multithreaded: bool = False) -> int:

@@ -8,15 +8,8 @@ import json
 import pathlib
 import sys
 
-from obb_fabric_predictor.config import (
-    CONDITIONINGS,
-    FRAMES,
-    LOSSES,
-    LR_SCHEDULES,
-    MODEL_KINDS,
-    PRECISIONS,
-    RESIDUAL_UNITS,
-)
+from obb_fabric.parameters import add_arguments, overrides
+from obb_fabric_predictor.config import PRECISIONS, ModelConfig, TrainConfig
 
 
 def _load_dataset(path):
@@ -71,7 +64,6 @@ def _dataset_build(args) -> int:
 def _train(args) -> int:
     from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.checkpoint import load_checkpoint, resolve_device, save_checkpoint
-    from obb_fabric_predictor.config import ModelConfig, TrainConfig
     from obb_fabric_predictor.evaluate import evaluate
     from obb_fabric_predictor.model import parameter_count
     from obb_fabric_predictor.train import train
@@ -87,27 +79,14 @@ def _train(args) -> int:
     if not out.parent.is_dir():
         out.parent.mkdir(parents=True)
         print(f'created folder {out.parent} for --out', file=sys.stderr)
-    overrides = {k: v for k, v in (('conditioning', args.conditioning),
-                                   ('lstm_hidden', args.lstm_hidden), ('d_model', args.d_model),
-                                   ('d_feedforward', args.d_feedforward),
-                                   ('residual', args.residual),
-                                   ('residual_unit', args.residual_unit),
-                                   ('norm_first', args.norm_first),
-                                   ('frame', args.frame)) if v is not None}
-    model_config = ModelConfig(kind=args.model, **overrides)
-    train_config = TrainConfig(seed=args.seed, max_seconds=60 * args.max_minutes,
-                               **{k: v for k, v in (('max_epochs', args.epochs),
-                                                    ('patience', args.patience),
-                                                    ('learning_rate', args.lr),
-                                                    ('batch_size', args.batch_size),
-                                                    ('num_threads', args.threads),
-                                                    ('rollout_windows', args.rollout_windows),
-                                                    ('warmup_steps', args.warmup_steps),
-                                                    ('lr_schedule', args.lr_schedule),
-                                                    ('input_noise', args.input_noise),
-                                                    ('loss', args.loss),
-                                                    ('grad_clip', args.grad_clip))
-                                  if v is not None})
+    settings = overrides(TrainConfig, args)
+    if args.max_minutes is not None:
+        settings['max_seconds'] = 60.0 * args.max_minutes
+    try:
+        model_config = ModelConfig(**overrides(ModelConfig, args))
+        train_config = TrainConfig(**settings)
+    except ValueError as error:
+        raise CliError(str(error)) from None
     model, history = train(dataset, model_config, train_config, init_model=init, device=device)
     meta = {'data': str(args.data), 'data_summary': dataset.summary(),
             'init': str(args.init) if args.init else None, 'epochs': len(history),
@@ -268,50 +247,18 @@ def register(subparsers, bench) -> None:
     build.set_defaults(func=_dataset_build)
 
     train = subparsers.add_parser('train', help='train OBB-Transformer or OBB-LSTM')
-    train.add_argument('--model', choices=MODEL_KINDS, default='transformer')
     train.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     train.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
     train.add_argument('--init', type=pathlib.Path, help='checkpoint to fine-tune from')
     train.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
-    train.add_argument('--epochs', type=int, help='maximum epochs (default 2000)')
-    train.add_argument('--patience', type=int, help='early-stopping patience [epochs]')
-    train.add_argument('--lr', type=float, help='Adam learning rate')
-    train.add_argument('--batch-size', type=int, help='windows per Adam step (paper: 512)')
-    train.add_argument('--threads', type=int, help='torch CPU threads (default 2)')
-    train.add_argument('--rollout-windows', type=int,
-                       help='windows predicted in a row per sample, on own predictions '
-                            '(default 1)')
-    train.add_argument('--max-minutes', type=float, default=0.0,
-                       help='wall-time limit [min] (0: none)')
-    train.add_argument('--seed', type=int, default=0)
-    train.add_argument('--conditioning', choices=CONDITIONINGS,
-                       help='how the future endpoint motion enters the decoder')
-    train.add_argument('--residual', action='store_true', default=None,
-                       help='Transformer predicts a change to the rigidly carried last box')
-    train.add_argument('--residual-unit', choices=RESIDUAL_UNITS,
-                       help="unit of the residual: each feature's std (default) or the std of "
-                            'its frame-to-frame change')
-    train.add_argument('--frame', choices=FRAMES,
-                       help='positions in base_link (paper) or relative to the last observed '
-                            'endpoint position')
-    train.add_argument('--norm-first', action='store_true', default=None,
-                       help='Transformer with pre-LN sub-layers (layer norm first)')
-    train.add_argument('--warmup-steps', type=int,
-                       help='steps of linear learning-rate warm-up (default 0)')
-    train.add_argument('--lr-schedule', choices=LR_SCHEDULES,
-                       help='after the warm-up: constant, or cosine decay to 0 at --epochs')
-    train.add_argument('--input-noise', type=float,
-                       help='noise on the observed boxes while training [box std] (default 0)')
-    train.add_argument('--loss', choices=LOSSES,
-                       help='MSE of the standardised states (default, the paper) or of the '
-                            'box corners in cm')
-    train.add_argument('--grad-clip', type=float, help='largest gradient norm (default 0: none)')
-    train.add_argument('--lstm-hidden', type=int, help='OBB-LSTM hidden size (paper: 8192)')
-    train.add_argument('--d-model', type=int, help='Transformer width (paper: 512)')
-    train.add_argument('--d-feedforward', type=int, help='Transformer FF width (paper: 2048)')
+    train.add_argument('--max-minutes', type=float,
+                       help='wall-time limit [min] (0: none; sets --max-seconds)')
     train.add_argument('--weights-dtype', default='float16',
                        choices=('float16', 'bfloat16', 'float32'),
                        help='storage type of the weights in the checkpoint')
+    # Every field of ModelConfig and TrainConfig is an option (config.py holds their help).
+    add_arguments(train.add_argument_group('model (ModelConfig)'), ModelConfig)
+    add_arguments(train.add_argument_group('training (TrainConfig)'), TrainConfig)
     train.set_defaults(func=_train)
 
     evaluate = subparsers.add_parser('evaluate', help='Table II metrics of a predictor')

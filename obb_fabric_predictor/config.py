@@ -6,6 +6,8 @@ named as such. A checkpoint stores its `ModelConfig` and `TrainConfig` as dicts.
 
 from dataclasses import dataclass, fields
 
+from obb_fabric.parameters import check_fields, param
+
 #: Model kinds `obb-fabric train --model` accepts.
 MODEL_KINDS = ('transformer', 'lstm')
 #: How the candidate trajectory's future endpoint motion enters the decoder (the paper is
@@ -36,89 +38,83 @@ FRAMES = ('base_link', 'endpoint')
 class ModelConfig:
     """Architecture of OBB-Transformer or OBB-LSTM (paper III-B, V-B)."""
 
-    kind: str = 'transformer'
-    #: Observed and predicted steps per window L (paper: 5).
-    window: int = 5
-    conditioning: str = 'future'
+    kind: str = param('transformer', 'model: OBB-Transformer or OBB-LSTM', choices=MODEL_KINDS,
+                      flags=('--model',))
+    window: int = param(5, 'observed and predicted steps per window L (paper: 5)', 'count',
+                        1, 100)
+    conditioning: str = param('future', 'how the future endpoint motion enters the decoder: '
+                              "'future' = decoder token k is (p, v) at t+k with a box state, "
+                              "'none' = only the observed past (the ablation)",
+                              choices=CONDITIONINGS)
     # OBB-Transformer (paper: 8 heads, hidden 512, 2 + 2 layers, FF 2048, dropout 0.1).
-    d_model: int = 512
-    n_heads: int = 8
-    n_encoder_layers: int = 2
-    n_decoder_layers: int = 2
-    d_feedforward: int = 2048
-    dropout: float = 0.1
-    #: Layer norm before each sub-layer (pre-LN) instead of after it (post-LN, PyTorch's and
-    #: the original Transformer's default): pre-LN trains stably at a higher learning rate
-    #: without a long warm-up, which matters in a CPU budget of a few thousand steps.
-    norm_first: bool = False
-    #: Coordinates of the positions the model sees: 'base_link' (the paper) or 'endpoint' =
-    #: box centers and endpoint positions relative to the last observed endpoint position,
-    #: which makes the prediction invariant to where in the cell the window lies.
-    frame: str = 'base_link'
-    #: Transformer output: False = S directly (the paper); True = a learned change added to
-    #: the last box carried rigidly with the endpoint (the rigid baseline's prediction).
-    residual: bool = False
-    #: Unit of that change: 'state' = the standard deviation of each box feature, 'delta' =
-    #: that of its change from one frame to the next (finer for the features that barely move
-    #: in a window: thickness, width, angle).
-    residual_unit: str = 'state'
+    d_model: int = param(512, 'Transformer width (paper: 512)', 'count', 1)
+    n_heads: int = param(8, 'Transformer attention heads (paper: 8)', 'count', 1)
+    n_encoder_layers: int = param(2, 'Transformer encoder layers (paper: 2)', 'count', 1)
+    n_decoder_layers: int = param(2, 'Transformer decoder layers (paper: 2)', 'count', 1)
+    d_feedforward: int = param(2048, 'Transformer feed-forward width (paper: 2048)', 'count', 1)
+    dropout: float = param(0.1, 'dropout (paper: 0.1)', '1', 0.0, 1.0)
+    #: Pre-LN trains stably at a higher learning rate without a long warm-up, which matters in
+    #: a CPU budget of a few thousand steps.
+    norm_first: bool = param(False, 'Transformer with pre-LN sub-layers (layer norm first; '
+                             "post-LN is PyTorch's and the original Transformer's default)")
+    #: 'endpoint' makes the prediction invariant to where in the cell the window lies.
+    frame: str = param('base_link', "positions the model sees: 'base_link' (the paper) or "
+                       "'endpoint' (box centers and endpoint positions relative to the last "
+                       'observed endpoint position)', choices=FRAMES)
+    residual: bool = param(False, 'Transformer predicts a learned change added to the last box '
+                           "carried rigidly with the endpoint (the rigid baseline's "
+                           'prediction), not S directly (the paper)')
+    #: 'delta' is finer for the features that barely move in a window (thickness, width, angle).
+    residual_unit: str = param('state', "unit of that change: 'state' = each box feature's "
+                               "standard deviation, 'delta' = that of its frame-to-frame change",
+                               choices=RESIDUAL_UNITS)
     # OBB-LSTM (paper: hidden 8192, predicting the change of S per step).
-    lstm_hidden: int = 8192
+    lstm_hidden: int = param(8192, 'OBB-LSTM hidden size (paper: 8192)', 'count', 1)
 
     def __post_init__(self):
-        """Reject unknown kinds and conditionings early, naming the choices."""
-        if self.kind not in MODEL_KINDS:
-            raise ValueError(f'model kind must be one of {MODEL_KINDS}, got {self.kind!r}')
-        if self.residual_unit not in RESIDUAL_UNITS:
-            raise ValueError(f'residual_unit must be one of {RESIDUAL_UNITS}, '
-                             f'got {self.residual_unit!r}')
-        if self.frame not in FRAMES:
-            raise ValueError(f'frame must be one of {FRAMES}, got {self.frame!r}')
-        if self.conditioning not in CONDITIONINGS:
-            raise ValueError(f'conditioning must be one of {CONDITIONINGS}, '
-                             f'got {self.conditioning!r}')
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
 
 
 @dataclass
 class TrainConfig:
     """Optimisation (paper: Adam, MSE, batch 512, at most 2000 epochs with early stopping)."""
 
-    batch_size: int = 512
-    max_epochs: int = 2000
-    #: Adam learning rate (not in the paper; this project's choice).
-    learning_rate: float = 3e-4
-    #: Steps of linear learning-rate warm-up from 0 (not in the paper; 0: none).
-    warmup_steps: int = 0
-    #: After the warm-up: 'constant', or 'cosine' decay to 0 at max_epochs (not in the paper).
-    lr_schedule: str = 'constant'
-    #: Largest gradient norm per step (not in the paper; 0: no clipping).
-    grad_clip: float = 0.0
-    #: Standard deviation of Gaussian noise added to the observed boxes of each training
-    #: sample, in units of the model's box standard deviation (not in the paper; 0: none): a
-    #: rollout feeds the model its own imperfect predictions, noise teaches it to expect them.
-    input_noise: float = 0.0
-    #: 'state': the MSE of the standardised box states (the paper's MSE); 'corners': the MSE of
-    #: the box's x-z corners and y extent in cm (not in the paper), which weighs center, size
-    #: and angle errors by how far they move the box's outline, as IoU and clearance see it.
-    loss: str = 'state'
-    #: Stop after this many epochs without a better validation loss (not in the paper).
-    patience: int = 30
-    #: Stop after this much wall time [s] (0: no limit), to fit a CPU budget.
-    max_seconds: float = 0.0
-    #: Windows predicted in a row per training sample, each on the previous predictions (1 =
-    #: the paper's one-window training; more trains the rollout the planner runs).
-    rollout_windows: int = 1
-    seed: int = 0
-    #: CPU threads torch may use (the machine has 2 cores).
-    num_threads: int = 2
+    batch_size: int = param(512, 'windows per Adam step (paper: 512)', 'count', 1)
+    max_epochs: int = param(2000, 'maximum epochs (paper: 2000)', 'count', 1,
+                            flags=('--epochs',))
+    learning_rate: float = param(3e-4, 'Adam learning rate (not in the paper)', '1', 0.0,
+                                 flags=('--lr',))
+    warmup_steps: int = param(0, 'steps of linear learning-rate warm-up from 0 (not in the '
+                              'paper; 0: none)', 'count', 0)
+    lr_schedule: str = param('constant', "after the warm-up: 'constant', or 'cosine' decay to 0 "
+                             'at max_epochs (not in the paper)', choices=LR_SCHEDULES)
+    grad_clip: float = param(0.0, 'largest gradient norm per step (not in the paper; 0: no '
+                             'clipping)', '1', 0.0)
+    #: A rollout feeds the model its own imperfect predictions; noise teaches it to expect them.
+    input_noise: float = param(0.0, 'standard deviation of Gaussian noise added to the observed '
+                               "boxes of each training sample, in units of the model's box "
+                               'standard deviation (not in the paper; 0: none)', 'box std', 0.0)
+    #: 'corners' weighs center, size and angle errors by how far they move the box's outline,
+    #: as IoU and clearance see it.
+    loss: str = param('state', "'state': the MSE of the standardised box states (the paper's "
+                      "MSE); 'corners': the MSE of the box's x-z corners and y extent in cm (not "
+                      'in the paper)', choices=LOSSES)
+    patience: int = param(30, 'stop after this many epochs without a better validation loss '
+                          '(not in the paper)', 'epochs', 1)
+    max_seconds: float = param(0.0, 'stop after this much wall time, to fit a CPU budget '
+                               '(0: no limit)', 's', 0.0)
+    rollout_windows: int = param(1, 'windows predicted in a row per training sample, each on '
+                                 "the previous predictions (1 = the paper's one-window "
+                                 'training; more trains the rollout the planner runs)', 'count',
+                                 1)
+    seed: int = param(0, 'seed of the initialisation and the batch order')
+    num_threads: int = param(2, 'CPU threads torch may use (the machine has 2 cores)', 'count',
+                             1, flags=('--threads',))
 
     def __post_init__(self):
-        """Reject an unknown learning-rate schedule or loss early."""
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f'lr_schedule must be one of {LR_SCHEDULES}, '
-                             f'got {self.lr_schedule!r}')
-        if self.loss not in LOSSES:
-            raise ValueError(f'loss must be one of {LOSSES}, got {self.loss!r}')
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
 
 
 def from_dict(cls, values: dict):
