@@ -94,9 +94,9 @@ def run_monitored(motion, cases, seed: int, fabric: str, known_obstacles, *, mon
     known_obstacles: the BoxObstacles the plan was made with (the monitor's, and cut out of
     the fabric's region by perception); fabric: the planned fabric.
     """
+    from obb_fabric.clearance import BoxObstacle
     from obb_fabric_perception.fabric_obb import fabric_obb
     from obb_fabric_perception.offline import default_camera_pose
-    from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_sim.cell import DEFAULT_CAMERA, SimCell
     from obb_fabric_sim.scene import obstacle_box
 

@@ -149,10 +149,10 @@ def observe_at_rest(case, fabric: str, seed: int):
     (L, 6), obstacles [BoxObstacle]); raises RuntimeError when the fabric or an obstacle is not
     seen.
     """
+    from obb_fabric.clearance import BoxObstacle
     from obb_fabric_perception.fabric_obb import fabric_obb
     from obb_fabric_perception.obstacle import average_obstacles, detect_obstacles
     from obb_fabric_perception.offline import default_camera_pose
-    from obb_fabric_planner.clearance import BoxObstacle
     from obb_fabric_sim.cell import SimCell
 
     # The obstacles are surveyed with the robot parked at the goal, as a cell is set up: from
