@@ -31,6 +31,9 @@ SEARCH_DX = 0.100
 SEARCH_DZ = 0.020
 #: Safety margin d*_min [m] (paper V-C3: twice the largest std of the observed d_min).
 CLEARANCE_THRESHOLD = 0.0156
+#: How long the fabric is followed after the robot stops at the goal [s]: predicted by the
+#: planner, recorded by the twin's data collection (its swing is still part of the transport).
+SETTLE_TIME = 0.5
 #: Fabric sizes of the paper (V-A, V-C3), width x height including the clamped part [m].
 FABRIC_SIZES = {'M': (0.280, 0.415), 'L': (0.280, 0.440), 'S': (0.280, 0.390)}
 #: Footprints of the paper's obstacles, x by y [m], and their height above the floor [m].

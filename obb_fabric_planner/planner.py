@@ -17,15 +17,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, CONTROL_VELOCITY_X
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, CONTROL_VELOCITY_X, SETTLE_TIME
 from obb_fabric.clearance import Clearance, RunningClearance
 from obb_fabric.obb import obb_corners_3d
 from obb_fabric.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
-#: Time the prediction runs on after the robot stops at the goal [s].
-SETTLE_TIME = 0.5
 #: Candidates per predictor call with early_stop and no batch_size [count].
 EARLY_STOP_CHUNK = 5
 #: Scene search: refinements after the first level, and the lattice's refinement each time.

@@ -29,7 +29,7 @@ from obb_fabric_sim.scene import box_triangles, floor_height, obstacle_box, pars
 #: Orientations of the fabric face: the clamped edge's direction in base_link.
 WIDTH_AXES = {'across': (0.0, 1.0, 0.0), 'along': (1.0, 0.0, 0.0)}
 #: Time the fabric settles from its flat rest shape before t = 0 [s].
-SETTLE_TIME = 0.6
+PRESETTLE_TIME = 0.6
 #: The robot flange and wrist: a box of this size [m] on top of the clamp tool, on the endpoint
 #: axis.
 FLANGE_SIZE = np.array([0.080, 0.080, 0.150])
@@ -143,7 +143,7 @@ class SimCell:
             physics=self.physics)
         self.sheet.obstacles = self.boxes
         self.contact_distance = 0.5 * spec.thickness + 5e-4
-        self.time = -SETTLE_TIME
+        self.time = -PRESETTLE_TIME
         self.contact_steps, self.min_distance_seen = 0, float('inf')
         self.step_to(0.0, self.endpoint)
         self.reset_observations()
@@ -354,7 +354,7 @@ def nominal_rollout(times, positions, fabric='A', orientation='across', physics=
     sheet = ClothSheet(spec, attach[..., 0, :], WIDTH_AXES[orientation], physics=physics)
     still = np.zeros(3)
     clamp = sheet.clamp_positions(attach[..., 0, :])
-    for _ in range(int(round(SETTLE_TIME / sheet.dt))):
+    for _ in range(int(round(PRESETTLE_TIME / sheet.dt))):
         sheet.substep(clamp, still)
     states = [_sheet_obbs(sheet)]
     for k in range(1, len(times)):

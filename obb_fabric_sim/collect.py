@@ -25,12 +25,18 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from obb_fabric.cell_geometry import GOAL, SEARCH_X, SEARCH_Z, START, TSHIRT_SCENARIO
+from obb_fabric.cell_geometry import (
+    GOAL,
+    SEARCH_X,
+    SEARCH_Z,
+    SETTLE_TIME,
+    START,
+    TSHIRT_SCENARIO,
+)
 from obb_fabric_sim.camera import TSHIRT_CAMERA, CameraModel
 
-#: Rest before and settle after the motion [s] (REST_TIME holds 7 camera frames at 13 Hz).
+#: Rest before the motion [s] (7 camera frames at 13 Hz); after it, cell_geometry.SETTLE_TIME.
 REST_TIME = 0.5
-SETTLE_TIME = 0.5
 #: Endpoint state rate [Hz]: the RC8's 8 ms slave-mode cycle.
 ENDPOINT_RATE = 125.0
 #: Time of the first message of every bag: 2026-01-01T00:00:00Z [ns since epoch].

@@ -5,11 +5,10 @@ import time
 
 import numpy as np
 
-from obb_fabric.cell_geometry import PAPER_CASES
+from obb_fabric.cell_geometry import PAPER_CASES, SETTLE_TIME
 from obb_fabric_sim.camera import CameraModel
-from obb_fabric_sim.cell import SETTLE_TIME as SETTLE_BEFORE
-from obb_fabric_sim.cell import SimCell, run_trial
-from obb_fabric_sim.collect import REST_TIME, SETTLE_TIME, make_trajectory
+from obb_fabric_sim.cell import PRESETTLE_TIME, SimCell, run_trial
+from obb_fabric_sim.collect import REST_TIME, make_trajectory
 
 
 def measure_speed(width=280, height=200, repeats=2, models=('v1', 'v2')):
@@ -33,8 +32,8 @@ def measure_speed(width=280, height=200, repeats=2, models=('v1', 'v2')):
             wall = float(np.median(walls))
             baseline.setdefault(render, wall)
             what = f'physics + camera {width}x{height}' if render else 'physics only'
-            yield (f'{model} {what}: a {simulated:.2f} s trial (+ {SETTLE_BEFORE:.1f} s '
-                   f'settling) in {wall:.2f} s wall ({(simulated + SETTLE_BEFORE) / wall:.2f} '
+            yield (f'{model} {what}: a {simulated:.2f} s trial (+ {PRESETTLE_TIME:.1f} s '
+                   f'settling) in {wall:.2f} s wall ({(simulated + PRESETTLE_TIME) / wall:.2f} '
                    f'simulated s per wall s; {wall / baseline[render]:.2f} x {models[0]})')
     begin = time.perf_counter()
     frames = 10
