@@ -60,7 +60,7 @@ def _stop_fake(process: subprocess.Popen) -> int | None:
     """Stop the fake with SIGINT; -> how often its own cycle ran late (None: not reported)."""
     process.send_signal(signal.SIGINT)
     try:
-        out, _ = process.communicate(timeout=5)
+        out, _ = process.communicate(timeout=10)
     except subprocess.TimeoutExpired:
         process.kill()
         out, _ = process.communicate()
