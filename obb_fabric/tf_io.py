@@ -6,11 +6,14 @@ Topic names are relative, so a node in namespace `cell1` uses `/cell1/tf` (tf2_r
 listener uses `/tf`: remap it, `-r /tf:=tf -r /tf_static:=tf_static`, in a namespace).
 QoS as tf2_ros: `tf` reliable, volatile, depth 100; `tf_static` reliable, transient local
 (the broadcaster keeps the full set of static transforms in its one latched message).
+The plain listener reads `tf` on demand (obb_fabric.on_demand): a robot's 125 Hz tool0 costs
+no executor cycle per message; `lookup` first takes what came (the last `TF_READER_DEPTH`).
 """
 
 import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from obb_fabric.on_demand import on_demand_subscription, take_pending
 from obb_fabric.tf_buffer import (
     TransformBuffer,
     TransformError,
@@ -23,6 +26,8 @@ TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 TF_STATIC_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL,
                            history=HistoryPolicy.KEEP_LAST)
+#: Messages the on-demand `tf` reader keeps between two lookups (8 s of a 125 Hz robot).
+TF_READER_DEPTH = 1000
 TF_STATIC_PUBLISH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                    history=HistoryPolicy.KEEP_LAST)
@@ -52,8 +57,10 @@ class TfListener:
         from tf2_msgs.msg import TFMessage
         self._tf2 = None
         self.buffer = TransformBuffer(horizon, tolerance)
-        node.create_subscription(TFMessage, 'tf', lambda m: self.buffer.add_message(m, False),
-                                 TF_QOS)
+        reader = QoSProfile(depth=TF_READER_DEPTH, reliability=TF_QOS.reliability,
+                            durability=TF_QOS.durability, history=TF_QOS.history)
+        self._tf_sub = on_demand_subscription(
+            node, TFMessage, 'tf', lambda m: self.buffer.add_message(m, False), reader)
         node.create_subscription(TFMessage, 'tf_static',
                                  lambda m: self.buffer.add_message(m, True), TF_STATIC_QOS)
 
@@ -63,6 +70,7 @@ class TfListener:
         Raises TransformError when TF cannot relate the two frames at that time.
         """
         if self._tf2 is None:
+            take_pending(self._tf_sub)
             return self.buffer.lookup(target, source, stamp)
         from rclpy.time import Time
         when = Time() if stamp is None else Time(nanoseconds=int(round(stamp * 1e9)))

@@ -5,18 +5,22 @@ endpoint position (interpolated from a short buffer; a cloud that arrives before
 state of its own time waits for it, at most `endpoint_wait`, in order), the OBB keeps the
 capture stamp,
 and a frame that cannot give an OBB gives a throttled warning instead. Obstacles latched on
-/obstacles are cut out of the fabric's region.
+/obstacles are cut out of the fabric's region. The 125 Hz endpoint states are read on demand
+(obb_fabric.on_demand) when a cloud comes, and every `ENDPOINT_POLL` while one waits, rather
+than an executor cycle for each.
 """
 
 from collections import deque
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, check_box, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_to_msg
+from obb_fabric.on_demand import on_demand_subscription, take_pending
 from obb_fabric.pointcloud import make_cloud
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_parameters, run
@@ -37,6 +41,9 @@ from obb_fabric_perception.parameter_specs import (
 
 #: Endpoint states the subscription queues while a frame is processed (2 s at 125 Hz).
 ENDPOINT_QUEUE = 250
+#: How often the endpoint states are read while a cloud waits for the one of its time [s]
+#: (a quarter of the 125 Hz period: the wait ends at most this much after the state came).
+ENDPOINT_POLL = 0.002
 
 NODE_SPECS = {
     'endpoint_horizon': (2.0, 'how long endpoint states are kept to match clouds [s]'),
@@ -76,8 +83,13 @@ class FabricPerceptionNode(Node):
         # loaded machine outlasts depth 10, and a lost state widens the interpolation gap.
         endpoint_qos = QoSProfile(depth=ENDPOINT_QUEUE, reliability=RELIABLE_QOS.reliability,
                                   durability=RELIABLE_QOS.durability)
-        self.create_subscription(EndpointState, 'robot/endpoint',
-                                 guarded(self, 'robot/endpoint', self.on_endpoint), endpoint_qos)
+        self.endpoint_sub = on_demand_subscription(
+            self, EndpointState, 'robot/endpoint',
+            guarded(self, 'robot/endpoint', self.on_endpoint), endpoint_qos)
+        # Runs only while a cloud waits; steady time, as /clock advances in 25 ms steps.
+        self.poll_timer = self.create_timer(
+            ENDPOINT_POLL, guarded(self, 'endpoint poll', self.on_poll_timer),
+            clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
         self.create_subscription(PointCloud2, 'camera/points',
                                  guarded(self, 'camera/points', self.on_cloud), SENSOR_QOS,
                                  event_callbacks=cloud_loss_events(self))
@@ -105,8 +117,15 @@ class FabricPerceptionNode(Node):
         while self.pending and stamp >= stamp_seconds(self.pending[0][0].header.stamp):
             self.process(self.pending.popleft()[0])
 
+    def on_poll_timer(self) -> None:
+        """Read the endpoint states that came, running the clouds they reach; stop if none waits."""
+        take_pending(self.endpoint_sub)
+        if not self.pending:
+            self.poll_timer.cancel()
+
     def on_wait_timer(self) -> None:
         """Run the waiting clouds whose endpoint state has not come within endpoint_wait."""
+        take_pending(self.endpoint_sub)
         now = self._now()
         while self.pending and now - self.pending[0][1] >= self.cfg.endpoint_wait:
             self.process(self.pending.popleft()[0])
@@ -135,11 +154,14 @@ class FabricPerceptionNode(Node):
                 " s before the previous cloud's (a looped replay or a clock jump?); boxes will "
                 'go back in time'))
         self.last_cloud_stamp = stamp
+        take_pending(self.endpoint_sub)
         newest = self.endpoints.newest()
         if self.cfg.endpoint_wait > 0.0 and newest is not None and newest < stamp:
             if len(self.pending) == self.pending.maxlen:
                 self.process(self.pending.popleft()[0])
             self.pending.append((msg, self._now()))
+            if self.poll_timer.is_canceled():
+                self.poll_timer.reset()
             return
         self.process(msg)
 

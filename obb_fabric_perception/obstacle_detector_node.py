@@ -4,8 +4,11 @@ Detects the obstacles in the first `frames_to_average` usable frames and publish
 median (transient local, so late subscribers get it). When that finds nothing and
 `retry_when_none` is set, the empty result is published once and detection goes on, frames
 after frames, until an obstacle is found (its top may be hidden behind the hanging fabric at
-first). Then clouds are ignored until the `redetect` parameter is set true, which starts a
-fresh detection with the detection parameters as they are then (and resets itself).
+first). Then the node unsubscribes from the clouds (a 13 Hz, 0.67 MB stream it would only
+deserialize to drop) until the `redetect` parameter is set true, which subscribes again and
+starts a fresh detection with the detection parameters as they are then (and resets itself).
+Open3D is imported at start-up, not in the first cloud's callback, where its second of
+import held the GIL of a one-process graph.
 """
 
 import dataclasses
@@ -71,15 +74,31 @@ class ObstacleDetectorNode(Node):
         from sensor_msgs.msg import PointCloud2
         self.pub = self.create_publisher(ObstacleArray, 'obstacles', LATCHED_QOS)
         self.input_log = InputLog(self.get_logger(), self.cfg.warn_period)
-        self.create_subscription(PointCloud2, 'camera/points',
-                                 guarded(self, 'camera/points', self.on_cloud), SENSOR_QOS)
+        self._cloud_type = PointCloud2
+        self.cloud_sub = None
+        self._listen()
         self.add_on_set_parameters_callback(self.on_parameters)
+        import open3d  # noqa: F401 (see the module docstring)
+
+    def _listen(self) -> None:
+        """Subscribe to the clouds (again)."""
+        if self.cloud_sub is None:
+            self.cloud_sub = self.create_subscription(
+                self._cloud_type, 'camera/points',
+                guarded(self, 'camera/points', self.on_cloud), SENSOR_QOS)
+
+    def _stop_listening(self) -> None:
+        """Unsubscribe from the clouds until `redetect`."""
+        if self.cloud_sub is not None:
+            self.destroy_subscription(self.cloud_sub)
+            self.cloud_sub = None
 
     def on_parameters(self, parameters) -> SetParametersResult:
         """Start a fresh detection when `redetect` is set true."""
         for parameter in parameters:
             if parameter.name == 'redetect' and parameter.value:
                 self.frames, self.done, self.published_empty = [], False, False
+                self._listen()
                 self.get_logger().info('re-detecting obstacles')
         return SetParametersResult(successful=True)
 
@@ -111,6 +130,8 @@ class ObstacleDetectorNode(Node):
         obstacles = average_obstacles(self.frames)
         self.frames = []
         self.done = bool(obstacles) or not self.cfg.retry_when_none
+        if self.done:
+            self._stop_listening()
         if obstacles or not self.published_empty:
             self.pub.publish(obstacle_array_msg(obstacles, msg.header.stamp))
             self.published_empty = not obstacles

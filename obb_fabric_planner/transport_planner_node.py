@@ -71,6 +71,7 @@ from obb_fabric.guard import (
     guarded,
 )
 from obb_fabric.obb import obb_from_msg
+from obb_fabric.on_demand import on_demand_subscription, take_pending
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import config_parameters, declare_parameters, run
 from obb_fabric.tf_buffer import TransformError
@@ -241,9 +242,13 @@ class TransportPlannerNode(Node):
                                  LATCHED_QOS, callback_group=self.group)
         self.create_subscription(FabricObb, p.obb_topic, guarded(self, p.obb_topic, self._on_box),
                                  RELIABLE_QOS, callback_group=self.group)
-        self.create_subscription(EndpointState, p.endpoint_topic,
-                                 guarded(self, p.endpoint_topic, self._on_endpoint),
-                                 RELIABLE_QOS, callback_group=self.group)
+        # Only the newest endpoint state is used, when a goal is planned: taken then (depth 1),
+        # not at 125 Hz through the multithreaded executor (obb_fabric.on_demand).
+        self.endpoint_sub = on_demand_subscription(
+            self, EndpointState, p.endpoint_topic,
+            guarded(self, p.endpoint_topic, self._on_endpoint),
+            QoSProfile(depth=1, reliability=RELIABLE_QOS.reliability,
+                       durability=RELIABLE_QOS.durability))
         self.execute_client = ActionClient(self, ExecuteTrajectory, self.params.execute_action,
                                            callback_group=self.group)
         self.server = ActionServer(self, PlanTransport, self.params.action_name,
@@ -313,6 +318,7 @@ class TransportPlannerNode(Node):
     def _observed(self, start):
         """Return (observed_S, observed_pv) for a plan from rest at `start`, and their source."""
         boxes = list(self.boxes)
+        take_pending(self.endpoint_sub)
         max_age = self.params.observation_max_age
         fresh = boxes and (max_age <= 0 or self._now() - boxes[-1][0] <= max_age)
         if len(boxes) < self.window or not fresh:

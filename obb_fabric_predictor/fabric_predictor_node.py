@@ -6,8 +6,9 @@
 - topic `fabric/predicted` (FabricObbSeries): on every new non-partial box on `fabric/obb`
   once L boxes are buffered, the boxes of the next `horizon` seconds assuming the endpoint
   keeps its current velocity (the latest `robot/endpoint` state), from the last L observed
-  boxes, whose endpoint states are interpolated from `robot/endpoint` at their stamps. Every
-  box is buffered (deep queues: a slow rollout loses none, which would restart the window);
+  boxes, whose endpoint states are interpolated from `robot/endpoint` at their stamps (taken
+  from an on-demand subscription when a box comes, obb_fabric.on_demand). Every box is
+  buffered (deep queues: a slow rollout loses none, which would restart the window);
   a box is rolled out at once when it waited at most `max_box_wait` in the subscription's
   queue, else it is stale (the rollouts fell behind) and only buffered: the node predicts the
   newest window it has caught up with instead of working through a backlog. A stale window
@@ -35,6 +36,7 @@ from rclpy.qos import QoSProfile
 
 from obb_fabric.guard import finite_obb, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_from_msg, obb_to_msg
+from obb_fabric.on_demand import on_demand_subscription, take_pending
 from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
 from obb_fabric_predictor.config import RUNTIME_PARAMETERS
@@ -113,9 +115,10 @@ class FabricPredictorNode(Node):
                           durability=RELIABLE_QOS.durability)
         self.create_subscription(FabricObb, self.params.obb_topic,
                                  guarded(self, self.params.obb_topic, self._on_box), deep)
-        self.create_subscription(EndpointState, self.params.endpoint_topic,
-                                 guarded(self, self.params.endpoint_topic, self._on_endpoint),
-                                 deep)
+        # Endpoint states are only needed when a box comes: taken then, not at 125 Hz.
+        self.endpoint_sub = on_demand_subscription(
+            self, EndpointState, self.params.endpoint_topic,
+            guarded(self, self.params.endpoint_topic, self._on_endpoint), deep)
         self.create_service(PredictFabricMotion, self.params.service_name, self._on_request)
         self._stale = None        # (window, monotonic time) of a stale box not yet rolled out
         self.create_timer(CAMERA_PERIOD, self._on_stale_timer)
@@ -154,6 +157,7 @@ class FabricPredictorNode(Node):
         if self.boxes and not 0 < t - self.boxes[-1][0] <= self.params.max_gap:
             self.boxes.clear()  # a gap or a replay jump: start a new sequence
         self.boxes.append((t, obb_from_msg(msg)))
+        take_pending(self.endpoint_sub)
         if len(self.boxes) < self.window or len(self.endpoints) < 2:
             return
         window = (msg.header, list(self.boxes), list(self.endpoints))
