@@ -1,17 +1,16 @@
 """The denso_bridge node's parameters: one dataclass, the only place they are defined (no rclpy).
 
-Each field of `BridgeParams` is a ROS parameter of the same name; its metadata holds the unit,
-the allowed range or choices and the description. The node declares its parameters from
-`ros_specs()` and builds itself from `BridgeParams.from_values`, which checks every range;
+Each field of `BridgeParams` is a ROS parameter of the same name, made with the project's
+settings machinery (`obb_fabric.parameters.param`: unit, range or choices, description, a
+check). The node declares them with `ros_node.declare_dataclass`, which checks every value;
 test_driver_config checks config/denso_bridge.yaml against the same dataclass. The bridge's
 algorithms take `session_config()` (streaming.SessionConfig) and `motion_limits()`
 (trajectory_check.MotionLimits).
 """
 
-import dataclasses
-import math
 from dataclasses import dataclass
 
+from obb_fabric.parameters import check_fields, param
 from obb_fabric_driver.bcap_client import parse_connection
 from obb_fabric_driver.cycle_clock import CYCLE_S
 from obb_fabric_driver.streaming import POSE_TYPES, STREAM_MODES, SessionConfig
@@ -21,12 +20,9 @@ _LIMITS = MotionLimits()
 _SESSION = SessionConfig()
 
 
-def _param(default, unit: str, description: str, low=None, high=None, choices=None,
-           address: bool = False):
-    """Return a field with its unit, range [low, high] (None: open), choices, description."""
-    metadata = {'unit': unit, 'description': description, 'low': low, 'high': high,
-                'choices': choices, 'address': address}
-    return dataclasses.field(default=default, metadata=metadata)
+def _param(default, unit, description, low=None, high=None, choices=None, address=False):
+    return param(default, description, unit, low, high, choices=choices,
+                 check=parse_connection if address else None)
 
 
 @dataclass(frozen=True)
@@ -98,19 +94,7 @@ class BridgeParams:
 
     def __post_init__(self):
         """Check every value against its type, range, choices or address form."""
-        for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
-
-    @classmethod
-    def from_values(cls, values) -> 'BridgeParams':
-        """Build from a dict or namespace of parameter values (lists become tuples)."""
-        values = values if isinstance(values, dict) else vars(values)
-        kwargs = {}
-        for f in dataclasses.fields(cls):
-            if f.name in values:
-                value = values[f.name]
-                kwargs[f.name] = tuple(value) if isinstance(value, list) else value
-        return cls(**kwargs)
+        check_fields(self)
 
     def session_config(self) -> SessionConfig:
         """Return the b-CAP session the node opens."""
@@ -128,52 +112,3 @@ class BridgeParams:
             workspace_min=self.workspace_min, workspace_max=self.workspace_max,
             max_speed=self.max_speed, max_accel=self.max_accel,
             start_tolerance=self.start_tolerance, end_speed=self.end_speed)
-
-
-def _check(f: dataclasses.Field, value) -> None:
-    meta = f.metadata
-    name = f.name
-    if isinstance(f.default, tuple):
-        if not (isinstance(value, tuple) and len(value) == len(f.default)
-                and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)):
-            raise ValueError(f'parameter {name}: {len(f.default)} finite numbers [{meta["unit"]}]'
-                             f', not {value!r}')
-        return
-    kind = type(f.default)
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-        what = {int: 'an integer', float: 'a number', bool: 'a bool', str: 'a string'}[kind]
-        raise ValueError(f'parameter {name}: {what}, not {value!r}')
-    if meta['choices'] is not None and value not in meta['choices']:
-        raise ValueError(f'parameter {name}: one of {", ".join(meta["choices"])}, '
-                         f'not {value!r}')
-    if meta['address'] and value:
-        try:
-            parse_connection(value)
-        except ValueError as exc:
-            raise ValueError(f'parameter {name}: {exc}') from None
-    low, high = meta['low'], meta['high']
-    if kind in (int, float) and not (
-            (low is None or value >= low) and (high is None or value <= high)
-            and math.isfinite(value)):
-        raise ValueError(f'parameter {name}: {value!r} outside [{low}, {high}] {meta["unit"]}')
-
-
-def describe(f: dataclasses.Field) -> str:
-    """Return the parameter's description with its unit and range, as the node declares it."""
-    meta = f.metadata
-    text = meta['description']
-    if meta['unit']:
-        text += f' [{meta["unit"]}]'
-    if meta['low'] is not None or meta['high'] is not None:
-        text += f' (range {meta["low"]} .. {meta["high"]})'
-    if meta['choices'] is not None:
-        text += f' (one of {", ".join(meta["choices"])})'
-    return text
-
-
-def ros_specs() -> dict:
-    """Return {name: (default, description)} for `ros_node.declare_parameters`."""
-    return {f.name: (list(f.default) if isinstance(f.default, tuple) else f.default, describe(f))
-            for f in dataclasses.fields(BridgeParams)}

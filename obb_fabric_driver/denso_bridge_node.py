@@ -31,10 +31,10 @@ from rclpy.time import Time
 
 from obb_fabric.cell_geometry import TOOL_FRAME
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfBroadcaster
 from obb_fabric_driver import bcap_protocol as bp
-from obb_fabric_driver.bridge_params import BridgeParams, ros_specs
+from obb_fabric_driver.bridge_params import BridgeParams
 from obb_fabric_driver.p_pose import position_m
 from obb_fabric_driver.splice import StreamSplicer
 from obb_fabric_driver.streaming import DensoSession, StreamResult, run_trajectory
@@ -56,7 +56,7 @@ class DensoBridgeNode(Node):
     def __init__(self):
         super().__init__('denso_bridge')
         # A value out of its range or a malformed address stops the node here, saying which.
-        p = self.params = BridgeParams.from_values(declare_parameters(self, ros_specs()))
+        p = self.params = declare_dataclass(self, BridgeParams)
         self.session_config = p.session_config()
         self.limits = p.motion_limits()
         self._motion = threading.Lock()  # one trajectory at a time

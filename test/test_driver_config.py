@@ -5,8 +5,9 @@ import dataclasses
 import pytest
 import yaml
 
+from obb_fabric.parameters import describe, from_values, ros_specs
 from obb_fabric.paths import config_dir
-from obb_fabric_driver.bridge_params import BridgeParams, describe, ros_specs
+from obb_fabric_driver.bridge_params import BridgeParams
 from obb_fabric_driver.cycle_clock import CYCLE_S
 from obb_fabric_driver.streaming import SessionConfig
 from obb_fabric_driver.trajectory_check import MotionLimits
@@ -19,11 +20,11 @@ def yaml_values():
 
 def test_the_yaml_file_holds_every_parameter_at_its_default():
     values = yaml_values()
-    specs = ros_specs()
+    specs = ros_specs(BridgeParams)
     assert set(values) == set(specs)
     for name, (default, _) in specs.items():
         assert values[name] == pytest.approx(default), name
-    assert BridgeParams.from_values(values) == BridgeParams()
+    assert from_values(BridgeParams, values) == BridgeParams()
 
 
 def test_every_parameter_has_a_description_and_numbers_have_units_and_ranges():
@@ -56,9 +57,9 @@ def test_the_defaults_are_those_of_the_algorithms():
 ])
 def test_a_bad_value_is_refused_naming_the_parameter(name, value, says):
     with pytest.raises(ValueError, match=f'parameter {name}') as error:
-        BridgeParams.from_values({name: value})
+        from_values(BridgeParams, {name: value})
     assert says in str(error.value)
 
 
 def test_a_ros_integer_is_taken_where_a_real_is_expected():
-    assert BridgeParams.from_values({'timeout': 2}).timeout == 2.0
+    assert from_values(BridgeParams, {'timeout': 2}).timeout == 2.0
