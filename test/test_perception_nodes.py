@@ -180,5 +180,8 @@ def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     assert obstacle.x_max == pytest.approx(case.x_max, abs=0.02)
     assert obstacle.min_corner.z == pytest.approx(case.z_floor)
     assert detector.get_parameter('redetect').value is False
+    # Done: the detector no longer takes the clouds (perception still does).
+    assert detector.done and detector.cloud_sub is None
+    assert wait_until(lambda: pubs['cloud'].get_subscription_count() == 1)
     # The perception node took the latched boxes to cut them out of the fabric region.
     assert wait_until(lambda: len(perception.obstacles) == 1)
