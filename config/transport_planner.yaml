@@ -74,3 +74,13 @@ transport_planner:
     require_obstacles: true
     # Oldest observed box still used as the initial state [s]; 0 = any age.
     observation_max_age: 2.0
+    # Goals waiting while one is planned; more are rejected [count].
+    max_queued_goals: 100
+    multi_dof_topic: planner/multi_dof_trajectory
+    # How a goal's `execute` runs the plan: execute_trajectory (the DENSO bridge) or
+    # follow_joint_trajectory (a ros2_control joint trajectory controller, the action below;
+    # joints from the VS-087's inverse kinematics, seeded from joint_states).
+    execute_via: execute_trajectory
+    follow_joint_trajectory_action: joint_trajectory_controller/follow_joint_trajectory
+    joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
+    joint_states_topic: joint_states

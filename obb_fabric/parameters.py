@@ -62,6 +62,12 @@ def check_value(f: dataclasses.Field, value):
     Raises ValueError naming the field when the type, the range or the choices do not hold.
     """
     meta, name = _meta(f), f.name
+    if isinstance(f.default, tuple) and all(isinstance(v, str) for v in f.default):
+        value = tuple(value) if isinstance(value, list) else value
+        if not (isinstance(value, tuple) and len(value) == len(f.default)
+                and all(isinstance(v, str) and v for v in value)):
+            raise ValueError(f'parameter {name}: {len(f.default)} names, not {value!r}')
+        return value
     if isinstance(f.default, tuple):
         if isinstance(value, list):
             value = tuple(value)
@@ -162,7 +168,8 @@ def add_arguments(parser, cls, skip=(), defaults=None) -> None:
         if isinstance(f.default, bool):
             kwargs['action'] = argparse.BooleanOptionalAction
         elif isinstance(f.default, tuple):
-            kwargs.update(nargs=len(f.default), type=float, metavar=f.name.upper())
+            kwargs.update(nargs=len(f.default), metavar=f.name.upper(),
+                          type=type(f.default[0]) if f.default else float)
         elif meta['choices'] is not None:
             kwargs['choices'] = meta['choices']
         else:

@@ -34,6 +34,20 @@ RESIDUAL_UNITS = ('state', 'delta')
 FRAMES = ('base_link', 'endpoint')
 
 
+@dataclass(frozen=True)
+class RuntimeParams:
+    """How a learned model runs in a node: the parameters every node that loads one shares."""
+
+    device: str = param('cpu', 'torch device of a learned model', choices=('cpu', 'cuda', 'auto'))
+    threads: int = param(2, 'torch CPU threads of a learned model', 'count', 1, 64)
+    precision: str = param('float32', 'matrix products of a learned model (bfloat16: several '
+                           'times faster on CPUs with AMX)', choices=PRECISIONS)
+
+    def __post_init__(self):
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
+
+
 @dataclass
 class ModelConfig:
     """Architecture of OBB-Transformer or OBB-LSTM (paper III-B, V-B)."""
