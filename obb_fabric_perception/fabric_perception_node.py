@@ -190,7 +190,8 @@ class FabricPerceptionNode(Node):
             return
         self.obb_pub.publish(obb_to_msg(result.state, msg.header.stamp, BASE_FRAME,
                                         result.point_count, result.partial))
-        if self.cfg.publish_points:
+        # Built and serialized only for a subscriber (rviz, a recorder): not on every frame.
+        if self.cfg.publish_points and self.points_pub.get_subscription_count():
             self.points_pub.publish(make_cloud(result.points.astype(np.float32), BASE_FRAME,
                                                msg.header.stamp))
 
