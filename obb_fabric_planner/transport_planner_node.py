@@ -37,6 +37,7 @@ Goals (obb_fabric.guard, obb_fabric_driver.trajectory_check):
 import sys
 import threading
 from collections import deque
+from dataclasses import replace
 
 import numpy as np
 from nav_msgs.msg import Path
@@ -50,17 +51,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from obb_fabric.cell_geometry import (
-    BASE_FRAME,
-    CLEARANCE_THRESHOLD,
-    CONTROL_VELOCITY_X,
-    GOAL,
-    SEARCH_DX,
-    SEARCH_DZ,
-    SEARCH_X,
-    SEARCH_Z,
-    START,
-)
+from obb_fabric.cell_geometry import BASE_FRAME
 from obb_fabric.guard import (
     BadMessage,
     InputLog,
@@ -73,25 +64,19 @@ from obb_fabric.guard import (
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.on_demand import on_demand_subscription, take_pending
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
-from obb_fabric.ros_node import config_parameters, declare_parameters, run
+from obb_fabric.ros_node import config_parameters, declare_dataclass, run
 from obb_fabric.tf_buffer import TransformError
 from obb_fabric.tf_io import TfListener
-from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
-from obb_fabric_planner.candidates import Box3, box_candidates, grid_candidates
 from obb_fabric_planner.joint_execution import (
     JointTrajectoryExecutor,
     follow_result,
     wait_future,
 )
 from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
-from obb_fabric_planner.planner import MAX_ACCELERATION, SETTLE_TIME, PlannerSettings
-from obb_fabric_planner.scene_check import SceneError, check_obstacles
-from obb_fabric_planner.search import plan as plan_scene
+from obb_fabric_planner.request import Observed, is_planar, plan_request
 from obb_fabric_planner.standard_msgs import multi_dof_trajectory
-from obb_fabric_planner.trajectory_msg import COMMAND_RATE_HZ, trajectory_to_msg
-from obb_fabric_predictor.baselines import at_rest_observation
-from obb_fabric_predictor.config import RUNTIME_PARAMETERS
-from obb_fabric_predictor.rollout import WINDOW
+from obb_fabric_planner.trajectory_msg import trajectory_to_msg
+from obb_fabric_planner.transport_planner_params import TransportPlannerParams
 
 #: The action's services: rclpy's default (reliable, depth 10) drops requests and answers of a
 #: burst beyond 10 that arrive before the executor takes them; 50 at once must all get one.
@@ -106,17 +91,13 @@ class _Cancelled(Exception):
 def bridge_limits():
     """Return the driver bridge's MotionLimits and cycle [s] as config/denso_bridge.yaml sets them.
 
-    The planner checks its plans against exactly what the bridge would accept.
+    The planner checks its plans against exactly what the bridge would accept (its start
+    tolerance aside: a plan starts exactly at the goal's start).
     """
-    from obb_fabric_driver.trajectory_check import MotionLimits
-    bridge = config_parameters().get('denso_bridge', {})
-    defaults = MotionLimits()
-    names = ('workspace_min', 'workspace_max', 'max_speed', 'max_accel')
-    values = {n: tuple(bridge[n]) if isinstance(bridge.get(n), list) else bridge.get(n)
-              for n in names if n in bridge}
-    limits = MotionLimits(**{n: values.get(n, getattr(defaults, n)) for n in names},
-                          start_tolerance=1e-6, end_speed=defaults.end_speed)
-    return limits, float(bridge.get('cycle_period', 0.008))
+    from obb_fabric.parameters import from_values
+    from obb_fabric_driver.bridge_params import BridgeParams
+    bridge = from_values(BridgeParams, config_parameters().get('denso_bridge', {}))
+    return replace(bridge.motion_limits(), start_tolerance=1e-6), bridge.cycle_period
 
 
 def check_obstacle_msg(o, name: str) -> None:
@@ -136,79 +117,15 @@ def _point(p) -> np.ndarray:
 
 
 class TransportPlannerNode(Node):
-    """Wires planner.plan_transport to the action, the topics and a predictor.
+    """Wires request.plan_request (the planning policy) to the action, topics and a predictor.
 
-    predictor: injected predictor object (tests); None loads the one the parameters name.
+    Parameters: transport_planner_params.TransportPlannerParams. predictor: an injected
+    predictor object (tests); None loads the one the parameters name.
     """
 
     def __init__(self, predictor=None):
         super().__init__('transport_planner')
-        self.params = declare_parameters(self, {
-            'predictor_mode': ('in_process', "'in_process' (the model parameter) or 'service'"),
-            'model': ('', "in-process predictor: a checkpoint path, 'rigid' or 'physics'; "
-                          'empty = the shipped models/obb_transformer.pt, else rigid'),
-            **RUNTIME_PARAMETERS,
-            'service_name': ('predict_fabric_motion', 'PredictFabricMotion service name'),
-            'service_window': (WINDOW, 'observed boxes the service predictor needs [count]'),
-            'service_timeout': (10.0, 'timeout of one prediction request [s]'),
-            'action_name': ('plan_transport', 'name of the PlanTransport action'),
-            'execute_action': ('execute_trajectory', 'driver ExecuteTrajectory action name'),
-            'execute_timeout': (60.0, 'time the driver may take to execute a plan [s]'),
-            'obstacles_topic': ('obstacles', 'detected obstacles (ObstacleArray)'),
-            'obb_topic': ('fabric/obb', 'observed fabric boxes (FabricObb)'),
-            'endpoint_topic': ('robot/endpoint', 'endpoint states (EndpointState)'),
-            'trajectory_topic': ('planner/trajectory', 'the plan (PlannedTrajectory, latched)'),
-            'path_topic': ('planner/path', 'the plan as nav_msgs/Path (latched)'),
-            'markers_topic': ('planner/markers', 'MarkerArray of each planning run (latched)'),
-            'frame_id': ('base_link', 'frame of every output'),
-            'search_x_min': (SEARCH_X[0], 'search area ABCD: smallest control-point x [m]'),
-            'search_x_max': (SEARCH_X[1], 'search area ABCD: largest control-point x [m]'),
-            'search_lift': (SEARCH_Z[1] - SEARCH_Z[0], 'search area ABCD: highest control '
-                                                       'point above p_s^z [m] (eq. 10b)'),
-            'search_dx': (SEARCH_DX, 'grid step of the control points along x [m]'),
-            'search_dz': (SEARCH_DZ, 'grid step of the control points along z [m]'),
-            'search_dy': (0.05, '3D only: grid step of the control points along y, between '
-                                'p_s^y and p_g^y [m]'),
-            'control_velocity_x': (CONTROL_VELOCITY_X, 'endpoint x velocity at p_c, < 0 [m/s]'),
-            'clearance': ('calibrated', "default margin: 'calibrated' (the calibration file "
-                                        "beside the model checkpoint; clearance_threshold, "
-                                        "with a warning, when it has none) or 'configured' "
-                                        '(clearance_threshold)'),
-            'clearance_threshold': (CLEARANCE_THRESHOLD, 'configured safety margin d*_min [m]'),
-            'settle_time': (SETTLE_TIME, 'prediction time after the goal is reached [s]'),
-            'batch_size': (0, 'candidates per predictor call (0 = all at once) [count]'),
-            'prune': (True, 'stop predicting a candidate once it is unsafe (same plan, fewer '
-                            'predictions)'),
-            'early_stop': (False, 'evaluate candidates shortest first and stop at the first '
-                                  'chunk with a safe one (same plan, fewer predictions)'),
-            'search': ('scene', "2D control points: 'scene' (a box from the scene, coarse to "
-                                "fine) or 'paper' (the grid over search_x_min..search_dz)"),
-            'on_no_safe_candidate': ('naive', "no safe candidate: 'naive' (send the naive "
-                                              "path), 'naive_checked' (only if predicted safe)"
-                                              " or 'fail'"),
-            'max_acceleration': (MAX_ACCELERATION, "scene search: candidates' largest peak "
-                                                   'endpoint acceleration [m/s^2]'),
-            'command_rate': (COMMAND_RATE_HZ, 'sample rate of the published plan [Hz]'),
-            'require_obstacles': (True, 'refuse to plan with no obstacle known (else plan the '
-                                        'straight path)'),
-            'observation_max_age': (2.0, 'oldest usable observed box, 0 = any age [s]'),
-            'max_queued_goals': (100, 'goals waiting while one is planned; more are rejected '
-                                      '[count]'),
-            'multi_dof_topic': ('planner/multi_dof_trajectory', 'the plan as trajectory_msgs/'
-                                'MultiDOFJointTrajectory of tool0 (latched)'),
-            'execute_via': ('execute_trajectory', "how `execute` runs a plan: "
-                            "'execute_trajectory' (the DENSO bridge) or 'follow_joint_trajectory' "
-                            '(a ros2_control joint trajectory controller)'),
-            'follow_joint_trajectory_action': (
-                'joint_trajectory_controller/follow_joint_trajectory',
-                'control_msgs/FollowJointTrajectory action of execute_via follow_joint_trajectory'),
-            'joint_names': (list(JOINT_NAMES), "the arm's joints J1..J6, in the controller's "
-                                               'names'),
-            'joint_states_topic': ('joint_states', 'sensor_msgs/JointState: the IK seed [rad]'),
-        })
-        if self.params.execute_via not in ('execute_trajectory', 'follow_joint_trajectory'):
-            raise SystemExit('transport_planner: execute_via must be execute_trajectory or '
-                             f'follow_joint_trajectory, got {self.params.execute_via!r}')
+        self.params = declare_dataclass(self, TransportPlannerParams)
         self.group = ReentrantCallbackGroup()
         if predictor is not None:
             self.predictor, self.predictor_name = predictor, f'injected {type(predictor).__name__}'
@@ -231,7 +148,7 @@ class TransportPlannerNode(Node):
                                                    self.params.multi_dof_topic, LATCHED_QOS)
         self.tf = TfListener(self)
         self.joint_executor = JointTrajectoryExecutor(
-            self, self.params.follow_joint_trajectory_action, self.params.joint_names,
+            self, self.params.follow_joint_trajectory_action, list(self.params.joint_names),
             self.params.joint_states_topic, self.group) \
             if self.params.execute_via == 'follow_joint_trajectory' else None
         self.markers_pub = self.create_publisher(MarkerArray, self.params.markers_topic,
@@ -266,9 +183,6 @@ class TransportPlannerNode(Node):
     def _default_margin(self):
         """Return (d*_min [m], source) of goals that give none (the clearance parameter)."""
         from obb_fabric_planner.risk import resolve_margin
-        if self.params.clearance not in ('calibrated', 'configured'):
-            raise SystemExit("transport_planner: clearance must be 'calibrated' or "
-                             f"'configured', got {self.params.clearance!r}")
         if self.params.clearance == 'configured':
             return self.params.clearance_threshold, 'configured'
         return resolve_margin(self.predictor_name, 'calibrated',
@@ -282,9 +196,6 @@ class TransportPlannerNode(Node):
             self.predictor_name = f'service {self.params.service_name}'
             return ServicePredictor(client, lambda: self.get_clock().now().to_msg(),
                                     self.params.service_window, self.params.service_timeout)
-        if self.params.predictor_mode != 'in_process':
-            raise SystemExit(f"transport_planner: predictor_mode must be 'in_process' or "
-                             f"'service', got {self.params.predictor_mode!r}")
         from obb_fabric_predictor.registry import load_model
         try:
             predictor, self.predictor_name = load_model(self.params.model, self.params.device,
@@ -314,20 +225,6 @@ class TransportPlannerNode(Node):
 
     def _on_endpoint(self, msg: EndpointState) -> None:
         self.endpoint = np.array(finite_vector(msg.position, 'position'))
-
-    def _observed(self, start):
-        """Return (observed_S, observed_pv) for a plan from rest at `start`, and their source."""
-        boxes = list(self.boxes)
-        take_pending(self.endpoint_sub)
-        max_age = self.params.observation_max_age
-        fresh = boxes and (max_age <= 0 or self._now() - boxes[-1][0] <= max_age)
-        if len(boxes) < self.window or not fresh:
-            return at_rest_observation(start, self.window), 'the fabric at rest'
-        states = np.array([b[1] for b in boxes])
-        if self.endpoint is not None:
-            states[:, :3] += start - self.endpoint
-        pv = np.tile(np.concatenate([start, np.zeros(3)]), (len(states), 1))
-        return (states, pv), f'the last {len(states)} observed boxes'
 
     # --- action ------------------------------------------------------------------------------
     def _on_goal(self, goal) -> GoalResponse:
@@ -386,15 +283,6 @@ class TransportPlannerNode(Node):
             goal_handle.abort()
         return result
 
-    def _check_limits(self, what: str, points) -> None:
-        """Raise BadMessage unless every point (N, 3) lies in the bridge's workspace [m]."""
-        low = np.asarray(self.limits.workspace_min, dtype=float)
-        high = np.asarray(self.limits.workspace_max, dtype=float)
-        for point in np.atleast_2d(points):
-            if np.any(point < low) or np.any(point > high):
-                raise BadMessage(f'{what} {np.round(point, 4).tolist()} m is outside the '
-                                 f"bridge's workspace {low.tolist()}..{high.tolist()} m")
-
     def _check_plan(self, trajectory_msg, start) -> None:
         """Raise BadMessage unless the bridge would accept the plan (every resampled pose)."""
         from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
@@ -422,9 +310,7 @@ class TransportPlannerNode(Node):
             goal_handle.publish_feedback(feedback)
 
         start, end = _point(goal.start), _point(goal.goal)
-        if not start.any() and not end.any():
-            start, end = START.copy(), GOAL.copy()
-        elif goal.frame_id.strip('/') not in ('', BASE_FRAME):
+        if (start.any() or end.any()) and goal.frame_id.strip('/') not in ('', BASE_FRAME):
             try:
                 pose = self.tf.lookup(BASE_FRAME, goal.frame_id)
             except TransformError as exc:
@@ -432,47 +318,24 @@ class TransportPlannerNode(Node):
                 self.get_logger().error(result.message)
                 return result
             start, end = (pose[:3, :3] @ p + pose[:3, 3] for p in (start, end))
+        take_pending(self.endpoint_sub)
+        observed = Observed(list(self.boxes), self.endpoint, self._now())
+        obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles, is_planar(start, end))
         try:
-            self._check_limits('start', start)
-            self._check_limits('goal', end)
-        except BadMessage as exc:
-            result.message = f'refused: {exc}'
-            self.get_logger().error(result.message)
-            return result
-        # Start and goal in one x-z plane: the paper's 2D planning; else the 3D variant.
-        planar = bool(np.allclose(start[1:], end[1:], atol=1e-6))
-        obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles, planar)
-        if not obstacles and self.params.require_obstacles:
-            result.message = 'no obstacles in the goal and none received on ' \
-                             f'{self.params.obstacles_topic}'
-            return result
-        threshold, result.clearance_source = (goal.clearance_threshold, 'explicit (goal)') \
-            if goal.clearance_threshold > 0 else (self.margin, self.margin_source)
-        settings = PlannerSettings(self.params.control_velocity_x, threshold,
-                                   settle_time=self.params.settle_time,
-                                   batch_size=self.params.batch_size,
-                                   prune=self.params.prune,
-                                   early_stop=self.params.early_stop, planar=planar,
-                                   search=self.params.search if planar else 'paper',
-                                   on_no_safe_candidate=self.params.on_no_safe_candidate,
-                                   max_acceleration=self.params.max_acceleration)
-        observed, source = self._observed(start)
-        try:
-            obstacles = check_obstacles(obstacles, start, end, observed[0][-1], threshold)
-            controls = self._controls(start, end, planar)
-            report(f'predicting from {source}', 0, len(controls))
-            plan = plan_scene(self.predictor, start, end, obstacles, observed, settings,
-                              controls, progress=lambda done, total:
-                              report('predicting', done, total))
+            outcome = plan_request(
+                self.predictor, self.params, start, end, obstacles, observed,
+                (self.margin, self.margin_source), goal.clearance_threshold,
+                (self.limits.workspace_min, self.limits.workspace_max), report)
         except _Cancelled:
             result.message = 'cancelled during planning'
             self.get_logger().info(result.message)
             return result
-        except (ValueError, RuntimeError, TimeoutError) as exc:
-            what = 'refused' if isinstance(exc, SceneError) else 'planning failed'
-            result.message = f'{what}: {exc}'
+        result.clearance_source, result.message = outcome.clearance_source, outcome.message
+        if outcome.plan is None:
             self.get_logger().error(result.message)
             return result
+        plan, start, obstacles, threshold = (outcome.plan, outcome.start, list(outcome.obstacles),
+                                             outcome.threshold)
         stamp = self.get_clock().now().to_msg()
         frame = self.params.frame_id
         result.trajectory = trajectory_to_msg(
@@ -514,20 +377,6 @@ class TransportPlannerNode(Node):
                                                self._goal_cancelled)
                 result.message = f'{plan.message}; {message}'
         return result
-
-    def _controls(self, start, end, planar: bool) -> np.ndarray:
-        """Return the fixed control-point grid: ABCD (eq. 10) in 2D, a box in 3D [m].
-
-        With `search: scene` a 2D plan searches its own box instead (search.scene_search).
-        """
-        p = self.params
-        if planar:
-            return grid_candidates(start, end, (p.search_x_min, p.search_x_max),
-                                   start[2] + p.search_lift, p.search_dx, p.search_dz)
-        low_z = max(start[2], end[2])
-        search = Box3((p.search_x_min, min(start[1], end[1]), low_z),
-                      (p.search_x_max, max(start[1], end[1]), low_z + p.search_lift))
-        return box_candidates(start, end, search, (p.search_dx, p.search_dy, p.search_dz))
 
     def _send_to_driver(self, trajectory, timeout: float, cancelled) -> tuple:
         """Send the plan to the driver's ExecuteTrajectory action; return (ok, message).
