@@ -13,7 +13,7 @@ fabric_predictor:
     # on a CPU without AMX or AVX512-BF16).
     rolling_precision: bfloat16
     # A box that waited longer than this in the queue is buffered, not rolled out [s] (1 frame).
-    max_box_wait: 0.0769
+    max_box_wait: 0.07692307692307693
     obb_topic: fabric/obb
     endpoint_topic: robot/endpoint
     predicted_topic: fabric/predicted

@@ -14,14 +14,6 @@ MODEL_KINDS = ('transformer', 'lstm')
 #: silent; docs/predictor.md): 'future' = decoder token k is (p, v) at t+k concatenated with a
 #: box state; 'none' = the decoder sees only the observed past (the ablation).
 CONDITIONINGS = ('future', 'none')
-#: Node parameters of how a learned model runs, shared by every node that loads one
-#: (name: (default, description)).
-RUNTIME_PARAMETERS = {
-    'device': ('cpu', "torch device of a learned model: 'cpu', 'cuda' or 'auto'"),
-    'threads': (2, 'torch CPU threads of a learned model [count]'),
-    'precision': ('float32', "matrix products of a learned model: 'float32' or 'bfloat16' "
-                             '(several times faster on CPUs with AMX)'),
-}
 #: Precisions of a learned model's matrix products at inference (checkpoint.LearnedPredictor).
 PRECISIONS = ('float32', 'bfloat16')
 #: Learning-rate schedules after the warm-up (TrainConfig.lr_schedule).

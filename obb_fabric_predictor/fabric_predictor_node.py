@@ -38,9 +38,9 @@ from obb_fabric.guard import finite_obb, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_from_msg, obb_to_msg
 from obb_fabric.on_demand import on_demand_subscription, take_pending
 from obb_fabric.qos import RELIABLE_QOS
-from obb_fabric.ros_node import declare_parameters, run
-from obb_fabric_predictor.config import RUNTIME_PARAMETERS
+from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric_predictor.dataset import interpolate_endpoint
+from obb_fabric_predictor.fabric_predictor_params import FabricPredictorParams
 from obb_fabric_predictor.registry import is_named_predictor, load_predictor
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
@@ -78,27 +78,7 @@ class FabricPredictorNode(Node):
 
     def __init__(self):
         super().__init__('fabric_predictor')
-        self.params = declare_parameters(self, {
-            'model': ('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
-                          'shipped models/obb_transformer.pt'),
-            **RUNTIME_PARAMETERS,
-            # One prediction (batch 1) gains nothing from a second thread, whose spinning
-            # costs the rest of the graph the CPU (docs/results.md, the running graph).
-            'threads': (1, 'torch CPU threads of a learned model in this node [count]'),
-            'rolling_precision': ('bfloat16', "matrix products of the rolling prediction "
-                                              "('float32' or 'bfloat16'; the service uses "
-                                              '`precision`)'),
-            'max_box_wait': (CAMERA_PERIOD, 'longest a box may wait in the queue and still be '
-                                            'rolled out at once; later ones are buffered only '
-                                            '(the newest is predicted when caught up) [s]'),
-            'obb_topic': ('fabric/obb', 'observed fabric boxes (FabricObb)'),
-            'endpoint_topic': ('robot/endpoint', 'endpoint states (EndpointState)'),
-            'predicted_topic': ('fabric/predicted', 'rolling prediction (FabricObbSeries)'),
-            'service_name': ('predict_fabric_motion', 'name of the PredictFabricMotion service'),
-            'horizon': (1.0, 'time span of the rolling prediction [s]'),
-            'max_gap': (0.12, 'largest gap between consecutive observed boxes that still '
-                              'counts as one sequence [s]'),
-        })
+        self.params = declare_dataclass(self, FabricPredictorParams)
         self.predictor = self._load_predictor(self.params.precision)
         same = self.params.rolling_precision == self.params.precision or \
             is_named_predictor(self.model_name)          # no precision to choose

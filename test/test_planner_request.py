@@ -4,12 +4,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-import yaml
 
 from obb_fabric.cell_geometry import AT_REST, GOAL, PAPER_CASES, START
 from obb_fabric.clearance import BoxObstacle
-from obb_fabric.parameters import from_values
-from obb_fabric.paths import config_dir
 from obb_fabric_planner import request
 from obb_fabric_planner.planner import PlannerSettings
 from obb_fabric_planner.search import paper_controls
@@ -24,13 +21,6 @@ NOTHING = request.Observed([], None, 0.0)
 MARGIN = (0.0156, 'configured')
 #: A 3D request: start and goal at different y.
 START3, GOAL3 = np.array([0.35, 0.40, -1.0]), np.array([-0.25, 0.50, -1.0])
-
-
-def test_the_yaml_holds_every_parameter_at_its_default():
-    values = yaml.safe_load((config_dir() / 'transport_planner.yaml').read_text())
-    values = values['transport_planner']['ros__parameters']
-    assert set(values) == {f.name for f in dataclasses.fields(TransportPlannerParams)}
-    assert from_values(TransportPlannerParams, values) == PARAMS
 
 
 def test_a_bad_parameter_is_refused_by_name():

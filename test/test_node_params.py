@@ -1,0 +1,34 @@
+"""Each node's config/<node>.yaml equals its parameters' dataclass, and overrides are checked."""
+
+import pytest
+import yaml
+
+from obb_fabric.paths import config_dir
+from obb_fabric_app.node_params import NODE_PARAMS, check_overrides, yaml_defaults_match
+
+NODES = ['transport_planner', 'fabric_predictor', 'denso_bridge', 'sim_cell']
+
+
+@pytest.mark.parametrize('node', sorted(NODE_PARAMS))
+def test_the_yaml_holds_every_parameter_at_its_default(node):
+    values = yaml.safe_load((config_dir() / f'{node}.yaml').read_text())[node]['ros__parameters']
+    assert yaml_defaults_match(node, values) == []
+
+
+def test_good_overrides_pass():
+    check_overrides(['transport_planner:search:=paper', 'fabric_predictor:threads:=2',
+                     'denso_bridge:cycle_timeout:=5.0', 'transport_planner:use_sim_time:=true',
+                     'sim_cell:anything:=1'], NODES)
+
+
+@pytest.mark.parametrize('item, words', [
+    ('transport_planner:serch:=paper', "'serch' is not a parameter"),
+    ('transport_planner:search:=grid', 'parameter search: one of scene, paper'),
+    ('fabric_predictor:threads:=0', r'parameter threads: 0 outside \[1, 64\] count'),
+    ('denso_bridge:controller:=serial:COM1', 'parameter controller'),
+    ('planner:search:=paper', "no node 'planner' in this graph"),
+    ('transport_planner:search=paper', 'expected NODE:PARAM:=VALUE'),
+])
+def test_bad_overrides_are_named(item, words):
+    with pytest.raises(ValueError, match=words):
+        check_overrides([item], NODES)
