@@ -21,7 +21,6 @@ figures; `--fuzz N` sends N fuzzed inputs to the codec and to a fake (obb_fabric
 
 import os
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -57,8 +56,8 @@ def start_fake(pacing: str, cycle_s: float, protocol: str,
 
 
 def _stop_fake(process: subprocess.Popen) -> int | None:
-    """Stop the fake with SIGINT; -> how often its own cycle ran late (None: not reported)."""
-    process.send_signal(signal.SIGINT)
+    """Stop the fake (SIGTERM); -> how often its own cycle ran late (None: not reported)."""
+    process.terminate()
     try:
         out, _ = process.communicate(timeout=10)
     except subprocess.TimeoutExpired:

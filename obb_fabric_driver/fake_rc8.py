@@ -30,6 +30,7 @@ instead of a reply, an error reply, slow replies, E_BUF_FULL. It binds to loopba
 import argparse
 import gc
 import logging
+import signal
 import socket
 import struct
 import sys
@@ -684,7 +685,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def serve(options) -> int:
-    """Serve with the parsed options until interrupted; prints the port it listens on."""
+    """Serve until SIGINT or SIGTERM; prints the port it listens on, then how it ran."""
     logging.basicConfig(level=logging.INFO)
     if options.realtime and not make_realtime():
         LOG.warning('SCHED_FIFO not permitted: running with normal priority')
@@ -697,11 +698,12 @@ def serve(options) -> int:
         # interpreter lock over within SWITCH_INTERVAL_S instead of CPython's 5 ms.
         gc.freeze()
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+        # Set, not inherited: a process started in the background may inherit SIGINT ignored.
+        stopping = threading.Event()
+        for number in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(number, lambda *_: stopping.set())
         print(f'fake_rc8 listening on {options.host}:{server.port}', flush=True)
-        try:
-            while not server.killed:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
+        while not server.killed and not stopping.wait(0.5):
             pass
     print(f'fake_rc8 stopped: its own control cycle ran late {server.late_cycles} times',
           flush=True)
