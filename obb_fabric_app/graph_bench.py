@@ -7,7 +7,9 @@ probe node in this one subscribes to the camera, the boxes and the predictions:
 - capture -> box latency [ms]: when a box arrives at the probe, minus when the probe received
   the cloud of the same capture stamp (the cloud's transport is in neither figure);
 - predictions per box: the share of boxes, after the first L of each unbroken sequence, that a
-  `fabric/predicted` series with the same stamp follows.
+  `fabric/predicted` series with the same stamp follows; counted over the boxes the predictor
+  takes (not `partial`: the fabric not fully in view, which it skips as the paper's training
+  does), and, as first measured, over all boxes.
 Baselines in the same run: the bag's own camera rate (what the graph should keep), and the
 perception pipeline alone on the same frames in this process (`fabric_obb`, the compute floor of
 the latency). The machine's load average is printed beside them.
@@ -37,10 +39,18 @@ class ProbeRecord:
     clouds: list = field(default_factory=list)
     boxes: list = field(default_factory=list)
     predicted: list = field(default_factory=list)
+    #: The arrivals in `boxes` of the boxes flagged partial.
+    partial: list = field(default_factory=list)
 
     def note(self, kind: str, stamp) -> None:
         """Record the arrival of a message of `kind` with header stamp `stamp`."""
         getattr(self, kind).append((_stamp_ns(stamp), time.monotonic()))
+
+    def note_box(self, stamp, partial: bool) -> None:
+        """Record the arrival of a box, and whether it is partial."""
+        self.note('boxes', stamp)
+        if partial:
+            self.partial.append(self.boxes[-1])
 
 
 def rate(arrivals) -> float:
@@ -61,22 +71,35 @@ def summarize(record: ProbeRecord, window: int, period: float) -> dict:
         clouds = _arrivals(record.clouds, stamp, t - 5.0, t)   # this loop's cloud
         if clouds:
             latency.append(1e3 * (t - max(clouds)))
-    # Boxes with L - 1 predecessors each less than 1.5 camera periods before the next.
-    due = []
-    for i in range(window - 1, len(record.boxes)):
-        stamps = np.array([s for s, _ in record.boxes[i - window + 1:i + 1]])
-        gaps = np.diff(stamps) * 1e-9
-        if np.all((gaps > 0) & (gaps < 1.5 * period)):
-            due.append(record.boxes[i])
-    predicted = sum(1 for stamp, t in due if _arrivals(record.predicted, stamp, t, t + 5.0))
+    partial = set(record.partial)
+    due_all = _due(record.boxes, window, period)
+    due = _due([b for b in record.boxes if b not in partial], window, period)
     return {
         'camera_hz': rate(record.clouds), 'obb_hz': rate(record.boxes),
         'predicted_hz': rate(record.predicted),
         'clouds': len(record.clouds), 'boxes': len(record.boxes),
         'latency_p50_ms': float(np.percentile(latency, 50)) if latency else float('nan'),
         'latency_p95_ms': float(np.percentile(latency, 95)) if latency else float('nan'),
-        'predictions_due': len(due), 'predicted_of_due': predicted,
+        'predictions_due': len(due), 'predicted_of_due': _predicted(record, due),
+        'partial_boxes': len(partial),
+        'predictions_due_all': len(due_all), 'predicted_of_due_all': _predicted(record, due_all),
     }
+
+
+def _due(boxes, window: int, period: float) -> list:
+    """Return the boxes with L - 1 predecessors, each < 1.5 camera periods before the next."""
+    due = []
+    for i in range(window - 1, len(boxes)):
+        stamps = np.array([s for s, _ in boxes[i - window + 1:i + 1]])
+        gaps = np.diff(stamps) * 1e-9
+        if np.all((gaps > 0) & (gaps < 1.5 * period)):
+            due.append(boxes[i])
+    return due
+
+
+def _predicted(record: ProbeRecord, due) -> int:
+    """How many of the `due` boxes a series with their stamp followed within 5 s."""
+    return sum(1 for stamp, t in due if _arrivals(record.predicted, stamp, t, t + 5.0))
 
 
 def offline_baseline(bag: str, frames: int = 20) -> float:
@@ -113,7 +136,8 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
     probe.create_subscription(PointCloud2, '/camera/points',
                               lambda m: record.note('clouds', m.header.stamp), SENSOR_QOS)
     probe.create_subscription(FabricObb, '/fabric/obb',
-                              lambda m: record.note('boxes', m.header.stamp), RELIABLE_QOS)
+                              lambda m: record.note_box(m.header.stamp, m.partial),
+                              RELIABLE_QOS)
     probe.create_subscription(FabricObbSeries, '/fabric/predicted',
                               lambda m: record.note('predicted', m.header.stamp), RELIABLE_QOS)
     executor = SingleThreadedExecutor()
@@ -158,8 +182,10 @@ def _print(figures: dict, bag_hz: float, baseline_ms: float) -> None:
           f'{figures["latency_p95_ms"]:6.1f} ms   (pipeline alone, same frames: '
           f'{baseline_ms:.1f} ms; p50 ratio {figures["latency_p50_ms"] / baseline_ms:.2f})')
     print(f'fabric/predicted {figures["predicted_hz"]:5.2f} Hz   '
-          f'({figures["predicted_of_due"]} of {figures["predictions_due"]} boxes with L '
-          f'boxes before them got a prediction)')
+          f'({figures["predicted_of_due"]} of {figures["predictions_due"]} non-partial boxes '
+          f'with L before them got a prediction; {figures["partial_boxes"]} boxes partial; '
+          f'counting all boxes: {figures["predicted_of_due_all"]} of '
+          f'{figures["predictions_due_all"]})')
 
 
 def run(bag: str, duration: float = 20.0, processes: bool = False, params=(),

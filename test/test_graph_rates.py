@@ -111,6 +111,13 @@ def test_probe_pairs_each_box_with_its_cloud_in_a_looped_replay():
     figures = summarize(record, window=5, period=period_ns * 1e-9)
     assert figures['predictions_due'] == 8            # boxes 4..7 of each loop
     assert figures['predicted_of_due'] == 6           # box 6 of each loop got none
+    # A partial box (the predictor skips it) breaks the sequence for the predictor's count.
+    record.partial.append(record.boxes[5])          # box 5 of the first loop
+    figures = summarize(record, window=5, period=period_ns * 1e-9)
+    assert figures['partial_boxes'] == 1
+    assert figures['predictions_due'] == 5            # loop 1: box 4; loop 2: boxes 4..7
+    assert figures['predicted_of_due'] == 4           # less box 6 of loop 2
+    assert (figures['predictions_due_all'], figures['predicted_of_due_all']) == (8, 6)
 
 
 @pytest.mark.slow
