@@ -12,6 +12,7 @@ NODES = {
     'obstacle_detector': 'obb_fabric_perception.obstacle_detector_node:main',
     'fabric_predictor': 'obb_fabric_predictor.fabric_predictor_node:main',
     'transport_planner': 'obb_fabric_planner.transport_planner_node:main',
+    'motion_monitor': 'obb_fabric_planner.motion_monitor_node:main',
     'denso_bridge': 'obb_fabric_driver.denso_bridge_node:main',
     'fake_rc8': 'obb_fabric_driver.fake_rc8:main',
     'sim_cell': 'obb_fabric_sim.sim_cell_node:main',

@@ -42,3 +42,10 @@ sim_cell:
     # publish /robot/endpoint (false when denso_bridge publishes it from the fake RC8's replies,
     # so that the topic has exactly one source)
     publish_endpoint: true
+    # A gust the plan does not know (issue 15): air along gust_direction (base_link) rising
+    # to gust_speed [m/s] (0: none) over gust_rise [s], from gust_time [s] after the
+    # endpoint first moves.
+    gust_speed: 0.0
+    gust_time: 0.2
+    gust_rise: 0.2
+    gust_direction: [-1.0, 0.0, 0.0]

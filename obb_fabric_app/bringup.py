@@ -22,6 +22,7 @@ NODE_CLASSES = {
     'obstacle_detector': 'obb_fabric_perception.obstacle_detector_node:ObstacleDetectorNode',
     'fabric_predictor': 'obb_fabric_predictor.fabric_predictor_node:FabricPredictorNode',
     'transport_planner': 'obb_fabric_planner.transport_planner_node:TransportPlannerNode',
+    'motion_monitor': 'obb_fabric_planner.motion_monitor_node:MotionMonitorNode',
     'denso_bridge': 'obb_fabric_driver.denso_bridge_node:DensoBridgeNode',
     'endpoint_adapter': 'obb_fabric.endpoint_adapter_node:EndpointAdapterNode',
 }
@@ -30,12 +31,13 @@ _PIPELINE = ['fabric_perception', 'obstacle_detector', 'fabric_predictor', 'tran
 #: that nothing the source publishes first is lost, and the bridge after the twin's fake RC8.
 #: `sim`: the digital twin drives the camera and, through the fake RC8 inside sim_cell, the
 #: robot; `bag`: a recorded bag replaces camera and robot; `live`: a real camera driver and
-#: the RC8 are outside this graph; `standard`: a real camera driver and a robot that is not
+#: the RC8 are outside this graph (the motion monitor, issue 15, runs where the bridge does:
+#: it splices into the bridge's stream); `standard`: a real camera driver and a robot that is not
 #: DENSO's, whose standard state topics or TF the endpoint adapter turns into robot/endpoint.
 MODES = {
-    'sim': [*_PIPELINE, 'sim_cell', 'denso_bridge'],
+    'sim': [*_PIPELINE, 'motion_monitor', 'sim_cell', 'denso_bridge'],
     'bag': [*_PIPELINE, 'bag_player'],
-    'live': [*_PIPELINE, 'denso_bridge'],
+    'live': [*_PIPELINE, 'motion_monitor', 'denso_bridge'],
     'standard': [*_PIPELINE, 'endpoint_adapter'],
 }
 
@@ -54,7 +56,7 @@ SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoin
 
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).
-MULTITHREADED = {'transport_planner', 'denso_bridge'}
+MULTITHREADED = {'transport_planner', 'denso_bridge', 'motion_monitor'}
 
 
 def node_class(name: str):

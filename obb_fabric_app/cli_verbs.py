@@ -14,6 +14,12 @@ def register(subparsers, bench) -> None:
     demo.add_argument('--model', default='',
                       help="planner predictor: checkpoint, 'rigid' or 'physics' (default: shipped)")
     demo.add_argument('--seed', type=int, default=0, help="seed of the twin's random factors")
+    demo.add_argument('--gust', metavar='SPEED[,TIME]',
+                      help='a gust the plan does not know: air along -x rising to SPEED [m/s] '
+                           'from TIME [s, default 0.2] after the motion starts (the motion '
+                           'monitor reacts to it)')
+    demo.add_argument('--fabric', default='', help="the twin's fabric (A..D; default A, the "
+                                                   "model's): B, heavier than planned")
     demo.add_argument('--plot', default='out/demo.png', help='where to write the plot (PNG)')
     demo.add_argument('--json', metavar='FILE', help='also write the report as JSON')
     demo.add_argument('--timeout', type=float, default=300.0, help='give up after S seconds')
@@ -98,6 +104,14 @@ def register(subparsers, bench) -> None:
                        help='also measure the graph of another checkout (e.g. `git archive` of '
                             'an older commit) in the same run')
     graph.set_defaults(func=_bench_graph)
+    monitor = bench.add_parser('monitor', help="the motion monitor's latency, camera frame to "
+                               'a tail at the bridge, against a full replan (issue 15)')
+    monitor.add_argument('--model', default='', help='predictor (default: the shipped model)')
+    monitor.add_argument('--threads', type=int, default=1, help='torch CPU threads')
+    monitor.add_argument('--seed', type=int, default=7, help="seed of the twin's factors")
+    monitor.add_argument('--precision', choices=PRECISIONS, default='bfloat16',
+                         help="the model's matrix products (the node's default, bfloat16)")
+    monitor.set_defaults(func=_bench_monitor)
 
     info = subparsers.add_parser('bag-info', help='list the topics, types, QoS and counts of a bag')
     info.add_argument('bag', metavar='BAG')
@@ -109,8 +123,18 @@ def _demo(args) -> int:
     import json
 
     from obb_fabric_app.main_job import run_demo
+    gust = None
+    if args.gust:
+        from obb_fabric_app.cli import CliError
+        try:
+            values = [float(v) for v in args.gust.split(',')]
+        except ValueError:
+            raise CliError(f'--gust: expected SPEED[,TIME], got {args.gust!r}') from None
+        if len(values) > 2 or values[0] <= 0:
+            raise CliError(f'--gust: expected SPEED > 0 [m/s] and TIME [s], got {args.gust!r}')
+        gust = (values[0], values[1] if len(values) > 1 else 0.2)
     report = run_demo(args.obstacle or ['case1'], args.bag, args.model, args.plot, args.seed,
-                      args.timeout)
+                      args.timeout, gust=gust, fabric=args.fabric)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(dataclasses.asdict(report), f, indent=1)
@@ -136,6 +160,11 @@ def _bringup(args) -> int:
     where = f' in /{args.namespace.strip("/")}' if args.namespace else ''
     print(f'bring-up {mode}{where}: {", ".join(MODES[mode])}')
     return runner(MODES[mode], overrides, args.duration, shared)
+
+
+def _bench_monitor(args) -> int:
+    from obb_fabric_app.monitor_bench import run
+    return run(args.model, args.threads, args.seed, args.precision)
 
 
 def _bench_graph(args) -> int:

@@ -52,6 +52,10 @@ class DemoReport:
     #: The margin d*_min the planner used [m] and where it came from (clearance_source).
     margin: float = float('nan')
     margin_source: str = ''
+    #: The motion monitor's decisions other than going on (issue 15): (time from the start
+    #: [s], action, predicted d_min [m], chosen d_min [m], latency [s]), and how many it made.
+    monitor_actions: list = dataclasses.field(default_factory=list)
+    monitor_decisions: int = 0
 
     def lines(self) -> list[str]:
         """Return the human-readable report."""
@@ -74,6 +78,12 @@ class DemoReport:
                        f'{self.naive_height * mm:.1f} mm)')
             out.append(f'predicted d_min {self.predicted_d_min * mm:.1f} mm (naive path: '
                        f'{self.naive_predicted_d_min * mm:.1f} mm)')
+        if self.monitor_decisions:
+            out.append(f'motion monitor: {self.monitor_decisions} decisions, '
+                       f'{len(self.monitor_actions)} interventions')
+        for t, action, d_min, chosen, latency in self.monitor_actions:
+            out.append(f'  at {t:.3f} s: {action} (predicted d_min {d_min * mm:.1f} mm, '
+                       f'chosen {chosen * mm:.1f} mm; frame to bridge {latency * 1000:.0f} ms)')
         if self.contact is not None:
             out.append(f'observed d_min {self.observed_d_min * mm:.1f} mm; fabric touched the '
                        f'obstacle: {"YES" if self.contact else "no"}')
@@ -97,7 +107,7 @@ class DemoClient:
         """
         self.expected_obstacles = obstacles
         from obb_fabric_msgs.action import PlanTransport
-        from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
+        from obb_fabric_msgs.msg import EndpointState, FabricObb, MonitorDecision, ObstacleArray
         from rclpy.action import ActionClient
         from rclpy.node import Node
         from std_msgs.msg import Bool, Float64
@@ -112,6 +122,7 @@ class DemoClient:
         self.rest_boxes = 0
         self.endpoint = None
         self.clearances, self.contacts = [], []
+        self.decisions = []
         self.watching = False
         self.feedback = ''
         self._lock = threading.Lock()
@@ -123,6 +134,8 @@ class DemoClient:
         node.create_subscription(FabricObb, '/sim/fabric_obb', self._on_truth, RELIABLE_QOS)
         node.create_subscription(Float64, '/sim/clearance', self._on_clearance, RELIABLE_QOS)
         node.create_subscription(Bool, '/sim/contact', self._on_contact, RELIABLE_QOS)
+        node.create_subscription(MonitorDecision, '/planner/monitor', self.decisions.append,
+                                 RELIABLE_QOS)
         self.action = ActionClient(node, PlanTransport, 'plan_transport')
         self._goal_type = PlanTransport.Goal
 
@@ -221,6 +234,10 @@ def _report(result, client: DemoClient) -> DemoReport:
         clearances = np.asarray(client.clearances, dtype=float)
         report.observed_d_min = float(clearances.min()) if len(clearances) else float('nan')
         report.contact = bool(any(client.contacts))
+    report.monitor_decisions = len(client.decisions)
+    report.monitor_actions = [(d.time_from_start, d.action, d.predicted_min_distance,
+                               d.chosen_min_distance, d.latency)
+                              for d in client.decisions if d.action != 'continue']
     return report
 
 
@@ -268,10 +285,12 @@ def plot_demo(result, client: DemoClient, report: DemoReport, path) -> None:
 
 def run_demo(obstacle='case1', bag: str | None = None, model: str = '',
              plot: str | None = 'out/demo.png', seed: int = 0, timeout: float = 240.0,
-             say=print) -> DemoReport:
+             say=print, gust=None, fabric: str = '') -> DemoReport:
     """Run the main job; return its report (also printed through `say`).
 
-    obstacle: the twin's obstacle (a name or 'XMIN,XMAX,ZMAX' [m]) or a list of them.
+    obstacle: the twin's obstacle (a name or 'XMIN,XMAX,ZMAX' [m]) or a list of them;
+    gust: (speed [m/s], time [s after the motion starts]) of a gust the plan does not know
+    (issue 15: the motion monitor reacts to it), or None; fabric: the twin's fabric ('': A).
     """
     obstacles = [obstacle] if isinstance(obstacle, str) else list(obstacle)
     import rclpy
@@ -295,6 +314,11 @@ def run_demo(obstacle='case1', bag: str | None = None, model: str = '',
         overrides += SIM_OVERRIDES + [
             f'sim_cell:obstacle:={";".join(obstacles)}', f'sim_cell:seed:={seed}',
             f'sim_cell:fake_rc8_port:={port}', f'denso_bridge:controller:=tcp:127.0.0.1:{port}']
+        if gust is not None:
+            overrides += [f'sim_cell:gust_speed:={float(gust[0])}',
+                          f'sim_cell:gust_time:={float(gust[1])}']
+        if fabric:
+            overrides.append(f'sim_cell:fabric:={fabric}')
     else:
         overrides += [f'bag_player:bag_path:={bag}', f'bag_player:rate:={BAG_RATE}',
                       'bag_player:loop:=true']

@@ -98,6 +98,10 @@ class LiftTail:
         a[..., 2] += self.lift * (ddup / self.rise**2 - dddown / self.fall**2)
         return p, v, a
 
+    def moved(self, start: float) -> 'LiftTail':
+        """Return the same tail starting at `start` [s] instead."""
+        return LiftTail(self.base, start, self.lift, self.rise, self.fall)
+
     def describe(self) -> str:
         """Return a short label, e.g. 'lift 60 mm over 0.30 s'."""
         return f'lift {self.lift * 1000:.0f} mm over {self.rise:.2f} s'
@@ -130,6 +134,10 @@ class BlendTail:
         ds, dds = ds / self.rise, dds / self.rise**2
         dp, dv, da = pt - pb, vt - vb, at - ab
         return (pb + s * dp, vb + s * dv + ds * dp, ab + s * da + 2 * ds * dv + dds * dp)
+
+    def moved(self, start: float) -> 'BlendTail':
+        """Return the same tail starting at `start` [s] instead."""
+        return BlendTail(self.base, self.target, start, self.rise, self.lift)
 
     def describe(self) -> str:
         """Return a short label, e.g. 'control (50, 450, -940) mm over 0.25 s'."""
@@ -167,9 +175,57 @@ class StopTail:
         p, v, a = (np.asarray(q, dtype=float) for q in self.base.sample(tau))
         return p, v * rate, a * rate**2 + v * drate
 
+    def moved(self, start: float) -> 'StopTail':
+        """Return the same stop starting at `start` [s] instead."""
+        return StopTail(self.base, start, self.stop_time)
+
     def describe(self) -> str:
         """Return a short label, e.g. 'stop over 0.40 s'."""
         return f'stop over {self.stop_time:.2f} s'
+
+
+class SampledMotion:
+    """A motion given by its samples (a plan message's): t (N,) [s], p, v, a (N, 3).
+
+    Linear interpolation between the samples (8 ms apart in a plan message: under 0.1 mm
+    from the quintic at the bridge's 15 m/s^2); at rest at the ends outside them.
+    """
+
+    def __init__(self, t, p, v, a):
+        self.t = np.asarray(t, dtype=float)
+        self.p, self.v, self.a = (np.asarray(x, dtype=float).reshape(-1, 3) for x in (p, v, a))
+        if len(self.t) < 2 or np.any(np.diff(self.t) <= 0):
+            raise ValueError('a sampled motion needs >= 2 samples at increasing times')
+        self.duration = float(self.t[-1] - self.t[0])
+        self.start, self.goal = self.p[0].copy(), self.p[-1].copy()
+
+    def sample(self, times):
+        """Positions, velocities, accelerations (T, 3) at `times` (T,) [s]."""
+        t = np.clip(np.asarray(times, dtype=float) + self.t[0], self.t[0], self.t[-1])
+        inside = ((t > self.t[0]) & (t < self.t[-1]))[..., None]
+        return tuple(np.stack([np.interp(t, self.t, x[:, k]) for k in range(3)], axis=-1)
+                     * (1.0 if i == 0 else inside)
+                     for i, x in enumerate((self.p, self.v, self.a)))
+
+
+def tail_samples(motion, begin: float, cycle: float) -> tuple:
+    """Sample `motion` from `begin` [s] to its end every `cycle` [s], its end included.
+
+    Returns (times from `begin` (T,) [s], p, v, a (T, 3)): what a SpliceTrajectory tail holds.
+    """
+    times = np.append(np.arange(begin, motion.duration - 1e-9, cycle), motion.duration)
+    return (times - begin, *motion.sample(times))
+
+
+def plan_time(motion, position, after: float = 0.0, rate: float = CHECK_RATE) -> float:
+    """Return the time [s] >= `after` at which `motion` is nearest `position` [m].
+
+    How far along its trajectory the robot is, from where its endpoint is: the first time
+    within 10 um of the nearest point (a hold is entered, not left).
+    """
+    times = np.arange(max(after, 0.0), motion.duration + 1.0 / rate, 1.0 / rate)
+    gaps = np.linalg.norm(motion.sample(times)[0] - np.asarray(position, float), axis=-1)
+    return float(times[np.flatnonzero(gaps <= gaps.min() + 1e-5)[0]])
 
 
 def plan_of(motion):

@@ -57,6 +57,11 @@ PARAMETERS = {
     'publish_truth': (True, 'publish the /sim/ ground-truth topics'),
     'publish_endpoint': (True, 'publish /robot/endpoint (false when denso_bridge publishes it '
                          'from the fake RC8, so that the topic has one source)'),
+    'gust_speed': (0.0, 'a gust the plan does not know (issue 15): air rising to this speed '
+                        '[m/s] (0: none)'),
+    'gust_time': (0.2, 'when the gust starts rising, after the endpoint first moves [s]'),
+    'gust_rise': (0.2, 'how long the gust takes to reach its speed [s]'),
+    'gust_direction': ([-1.0, 0.0, 0.0], 'direction of the gust in base_link (normalized)'),
 }
 
 
@@ -98,6 +103,12 @@ class SimCellNode(Node):
         self.cell = SimCell(p.fabric, p.obstacle.split(';'), p.seed, p.variation, p.orientation,
                             camera,
                             endpoint=START, physics=p.physics or None)
+        self.motion_start = None   # simulation time the endpoint first moved [s]
+        if p.gust_speed > 0:
+            from obb_fabric_sim.disturbances import Gust
+            gust = Gust(p.gust_speed, p.gust_time, p.gust_rise, tuple(p.gust_direction))
+            self.cell.gust = lambda t: (np.zeros(3) if self.motion_start is None
+                                        else gust(t - self.motion_start))
         self.endpoint_pub = self.create_publisher(EndpointState, 'robot/endpoint', RELIABLE_QOS)
         self.cloud_pub = self.create_publisher(PointCloud2, 'camera/points', SENSOR_QOS)
         self.tf = TfBroadcaster(self)
@@ -209,6 +220,8 @@ class SimCellNode(Node):
                 self.fake_rc8.wait_for_sync_pose(self.params.fake_rc8_lockstep_timeout)
             self.fake_rc8.run_cycle(self.sim_time)
         target = self._target()
+        if self.motion_start is None and np.linalg.norm(target - self.previous) > 1e-6:
+            self.motion_start = self.sim_time - step
         self.cell.step_to(self.sim_time, target)
         if self.clock_pub is not None:
             self.clock_pub.publish(self._Clock(clock=self._stamp()))

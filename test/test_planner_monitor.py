@@ -14,9 +14,12 @@ from obb_fabric_planner.monitor import (
     LiftTail,
     Monitor,
     MonitorSettings,
+    SampledMotion,
     StopTail,
     path_length,
     plan_of,
+    plan_time,
+    tail_samples,
 )
 from obb_fabric_predictor.baselines import RigidPredictor, at_rest_observation
 
@@ -131,3 +134,36 @@ def test_settings_are_checked():
         MonitorSettings(lead_time=0.0)
     with pytest.raises(ValueError, match='lifts'):
         MonitorSettings(lifts=(-0.01,))
+
+
+def test_a_plan_from_its_samples_and_where_along_it_the_arm_is():
+    times, p, v, a = tail_samples(PLAN, 0.0, 0.008)
+    assert times[-1] == pytest.approx(PLAN.duration) and np.all(np.diff(times) > 0)
+    sampled = SampledMotion(times, p, v, a)
+    t = np.linspace(0.0, PLAN.duration, 97)
+    np.testing.assert_allclose(sampled.sample(t)[0], PLAN.sample(t)[0], atol=1e-4)
+    np.testing.assert_allclose(sampled.sample(t)[1][1:-1], PLAN.sample(t)[1][1:-1], atol=0.02)
+    for when in (0.1, 0.6, 1.3):
+        assert plan_time(PLAN, _state(PLAN, when)[0]) == pytest.approx(when, abs=0.004)
+    assert plan_time(PLAN, START) == 0.0
+    tail_t, tail_p, _, _ = tail_samples(LiftTail(PLAN, 0.4, 0.05, 0.3, 0.6), 0.4, 0.008)
+    assert tail_t[0] == 0.0 and np.linalg.norm(tail_p[0] - _state(PLAN, 0.4)[0]) < 1e-12
+
+
+def test_the_node_parameters_and_their_yaml_file():
+    import dataclasses
+
+    import yaml
+
+    from obb_fabric.paths import config_dir
+    from obb_fabric_planner.monitor_params import MonitorParams
+    values = yaml.safe_load((config_dir() / 'motion_monitor.yaml').read_text())[
+        'motion_monitor']['ros__parameters']
+    fields = {f.name: f.default for f in dataclasses.fields(MonitorParams)}
+    assert set(values) == set(fields)
+    for name, default in fields.items():
+        assert (tuple(values[name]) if isinstance(values[name], list) else values[name]) \
+            == default, name
+    assert MonitorParams().settings(0.02) == MonitorSettings(margin=0.02)
+    with pytest.raises(ValueError, match='margin'):
+        MonitorParams(margin='wide')
