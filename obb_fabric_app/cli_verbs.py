@@ -203,6 +203,15 @@ def _trials(args) -> int:
               f"{row['rate'] * 100:.2f}%, Clopper-Pearson 95% upper bound "
               f"{row['upper_95'] * 100:.2f}%; mean path {row['mean_path_length'] * 1000:.1f} mm "
               f"({row['naive']} naive)")
+    for row in report.get('monitor', []):
+        print(f"{'with' if row['monitor'] else 'without'} the monitor: {row['collisions']} "
+              f"collisions in {row['executions']} executions; {row['interventions']} with an "
+              f"intervention ({row['replans']} replans, {row['stops']} stops, "
+              f"{row['false_stops']} false); {row['changed_paths']} paths changed, mean "
+              f"{row['mean_path_length'] * 1000:.1f} mm; {row['reached_goal']} reached the "
+              f"goal, mean time {row['mean_time_to_goal']:.3f} s; min observed d_min "
+              f"{row['min_observed_d_min'] * 1000:.1f} mm; median decision "
+              f"{row['median_decision_s'] * 1000:.0f} ms")
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(report, f, indent=1)
