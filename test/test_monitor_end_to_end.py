@@ -1,0 +1,26 @@
+"""The motion monitor in the main job over DDS (issue 15): a gust the plan does not know.
+
+The whole graph in one process (obb-fabric demo --gust): the twin's fabric meets a 0.6 m/s gust
+along the motion 0.2 s after the start; the motion monitor re-predicts from the boxes it sees,
+and splices a replanned tail into the bridge's stream. Slow (the shipped model in the loop).
+"""
+
+import os
+
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = '152'
+
+from obb_fabric_app.main_job import run_demo  # noqa: E402
+
+
+@pytest.mark.slow
+def test_the_monitor_intervenes_against_a_gust_in_the_main_job():
+    report = run_demo(obstacle='case2', plot=None, timeout=300, gust=(0.6, 0.2),
+                      say=lambda line: None)
+    assert report.success, report.message
+    assert report.monitor_decisions >= 5
+    actions = [a[1] for a in report.monitor_actions]
+    assert 'replan' in actions or 'stop' in actions
+    for _t, _action, d_min, chosen, latency in report.monitor_actions:
+        assert chosen > d_min and latency > 0
