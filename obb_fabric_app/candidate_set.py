@@ -47,29 +47,35 @@ def _execute(job):
     from obb_fabric.trajectory import TransportTrajectory
     from obb_fabric_sim.cell import run_trial
     from obb_fabric_sim.scene import parse_obstacle
-    start, control, goal, obstacle, seed, fabric = job
+    start, control, goal, obstacle, seed, fabric, physics = job
     trajectory = TransportTrajectory(start, np.atleast_2d(control), goal)[0]
     result = run_trial(trajectory, parse_obstacle(obstacle), seed=seed, fabric=fabric,
-                       render=False, camera=None)
+                       render=False, camera=None, physics=physics)
     return float(result.min_distance), bool(result.contact)
 
 
-def build(seeds, fabric: str = 'A', workers: int = 1, progress=print) -> dict:
-    """Observe and execute every grid candidate of each scene seed; returns the arrays."""
+def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=None) -> dict:
+    """Observe and execute every grid candidate of each scene seed; returns the arrays.
+
+    physics: the twin's cloth model (None: cloth.DEFAULT_PHYSICS); its name is kept in the
+    arrays ('physics').
+    """
     import concurrent.futures
 
     from obb_fabric.cell_geometry import GOAL, START
     from obb_fabric_app.trials import observe_at_rest
     from obb_fabric_planner.candidates import grid_candidates
+    from obb_fabric_sim.cloth import physics_by_name
     from obb_fabric_sim.scene import parse_obstacle
+    physics = physics_by_name(physics).name
     controls = grid_candidates()
     out = {k: [] for k in ('seed', 'obstacle', 'detected', 'observed_s', 'observed_pv',
                            'd_min', 'contact')}
     for seed in seeds:
         obstacle = draw_scene(seed)
         observed_s, observed_pv, detected = observe_at_rest(parse_obstacle(obstacle), fabric,
-                                                            seed)
-        jobs = [(START, c, GOAL, obstacle, seed, fabric) for c in controls]
+                                                            seed, physics)
+        jobs = [(START, c, GOAL, obstacle, seed, fabric, physics) for c in controls]
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
             results = list(pool.map(_execute, jobs))
         out['seed'].append(seed)
@@ -86,6 +92,7 @@ def build(seeds, fabric: str = 'A', workers: int = 1, progress=print) -> dict:
     data = {k: np.asarray(v) for k, v in out.items()}
     data['controls'] = controls
     data['fabric'] = np.asarray(fabric)
+    data['physics'] = np.asarray(physics)
     return data
 
 

@@ -142,12 +142,12 @@ class CaseResult:
         return row
 
 
-def observe_at_rest(case, fabric: str, seed: int):
+def observe_at_rest(case, fabric: str, seed: int, physics=None):
     """Observe the cell at rest with the twin's camera through the perception code.
 
-    case: an ObstacleCase, a list of them, or None. Returns (observed_S (L, 7), observed_pv
-    (L, 6), obstacles [BoxObstacle]); raises RuntimeError when the fabric or an obstacle is not
-    seen.
+    case: an ObstacleCase, a list of them, or None; physics: the twin's cloth model (None: its
+    default). Returns (observed_S (L, 7), observed_pv (L, 6), obstacles [BoxObstacle]); raises
+    RuntimeError when the fabric or an obstacle is not seen.
     """
     from obb_fabric.clearance import BoxObstacle
     from obb_fabric_perception.fabric_obb import fabric_obb
@@ -159,7 +159,7 @@ def observe_at_rest(case, fabric: str, seed: int):
     # the start, the hanging fabric hides a narrow obstacle's top (docs/perception.md); one
     # near the goal is hidden from there, so what the survey from the start sees is added.
     cases = [] if case is None else [case] if not isinstance(case, list | tuple) else list(case)
-    cell = SimCell(fabric, cases or None, seed, endpoint=GOAL)
+    cell = SimCell(fabric, cases or None, seed, endpoint=GOAL, physics=physics)
     pose = default_camera_pose()
     period = 1.0 / cell.camera.model.rate
     detected = []
