@@ -10,6 +10,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from obb_fabric.ros_node import config_parameters, ros_args_with_defaults
@@ -122,8 +123,11 @@ def namespaced_parameters(ns: str, overrides=()) -> pathlib.Path:
 
     A parameter file's `fabric_perception:` and a `-p fabric_perception:...` rule name only
     the node /fabric_perception (rcl matches the full name, and a `-p` rule cannot hold a
-    namespace), so a namespaced graph gets its parameters from this file instead.
+    namespace), so a namespaced graph gets its parameters from this file instead. The file
+    is removed when this process exits (its nodes, in-process or child processes, read it when
+    they start, a respawned one again).
     """
+    import atexit
     import tempfile
 
     import yaml
@@ -137,7 +141,9 @@ def namespaced_parameters(ns: str, overrides=()) -> pathlib.Path:
                                          delete=False)
     with handle:
         yaml.safe_dump(content, handle)
-    return pathlib.Path(handle.name)
+    path = pathlib.Path(handle.name)
+    atexit.register(path.unlink, missing_ok=True)
+    return path
 
 
 class NodeThreads:
@@ -212,10 +218,14 @@ RESPAWN_DELAY = 1.0
 MAX_RESPAWNS = 5
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def run_processes(nodes: list[str], overrides: list[str] = (), duration: float | None = None,
                   shared: list[str] = (), respawn_delay: float = RESPAWN_DELAY,
                   max_respawns: int = MAX_RESPAWNS):
-    """Run each node as its own console-script process; stop all on Ctrl-C; return 0 or 1.
+    """Run each node as its own console-script process; stop all on Ctrl-C/SIGTERM; return 0/1.
 
     shared: ROS arguments of every node (`graph_args`). A node that exits on its own is
     started again after `respawn_delay` s, logged on stderr, up to `max_respawns` times; then
@@ -228,6 +238,9 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
         params = [*shared, *override_args(o.split(':', 1)[1] for o in own)]
         commands[name] = [str(bindir / name)] + (['--ros-args', *params] if params else [])
     processes = {name: subprocess.Popen(commands[name]) for name in nodes}
+    # SIGTERM (a supervisor, `kill`) stops the graph as Ctrl-C does: nodes stopped, files gone.
+    previous = signal.signal(signal.SIGTERM, _interrupt) \
+        if threading.current_thread() is threading.main_thread() else None
     respawns = dict.fromkeys(nodes, 0)
     given_up = []
     end = None if duration is None else time.monotonic() + duration
@@ -252,6 +265,8 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
     except KeyboardInterrupt:
         pass
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         for p in processes.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
