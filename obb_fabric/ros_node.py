@@ -5,6 +5,8 @@ import pathlib
 import sys
 from types import SimpleNamespace
 
+from obb_fabric.network import apply_network_defaults
+from obb_fabric.parameters import describe, from_values, ros_default, ros_range
 from obb_fabric.paths import config_dir
 
 
@@ -38,7 +40,6 @@ def ros_args_with_defaults(args: list[str] | None, extra: list[str] = ()) -> lis
     default network surface (obb_fabric.network: this machine only), as every rclpy.init of
     the project comes right after this.
     """
-    from obb_fabric.network import apply_network_defaults
     apply_network_defaults()
     args = list(sys.argv if args is None else args)
     program, rest = (args[:1], args[1:]) if args else ([], [])
@@ -72,7 +73,6 @@ def declare_dataclass(node, cls):
 
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-    from obb_fabric.parameters import describe, from_values, ros_default, ros_range
     values = {}
     for f in dataclasses.fields(cls):
         descriptor = ParameterDescriptor(description=describe(f))

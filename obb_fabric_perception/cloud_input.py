@@ -8,6 +8,7 @@ import numpy as np
 
 from obb_fabric.cell_geometry import BASE_FRAME  # the frame of every OBB and obstacle
 from obb_fabric.pointcloud import MalformedCloudError, read_points
+from obb_fabric.tf_buffer import TransformError
 
 
 class CloudInputError(ValueError):
@@ -27,7 +28,6 @@ def cloud_pose(frame: str, stamp: float, camera_frame: str, camera_pose: np.ndar
     stamp)`, see obb_fabric.tf_io) takes that transform; otherwise `camera_frame` falls back to
     `camera_pose` (the camera pose parameters). Raises CloudInputError for any other frame.
     """
-    from obb_fabric.tf_buffer import TransformError
     if frame == BASE_FRAME:
         return np.eye(4)
     reason = 'no TF listener'

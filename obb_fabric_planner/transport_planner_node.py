@@ -63,10 +63,14 @@ from obb_fabric.guard import (
 )
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.on_demand import on_demand_subscription, take_pending
+from obb_fabric.parameters import from_values
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import config_parameters, declare_dataclass, run
 from obb_fabric.tf_buffer import TransformError
 from obb_fabric.tf_io import TfListener
+from obb_fabric_driver.bridge_params import BridgeParams
+from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
+from obb_fabric_driver.trajectory_check import TrajectoryRejected, check_stream, resample
 from obb_fabric_planner.joint_execution import (
     JointTrajectoryExecutor,
     follow_result,
@@ -74,9 +78,12 @@ from obb_fabric_planner.joint_execution import (
 )
 from obb_fabric_planner.plan_msgs import markers_msg, obstacles_from_msgs, path_msg
 from obb_fabric_planner.request import Observed, is_planar, plan_request
+from obb_fabric_planner.risk import resolve_margin
+from obb_fabric_planner.service_predictor import ServicePredictor
 from obb_fabric_planner.standard_msgs import multi_dof_trajectory
 from obb_fabric_planner.trajectory_msg import trajectory_to_msg
 from obb_fabric_planner.transport_planner_params import TransportPlannerParams
+from obb_fabric_predictor.registry import load_model
 
 #: The action's services: rclpy's default (reliable, depth 10) drops requests and answers of a
 #: burst beyond 10 that arrive before the executor takes them; 50 at once must all get one.
@@ -94,8 +101,6 @@ def bridge_limits():
     The planner checks its plans against exactly what the bridge would accept (its start
     tolerance aside: a plan starts exactly at the goal's start).
     """
-    from obb_fabric.parameters import from_values
-    from obb_fabric_driver.bridge_params import BridgeParams
     bridge = from_values(BridgeParams, config_parameters().get('denso_bridge', {}))
     return replace(bridge.motion_limits(), start_tolerance=1e-6), bridge.cycle_period
 
@@ -182,7 +187,6 @@ class TransportPlannerNode(Node):
 
     def _default_margin(self):
         """Return (d*_min [m], source) of goals that give none (the clearance parameter)."""
-        from obb_fabric_planner.risk import resolve_margin
         if self.params.clearance == 'configured':
             return self.params.clearance_threshold, 'configured'
         return resolve_margin(self.predictor_name, 'calibrated',
@@ -190,13 +194,11 @@ class TransportPlannerNode(Node):
 
     def _make_predictor(self):
         if self.params.predictor_mode == 'service':
-            from obb_fabric_planner.service_predictor import ServicePredictor
             client = self.create_client(PredictFabricMotion, self.params.service_name,
                                         callback_group=self.group)
             self.predictor_name = f'service {self.params.service_name}'
             return ServicePredictor(client, lambda: self.get_clock().now().to_msg(),
                                     self.params.service_window, self.params.service_timeout)
-        from obb_fabric_predictor.registry import load_model
         try:
             predictor, self.predictor_name = load_model(self.params.model, self.params.device,
                                                          self.params.precision)
@@ -285,12 +287,6 @@ class TransportPlannerNode(Node):
 
     def _check_plan(self, trajectory_msg, start) -> None:
         """Raise BadMessage unless the bridge would accept the plan (every resampled pose)."""
-        from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
-        from obb_fabric_driver.trajectory_check import (
-            TrajectoryRejected,
-            check_stream,
-            resample,
-        )
         try:
             traj = trajectory_from_msg(trajectory_msg)
             check_stream(resample(traj, self.limits_cycle), start, self.limits,

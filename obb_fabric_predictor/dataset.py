@@ -21,6 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from obb_fabric.geometry import pose_matrix
+from obb_fabric.paths import config_dir
+from obb_fabric_perception.cloud_input import cloud_points
+from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
+from obb_fabric_perception.parameter_specs import CAMERA_SPECS, dataclass_from_values, fabric_specs
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 SPLITS = ('train', 'val', 'test')
@@ -188,7 +193,7 @@ def frames_from_bag(path, perceive, n_points: int = 256, cloud_topic: str = '/ca
     perception step (`perception_step()` gives the nodes' own); partial and failed frames, and
     frames outside the span of the endpoint samples, are skipped.
     """
-    from obb_fabric.bag import BagReader
+    from obb_fabric.bag import BagReader  # rclpy (serialization): only where bags are used
     reader = BagReader(path)
     samples = [(_stamp_s(m.header.stamp), (m.position.x, m.position.y, m.position.z),
                 (m.velocity.x, m.velocity.y, m.velocity.z))
@@ -225,15 +230,6 @@ def perception_step(fabric_size=None, camera_pose=None):
     """
     import yaml
 
-    from obb_fabric.geometry import pose_matrix
-    from obb_fabric.paths import config_dir
-    from obb_fabric_perception.cloud_input import cloud_points
-    from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
-    from obb_fabric_perception.parameter_specs import (
-        CAMERA_SPECS,
-        dataclass_from_values,
-        fabric_specs,
-    )
     values = {k: v[0] for k, v in {**CAMERA_SPECS, **fabric_specs()}.items()}
     path = config_dir() / 'fabric_perception.yaml'
     if path.is_file():
@@ -262,7 +258,7 @@ def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: flo
     """
     from tqdm import tqdm
 
-    from obb_fabric_perception.offline import recorded_camera_pose
+    from obb_fabric_perception.offline import recorded_camera_pose  # bags: rclpy
     bag_paths = [pathlib.Path(p) for p in bag_paths]
     rows = []
     for k, path in enumerate(tqdm(bag_paths, desc='bags', disable=not progress)):

@@ -31,6 +31,8 @@ import numpy as np
 
 from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET, FABRIC_SIZES
 from obb_fabric.obb import STATE_DIM
+from obb_fabric.parameters import param
+from obb_fabric.paths import models_dir
 from obb_fabric_predictor.baselines import cloud_boxes, hermite_path
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, check_rollout_inputs
 
@@ -52,18 +54,20 @@ MAX_SUBSTEPS = 400
 
 @dataclass(frozen=True)
 class MsdParams:
-    """The sheet's parameters; each may be a float or an array (B,), one per batch row."""
+    """The sheet's parameters; each may be a float or an array (B,), one per batch row.
 
-    #: Spring stiffnesses [N/m] of each structural, shear and bend spring.
-    k_structural: float = 2.0
-    k_shear: float = 0.5
-    k_bend: float = 0.05
-    #: Dashpot of each spring [N s/m] (along the spring, on the relative velocity).
-    damping: float = 1e-4
-    #: Linear drag per square metre of sheet [N s/m^3] (force -drag * area * v).
-    drag: float = 0.05
-    #: Node masses relative to fabric A's areal density.
-    mass_scale: float = 1.0
+    Settings fields (obb_fabric.parameters) for their units and descriptions; MsdSheet checks
+    the values, since a batch of sheets holds arrays.
+    """
+
+    k_structural: float = param(2.0, 'stiffness of each structural spring', 'N/m', 0.0)
+    k_shear: float = param(0.5, 'stiffness of each shear (diagonal) spring', 'N/m', 0.0)
+    k_bend: float = param(0.05, 'stiffness of each bend spring (two nodes apart)', 'N/m', 0.0)
+    damping: float = param(1e-4, 'dashpot of each spring, on the relative velocity along it',
+                           'N s/m', 0.0)
+    drag: float = param(0.05, 'linear drag per square metre of sheet (force -drag area v)',
+                        'N s/m^3', 0.0)
+    mass_scale: float = param(1.0, "node masses relative to fabric A's areal density (> 0)")
 
     def to_dict(self) -> dict:
         """Return the parameters as floats (for JSON)."""
@@ -347,7 +351,6 @@ def save_params(path, params: MsdParams, meta: dict) -> pathlib.Path:
 
 def shipped_params() -> pathlib.Path:
     """Return the path of the shipped fit, models/msd.json."""
-    from obb_fabric.paths import models_dir
     return models_dir() / 'msd.json'
 
 

@@ -28,35 +28,21 @@ STEP_SCALE.
 import json
 import pathlib
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 import torch
 from torch import nn
 
+from obb_fabric.obb import obb_axes
 from obb_fabric_predictor.baselines import cloud_boxes
-from obb_fabric_predictor.rollout import WINDOW, check_rollout_inputs
+from obb_fabric_predictor.config import PointLSTMConfig
+from obb_fabric_predictor.rollout import check_rollout_inputs
 
 CHECKPOINT_FORMAT = 'obb_fabric_point_lstm/1'
 #: Scale of positions relative to the endpoint and of per-frame displacements [m].
 POSITION_SCALE = 0.1
 STEP_SCALE = 0.01
-
-
-@dataclass(frozen=True)
-class PointLSTMConfig:
-    """Architecture and training of the PointLSTM (defaults: the shipped recipe)."""
-
-    points: int = 48
-    neighbours: int = 6
-    states: tuple = (24, 48)
-    window: int = WINDOW
-    #: Training: predicted windows per sample, batch, Adam learning rate, epochs, seed.
-    horizon_windows: int = 2
-    batch_size: int = 32
-    learning_rate: float = 2e-3
-    epochs: int = 30
-    seed: int = 0
 
 
 class PointLSTMCell(nn.Module):
@@ -85,9 +71,9 @@ class PointLSTMCell(nn.Module):
 class PointLSTM(nn.Module):
     """Stacked PointLSTM cells and a displacement head (module docstring)."""
 
-    def __init__(self, cfg: PointLSTMConfig = PointLSTMConfig()):
+    def __init__(self, cfg: PointLSTMConfig | None = None):
         super().__init__()
-        self.cfg = cfg
+        self.cfg = cfg = cfg or PointLSTMConfig()
         dims = (6,) + tuple(cfg.states)
         self.cells = nn.ModuleList(PointLSTMCell(a, b, cfg.neighbours)
                                    for a, b in zip(dims[:-1], dims[1:], strict=True))
@@ -187,7 +173,6 @@ def points_on_boxes(states, count: int) -> np.ndarray:
     For callers with boxes but no points (the planner): a grid spread over the rectangle the
     fabric spans at rest.
     """
-    from obb_fabric.obb import obb_axes
     states = np.asarray(states, dtype=np.float64)
     side = int(np.ceil(np.sqrt(count)))
     u = (np.arange(side) + 0.5) / side - 0.5
@@ -198,13 +183,14 @@ def points_on_boxes(states, count: int) -> np.ndarray:
     return states[..., None, :3] + local
 
 
-def train_point_lstm(dataset, cfg: PointLSTMConfig = PointLSTMConfig(), max_minutes: float = 0,
+def train_point_lstm(dataset, cfg: PointLSTMConfig | None = None, max_minutes: float = 0,
                      threads: int = 1, progress=print):
     """Train on `dataset`'s train split, keep the epoch of lowest validation rollout loss.
 
     Samples: L observed + horizon_windows x L predicted frames; each epoch redraws the
-    subsampled points (seeded). Returns (model in eval mode, history).
+    subsampled points (seeded); cfg None: the defaults. Returns (model in eval mode, history).
     """
+    cfg = cfg or PointLSTMConfig()
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(threads)
     rng = np.random.default_rng(cfg.seed)
@@ -331,9 +317,7 @@ def load_point_lstm(path, device: str = 'cpu') -> PointLSTMPredictor:
     ckpt = _read(path)
     if not isinstance(ckpt, dict) or ckpt.get('format') != CHECKPOINT_FORMAT:
         raise ValueError(f'{path} is not an {CHECKPOINT_FORMAT} checkpoint')
-    config = json.loads(ckpt['config'])
-    config['states'] = tuple(config['states'])
-    model = PointLSTM(PointLSTMConfig(**config))
+    model = PointLSTM(PointLSTMConfig(**json.loads(ckpt['config'])))
     try:
         model.load_state_dict(ckpt['state_dict'])
     except RuntimeError as exc:

@@ -17,6 +17,7 @@ from obb_fabric.cell_geometry import (
     SEARCH_Z,
     START,
 )
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_predictor.dataset import FabricDataset, assign_splits
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
@@ -71,7 +72,6 @@ def synthetic_dataset(n_trajectories: int, seed: int = 0, val_fraction: float = 
                       test_fraction: float = 0.15, noise: float = 0.001,
                       n_points: int = 64) -> FabricDataset:
     """Return a FabricDataset of toy trajectories (camera rate; box noise `noise` [m, rad])."""
-    from obb_fabric.trajectory import TransportTrajectory
     rng = np.random.default_rng(seed)
     controls = np.stack([rng.uniform(*SEARCH_X, n_trajectories),
                          np.full(n_trajectories, START[1]),

@@ -19,6 +19,7 @@ from obb_fabric.cell_geometry import (
     START,
     ObstacleCase,
 )
+from obb_fabric.clearance import BoxObstacle, clearance
 from obb_fabric.obb import obb_from_points
 from obb_fabric_sim.camera import CameraModel, DepthCamera
 from obb_fabric_sim.cloth import AeroParams, Box, ClothSheet, physics_by_name
@@ -331,7 +332,6 @@ def _obb_clearance(frames, boxes) -> float:
     """Planner-style d_min of the frames' true OBBs against the boxes [m]."""
     if not boxes:
         return float('inf')
-    from obb_fabric.clearance import BoxObstacle, clearance
     obstacles = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in boxes]
     return float(clearance(np.array([[f.obb for f in frames]]), obstacles).d_min[0])
 

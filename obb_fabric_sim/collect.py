@@ -33,7 +33,12 @@ from obb_fabric.cell_geometry import (
     START,
     TSHIRT_SCENARIO,
 )
+from obb_fabric.obb import obb_to_msg
+from obb_fabric.pointcloud import make_cloud
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_sim.camera import TSHIRT_CAMERA, CameraModel
+from obb_fabric_sim.cell import SimCell, run_trial
+from obb_fabric_sim.cloth import Box
 
 #: Rest before the motion [s] (7 camera frames at 13 Hz); after it, cell_geometry.SETTLE_TIME.
 REST_TIME = 0.5
@@ -87,7 +92,6 @@ def draw_controls(count: int, seed: int, three_d=False) -> np.ndarray:
 
 def make_trajectory(control, three_d=False):
     """Return the transport trajectory p_s -> p_c -> p_g of the scenario (paper IV-A)."""
-    from obb_fabric.trajectory import TransportTrajectory
     start, goal, _ = scenario_endpoints(three_d)
     return TransportTrajectory(start, control, goal, planar=not three_d)
 
@@ -96,7 +100,6 @@ def scenario_obstacles(obstacle: str | None, three_d: bool):
     """Return the obstacle argument for SimCell: a 2D case, or the T-shirt scenario's boxes."""
     if not three_d or obstacle in (None, 'none'):
         return obstacle
-    from obb_fabric_sim.cloth import Box
     return [Box(b.min_corner, b.max_corner) for b in TSHIRT_SCENARIO.obstacles]
 
 
@@ -137,10 +140,6 @@ def record_trial(job: CollectJob) -> dict:
     """Simulate one trajectory, write its bag to job.path; return the trial's summary."""
     from std_msgs.msg import Bool, Float64, String
 
-    from obb_fabric.bag import BagWriter
-    from obb_fabric.obb import obb_to_msg
-    from obb_fabric.pointcloud import make_cloud
-    from obb_fabric_sim.cell import SimCell, run_trial
 
     trajectory = make_trajectory(job.control, job.three_d)
     camera = replace(TSHIRT_CAMERA if job.three_d else CameraModel(), width=job.width,
@@ -172,6 +171,7 @@ def record_trial(job: CollectJob) -> dict:
     events += [(f.time, 'frame', i) for i, f in enumerate(result.frames)]
     events.sort(key=lambda e: (e[0], e[1] != 'endpoint', e[2]))
     pathlib.Path(job.path).parent.mkdir(parents=True, exist_ok=True)
+    from obb_fabric.bag import BagWriter  # rclpy (serialization): only where bags are used
     with BagWriter(job.path) as bag:
         stamp0 = _stamp(0.0)
         bag.write('/sim/obstacles', obstacle_array(cell, stamp0), BASE_STAMP_NS, 'latched')

@@ -26,8 +26,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from obb_fabric.cell_geometry import PAPER_CASES
 from obb_fabric.obb import obb_from_points
+from obb_fabric_sim.cell import SimCell, run_trial
 from obb_fabric_sim.cloth import GRAVITY, AeroParams, ClothSheet, physics_by_name
+from obb_fabric_sim.collect import make_trajectory
 from obb_fabric_sim.fabrics import FabricSpec, fabric_by_name
 
 G = -GRAVITY[2]
@@ -238,10 +241,6 @@ def rest_sag(fabric='A', physics=None, duration=1.0, ny=None, dt=None) -> float:
 
 def case1_clearances(fabric='A', physics=None, nx=None, ny=None, dt=None) -> tuple:
     """Table III case 1 with the paper's p_c, nominal factors: (true d_min, OBB d_min) [m]."""
-    from obb_fabric.cell_geometry import PAPER_CASES
-    from obb_fabric_sim.cell import SimCell, run_trial
-    from obb_fabric_sim.collect import make_trajectory
-
     case = PAPER_CASES[0]
     trajectory = make_trajectory(case.paper_control)
     cell = SimCell(fabric, case, 0, variation=0.0, camera=None, nx=nx, ny=ny, dt=dt,
@@ -325,8 +324,6 @@ def rigid_plate_swing(fabric='A', physics=None, duration=2.5) -> dict:
     """
     from scipy.integrate import solve_ivp
 
-    from obb_fabric.cell_geometry import PAPER_CASES
-    from obb_fabric_sim.collect import make_trajectory
 
     trajectory = make_trajectory(PAPER_CASES[0].paper_control)
     sheet = _sheet(fabric, physics)
