@@ -23,7 +23,7 @@ denso_bridge:
     # sync: one pose per controller cycle (0x201); buffered: the bridge paces itself and keeps
     # buffer_lead poses queued (0x001), so it may be that many cycles late [count].
     stream_mode: sync
-    buffer_lead: 3
+    buffer_lead: 6
     # Cycles the goal pose is held before leaving slave mode [count].
     settle_cycles: 3
     # Workspace box of the endpoint [m, base_link]: every streamed pose must lie inside.

@@ -84,7 +84,7 @@ class SessionConfig:
     stream_connection: str = ''
     pose_type: str = 'P'
     stream_mode: str = 'sync'
-    buffer_lead: int = 3
+    buffer_lead: int = 6  # 48 ms: no abort in the 10-minute soak here (docs/driver.md)
 
     def __post_init__(self):
         """Reject unknown pose types and stream modes."""
