@@ -9,7 +9,7 @@ import pathlib
 import sys
 
 from obb_fabric.parameters import add_arguments, overrides
-from obb_fabric_predictor.config import PRECISIONS, ModelConfig, TrainConfig
+from obb_fabric_predictor.config import PRECISIONS, ModelConfig, PointLSTMConfig, TrainConfig
 
 
 def _load_dataset(path):
@@ -162,21 +162,14 @@ def _msd_fit(args) -> int:
 
 
 def _point_lstm_train(args) -> int:
-    from dataclasses import replace
-
     from obb_fabric_predictor.evaluate import evaluate
     from obb_fabric_predictor.point_lstm import (
-        PointLSTMConfig,
         PointLSTMPredictor,
         save_point_lstm,
         train_point_lstm,
     )
     dataset = _load_dataset(args.data)
-    cfg = replace(PointLSTMConfig(), **{k: v for k, v in (
-        ('points', args.points), ('neighbours', args.neighbours), ('epochs', args.epochs),
-        ('seed', args.seed), ('learning_rate', args.lr), ('batch_size', args.batch_size),
-        ('horizon_windows', args.horizon_windows),
-        ('states', tuple(args.states) if args.states else None)) if v is not None})
+    cfg = PointLSTMConfig(**overrides(PointLSTMConfig, args))
     model, history = train_point_lstm(dataset, cfg, args.max_minutes, args.threads,
                                       progress=lambda m: print(m, file=sys.stderr))
     meta = {'data': str(args.data), 'epochs': len(history),
@@ -197,9 +190,10 @@ def _candidates_build(args) -> int:
     from obb_fabric_app import candidate_set
     seeds = range(args.seed, args.seed + args.scenes)
     data = candidate_set.build(seeds, args.fabric, args.workers,
-                               progress=lambda m: print(m, file=sys.stderr))
+                               progress=lambda m: print(m, file=sys.stderr),
+                               physics=args.physics)
     candidate_set.save(args.out, data)
-    print(json.dumps({'out': str(args.out), 'scenes': len(seeds),
+    print(json.dumps({'out': str(args.out), 'scenes': len(seeds), 'physics': str(data['physics']),
                       'near': int((data['d_min'] < candidate_set.NEAR).sum()),
                       'contacts': int(data['contact'].sum())}))
     return 0
@@ -294,17 +288,11 @@ def register(subparsers, bench) -> None:
     ptrain = point_verbs.add_parser('train', help='train on the fabric points of a dataset')
     ptrain.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
     ptrain.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
-    ptrain.add_argument('--points', type=int, help='points per frame (default 48)')
-    ptrain.add_argument('--neighbours', type=int, help='k nearest points (default 6)')
-    ptrain.add_argument('--states', type=int, nargs='+', help='state size of each cell')
-    ptrain.add_argument('--epochs', type=int)
-    ptrain.add_argument('--lr', type=float, help='Adam learning rate')
-    ptrain.add_argument('--batch-size', type=int)
-    ptrain.add_argument('--horizon-windows', type=int, help='predicted windows per sample')
     ptrain.add_argument('--max-minutes', type=float, default=0.0,
                         help='wall-time limit [min] (0: none)')
     ptrain.add_argument('--threads', type=int, default=1, help='torch CPU threads')
-    ptrain.add_argument('--seed', type=int)
+    # Every field of PointLSTMConfig is an option (point_lstm.py holds their help).
+    add_arguments(ptrain.add_argument_group('PointLSTM (PointLSTMConfig)'), PointLSTMConfig)
     ptrain.set_defaults(func=_point_lstm_train)
 
     cands = subparsers.add_parser('candidates', help='candidate-set evaluation of d_min')
@@ -316,6 +304,7 @@ def register(subparsers, bench) -> None:
     cbuild.add_argument('--seed', type=int, default=2100, help='seed of the first scene')
     cbuild.add_argument('--fabric', default='A')
     cbuild.add_argument('--workers', type=int, default=1, help='processes')
+    cbuild.add_argument('--physics', help="the twin's cloth model (default: the twin's)")
     cbuild.set_defaults(func=_candidates_build)
 
     predictor = bench.add_parser('predictor', help='rollout latency, batched vs one at a time')

@@ -123,6 +123,30 @@ class TrainConfig:
         check_fields(self)
 
 
+@dataclass(frozen=True)
+class PointLSTMConfig:
+    """Architecture and training of PointLSTM (point_lstm.py; docs/predictor.md's recipe).
+
+    `obb-fabric point-lstm train` has an option for each field.
+    """
+
+    points: int = param(48, 'points per frame, subsampled from the kept fabric points',
+                        'count', 1)
+    neighbours: int = param(6, 'nearest points of the previous frame each point gathers',
+                            'count', 1)
+    states: tuple = param((24, 48), 'state size of each of the two stacked cells', 'count')
+    window: int = param(5, 'observed frames, and predicted frames per window L', 'count', 1)
+    horizon_windows: int = param(2, 'predicted windows per training sample', 'count', 1)
+    batch_size: int = param(32, 'training samples per Adam step', 'count', 1)
+    learning_rate: float = param(2e-3, 'Adam learning rate', '', 0.0, flags=('--lr',))
+    epochs: int = param(30, 'most training epochs', 'count', 1)
+    seed: int = param(0, 'seed of the weights, the shuffle and the point draws', '', 0)
+
+    def __post_init__(self):
+        """Reject a value of the wrong type or outside its range, naming the field."""
+        check_fields(self)
+
+
 def from_dict(cls, values: dict):
     """Build dataclass `cls` from a dict, ignoring keys it does not have (older checkpoints)."""
     names = {f.name for f in fields(cls)}

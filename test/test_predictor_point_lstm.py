@@ -6,10 +6,10 @@ import torch
 
 from obb_fabric.cell_geometry import START
 from obb_fabric_predictor.baselines import at_rest_observation
+from obb_fabric_predictor.config import PointLSTMConfig
 from obb_fabric_predictor.evaluate import evaluate
 from obb_fabric_predictor.point_lstm import (
     PointLSTM,
-    PointLSTMConfig,
     chamfer,
     points_on_boxes,
     save_point_lstm,
@@ -114,3 +114,11 @@ def test_trained_checkpoint_is_a_predictor_with_and_without_points(tmp_path):
     plot_rollouts({'rigid': load_predictor('rigid'), 'msd': MsdPredictor(),
                    'point_lstm': predictor}, dataset, tmp_path / 'fig8.png', every=6)
     assert (tmp_path / 'fig8.png').stat().st_size > 10_000
+
+
+def test_config_rejects_a_bad_setting_by_name():
+    with pytest.raises(ValueError, match='points'):
+        PointLSTMConfig(points=0)
+    with pytest.raises(ValueError, match='states'):
+        PointLSTMConfig(states=(8,))
+    assert PointLSTMConfig(states=[8, 16]).states == (8, 16)     # as a checkpoint's JSON has it
