@@ -149,11 +149,17 @@ def _bringup(args) -> int:
         run_in_process,
         run_processes,
     )
+    from obb_fabric_app.cli import CliError
+    from obb_fabric_app.node_params import check_overrides
     mode = 'sim' if args.sim else 'live' if args.live else 'standard' if args.standard \
         else 'bag'
     overrides = (SIM_OVERRIDES if mode == 'sim' else []) + list(args.param)
     if args.bag:
         overrides.insert(0, f'bag_player:bag_path:={args.bag}')
+    try:
+        check_overrides(overrides, MODES[mode])     # before any node starts
+    except ValueError as error:
+        raise CliError(f'-p {error}') from None
     sim_time = {'auto': None, 'true': True, 'false': False}[args.use_sim_time]
     shared = graph_args(mode, args.namespace, sim_time, args.remap, overrides)
     runner = run_processes if args.processes else run_in_process
