@@ -31,6 +31,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries
 from obb_fabric_msgs.srv import PredictFabricMotion
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
@@ -101,7 +102,9 @@ class FabricPredictorNode(Node):
             guarded(self, self.params.endpoint_topic, self._on_endpoint), deep)
         self.create_service(PredictFabricMotion, self.params.service_name, self._on_request)
         self._stale = None        # (window, monotonic time) of a stale box not yet rolled out
-        self.create_timer(CAMERA_PERIOD, self._on_stale_timer)
+        # Steady time, like the waits it measures (the sim-time clock moves in /clock steps).
+        self.create_timer(CAMERA_PERIOD, self._on_stale_timer,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'predictor {self.model_name} ready (L = {self.window})')
 
     def _load_predictor(self, precision: str):
