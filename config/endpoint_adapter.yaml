@@ -12,3 +12,9 @@ endpoint_adapter:
     twist_tolerance: 0.05
     # TF sampling rate (source tf) [Hz]
     rate: 125.0
+    endpoint_topic: robot/endpoint
+    # Frame of the published endpoint state, and the endpoint's TF frame (source tf).
+    base_frame: base_link
+    tool_frame: tool0
+    # Shortest interval between two warnings of the same kind [s].
+    warn_period: 5.0

@@ -8,13 +8,36 @@ whose type is not an allowed interface (`bag.INTERFACE_PACKAGES`) is not played,
 """
 
 import threading
+from dataclasses import dataclass
 
 from rclpy.node import Node
 
 from obb_fabric.bag import BagError, BagReader, UnknownTypeError, message_class
+from obb_fabric.parameters import check_fields, param
 from obb_fabric.playback import PlaybackOptions, play
 from obb_fabric.qos import PROFILES
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.ros_node import declare_dataclass, run
+
+
+@dataclass(frozen=True)
+class BagPlayerParams:
+    """Every parameter of the bag_player node (obb_fabric.parameters)."""
+
+    bag_path: str = param('', 'MCAP bag to replay (a file path)')
+    rate: float = param(1.0, 'playback rate factor (1.0 = recorded timing)', '1', 1e-3, 1000.0)
+    loop: bool = param(False, 'start again from the beginning when the bag ends')
+    start_offset: float = param(0.0, 'skip the first seconds of the bag', 's', 0.0)
+    delay: float = param(0.0, 'wait this long before playing, e.g. for subscribers to match',
+                         's', 0.0)
+    topics: tuple = param(('',), 'topics to replay; [""] = all', any_length=True)
+    publish_clock: bool = param(True, 'publish rosgraph_msgs/Clock at the bag time on /clock')
+    clock_rate: float = param(40.0, 'most /clock messages per second of bag time (rosbag2 plays '
+                              '40 Hz): every node of a use_sim_time graph takes each one in a '
+                              'Python callback', 'Hz', 0.1, 10000.0)
+
+    def __post_init__(self):
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
 
 
 class BagPlayerNode(Node):
@@ -23,18 +46,7 @@ class BagPlayerNode(Node):
     def __init__(self):
         """Read the parameters, open the bag and start playing."""
         super().__init__('bag_player')
-        self.params = declare_parameters(self, {
-            'bag_path': ('', 'MCAP bag to replay (a file path)'),
-            'rate': (1.0, 'playback rate factor (1.0 = recorded timing) [-]'),
-            'loop': (False, 'start again from the beginning when the bag ends'),
-            'start_offset': (0.0, 'skip the first seconds of the bag [s]'),
-            'delay': (0.0, 'wait this long before playing, e.g. for subscribers to match [s]'),
-            'topics': ([''], 'topics to replay; [""] = all'),
-            'publish_clock': (True, 'publish rosgraph_msgs/Clock at the bag time on /clock'),
-            'clock_rate': (40.0, 'most /clock messages per second of bag time (rosbag2 plays '
-                                 '40 Hz): every node of a use_sim_time graph takes each one in '
-                                 'a Python callback [Hz]'),
-        })
+        self.params = declare_dataclass(self, BagPlayerParams)
         self.finished = threading.Event()
         self.published = 0
         self._stop = threading.Event()

@@ -19,13 +19,15 @@ summary section. SIGINT and SIGTERM finish the file with its summary.
 
 import queue
 import threading
+from dataclasses import dataclass
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from obb_fabric.bag import BagWriter, UnknownTypeError, message_class
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.bag import COMPRESSIONS, BagWriter, UnknownTypeError, message_class
+from obb_fabric.parameters import check_fields, param
+from obb_fabric.ros_node import declare_dataclass, run
 
 _FLUSH, _STOP = ('flush',), ('stop',)
 
@@ -47,23 +49,35 @@ def qos_name_of(publishers_info) -> str:
     return 'latched' if durability == DurabilityPolicy.TRANSIENT_LOCAL else 'reliable'
 
 
+@dataclass(frozen=True)
+class BagRecorderParams:
+    """Every parameter of the bag_recorder node (obb_fabric.parameters)."""
+
+    bag_path: str = param('recording.mcap', 'output MCAP file (overwritten)')
+    topics: tuple = param(('camera/points', 'robot/endpoint'), 'topics to record',
+                          any_length=True)
+    queue_depth: int = param(1000, 'subscription history depth per topic: how far the recorder '
+                             'may fall behind a burst (8 s at 125 Hz)', 'messages', 1)
+    discovery_period: float = param(0.1, 'how often to look for publishers of the topics', 's',
+                                    1e-3, 60.0)
+    flush_period: float = param(1.0, 'write the chunk in progress at least this often; a '
+                                'SIGKILL loses at most this much', 's', 1e-3, 3600.0)
+    compression: str = param('lz4', "chunk compression: 'lz4' (fast), 'zstd' (smaller, about "
+                             "ten times the CPU: full-size clouds outrun it) or 'none'",
+                             choices=tuple(COMPRESSIONS))
+
+    def __post_init__(self):
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
+
+
 class BagRecorderNode(Node):
     """Record `topics` to `bag_path` until shutdown."""
 
     def __init__(self):
         """Open the bag and start discovering the topics' publishers."""
         super().__init__('bag_recorder')
-        self.params = declare_parameters(self, {
-            'bag_path': ('recording.mcap', 'output MCAP file (overwritten)'),
-            'topics': (['camera/points', 'robot/endpoint'], 'topics to record'),
-            'queue_depth': (1000, 'subscription history depth per topic: how far the recorder may '
-                                  'fall behind a burst (8 s at 125 Hz) [messages]'),
-            'discovery_period': (0.1, 'how often to look for publishers of the topics [s]'),
-            'flush_period': (1.0, 'write the chunk in progress at least this often; a SIGKILL '
-                                  'loses at most this much [s]'),
-            'compression': ('lz4', "chunk compression: 'lz4' (fast), 'zstd' (smaller, about "
-                                   "ten times the CPU: full-size clouds outrun it) or 'none'"),
-        })
+        self.params = declare_dataclass(self, BagRecorderParams)
         try:
             self._writer = BagWriter(self.params.bag_path, compression=self.params.compression)
         except (ValueError, OSError) as error:

@@ -14,27 +14,40 @@ Run it in place of denso_bridge (`obb-fabric bringup --live --robot standard`): 
 keeps exactly one source.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from rclpy.node import Node
 
 from obb_fabric.cell_geometry import BASE_FRAME, TOOL_FRAME
+from obb_fabric.parameters import check_fields, param
 from obb_fabric.qos import RELIABLE_QOS
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_buffer import TransformError
 from obb_fabric.tf_io import TfListener
 
-PARAMETERS = {
-    'source': ('pose_twist', "'pose_twist' (PoseStamped + TwistStamped topics) or 'tf' "
-                             '(base_frame -> tool_frame)'),
-    'pose_topic': ('robot/pose', 'tool pose input (geometry_msgs/PoseStamped)'),
-    'twist_topic': ('robot/twist', 'tool velocity input (geometry_msgs/TwistStamped), optional'),
-    'twist_tolerance': (0.05, 'largest gap between a pose and the twist used with it [s]'),
-    'endpoint_topic': ('robot/endpoint', 'EndpointState output topic'),
-    'base_frame': (BASE_FRAME, 'frame of the published endpoint state'),
-    'tool_frame': (TOOL_FRAME, "the endpoint's TF frame (source tf)"),
-    'rate': (125.0, 'TF sampling rate (source tf) [Hz]'),
-    'warn_period': (5.0, 'shortest interval between two warnings of the same kind [s]'),
-}
+
+@dataclass(frozen=True)
+class EndpointAdapterParams:
+    """Every parameter of the endpoint_adapter node (obb_fabric.parameters)."""
+
+    source: str = param('pose_twist', "'pose_twist' (PoseStamped + TwistStamped topics) or 'tf' "
+                        '(base_frame -> tool_frame)', choices=('pose_twist', 'tf'))
+    pose_topic: str = param('robot/pose', 'tool pose input (geometry_msgs/PoseStamped)')
+    twist_topic: str = param('robot/twist', 'tool velocity input (geometry_msgs/TwistStamped), '
+                             'optional')
+    twist_tolerance: float = param(0.05, 'largest gap between a pose and the twist used with it',
+                                   's', 0.0, 10.0)
+    endpoint_topic: str = param('robot/endpoint', 'EndpointState output topic')
+    base_frame: str = param(BASE_FRAME, 'frame of the published endpoint state')
+    tool_frame: str = param(TOOL_FRAME, "the endpoint's TF frame (source tf)")
+    rate: float = param(125.0, 'TF sampling rate (source tf)', 'Hz', 0.1, 10000.0)
+    warn_period: float = param(5.0, 'shortest interval between two warnings of the same kind',
+                               's', 0.0)
+
+    def __post_init__(self):
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
 
 
 def _seconds(stamp) -> float:
@@ -48,7 +61,7 @@ class EndpointAdapterNode(Node):
         super().__init__('endpoint_adapter', **node_options)
         from obb_fabric_msgs.msg import EndpointState
         self._EndpointState = EndpointState
-        self.params = declare_parameters(self, PARAMETERS)
+        self.params = declare_dataclass(self, EndpointAdapterParams)
         self.tf = TfListener(self)
         self.pub = self.create_publisher(EndpointState, self.params.endpoint_topic, RELIABLE_QOS)
         self.previous = None         # (t [s], position [m]) of the last published state
@@ -59,11 +72,8 @@ class EndpointAdapterNode(Node):
                                      RELIABLE_QOS)
             self.create_subscription(TwistStamped, self.params.twist_topic, self.on_twist,
                                      RELIABLE_QOS)
-        elif self.params.source == 'tf':
+        else:                        # 'tf'
             self.create_timer(1.0 / self.params.rate, self.on_timer)
-        else:
-            raise SystemExit(f"endpoint_adapter: source must be 'pose_twist' or 'tf', got "
-                             f'{self.params.source!r}')
 
     def warn(self, text: str) -> None:
         """Log a throttled warning."""

@@ -21,24 +21,25 @@ import math
 
 
 def param(default, description: str, unit: str = '', low=None, high=None, choices=None,
-          flags=(), check=None):
+          flags=(), check=None, any_length: bool = False):
     """Return a dataclass field for one setting.
 
     default: its value (a tuple for a fixed-length list of numbers); description: what it does;
     unit: SI unit ('' for names and switches, 'count', 'm', 's', ...); low, high: the allowed
     range, inclusive (None: open); choices: the allowed values of a string; flags: extra CLI
-    option strings (old names); check: a function(value) raising ValueError for a bad value.
+    option strings (old names); check: a function(value) raising ValueError for a bad value;
+    any_length: a tuple of names whose length may differ from the default's (a topic list).
     """
     metadata = {'description': description, 'unit': unit, 'low': low, 'high': high,
                 'choices': tuple(choices) if choices is not None else None,
-                'flags': tuple(flags), 'check': check}
+                'flags': tuple(flags), 'check': check, 'any_length': any_length}
     return dataclasses.field(default=default, metadata=metadata)
 
 
 def _meta(f: dataclasses.Field) -> dict:
     return f.metadata if 'description' in f.metadata else {
         'description': '', 'unit': '', 'low': None, 'high': None, 'choices': None,
-        'flags': (), 'check': None}
+        'flags': (), 'check': None, 'any_length': False}
 
 
 def describe(f: dataclasses.Field) -> str:
@@ -64,9 +65,10 @@ def check_value(f: dataclasses.Field, value):
     meta, name = _meta(f), f.name
     if isinstance(f.default, tuple) and all(isinstance(v, str) for v in f.default):
         value = tuple(value) if isinstance(value, list) else value
-        if not (isinstance(value, tuple) and len(value) == len(f.default)
-                and all(isinstance(v, str) and v for v in value)):
-            raise ValueError(f'parameter {name}: {len(f.default)} names, not {value!r}')
+        size = None if meta['any_length'] else len(f.default)
+        if not (isinstance(value, tuple) and all(isinstance(v, str) for v in value)
+                and (size is None or len(value) == size)):
+            raise ValueError(f'parameter {name}: {size or "a list of"} names, not {value!r}')
         return value
     if isinstance(f.default, tuple):
         if isinstance(value, list):
@@ -168,7 +170,8 @@ def add_arguments(parser, cls, skip=(), defaults=None) -> None:
         if isinstance(f.default, bool):
             kwargs['action'] = argparse.BooleanOptionalAction
         elif isinstance(f.default, tuple):
-            kwargs.update(nargs=len(f.default), metavar=f.name.upper(),
+            kwargs.update(nargs='*' if meta['any_length'] else len(f.default),
+                          metavar=f.name.upper(),
                           type=type(f.default[0]) if f.default else float)
         elif meta['choices'] is not None:
             kwargs['choices'] = meta['choices']

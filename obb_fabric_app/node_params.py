@@ -17,6 +17,9 @@ NODE_PARAMS = {
     'transport_planner': 'obb_fabric_planner.transport_planner_params:TransportPlannerParams',
     'fabric_predictor': 'obb_fabric_predictor.fabric_predictor_params:FabricPredictorParams',
     'denso_bridge': 'obb_fabric_driver.bridge_params:BridgeParams',
+    'endpoint_adapter': 'obb_fabric.endpoint_adapter_node:EndpointAdapterParams',
+    'bag_player': 'obb_fabric.bag_player_node:BagPlayerParams',
+    'bag_recorder': 'obb_fabric.bag_recorder_node:BagRecorderParams',
 }
 #: Parameters every ROS node has.
 ROS_PARAMETERS = {'use_sim_time'}

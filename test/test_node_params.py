@@ -6,13 +6,20 @@ import yaml
 from obb_fabric.paths import config_dir
 from obb_fabric_app.node_params import NODE_PARAMS, check_overrides, yaml_defaults_match
 
-NODES = ['transport_planner', 'fabric_predictor', 'denso_bridge', 'sim_cell']
+NODES = ['transport_planner', 'fabric_predictor', 'denso_bridge', 'sim_cell', 'bag_player']
 
 
-@pytest.mark.parametrize('node', sorted(NODE_PARAMS))
+@pytest.mark.parametrize('node', sorted(n for n in NODE_PARAMS
+                                         if (config_dir() / f'{n}.yaml').is_file()))
 def test_the_yaml_holds_every_parameter_at_its_default(node):
     values = yaml.safe_load((config_dir() / f'{node}.yaml').read_text())[node]['ros__parameters']
     assert yaml_defaults_match(node, values) == []
+
+
+def test_every_node_with_a_yaml_has_a_dataclass():
+    with_yaml = {p.stem for p in config_dir().glob('*.yaml')}
+    assert {'transport_planner', 'fabric_predictor', 'denso_bridge', 'endpoint_adapter'} <= \
+        with_yaml & set(NODE_PARAMS)
 
 
 def test_good_overrides_pass():
@@ -28,7 +35,14 @@ def test_good_overrides_pass():
     ('denso_bridge:controller:=serial:COM1', 'parameter controller'),
     ('planner:search:=paper', "no node 'planner' in this graph"),
     ('transport_planner:search=paper', 'expected NODE:PARAM:=VALUE'),
+    ('bag_player:rate:=-1', 'parameter rate'),
 ])
 def test_bad_overrides_are_named(item, words):
     with pytest.raises(ValueError, match=words):
         check_overrides([item], NODES)
+
+
+def test_bringup_refuses_a_bad_override_before_any_node_starts(capsys):
+    from obb_fabric_app.cli import main
+    assert main(['bringup', '--sim', '-p', 'transport_planner:prune:=maybe']) == 1
+    assert 'parameter prune: a bool' in capsys.readouterr().err
