@@ -20,6 +20,7 @@ NODE_PARAMS = {
     'endpoint_adapter': 'obb_fabric.endpoint_adapter_node:EndpointAdapterParams',
     'bag_player': 'obb_fabric.bag_player_node:BagPlayerParams',
     'bag_recorder': 'obb_fabric.bag_recorder_node:BagRecorderParams',
+    'sim_cell': 'obb_fabric_sim.sim_cell_node:SimCellParams',
 }
 #: Parameters every ROS node has.
 ROS_PARAMETERS = {'use_sim_time'}

@@ -13,6 +13,7 @@ stamps are the node clock's.
 """
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from rclpy.node import Node
@@ -25,44 +26,68 @@ from obb_fabric.cell_geometry import (
     TOOL_QUATERNION,
 )
 from obb_fabric.geometry import pose_matrix
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.parameters import check_fields, param
+from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfBroadcaster
+from obb_fabric_sim.cell import WIDTH_AXES
+from obb_fabric_sim.cloth import PHYSICS
 
 #: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
 MAX_STEP = 0.1
 
-PARAMETERS = {
-    'fabric': ('A', 'fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or tshirt'),
-    'obstacle': ('none', 'obstacle: none, case1..case4, fig10 or "XMIN,XMAX,ZMAX" [m]; several '
-                         'separated by ";"'),
-    'seed': (0, 'seed of the hard-to-estimate factors (airflow, fabric variation, noise)'),
-    'variation': (1.0, 'scale of the hard-to-estimate factors (1 calibrated, 0 none)'),
-    'orientation': ('across', 'fabric face: across (perpendicular to x travel) or along'),
-    'physics': ('', "cloth model: v1 or v2 (obb_fabric_sim.cloth.PHYSICS; '': the default)"),
-    'camera_width': (280, 'camera image width [px] (full resolution 1120)'),
-    'camera_height': (200, 'camera image height [px] (full resolution 800)'),
-    'endpoint_rate': (125.0, 'endpoint state rate and physics command rate [Hz]'),
-    'real_time_factor': (1.0, 'simulated seconds per wall second'),
-    'publish_clock': (False, 'publish /clock and stamp messages with the simulation time'),
-    'endpoint_source': ('trajectory', 'what moves the endpoint: trajectory or fake_rc8'),
-    'trajectory_topic': ('planner/trajectory', 'PlannedTrajectory to execute (latched)'),
-    'start_tolerance': (0.005, 'largest distance of a trajectory start from the endpoint [m]'),
-    'fake_rc8_host': ('127.0.0.1', 'address the in-process fake RC8 listens on'),
-    'fake_rc8_port': (5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP; 0: any)'),
-    'fake_rc8_max_empty_cycles': (2, 'control cycles without a pose the fake RC8 tolerates '
-                                  'while moving (0: a strict RC8)'),
-    'fake_rc8_lockstep_timeout': (0.0, 'longest wall time a tick waits for the next pose of the '
-                                  'bridge in synchronous slave mode, so that the simulated '
-                                  'controller cycles in lockstep with it [s] (0: no wait)'),
-    'publish_truth': (True, 'publish the /sim/ ground-truth topics'),
-    'publish_endpoint': (True, 'publish /robot/endpoint (false when denso_bridge publishes it '
-                         'from the fake RC8, so that the topic has one source)'),
-    'gust_speed': (0.0, 'a gust the plan does not know (issue 15): air rising to this speed '
-                        '[m/s] (0: none)'),
-    'gust_time': (0.2, 'when the gust starts rising, after the endpoint first moves [s]'),
-    'gust_rise': (0.2, 'how long the gust takes to reach its speed [s]'),
-    'gust_direction': ([-1.0, 0.0, 0.0], 'direction of the gust in base_link (normalized)'),
-}
+@dataclass(frozen=True)
+class SimCellParams:
+    """Every parameter of the sim_cell node (obb_fabric.parameters)."""
+
+    fabric: str = param('A', 'fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or '
+                        'tshirt')
+    obstacle: str = param('none', 'obstacle: none, case1..case4, fig10 or "XMIN,XMAX,ZMAX" [m]; '
+                          'several separated by ";"')
+    seed: int = param(0, 'seed of the hard-to-estimate factors (airflow, fabric variation, '
+                      'noise)')
+    variation: float = param(1.0, 'scale of the hard-to-estimate factors (1 calibrated, 0 none)',
+                             '1', 0.0, 100.0)
+    orientation: str = param('across', 'fabric face: across (perpendicular to x travel) or '
+                             'along', choices=tuple(WIDTH_AXES))
+    physics: str = param('', "cloth model (obb_fabric_sim.cloth.PHYSICS; '': the default)",
+                         choices=('', *PHYSICS))
+    camera_width: int = param(280, 'camera image width (full resolution 1120)', 'px', 1, 10000)
+    camera_height: int = param(200, 'camera image height (full resolution 800)', 'px', 1, 10000)
+    endpoint_rate: float = param(125.0, 'endpoint state rate and physics command rate', 'Hz',
+                                 1.0, 10000.0)
+    real_time_factor: float = param(1.0, 'simulated seconds per wall second', '1', 1e-3, 1000.0)
+    publish_clock: bool = param(False, 'publish /clock and stamp messages with the simulation '
+                                'time')
+    endpoint_source: str = param('trajectory', 'what moves the endpoint: trajectory or '
+                                 'fake_rc8', choices=('trajectory', 'fake_rc8'))
+    trajectory_topic: str = param('planner/trajectory', 'PlannedTrajectory to execute (latched)')
+    start_tolerance: float = param(0.005, 'largest distance of a trajectory start from the '
+                                   'endpoint', 'm', 0.0, 1.0)
+    fake_rc8_host: str = param('127.0.0.1', 'address the in-process fake RC8 listens on')
+    fake_rc8_port: int = param(5007, 'b-CAP port of the in-process fake RC8 (TCP and UDP; 0: '
+                               'any)', '', 0, 65535)
+    fake_rc8_max_empty_cycles: int = param(2, 'control cycles without a pose the fake RC8 '
+                                           'tolerates while moving (0: a strict RC8)', 'count',
+                                           0)
+    fake_rc8_lockstep_timeout: float = param(0.0, 'longest wall time a tick waits for the next '
+                                             'pose of the bridge in synchronous slave mode, so '
+                                             'that the simulated controller cycles in lockstep '
+                                             'with it (0: no wait)', 's', 0.0, 600.0)
+    publish_truth: bool = param(True, 'publish the /sim/ ground-truth topics')
+    publish_endpoint: bool = param(True, 'publish /robot/endpoint (false when denso_bridge '
+                                   'publishes it from the fake RC8, so that the topic has one '
+                                   'source)')
+    gust_speed: float = param(0.0, 'a gust the plan does not know (issue 15): air rising to this '
+                              'speed (0: none)', 'm/s', 0.0, 50.0)
+    gust_time: float = param(0.2, 'when the gust starts rising, after the endpoint first moves',
+                             's', 0.0)
+    gust_rise: float = param(0.2, 'how long the gust takes to reach its speed', 's', 0.0)
+    gust_direction: tuple = param((-1.0, 0.0, 0.0), 'direction of the gust in base_link '
+                                  '(normalized)')
+
+    def __post_init__(self):
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
 
 
 class TrajectoryFollower:
@@ -97,8 +122,7 @@ class SimCellNode(Node):
         from obb_fabric_sim.camera import CameraModel
         from obb_fabric_sim.cell import SimCell
 
-        p = declare_parameters(self, PARAMETERS)
-        self.params = p
+        p = self.params = declare_dataclass(self, SimCellParams)
         camera = CameraModel(width=p.camera_width, height=p.camera_height)
         self.cell = SimCell(p.fabric, p.obstacle.split(';'), p.seed, p.variation, p.orientation,
                             camera,
@@ -138,11 +162,9 @@ class SimCellNode(Node):
                                     # time too, so a slow physics tick never expires the bridge.
                                     self_paced=False).start()
             self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
-        elif p.endpoint_source == 'trajectory':
+        else:                        # 'trajectory'
             self.create_subscription(PlannedTrajectory, p.trajectory_topic, self.on_trajectory,
                                      LATCHED_QOS)
-        else:
-            raise ValueError(f'endpoint_source {p.endpoint_source!r}: trajectory or fake_rc8')
         self._Bool, self._Float64, self._Clock = Bool, Float64, Clock
         self.period = 1.0 / p.endpoint_rate
         self.frame_period = 1.0 / camera.rate

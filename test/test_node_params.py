@@ -18,14 +18,15 @@ def test_the_yaml_holds_every_parameter_at_its_default(node):
 
 def test_every_node_with_a_yaml_has_a_dataclass():
     with_yaml = {p.stem for p in config_dir().glob('*.yaml')}
-    assert {'transport_planner', 'fabric_predictor', 'denso_bridge', 'endpoint_adapter'} <= \
+    assert {'transport_planner', 'fabric_predictor', 'denso_bridge', 'endpoint_adapter',
+            'sim_cell'} <= \
         with_yaml & set(NODE_PARAMS)
 
 
 def test_good_overrides_pass():
     check_overrides(['transport_planner:search:=paper', 'fabric_predictor:threads:=2',
                      'denso_bridge:cycle_timeout:=5.0', 'transport_planner:use_sim_time:=true',
-                     'sim_cell:anything:=1'], NODES)
+                     'sim_cell:gust_direction:=[0.0, 1.0, 0.0]'], NODES)
 
 
 @pytest.mark.parametrize('item, words', [
