@@ -13,14 +13,14 @@ from dataclasses import dataclass
 from rclpy.node import Node
 
 from obb_fabric.bag import BagError, BagReader, UnknownTypeError, message_class
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 from obb_fabric.playback import PlaybackOptions, play
 from obb_fabric.qos import PROFILES
 from obb_fabric.ros_node import declare_dataclass, run
 
 
 @dataclass(frozen=True)
-class BagPlayerParams:
+class BagPlayerParams(Settings):
     """Every parameter of the bag_player node (obb_fabric.parameters)."""
 
     bag_path: str = param('', 'MCAP bag to replay (a file path)')
@@ -34,10 +34,6 @@ class BagPlayerParams:
     clock_rate: float = param(40.0, 'most /clock messages per second of bag time (rosbag2 plays '
                               '40 Hz): every node of a use_sim_time graph takes each one in a '
                               'Python callback', 'Hz', 0.1, 10000.0)
-
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
 
 
 class BagPlayerNode(Node):

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from obb_fabric.bag import COMPRESSIONS, BagWriter, UnknownTypeError, message_class
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 from obb_fabric.ros_node import declare_dataclass, run
 
 _FLUSH, _STOP = ('flush',), ('stop',)
@@ -50,7 +50,7 @@ def qos_name_of(publishers_info) -> str:
 
 
 @dataclass(frozen=True)
-class BagRecorderParams:
+class BagRecorderParams(Settings):
     """Every parameter of the bag_recorder node (obb_fabric.parameters)."""
 
     bag_path: str = param('recording.mcap', 'output MCAP file (overwritten)')
@@ -65,10 +65,6 @@ class BagRecorderParams:
     compression: str = param('lz4', "chunk compression: 'lz4' (fast), 'zstd' (smaller, about "
                              "ten times the CPU: full-size clouds outrun it) or 'none'",
                              choices=tuple(COMPRESSIONS))
-
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
 
 
 class BagRecorderNode(Node):

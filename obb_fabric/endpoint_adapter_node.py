@@ -20,7 +20,7 @@ import numpy as np
 from rclpy.node import Node
 
 from obb_fabric.cell_geometry import BASE_FRAME, TOOL_FRAME
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_buffer import TransformError
@@ -28,7 +28,7 @@ from obb_fabric.tf_io import TfListener
 
 
 @dataclass(frozen=True)
-class EndpointAdapterParams:
+class EndpointAdapterParams(Settings):
     """Every parameter of the endpoint_adapter node (obb_fabric.parameters)."""
 
     source: str = param('pose_twist', "'pose_twist' (PoseStamped + TwistStamped topics) or 'tf' "
@@ -44,10 +44,6 @@ class EndpointAdapterParams:
     rate: float = param(125.0, 'TF sampling rate (source tf)', 'Hz', 0.1, 10000.0)
     warn_period: float = param(5.0, 'shortest interval between two warnings of the same kind',
                                's', 0.0)
-
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
 
 
 def _seconds(stamp) -> float:

@@ -1,7 +1,7 @@
 """Settings as dataclasses: one field per setting, with its unit, range and description (no rclpy).
 
 A node's parameters, a training configuration or any other group of settings is one dataclass
-whose fields are made with `param(...)`. From that one definition come:
+(on the base `Settings`) whose fields are made with `param(...)`. From that one definition come:
 
 - the ROS parameters a node declares (`ros_node.declare_dataclass`: the description with its
   unit, the range as the ParameterDescriptor's floating-point or integer range);
@@ -112,6 +112,14 @@ def check_fields(obj) -> None:
     """Check (and coerce in place) every field of the dataclass instance `obj`."""
     for f in dataclasses.fields(obj):
         object.__setattr__(obj, f.name, check_value(f, getattr(obj, f.name)))
+
+
+class Settings:
+    """Base of a settings dataclass: every value is checked (`check_fields`) when it is made."""
+
+    def __post_init__(self):
+        """Reject a value of the wrong type, outside its range or choices, naming the field."""
+        check_fields(self)
 
 
 def from_values(cls, values):

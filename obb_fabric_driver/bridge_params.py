@@ -10,7 +10,7 @@ algorithms take `session_config()` (streaming.SessionConfig) and `motion_limits(
 
 from dataclasses import dataclass
 
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 from obb_fabric_driver.bcap_client import parse_connection
 from obb_fabric_driver.cycle_clock import CYCLE_S
 from obb_fabric_driver.streaming import POSE_TYPES, STREAM_MODES, SessionConfig
@@ -26,7 +26,7 @@ def _param(default, unit, description, low=None, high=None, choices=None, addres
 
 
 @dataclass(frozen=True)
-class BridgeParams:
+class BridgeParams(Settings):
     """Every parameter of the denso_bridge node (SI units; frames named)."""
 
     controller: str = _param('tcp:127.0.0.1:5007', '', 'b-CAP address of the RC8, '
@@ -91,10 +91,6 @@ class BridgeParams:
                                      'cycles after the next pose to send', 1, 1000)
     splice_timeout: float = _param(0.5, 's', 'how long a splice request waits for the stream '
                                    'to take it', 1e-3, 10.0)
-
-    def __post_init__(self):
-        """Check every value against its type, range, choices or address form."""
-        check_fields(self)
 
     def session_config(self) -> SessionConfig:
         """Return the b-CAP session the node opens."""

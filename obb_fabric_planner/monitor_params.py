@@ -8,7 +8,7 @@ declares them with `ros_node.declare_dataclass`, and `settings(margin)` gives th
 from dataclasses import dataclass
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 from obb_fabric_planner.monitor import MonitorSettings
 
 _S = MonitorSettings()
@@ -20,7 +20,7 @@ def _margin(value) -> None:
 
 
 @dataclass(frozen=True)
-class MonitorParams:
+class MonitorParams(Settings):
     """Every parameter of the motion_monitor node (SI units; frames named)."""
 
     model: str = param('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
@@ -62,10 +62,6 @@ class MonitorParams:
     decision_topic: str = param('planner/monitor', 'every decision (MonitorDecision)')
     splice_service: str = param('splice_trajectory', "the bridge's SpliceTrajectory service")
     frame_id: str = param('base_link', 'frame of plans, boxes, obstacles and tails')
-
-    def __post_init__(self):
-        """Check every value against its type, range, choices or check."""
-        check_fields(self)
 
     def settings(self, margin: float) -> MonitorSettings:
         """Return the monitor's settings with the resolved `margin` [m]."""

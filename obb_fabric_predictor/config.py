@@ -6,7 +6,7 @@ named as such. A checkpoint stores its `ModelConfig` and `TrainConfig` as dicts.
 
 from dataclasses import dataclass, fields
 
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 
 #: Model kinds `obb-fabric train --model` accepts.
 MODEL_KINDS = ('transformer', 'lstm')
@@ -27,7 +27,7 @@ FRAMES = ('base_link', 'endpoint')
 
 
 @dataclass(frozen=True)
-class RuntimeParams:
+class RuntimeParams(Settings):
     """How a learned model runs in a node: the parameters every node that loads one shares."""
 
     device: str = param('cpu', 'torch device of a learned model', choices=('cpu', 'cuda', 'auto'))
@@ -35,13 +35,9 @@ class RuntimeParams:
     precision: str = param('float32', 'matrix products of a learned model (bfloat16: several '
                            'times faster on CPUs with AMX)', choices=PRECISIONS)
 
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
-
 
 @dataclass
-class ModelConfig:
+class ModelConfig(Settings):
     """Architecture of OBB-Transformer or OBB-LSTM (paper III-B, V-B)."""
 
     kind: str = param('transformer', 'model: OBB-Transformer or OBB-LSTM', choices=MODEL_KINDS,
@@ -77,13 +73,9 @@ class ModelConfig:
     # OBB-LSTM (paper: hidden 8192, predicting the change of S per step).
     lstm_hidden: int = param(8192, 'OBB-LSTM hidden size (paper: 8192)', 'count', 1)
 
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
-
 
 @dataclass
-class TrainConfig:
+class TrainConfig(Settings):
     """Optimisation (paper: Adam, MSE, batch 512, at most 2000 epochs with early stopping)."""
 
     batch_size: int = param(512, 'windows per Adam step (paper: 512)', 'count', 1)
@@ -118,13 +110,9 @@ class TrainConfig:
     num_threads: int = param(2, 'CPU threads torch may use (the machine has 2 cores)', 'count',
                              1, flags=('--threads',))
 
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
-
 
 @dataclass(frozen=True)
-class PointLSTMConfig:
+class PointLSTMConfig(Settings):
     """Architecture and training of PointLSTM (point_lstm.py; docs/predictor.md's recipe).
 
     `obb-fabric point-lstm train` has an option for each field.
@@ -141,10 +129,6 @@ class PointLSTMConfig:
     learning_rate: float = param(2e-3, 'Adam learning rate', '', 0.0, flags=('--lr',))
     epochs: int = param(30, 'most training epochs', 'count', 1)
     seed: int = param(0, 'seed of the weights, the shuffle and the point draws', '', 0)
-
-    def __post_init__(self):
-        """Reject a value of the wrong type or outside its range, naming the field."""
-        check_fields(self)
 
 
 def from_dict(cls, values: dict):

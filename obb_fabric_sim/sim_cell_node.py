@@ -26,7 +26,7 @@ from obb_fabric.cell_geometry import (
     TOOL_QUATERNION,
 )
 from obb_fabric.geometry import pose_matrix
-from obb_fabric.parameters import check_fields, param
+from obb_fabric.parameters import Settings, param
 from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfBroadcaster
 from obb_fabric_sim.cell import WIDTH_AXES
@@ -36,7 +36,7 @@ from obb_fabric_sim.cloth import PHYSICS
 MAX_STEP = 0.1
 
 @dataclass(frozen=True)
-class SimCellParams:
+class SimCellParams(Settings):
     """Every parameter of the sim_cell node (obb_fabric.parameters)."""
 
     fabric: str = param('A', 'fabric: A, B, C, D (paper Table I), optional size -M/-L/-S, or '
@@ -84,10 +84,6 @@ class SimCellParams:
     gust_rise: float = param(0.2, 'how long the gust takes to reach its speed', 's', 0.0)
     gust_direction: tuple = param((-1.0, 0.0, 0.0), 'direction of the gust in base_link '
                                   '(normalized)')
-
-    def __post_init__(self):
-        """Reject a value of the wrong type, outside its range or choices, naming the field."""
-        check_fields(self)
 
 
 class TrajectoryFollower:
