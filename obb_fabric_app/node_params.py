@@ -15,6 +15,7 @@ from obb_fabric.parameters import check_value, field_by_name
 #: Node name -> its parameters' dataclass, 'module:Class'.
 NODE_PARAMS = {
     'transport_planner': 'obb_fabric_planner.transport_planner_params:TransportPlannerParams',
+    'motion_monitor': 'obb_fabric_planner.monitor_params:MonitorParams',
     'fabric_predictor': 'obb_fabric_predictor.fabric_predictor_params:FabricPredictorParams',
     'denso_bridge': 'obb_fabric_driver.bridge_params:BridgeParams',
     'endpoint_adapter': 'obb_fabric.endpoint_adapter_node:EndpointAdapterParams',

@@ -19,7 +19,7 @@ def test_the_yaml_holds_every_parameter_at_its_default(node):
 def test_every_node_with_a_yaml_has_a_dataclass():
     with_yaml = {p.stem for p in config_dir().glob('*.yaml')}
     assert {'transport_planner', 'fabric_predictor', 'denso_bridge', 'endpoint_adapter',
-            'sim_cell'} <= \
+            'sim_cell', 'motion_monitor'} <= \
         with_yaml & set(NODE_PARAMS)
 
 
