@@ -40,10 +40,9 @@ import time
 
 import numpy as np
 
-from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, SETTLE_TIME
 from obb_fabric.clearance import clearance
 from obb_fabric.trajectory import TransportTrajectory
-from obb_fabric_planner.planner import SETTLE_TIME
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Actions of a decision (the constants of obb_fabric_msgs/MonitorDecision).

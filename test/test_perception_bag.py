@@ -24,7 +24,7 @@ from obb_fabric.bag_player_node import BagPlayerNode  # noqa: E402
 from obb_fabric.cell_geometry import PAPER_CASES, START  # noqa: E402
 from obb_fabric.obb import (  # noqa: E402
     obb_from_msg,
-    obb_from_points,  # noqa: E402
+    obb_from_points,
     obb_to_msg,
 )
 from obb_fabric.paths import bags_dir  # noqa: E402

@@ -5,7 +5,7 @@ import pytest
 
 from obb_fabric.cell_geometry import CLAMP_TOOL_OFFSET, CLAMP_TOOL_SIZE, PAPER_CASES, START
 from obb_fabric.geometry import transform_points
-from obb_fabric.obb import obb_corners_3d
+from obb_fabric.obb import obb_corners_3d, obb_from_points
 from obb_fabric_perception.cloud_filters import (
     radius_outlier_mask,
     radius_outlier_open3d,
@@ -18,7 +18,6 @@ from obb_fabric_perception.fabric_obb import (
     fabric_mask,
     fabric_obb,
     fabric_obb_naive,
-    obb_from_points,
 )
 from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, obstacle_box
 
