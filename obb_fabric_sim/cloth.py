@@ -139,10 +139,9 @@ class Box:
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance of points (..., 3) to the box [m]: negative inside."""
-        below = self.min_corner - points
-        above = points - self.max_corner
-        outside = np.maximum(np.maximum(below, above), 0.0)
-        inside = np.minimum(np.max(np.maximum(below, above), axis=-1), 0.0)
+        beyond = np.maximum(self.min_corner - points, points - self.max_corner)
+        outside = np.maximum(beyond, 0.0)
+        inside = np.minimum(np.max(beyond, axis=-1), 0.0)
         return np.sqrt(_dot(outside, outside)) + inside
 
     def push_out(self, points: np.ndarray, margin: float) -> None:
@@ -231,7 +230,8 @@ class ClothSheet:
             self._kappa_full[2:] = self._added_mass_share
         self._air_previous = None
         self._substeps = 0
-        self._force = self._normals = self._normal_rate = None
+        self._force = self._normals = self._normal_rate = self._air_sets = None
+        self._air_static = None
         self.obstacles: list[Box] = []
         #: Boxes the fabric is pushed out of but whose contact is no obstacle's (the tool).
         self.tool: list[Box] = []
@@ -398,33 +398,69 @@ class ClothSheet:
                 a += wa * correction
                 b -= wb * correction
 
+    def _air_constraints(self) -> list:
+        """Per constraint set, what W's projection needs while the normals are held.
+
+        Each: (index a, index b, rest, alpha, w_a + w_b + alpha, w_a, w_b, w_a kappa_a,
+        w_b kappa_b, stack (d, n_a, n_b), kappa_a n_a, kappa_b n_b); the scalars are (..., m,
+        k), the vectors component first (3, ..., m, k), indexed into positions stored component
+        first; d (the constraint's vector b - a) is written into the stack by the projection.
+        """
+        if self._air_static is None:
+            kappa = self._kappa_full[..., 0]
+            self._air_static = []
+            for sa, sb, rest, _scale, alpha, wa, wb in self._constraints:
+                rows_a, rows_b = sa[1:-1], sb[1:-1]
+                ia, ib = (slice(None), Ellipsis, *rows_a), (slice(None), Ellipsis, *rows_b)
+                wa, wb = wa[..., 0], wb[..., 0]
+                stack = np.zeros((3, 3) + self.x[..., rows_a[0], rows_a[1], :].shape[:-1])
+                self._air_static.append((ia, ib, rest, alpha, wa + wb + alpha, wa, wb,
+                                         wa * kappa[rows_a], wb * kappa[rows_b], stack))
+        normal = np.zeros((3,) + self.x.shape[:-1])
+        normal[:, ..., 2:, :] = np.moveaxis(self._normals, -1, 0)
+        weighted = self._kappa_full[..., 0] * normal
+        built = []
+        for static in self._air_static:
+            ia, ib, stack = static[0], static[1], static[-1]
+            stack[1], stack[2] = normal[ia], normal[ib]
+            built.append((*static, weighted[ia], weighted[ib]))
+        return built
+
     def _project_in_air(self, p) -> None:
         """XPBD passes with the generalized inverse mass W = (I - kappa n n^T) / m per node.
 
         For a distance constraint along u: w = u^T W u = (1 - kappa (n . u)^2) / m, and a node
         moves along W u = (u - kappa (n . u) n) / m, so the constraint holds after the pass
-        while the air's added mass resists the normal part of the correction.
+        while the air's added mass resists the normal part of the correction. The positions
+        are solved component first (3, ..., ny, nx): numpy's per-call cost dominates on
+        arrays this small, and a trailing axis of 3 makes every call several times slower.
         """
-        normal = np.zeros_like(p)
-        normal[..., 2:, :, :] = self._normals
-        kappa = self._kappa_full
+        if self._air_sets is None:
+            self._air_sets = self._air_constraints()
         iterations = self.physics.iterations
-        multipliers = [0.0] * len(self._constraints)
+        multipliers = [0.0] * len(self._air_sets)
+        q = np.moveaxis(p, -1, 0).copy()
         for _ in range(iterations):
-            for k, (sa, sb, rest, _scale, alpha, wa, wb) in enumerate(self._constraints):
-                a, b = p[sa], p[sb]
-                d = b - a
-                length = np.sqrt(_dot(d, d))[..., None]
-                u = d / length
-                na, nb = normal[sa], normal[sb]
-                ka, kb = kappa[sa], kappa[sb]
-                ca, cb = _dot(na, u)[..., None], _dot(nb, u)[..., None]
-                w = wa * (1.0 - ka * ca * ca) + wb * (1.0 - kb * cb * cb)
-                step = ((length - rest) + alpha * multipliers[k]) / (w + alpha)
+            for k, (ia, ib, rest, alpha, total, wa, wb, wka, wkb, stack, kna,
+                    knb) in enumerate(self._air_sets):
+                a, b = q[ia], q[ib]
+                d = np.subtract(b, a, out=stack[0])
+                # d . d, n_a . d and n_b . d in one call.
+                dots = np.einsum('i...,ji...->j...', d, stack)
+                length = np.sqrt(dots[0])
+                # n . u at both ends (u = d / length), then w + alpha.
+                ca, cb = dots[1] / length, dots[2] / length
+                w_alpha = total - (wka * ca * ca + wkb * cb * cb)
                 if iterations > 1:
+                    step = ((length - rest) + alpha * multipliers[k]) / w_alpha
                     multipliers[k] = multipliers[k] - step
-                a += (wa * step) * (u - ka * ca * na)
-                b -= (wb * step) * (u - kb * cb * nb)
+                else:
+                    step = (length - rest) / w_alpha
+                # Each end moves by (w step) (u - kappa c n).
+                sa, sb = wa * step, wb * step
+                a += (sa / length) * d - (sa * ca) * kna
+                b -= (sb / length) * d - (sb * cb) * knb
+        p[...] = np.moveaxis(q, 0, -1)
 
     def substep(self, clamp_rows, air_velocity) -> None:
         """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
@@ -444,6 +480,7 @@ class ClothSheet:
                 self._normal_rate = (np.zeros_like(normals) if self._normals is None else
                                      (normals - self._normals) / (self.physics.force_every * dt))
                 self._normals = normals
+                self._air_sets = None
             # The generalized inverse mass W = (I - kappa n n^T) / m of the sheet in air, on the
             # forces' acceleration relative to the air's.
             air_acceleration = (0.0 if self._air_previous is None
@@ -460,11 +497,18 @@ class ClothSheet:
             self._project(p)
         else:
             self._project_in_air(p)
-        if self.obstacles or self.tool:
+        boxes = self.obstacles + self.tool
+        if boxes:
             free = p[..., 2:, :, :].reshape(-1, 3)
-            for box in self.obstacles + self.tool:
-                box.push_out(free, self.contact_margin)
-            p[..., 2:, :, :] = free.reshape(p[..., 2:, :, :].shape)
+            # One test of every node against every box first: usually none is inside.
+            low = np.array([box.min_corner for box in boxes]) - self.contact_margin
+            high = np.array([box.max_corner for box in boxes]) + self.contact_margin
+            points = free[:, None, :]
+            near = np.logical_and(points > low, points < high).all(axis=-1).any(axis=0)
+            if near.any():
+                for box in boxes[int(np.argmax(near)):]:
+                    box.push_out(free, self.contact_margin)
+                p[..., 2:, :, :] = free.reshape(p[..., 2:, :, :].shape)
         self.v = (p - self.x) / dt
         self.x = p
 
