@@ -69,8 +69,7 @@ def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=No
     from obb_fabric_sim.scene import parse_obstacle
     physics = physics_by_name(physics).name
     controls = grid_candidates()
-    out = {k: [] for k in ('seed', 'obstacle', 'detected', 'observed_s', 'observed_pv',
-                           'd_min', 'contact')}
+    out = {k: [] for k in SCENE_ARRAYS}
     for seed in seeds:
         obstacle = draw_scene(seed)
         observed_s, observed_pv, detected = observe_at_rest(parse_obstacle(obstacle), fabric,
@@ -105,13 +104,32 @@ def save(path, data: dict) -> pathlib.Path:
     return path
 
 
-def load(path) -> dict:
-    """Read a candidate set written by `save`."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f'candidate set not found: {path}')
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+#: Arrays of a candidate set with one row per scene (the rest describe the whole set).
+SCENE_ARRAYS = ('seed', 'obstacle', 'detected', 'observed_s', 'observed_pv', 'd_min', 'contact')
+
+
+def load(*paths) -> dict:
+    """Read one candidate set written by `save`, or several built alike as one (their scenes).
+
+    Sets of other candidates, fabrics or twin physics, or a scene seed twice, raise ValueError.
+    """
+    sets = []
+    for path in map(pathlib.Path, paths):
+        if not path.is_file():
+            raise FileNotFoundError(f'candidate set not found: {path}')
+        with np.load(path, allow_pickle=False) as z:
+            sets.append({k: z[k] for k in z.files})
+    if not sets:
+        raise ValueError('no candidate set given')
+    first = sets[0]
+    for path, data in zip(paths[1:], sets[1:], strict=True):
+        for key in set(first) - set(SCENE_ARRAYS) | set(data) - set(SCENE_ARRAYS):
+            if key not in first or key not in data or not np.array_equal(first[key], data[key]):
+                raise ValueError(f"candidate set {path}: its {key!r} differs from {paths[0]}'s")
+    merged = {**first, **{k: np.concatenate([d[k] for d in sets]) for k in SCENE_ARRAYS}}
+    if len(np.unique(merged['seed'])) < len(merged['seed']):
+        raise ValueError('candidate sets: a scene seed appears twice')
+    return merged
 
 
 def predicted_d_min(predictor, data: dict, threshold: float) -> np.ndarray:

@@ -118,13 +118,16 @@ def _evaluate(args) -> int:
     results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
     if args.candidates:
         from obb_fabric_app import candidate_set
-        data = candidate_set.load(args.candidates)
+        data = candidate_set.load(*args.candidates)
         for name, p in predictors.items():
             results[name]['candidates'] = candidate_set.evaluate(p, data)
             results[name]['candidates'].pop('predicted_d_min')
     if args.plot:
         from obb_fabric_predictor.figures import plot_rollouts
-        plot_rollouts({pathlib.Path(n).stem: p for n, p in predictors.items()}, dataset,
+        if args.labels and len(args.labels) != len(args.model):
+            raise CliError(f'--labels: {len(args.labels)} names for {len(args.model)} models')
+        labels = args.labels or [pathlib.Path(n).stem for n in args.model]
+        plot_rollouts(dict(zip(labels, predictors.values(), strict=True)), dataset,
                       args.plot, args.split)
     if args.json:
         for name, metrics in results.items():
@@ -267,8 +270,11 @@ def register(subparsers, bench) -> None:
     evaluate.add_argument('--json', action='store_true', help='print one JSON object per model')
     evaluate.add_argument('--plot', type=pathlib.Path,
                           help='write a Fig. 8-like figure of the first trajectory (PNG)')
-    evaluate.add_argument('--candidates', type=pathlib.Path,
-                          help='candidate set (`candidates build`): add its d_min figures')
+    evaluate.add_argument('--labels', nargs='+',
+                          help="the figure's panel titles, one per --model (default: names)")
+    evaluate.add_argument('--candidates', type=pathlib.Path, nargs='+',
+                          help='candidate sets (`candidates build`; several: their scenes '
+                               'together): add their d_min figures')
     evaluate.set_defaults(func=_evaluate)
 
     msd = subparsers.add_parser('msd', help='the mass-spring-damper sheet predictor')

@@ -45,3 +45,24 @@ def test_scenes_are_seeded_and_in_range():
     assert candidate_set.SCENE_X_MIN[0] <= x_min <= candidate_set.SCENE_X_MIN[1]
     assert candidate_set.SCENE_WIDTH[0] <= x_max - x_min <= candidate_set.SCENE_WIDTH[1]
     assert candidate_set.SCENE_Z_MAX[0] <= z_max <= candidate_set.SCENE_Z_MAX[1]
+
+
+def _scene_set(seed, physics='v2'):
+    return {'seed': np.array([seed]), 'obstacle': np.zeros((1, 3)), 'detected': np.zeros((1, 3)),
+            'observed_s': np.zeros((1, 5, 7)), 'observed_pv': np.zeros((1, 5, 6)),
+            'd_min': np.full((1, 25), 0.01 * seed), 'contact': np.zeros((1, 25), bool),
+            'controls': grid_candidates(), 'fabric': np.asarray('A'),
+            'physics': np.asarray(physics)}
+
+
+def test_sets_built_alike_load_as_one(tmp_path):
+    paths = [candidate_set.save(tmp_path / f'{s}.npz', _scene_set(s)) for s in (1, 2)]
+    data = candidate_set.load(*paths)
+    assert data['seed'].tolist() == [1, 2] and data['d_min'].shape == (2, 25)
+    np.testing.assert_allclose(data['d_min'][:, 0], [0.01, 0.02])
+    assert str(data['physics']) == 'v2'
+    other = candidate_set.save(tmp_path / 'v1.npz', _scene_set(3, physics='v1'))
+    with pytest.raises(ValueError, match='physics'):
+        candidate_set.load(paths[0], other)
+    with pytest.raises(ValueError, match='twice'):
+        candidate_set.load(paths[0], paths[0])
