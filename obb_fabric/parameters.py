@@ -18,28 +18,48 @@ A new setting is one new field.
 import argparse
 import dataclasses
 import math
+import numbers
 
 
 def param(default, description: str, unit: str = '', low=None, high=None, choices=None,
-          flags=(), check=None, any_length: bool = False):
+          flags=(), check=None, any_length: bool = False, in_yaml: bool = True):
     """Return a dataclass field for one setting.
 
     default: its value (a tuple for a fixed-length list of numbers); description: what it does;
     unit: SI unit ('' for names and switches, 'count', 'm', 's', ...); low, high: the allowed
     range, inclusive (None: open); choices: the allowed values of a string; flags: extra CLI
     option strings (old names); check: a function(value) raising ValueError for a bad value;
-    any_length: a tuple of names whose length may differ from the default's (a topic list).
+    any_length: a tuple of names whose length may differ from the default's (a topic list);
+    in_yaml: False for a setting config/<node>.yaml leaves out on purpose (its default is the
+    cell geometry's, the one source).
     """
     metadata = {'description': description, 'unit': unit, 'low': low, 'high': high,
                 'choices': tuple(choices) if choices is not None else None,
-                'flags': tuple(flags), 'check': check, 'any_length': any_length}
+                'flags': tuple(flags), 'check': check, 'any_length': any_length,
+                'in_yaml': in_yaml}
     return dataclasses.field(default=default, metadata=metadata)
 
 
 def _meta(f: dataclasses.Field) -> dict:
     return f.metadata if 'description' in f.metadata else {
         'description': '', 'unit': '', 'low': None, 'high': None, 'choices': None,
-        'flags': (), 'check': None, 'any_length': False}
+        'flags': (), 'check': None, 'any_length': False, 'in_yaml': True}
+
+
+def kind_of(value) -> type:
+    """Return the Python type a setting's value has: bool, int, float, str, tuple or list.
+
+    NumPy numbers count as the Python number they stand for.
+    """
+    if isinstance(value, bool):
+        return bool
+    for kind, abstract in ((int, numbers.Integral), (float, numbers.Real)):
+        if isinstance(value, abstract):
+            return kind
+    for kind in (str, tuple, list):
+        if isinstance(value, kind):
+            return kind
+    return type(value)
 
 
 def describe(f: dataclasses.Field) -> str:
@@ -84,9 +104,10 @@ def check_value(f: dataclasses.Field, value):
         if not isinstance(value, (list, tuple)):
             raise ValueError(f'parameter {name}: a list, not {value!r}')
         return list(value)
-    kind = type(f.default)
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
+    kind = kind_of(f.default)       # a NumPy float default is a float setting
+    if kind in (int, float) and kind_of(value) in (int, float) and \
+            (kind is float or kind_of(value) is int):
+        value = kind(value)
     if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
         what = {int: 'an integer', float: 'a number', bool: 'a bool (true or false)',
                 str: 'a string'}.get(kind, kind.__name__)
@@ -138,8 +159,11 @@ def field_by_name(cls, name: str) -> dataclasses.Field:
 
 
 def ros_default(value):
-    """Return a default as a ROS parameter value (a tuple becomes a list)."""
-    return list(value) if isinstance(value, tuple) else value
+    """Return a default as a ROS parameter value: plain Python numbers, a tuple as a list."""
+    if isinstance(value, tuple):
+        return [ros_default(v) for v in value]
+    kind = kind_of(value)
+    return kind(value) if kind in (bool, int, float) else value
 
 
 def ros_specs(cls) -> dict:
@@ -150,7 +174,7 @@ def ros_specs(cls) -> dict:
 def ros_range(f: dataclasses.Field):
     """Return (low, high) of a numeric field for its ParameterDescriptor, or None if open."""
     meta = _meta(f)
-    if type(f.default) not in (int, float) or (meta['low'] is None and meta['high'] is None):
+    if kind_of(f.default) not in (int, float) or (meta['low'] is None and meta['high'] is None):
         return None
     return meta['low'], meta['high']
 
@@ -180,11 +204,11 @@ def add_arguments(parser, cls, skip=(), defaults=None) -> None:
         elif isinstance(f.default, tuple):
             kwargs.update(nargs='*' if meta['any_length'] else len(f.default),
                           metavar=f.name.upper(),
-                          type=type(f.default[0]) if f.default else float)
+                          type=kind_of(f.default[0]) if f.default else float)
         elif meta['choices'] is not None:
             kwargs['choices'] = meta['choices']
         else:
-            kwargs['type'] = type(f.default)
+            kwargs['type'] = kind_of(f.default)
         parser.add_argument(_flag(f.name), *meta['flags'], **kwargs)
 
 

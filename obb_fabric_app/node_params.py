@@ -7,6 +7,7 @@ one error line naming it instead of a node dying after the graph came up.
 
 import dataclasses
 import importlib
+import math
 
 import yaml
 
@@ -22,6 +23,8 @@ NODE_PARAMS = {
     'bag_player': 'obb_fabric.bag_player_node:BagPlayerParams',
     'bag_recorder': 'obb_fabric.bag_recorder_node:BagRecorderParams',
     'sim_cell': 'obb_fabric_sim.sim_cell_node:SimCellParams',
+    'fabric_perception': 'obb_fabric_perception.parameter_specs:FabricPerceptionParams',
+    'obstacle_detector': 'obb_fabric_perception.parameter_specs:ObstacleDetectorParams',
 }
 #: Parameters every ROS node has.
 ROS_PARAMETERS = {'use_sim_time'}
@@ -62,14 +65,24 @@ def check_overrides(overrides, nodes) -> None:
         check_override(item, list(nodes))
 
 
+def _same(a, b) -> bool:
+    """Tell equal settings apart from different ones; numbers to 1e-9 (YAML rounds them)."""
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(map(_same, a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-9)
+    return a == b
+
+
 def yaml_defaults_match(node: str, values: dict) -> list:
     """Return the differences between a node's YAML values and its dataclass defaults."""
     cls = params_class(node)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     problems = [f'{name}: not a parameter' for name in sorted(set(values) - set(fields))]
-    problems += [f'{name}: missing from the YAML' for name in sorted(set(fields) - set(values))]
+    problems += [f'{name}: missing from the YAML' for name in sorted(set(fields) - set(values))
+                 if fields[name].metadata.get('in_yaml', True)]
     for name in sorted(set(values) & set(fields)):
         value = check_value(fields[name], values[name])
-        if value != fields[name].default:
+        if not _same(value, check_value(fields[name], fields[name].default)):
             problems.append(f'{name}: YAML {value!r}, default {fields[name].default!r}')
     return problems

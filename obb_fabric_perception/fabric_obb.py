@@ -27,6 +27,7 @@ from obb_fabric.cell_geometry import (
 )
 from obb_fabric.geometry import box_corners, transform_points
 from obb_fabric.obb import obb_corners_3d, obb_from_points
+from obb_fabric.parameters import Settings, param
 from obb_fabric_perception.camera_model import fit_pinhole
 from obb_fabric_perception.cloud_filters import (
     radius_outlier_mask,
@@ -40,50 +41,72 @@ FABRIC_A_SIZE = FABRIC_SIZES['M']
 
 
 @dataclass(frozen=True)
-class FabricObbParams:
+class FabricObbParams(Settings):
     """Thresholds and sizes of the fabric OBB pipeline [m unless named otherwise]."""
 
     #: Voxel grid leaf size (step 1).
-    voxel_size: float = 0.005
+    voxel_size: float = param(0.005, 'voxel grid leaf size (paper III-A step 1)', 'm')
     #: Radius outlier removal: neighbourhood radius, and the fewest other points in it (step 1).
     #: Above two voxel diagonals (17.3 mm here), most verdicts need no tree search.
-    outlier_radius: float = 0.018
-    outlier_min_neighbors: int = 6
+    outlier_radius: float = param(0.018, 'radius outlier removal: neighbourhood radius', 'm')
+    outlier_min_neighbors: int = param(
+        6, 'radius outlier removal: fewest other points within the radius')
     #: Fabric width and height, the clamped part included (step 2).
-    fabric_width: float = FABRIC_A_SIZE[0]
-    fabric_height: float = FABRIC_A_SIZE[1]
+    fabric_width: float = param(FABRIC_A_SIZE[0], 'fabric width along the clamped edge', 'm')
+    fabric_height: float = param(FABRIC_A_SIZE[1], 'fabric height, clamped part included', 'm')
     #: Largest swing of the fabric from hanging straight down, either way in x [rad]: with
     #: the fabric height it bounds the extraction region in x.
-    max_swing: float = np.radians(75.0)
+    max_swing: float = param(
+        np.radians(75.0),
+        'largest swing of the fabric from vertical, bounds the extraction region',
+        'rad')
     #: Margin of the extraction region beyond the fabric's reachable envelope.
-    region_margin: float = 0.03
+    region_margin: float = param(
+        0.03, 'margin of the extraction region beyond the fabric envelope', 'm')
     #: Fabric attachment point, clamp tool box center and size, relative to the endpoint.
-    attach_offset: tuple = tuple(FABRIC_ATTACH_OFFSET)
-    clamp_offset: tuple = tuple(CLAMP_TOOL_OFFSET)
-    clamp_size: tuple = tuple(CLAMP_TOOL_SIZE)
+    attach_offset: tuple = param(
+        tuple(FABRIC_ATTACH_OFFSET),
+        'fabric attachment point relative to the endpoint, base_link axes',
+        'm',
+        in_yaml=False)
+    clamp_offset: tuple = param(
+        tuple(CLAMP_TOOL_OFFSET),
+        'clamp tool box center relative to the endpoint, base_link axes',
+        'm',
+        in_yaml=False)
+    clamp_size: tuple = param(
+        tuple(CLAMP_TOOL_SIZE), 'clamp tool box size along base_link x, y, z', 'm', in_yaml=False)
     #: Margin removed around the clamp tool box (its surface noise and edge pixels).
-    clamp_margin: float = 0.003
+    clamp_margin: float = param(0.003, 'margin removed around the clamp tool box', 'm')
     #: Margin removed around each known obstacle box (points of the obstacle, not the fabric).
-    obstacle_margin: float = 0.004
+    obstacle_margin: float = param(0.004, 'margin removed around each detected obstacle box', 'm')
     #: Keep only what hangs from the clamp: points connected to the top band of the region
     #: (the `attach_band` below the clamp's lower lip) through cells of this size; an obstacle
     #: not (yet) detected stays out while it is this far from the fabric. 0: off.
-    connect_distance: float = 0.02
-    attach_band: float = 0.04
+    connect_distance: float = param(
+        0.02, 'keep the points connected to the clamp through cells of this size (0: off)', 'm')
+    attach_band: float = param(
+        0.04, 'the seed of that connection: points this far below the clamp lip', 'm')
     #: Fewest fabric points for an OBB at all; below `partial_min_points` it is partial.
-    min_points: int = 30
-    partial_min_points: int = 400
+    min_points: int = param(30, 'fewest fabric points for an OBB at all')
+    partial_min_points: int = param(400, 'fewer fabric points than this: the OBB is partial')
     #: Partial when the OBB's longest extent is below this fraction of the fabric height, or
     #: its second-longest below this fraction of the fabric width (part of it cut off).
-    partial_length_fraction: float = 0.7
-    partial_width_fraction: float = 0.8
+    partial_length_fraction: float = param(
+        0.7, 'longest OBB extent below this fraction of the fabric height: partial', '1')
+    partial_width_fraction: float = param(
+        0.8, 'second OBB extent below this fraction of the fabric width: partial', '1')
     #: Partial when an OBB corner projects closer than this to the image border [px].
-    border_margin_px: float = 2.0
+    border_margin_px: float = param(
+        2.0, 'an OBB corner projecting closer than this to the image border: partial', 'px')
     #: The camera's working range along its optical axis (a MotionCam-3D M+'s): partial when
     #: fabric points come within `range_margin` of either end (the rest is out of range).
-    min_range: float = CAMERA_DEPTH_RANGE[0]
-    max_range: float = CAMERA_DEPTH_RANGE[1]
-    range_margin: float = 0.01
+    min_range: float = param(
+        CAMERA_DEPTH_RANGE[0], 'near end of the camera working range along its optical axis', 'm')
+    max_range: float = param(
+        CAMERA_DEPTH_RANGE[1], 'far end of the camera working range along its optical axis', 'm')
+    range_margin: float = param(
+        0.01, 'fabric points this close to either end of the working range: partial', 'm')
 
     def crop_dilation(self) -> float:
         """Return how far the crop must reach beyond the extraction region for equality [m].

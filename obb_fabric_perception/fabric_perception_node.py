@@ -21,9 +21,10 @@ from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, check_box, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_to_msg
 from obb_fabric.on_demand import on_demand_subscription, take_pending
+from obb_fabric.parameters import from_values
 from obb_fabric.pointcloud import make_cloud
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfListener
 from obb_fabric_perception.cloud_input import (
     BASE_FRAME,
@@ -33,11 +34,7 @@ from obb_fabric_perception.cloud_input import (
 )
 from obb_fabric_perception.endpoint_buffer import EndpointBuffer
 from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
-from obb_fabric_perception.parameter_specs import (
-    CAMERA_SPECS,
-    dataclass_from_values,
-    fabric_specs,
-)
+from obb_fabric_perception.parameter_specs import FabricPerceptionParams
 
 #: Endpoint states the subscription queues while a frame is processed (2 s at 125 Hz).
 ENDPOINT_QUEUE = 250
@@ -45,28 +42,13 @@ ENDPOINT_QUEUE = 250
 #: (a quarter of the 125 Hz period: the wait ends at most this much after the state came).
 ENDPOINT_POLL = 0.002
 
-NODE_SPECS = {
-    'endpoint_horizon': (2.0, 'how long endpoint states are kept to match clouds [s]'),
-    'endpoint_tolerance': (0.1, 'largest gap between a capture stamp and the nearest endpoint '
-                           'state when the stamp is not bracketed by two states [s]'),
-    'endpoint_wait': (1.0, 'longest a cloud waits for an endpoint state at or after its '
-                      'capture stamp, to interpolate rather than extrapolate (0: never) [s]'),
-    'max_waiting_clouds': (4, 'clouds held while waiting for endpoint states; when full, the '
-                           'oldest is processed at once'),
-    'use_obstacles': (True, 'cut the boxes latched on /obstacles out of the fabric region'),
-    'wait_for_obstacles': (False, 'publish no OBB before /obstacles has been received (an '
-                           'obstacle beside the fabric would otherwise join it)'),
-    'publish_points': (True, 'publish the extracted fabric points on /fabric/points'),
-}
-
-
 class FabricPerceptionNode(Node):
     """Fabric OBB per camera frame (paper III-A)."""
 
     def __init__(self):
         super().__init__('fabric_perception')
-        self.cfg = declare_parameters(self, {**CAMERA_SPECS, **NODE_SPECS, **fabric_specs()})
-        self.params = dataclass_from_values(FabricObbParams, self.cfg)
+        self.cfg = declare_dataclass(self, FabricPerceptionParams)
+        self.params = from_values(FabricObbParams, vars(self.cfg))
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
         self.obstacles = None

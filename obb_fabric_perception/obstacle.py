@@ -19,36 +19,46 @@ import numpy as np
 
 from obb_fabric.cell_geometry import PAPER_CASES
 from obb_fabric.geometry import transform_points
+from obb_fabric.parameters import Settings, param
 
 
 @dataclass(frozen=True)
-class ObstacleParams:
+class ObstacleParams(Settings):
     """Thresholds and sizes of obstacle detection [m unless named otherwise]."""
 
     #: Pass-through box [m, base_link]: below the endpoint's path, above the floor.
-    passthrough_min: tuple = (-0.8, 0.0, PAPER_CASES[0].z_floor + 0.05)
-    passthrough_max: tuple = (1.0, 0.9, -1.10)
+    passthrough_min: tuple = param(
+        (-0.8, 0.0, PAPER_CASES[0].z_floor + 0.05),
+        'pass-through box lower corner in base_link',
+        'm')
+    passthrough_max: tuple = param(
+        (1.0, 0.9, -1.10), 'pass-through box upper corner in base_link', 'm')
     #: Pixel stride over an organized cloud, and voxel leaf size, before RANSAC.
-    pixel_stride: int = 1
-    voxel_size: float = 0.004
+    pixel_stride: int = param(1, 'pixel stride over an organized cloud before RANSAC', 'px')
+    voxel_size: float = param(0.004, 'voxel leaf size before RANSAC', 'm')
     #: RANSAC: inlier distance to the plane, iterations, planes tried per frame.
-    plane_distance: float = 0.004
-    ransac_iterations: int = 300
-    max_planes: int = 8
+    plane_distance: float = param(0.004, 'RANSAC inlier distance to the plane', 'm')
+    ransac_iterations: int = param(300, 'RANSAC iterations per plane')
+    max_planes: int = param(8, 'planes segmented per frame, one after the other')
     #: A plane is horizontal when its normal is within this angle of z [rad].
-    horizontal_tolerance: float = np.radians(5.0)
+    horizontal_tolerance: float = param(
+        np.radians(5.0), 'a plane is a top surface when its normal is within this of z', 'rad')
     #: Connected patch of a plane: neighbour distance, fewest points, narrowest x and y width.
-    cluster_distance: float = 0.015
-    min_points: int = 20
-    min_width: float = 0.03
+    cluster_distance: float = param(
+        0.015, 'neighbour distance that connects a top-surface patch', 'm')
+    min_points: int = param(20, 'fewest points of a top-surface patch')
+    min_width: float = param(0.03, 'narrowest x and y width of a top-surface patch', 'm')
     #: Side faces: widen a top's bounds with a vertical face reaching this far below it, lying
     #: within `side_max_gap` of it in x and y, and not rising above it.
-    side_min_drop: float = 0.2
-    side_max_gap: float = 0.1
+    side_min_drop: float = param(
+        0.2, 'a side face widening a top must reach this far below it', 'm')
+    side_max_gap: float = param(
+        0.1, 'a side face widening a top must lie within this of it in x and y', 'm')
     #: Floor height, the bottom of every detected box [m, base_link].
-    floor_z: float = PAPER_CASES[0].z_floor
+    floor_z: float = param(
+        PAPER_CASES[0].z_floor, 'floor height, the bottom of each obstacle box, base_link', 'm')
     #: RANSAC seed, so a frame always gives the same answer.
-    seed: int = 0
+    seed: int = param(0, 'RANSAC random seed (same frame, same answer)')
 
 
 @dataclass(frozen=True)

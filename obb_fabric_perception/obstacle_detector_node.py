@@ -19,25 +19,13 @@ from rclpy.parameter import Parameter
 
 from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, guarded, stamp_of
+from obb_fabric.parameters import from_values
 from obb_fabric.qos import LATCHED_QOS, SENSOR_QOS
-from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfListener
 from obb_fabric_perception.cloud_input import BASE_FRAME, CloudInputError, cloud_points
 from obb_fabric_perception.obstacle import ObstacleParams, average_obstacles, detect_obstacles
-from obb_fabric_perception.parameter_specs import (
-    CAMERA_SPECS,
-    dataclass_from_values,
-    obstacle_specs,
-)
-
-NODE_SPECS = {
-    'frames_to_average': (5, 'frames whose detections are combined (median) into one result'),
-    'retry_when_none': (True, 'after a detection that found nothing, keep detecting on the '
-                        'next frames and publish as soon as an obstacle is found (its top may '
-                        'be hidden behind the fabric at first)'),
-    'redetect': (False, 'set true to detect again from the next frames (reset to false once '
-                 'the new result is published)'),
-}
+from obb_fabric_perception.parameter_specs import ObstacleDetectorParams
 
 
 def obstacle_array_msg(obstacles, stamp):
@@ -63,8 +51,8 @@ class ObstacleDetectorNode(Node):
 
     def __init__(self):
         super().__init__('obstacle_detector')
-        self.cfg = declare_parameters(self, {**CAMERA_SPECS, **NODE_SPECS, **obstacle_specs()})
-        self.params = dataclass_from_values(ObstacleParams, self.cfg)
+        self.cfg = declare_dataclass(self, ObstacleDetectorParams)
+        self.params = from_values(ObstacleParams, vars(self.cfg))
         self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
         self.tf = TfListener(self)
         self.frames = []
@@ -114,7 +102,7 @@ class ObstacleDetectorNode(Node):
             # A fresh detection takes the parameters as they are now (set with redetect).
             names = [f.name for f in dataclasses.fields(ObstacleParams)]
             values = {p.name: p.value for p in self.get_parameters(names)}
-            self.params = dataclass_from_values(ObstacleParams, values)
+            self.params = from_values(ObstacleParams, values)
         try:
             points, pose = cloud_points(msg, self.cfg.camera_frame, self.camera_pose, self.tf)
         except CloudInputError as error:

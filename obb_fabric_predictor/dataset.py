@@ -22,10 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from obb_fabric.geometry import pose_matrix
+from obb_fabric.parameters import from_values
 from obb_fabric.paths import config_dir
 from obb_fabric_perception.cloud_input import cloud_points
 from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
-from obb_fabric_perception.parameter_specs import CAMERA_SPECS, dataclass_from_values, fabric_specs
+from obb_fabric_perception.parameter_specs import FabricPerceptionParams
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 SPLITS = ('train', 'val', 'test')
@@ -230,13 +231,14 @@ def perception_step(fabric_size=None, camera_pose=None):
     """
     import yaml
 
-    values = {k: v[0] for k, v in {**CAMERA_SPECS, **fabric_specs()}.items()}
+    values = {}
     path = config_dir() / 'fabric_perception.yaml'
     if path.is_file():
         values.update(yaml.safe_load(path.read_text())['fabric_perception']['ros__parameters'])
     if fabric_size is not None:
         values['fabric_width'], values['fabric_height'] = map(float, fabric_size)
-    params = dataclass_from_values(FabricObbParams, values)
+    values = vars(from_values(FabricPerceptionParams, values))
+    params = from_values(FabricObbParams, values)
     if camera_pose is None:
         camera_pose = pose_matrix(values['camera_position'], values['camera_quaternion'])
 

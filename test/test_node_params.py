@@ -1,10 +1,17 @@
 """Each node's config/<node>.yaml equals its parameters' dataclass, and overrides are checked."""
 
+import dataclasses
+
 import pytest
 import yaml
 
 from obb_fabric.paths import config_dir
-from obb_fabric_app.node_params import NODE_PARAMS, check_overrides, yaml_defaults_match
+from obb_fabric_app.node_params import (
+    NODE_PARAMS,
+    check_overrides,
+    params_class,
+    yaml_defaults_match,
+)
 
 NODES = ['transport_planner', 'fabric_predictor', 'denso_bridge', 'sim_cell', 'bag_player']
 
@@ -16,10 +23,15 @@ def test_the_yaml_holds_every_parameter_at_its_default(node):
     assert yaml_defaults_match(node, values) == []
 
 
+@pytest.mark.parametrize('node', sorted(NODE_PARAMS))
+def test_every_parameter_has_a_description(node):
+    assert all(f.metadata['description'] for f in dataclasses.fields(params_class(node)))
+
+
 def test_every_node_with_a_yaml_has_a_dataclass():
     with_yaml = {p.stem for p in config_dir().glob('*.yaml')}
     assert {'transport_planner', 'fabric_predictor', 'denso_bridge', 'endpoint_adapter',
-            'sim_cell', 'motion_monitor'} <= \
+            'sim_cell', 'motion_monitor', 'fabric_perception', 'obstacle_detector'} <= \
         with_yaml & set(NODE_PARAMS)
 
 
