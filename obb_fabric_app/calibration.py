@@ -12,9 +12,14 @@ A pair is (predicted d_min, observed true-mesh d_min, contact), as the candidate
 evaluation (obb_fabric_app.candidate_set) records it: the scene observed at rest through
 the perception code (trials.observe_at_rest), the execution by trials' own _execute.
 
-Output: JSON lines, one per scene (its pairs, or why it gave none), appended as each scene
-ends: an interrupted run rerun with the same file skips the scenes already there. Scenes run
-in a process pool (`workers`). Units: m.
+Output: JSON lines, one per scene (its pairs, or why it gave none, the twin's physics and the
+SHA-256 of the checkpoint that predicted), appended as each scene ends: an interrupted run
+rerun with the same file skips the scenes already there; a file of another physics or
+checkpoint is refused. Scenes run in a process pool (`workers`). Units: m.
+
+Cost: a pair is one twin execution (its factors drawn afresh, so each settles its own sheet);
+a scene adds one survey at rest (two settled sheets) and one scene search; the executions
+dominate (v2: about 12,000 substeps each).
 """
 
 import json
@@ -101,18 +106,24 @@ def _predictor(spec: str, precision: str):
 
 
 def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
-                  precision: str = 'float32', fabrics=FABRICS) -> dict:
-    """Draw, observe, plan and execute one scene; returns its JSON record (module docstring)."""
+                  precision: str = 'float32', fabrics=FABRICS, physics=None) -> dict:
+    """Draw, observe, plan and execute one scene; returns its JSON record (module docstring).
+
+    physics: the twin's cloth model (None: obb_fabric_sim.cloth.DEFAULT_PHYSICS).
+    """
     from obb_fabric.cell_geometry import GOAL, START
     from obb_fabric_app.trials import _execute, case_obstacles, observe_at_rest
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.scene_check import SceneError, check_obstacles
     from obb_fabric_planner.search import plan
+    from obb_fabric_sim.cloth import physics_by_name
+    physics = physics_by_name(physics).name
     scene = draw_scene(seed, fabrics)
-    record = {**scene, 'pairs': []}
+    record = {**scene, 'physics': physics, 'pairs': []}
     cases = case_obstacles(scene['case'])
     try:
-        observed_s, observed_pv, obstacles = observe_at_rest(cases, scene['fabric'], seed)
+        observed_s, observed_pv, obstacles = observe_at_rest(cases, scene['fabric'], seed,
+                                                             physics)
         obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1], scene['margin'])
     except (RuntimeError, SceneError) as error:
         return {**record, 'skipped': str(error)}
@@ -123,7 +134,8 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
     chosen = search.chosen if result.kind == 'candidate' else None
     for k, index in enumerate(pick_candidates(search.clearance.d_min, chosen, per_scene)):
         trajectory = search.candidates[index]
-        d_min, contact = _execute((trajectory, cases, seed * SEED_STRIDE + k, scene['fabric']))
+        d_min, contact = _execute((trajectory, cases, seed * SEED_STRIDE + k, scene['fabric'],
+                                   physics))
         record['pairs'].append({
             'control': [round(float(v), 5) for v in search.candidates.control[index]],
             'path_length': float(search.path_lengths[index]), 'chosen': index == chosen,
@@ -136,28 +148,58 @@ def _run(job):
     return collect_scene(*job)
 
 
-def done_seeds(path) -> set:
-    """Return the scene seeds already in the output file (a truncated last line is ignored)."""
+def _records(path) -> list:
+    """Return the records of a collection file (a line cut by an interrupt is ignored)."""
     path = pathlib.Path(path)
-    seeds = set()
+    records = []
     if path.is_file():
         for line in path.read_text().splitlines():
             try:
-                seeds.add(int(json.loads(line)['seed']))
+                record = json.loads(line)
+                int(record['seed'])
             except (ValueError, KeyError, TypeError):
                 continue
-    return seeds
+            records.append(record)
+    return records
+
+
+def done_seeds(path) -> set:
+    """Return the scene seeds already in the output file (a truncated last line is ignored)."""
+    return {int(r['seed']) for r in _records(path)}
+
+
+def _model_digest(predictor_spec: str):
+    """Return the SHA-256 of a checkpoint file, None for a named predictor ('rigid', ...)."""
+    from obb_fabric_planner.risk import checkpoint_digest
+    return checkpoint_digest(predictor_spec) if pathlib.Path(predictor_spec).is_file() else None
 
 
 def collect(path, seeds, predictor_spec: str, per_scene: int = 8, workers: int = 1,
-            precision: str = 'float32', progress: bool = True, fabrics=FABRICS) -> int:
-    """Collect the scenes `seeds` not yet in `path` (JSON lines); returns the pairs added."""
+            precision: str = 'float32', progress: bool = True, fabrics=FABRICS,
+            physics=None) -> int:
+    """Collect the scenes `seeds` not yet in `path` (JSON lines); returns the pairs added.
+
+    physics: the twin's cloth model (None: its default). Raises ValueError when `path` holds
+    scenes of another physics or another checkpoint (pairs of two twins or two models are not
+    one calibration).
+    """
     import concurrent.futures
 
     from tqdm import tqdm
+
+    from obb_fabric_sim.cloth import physics_by_name
+    physics = physics_by_name(physics).name
+    digest = _model_digest(predictor_spec)
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in seeds if s not in done_seeds(path)]
+    records = _records(path)
+    for key, value in (('physics', physics), ('model_sha256', digest)):
+        other = {r.get(key) for r in records} - {value}
+        if other:
+            raise ValueError(f'{path} holds scenes with {key} {sorted(map(str, other))}, not '
+                             f'{value}: collect into another file')
+    done = {int(r['seed']) for r in records}
+    todo = [s for s in seeds if s not in done]
     # a line cut short by an interrupt gets its newline, so the next record starts clean
     if path.is_file() and path.stat().st_size and not path.read_bytes().endswith(b'\n'):
         with open(path, 'a') as f:
@@ -166,11 +208,11 @@ def collect(path, seeds, predictor_spec: str, per_scene: int = 8, workers: int =
     bar = tqdm(total=len(todo), unit='scene', disable=not progress)
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool, \
             open(path, 'a') as out:
-        futures = [pool.submit(_run, (s, predictor_spec, per_scene, precision, fabrics))
-                   for s in todo]
+        futures = [pool.submit(_run, (s, predictor_spec, per_scene, precision, fabrics,
+                                      physics)) for s in todo]
         try:
             for future in concurrent.futures.as_completed(futures):
-                record = future.result()
+                record = {**future.result(), 'model_sha256': digest}
                 out.write(json.dumps(record) + '\n')
                 out.flush()
                 added += len(record['pairs'])
@@ -194,14 +236,17 @@ def load_pairs(paths) -> dict:
             except ValueError:
                 continue
             for pair in record.get('pairs', []):
-                rows.append((record['seed'], record['fabric'], record['margin'], pair))
+                rows.append((record['seed'], record['fabric'], record['margin'], pair,
+                             record.get('physics') or '', record.get('model_sha256') or ''))
     return {'seed': np.array([r[0] for r in rows], int),
             'fabric': np.array([r[1] for r in rows], str),
             'margin': np.array([r[2] for r in rows], float),
             'predicted': np.array([r[3]['predicted'] for r in rows], float),
             'observed': np.array([r[3]['observed'] for r in rows], float),
             'contact': np.array([r[3]['contact'] for r in rows], bool),
-            'chosen': np.array([r[3]['chosen'] for r in rows], bool)}
+            'chosen': np.array([r[3]['chosen'] for r in rows], bool),
+            'physics': np.array([r[4] for r in rows], str),
+            'model_sha256': np.array([r[5] for r in rows], str)}
 
 
 #: Predicted-d_min bins of the fit's diagnostic table [m].
@@ -219,10 +264,20 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
     d_min bin the share of pairs above the margin (the conditioning check). fabric: fit only
     that fabric's pairs (conditioning on it); the groups still show every fabric. model_sha256:
     the checkpoint the pairs' predictions came from (risk.checkpoint_digest), which binds the file.
+    Raises ValueError for pairs of two twin physics, or pairs predicted by another checkpoint
+    than model_sha256 (files from before these were recorded carry neither and pass).
     """
     from scipy.stats import beta
 
     from obb_fabric_planner.risk import fit, scores
+    physics = sorted(set(pairs['physics']) - {''})
+    if len(physics) > 1:
+        raise ValueError(f'pairs of several twin physics {physics}: fit one of them')
+    others = set(pairs['model_sha256']) - {'', model_sha256}
+    if model_sha256 and others:
+        raise ValueError(f'pairs predicted by another checkpoint (sha256 '
+                         f'{", ".join(sorted(o[:12] for o in others))}, the model is '
+                         f'{model_sha256[:12]}): collect with this model')
     usable = pairs['predicted'] >= 0.0
     keep = usable & (pairs['fabric'] == fabric) if fabric else usable
     if not keep.any():
@@ -242,7 +297,7 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
             groups[f'predicted {lo * 1000:.0f}..{hi * 1000:.0f} mm'] = _group(s[m],
                                                                              data['quantile'])
     data['card'] = {**card, 'pairs': n, 'pairs_collected': int(len(keep)),
-                    'fabric': fabric or 'all',
+                    'fabric': fabric or 'all', 'physics': physics[0] if physics else 'unknown',
                     'scenes': int(len(set(sub['seed']))),
                     'fabrics': sorted(set(sub['fabric'])),
                     'contacts': int(sub['contact'].sum()),

@@ -57,6 +57,8 @@ def register(subparsers, bench) -> None:
     trials.add_argument('--predictor', help="'rigid', 'physics' or a checkpoint (overrides)")
     trials.add_argument('--precision', choices=PRECISIONS,
                         help="a learned predictor's matrix products (overrides; default float32)")
+    trials.add_argument('--physics', help="the twin's cloth model, e.g. v1 (overrides; default: "
+                                          "the twin's default)")
     trials.add_argument('--json', metavar='FILE', help='write all results as JSON')
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
     trials.set_defaults(func=_trials)
@@ -78,6 +80,8 @@ def register(subparsers, bench) -> None:
     collect.add_argument('--precision', choices=PRECISIONS, default='float32')
     collect.add_argument('--fabrics', default='A,B,C,D',
                          help='fabrics the scenes draw from (default A,B,C,D)')
+    collect.add_argument('--physics', default=None,
+                         help="the twin's cloth model (default: the twin's default)")
     collect.set_defaults(func=_calibrate_collect)
     fit = steps.add_parser('fit', help='write the calibration file beside the model')
     fit.add_argument('pairs', nargs='+', metavar='FILE', help='collected JSON lines')
@@ -188,9 +192,11 @@ def _trials(args) -> int:
     from obb_fabric_app.trials import Scenario, run_scenario
     scenario = Scenario.load(args.scenario or config_dir() / 'scenarios' / 'paper_table3.yaml')
     changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor),
-                                 ('precision', args.precision)) if v}
+                                 ('precision', args.precision), ('physics', args.physics)) if v}
     scenario = dataclasses.replace(scenario, **changes)
     report = run_scenario(scenario)
+    print(f"twin physics {report['physics']}; {report['twin_executions']} twin executions run "
+          '(an execution two margins share runs once)')
     print(f"{'case':8s} {'d*':>6s} {'kind':>9s} {'p_c x,z [mm]':>14s} {'path':>7s} "
           f"{'naive':>7s} {'pred':>7s} {'n.pred':>7s} {'obs mean':>8s} {'std':>5s} {'min':>6s} "
           f"{'coll':>6s}")
@@ -236,7 +242,8 @@ def _calibrate_collect(args) -> int:
     except ValueError:
         raise CliError(f'--scenes: expected FIRST:END, got {args.scenes!r}') from None
     added = collect(args.out, range(first, end), _resolve(args.model), args.per_scene,
-                    args.workers, args.precision, fabrics=tuple(args.fabrics.split(',')))
+                    args.workers, args.precision, fabrics=tuple(args.fabrics.split(',')),
+                    physics=args.physics)
     print(f'{added} pairs added to {args.out}')
     return 0
 

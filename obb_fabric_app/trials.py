@@ -60,6 +60,8 @@ class Scenario:
     executed_fabric: str = ''
     late_obstacles: tuple = ()
     late_obstacle_time: float = 0.0
+    #: The twin's cloth model (obb_fabric_sim.cloth.PHYSICS; '' = its default).
+    physics: str = ''
 
     @property
     def disturbance(self):
@@ -158,27 +160,27 @@ def observe_at_rest(case, fabric: str, seed: int, physics=None):
     # The obstacles are surveyed with the robot parked at the goal, as a cell is set up: from
     # the start, the hanging fabric hides a narrow obstacle's top (docs/perception.md); one
     # near the goal is hidden from there, so what the survey from the start sees is added.
+    # A reset with the same seed repeats the physics and the camera noise exactly: the cell,
+    # made at the goal, needs none before the first survey, and the survey from the start
+    # renders the very frames the fabric is observed in, so they are kept for it.
     cases = [] if case is None else [case] if not isinstance(case, list | tuple) else list(case)
     cell = SimCell(fabric, cases or None, seed, endpoint=GOAL, physics=physics)
     pose = default_camera_pose()
     period = 1.0 / cell.camera.model.rate
     detected = []
     for where in (GOAL, START):
-        cell.reset(seed, endpoint=where)
-        detections = []
+        if where is START:
+            cell.reset(seed, endpoint=START)
+        clouds, detections = [], []
         for k in range(OBSERVED_FRAMES):
             cell.step_to((k + 1) * period, where)
-            detections.append(detect_obstacles(cell.render_cloud(), pose))
+            clouds.append(cell.render_cloud())
+            detections.append(detect_obstacles(clouds[-1], pose))
         detected += [o for o in average_obstacles(detections)
                      if all(np.linalg.norm(o.center() - d.center()) > SAME_OBSTACLE
                             for d in detected)]
     if len(detected) < len(cases):
         raise RuntimeError(f'{len(detected)} of {len(cases)} obstacles detected')
-    cell.reset(seed, endpoint=START)
-    clouds = []
-    for k in range(OBSERVED_FRAMES):
-        cell.step_to((k + 1) * period, START)
-        clouds.append(cell.render_cloud())
     # As the perception node does: the detected boxes are cut out of the fabric's region.
     boxes = [(o.min_corner(), o.max_corner()) for o in detected]
     states = []
@@ -193,27 +195,50 @@ def observe_at_rest(case, fabric: str, seed: int, physics=None):
 
 
 def _execute(args):
+    """Execute (trajectory, cases, seed, fabric[, physics]) once; (observed d_min [m], contact)."""
     from obb_fabric_sim.cell import run_trial
-    trajectory, case, seed, fabric = args
-    result = run_trial(trajectory, case, seed=seed, fabric=fabric, render=False, camera=None)
+    trajectory, case, seed, fabric, *physics = args
+    result = run_trial(trajectory, case, seed=seed, fabric=fabric, render=False, camera=None,
+                       physics=physics[0] if physics and physics[0] else None)
     return result.min_distance, result.contact
 
 
+def _trajectory_key(trajectory) -> str:
+    """Return a digest of what the twin executes: the endpoint path at 125 Hz, its duration."""
+    import hashlib
+    times = np.arange(0.0, float(trajectory.duration) + 1e-9, 1.0 / 125.0)
+    positions = np.ascontiguousarray(trajectory.sample(times)[0], dtype=float)
+    return hashlib.sha256(positions.tobytes() + repr(float(trajectory.duration)).encode()
+                          ).hexdigest()
+
+
 def run_case(case, margin: float, scenario: Scenario, predictor,
-             workers: int = 2) -> CaseResult:
-    """Observe, plan and execute one case `scenario.trials` times."""
+             workers: int = 2, cache: dict | None = None) -> CaseResult:
+    """Observe, plan and execute one case `scenario.trials` times.
+
+    cache: outcomes shared between the margins of one scenario (run_scenario): each case's
+    survey at rest (it does not depend on the margin) and each open-loop execution of a
+    trajectory with a seed (the twin is deterministic in its seed, so two margins that choose
+    the same trajectory get the same executions; they are run once).
+    """
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.scene_check import SceneError, check_obstacles
     from obb_fabric_planner.search import plan
 
     cases = case_obstacles(case)
     nan = float('nan')
-    try:
-        observed_s, observed_pv, obstacles = observe_at_rest(cases, scenario.fabric,
-                                                             scenario.seed)
-    except RuntimeError as error:  # the cell cannot be surveyed: nothing is planned
-        return CaseResult(case_name(case), float(margin), False, f'not observed: {error}', [],
-                          nan, nan, nan, [], 0, nan, nan, [], 'refused')
+    cache = {} if cache is None else cache
+    if ('survey', case_name(case)) not in cache:
+        try:
+            cache['survey', case_name(case)] = observe_at_rest(
+                cases, scenario.fabric, scenario.seed, scenario.physics or None)
+        except RuntimeError as error:  # the cell cannot be surveyed: nothing is planned
+            cache['survey', case_name(case)] = error
+    observation = cache['survey', case_name(case)]
+    if isinstance(observation, RuntimeError):
+        return CaseResult(case_name(case), float(margin), False, f'not observed: {observation}',
+                          [], nan, nan, nan, [], 0, nan, nan, [], 'refused')
+    observed_s, observed_pv, obstacles = observation
     detected = [[o.x_min, o.x_max, o.z_max] for o in obstacles]
     settings = PlannerSettings(clearance_threshold=margin, search=scenario.search,
                                on_no_safe_candidate=scenario.on_no_safe_candidate)
@@ -242,12 +267,19 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
                 observed.append(rows[0]['min_distance'])
                 collisions += int(rows[0]['contact'])
     elif result.success:
-        jobs = [(result.trajectory, cases, scenario.seed + 1 + i, scenario.fabric)
+        path = _trajectory_key(result.trajectory)
+        keys = [('run', case_name(case), path, scenario.seed + 1 + i)
                 for i in range(scenario.trials)]
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            for d_min, contact in pool.map(_execute, jobs):
-                observed.append(float(d_min))
-                collisions += int(contact)
+        jobs = [(result.trajectory, cases, key[-1], scenario.fabric, scenario.physics)
+                for key in keys if key not in cache]
+        if jobs:
+            with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+                for job, outcome in zip(jobs, pool.map(_execute, jobs), strict=True):
+                    cache['run', case_name(case), path, job[2]] = outcome
+        for key in keys:
+            d_min, contact = cache[key]
+            observed.append(float(d_min))
+            collisions += int(contact)
     return CaseResult(case_name(case), float(margin), result.success, result.message,
                       result.trajectory.control.tolist(), result.path_length,
                       result.max_height, result.d_min, observed, collisions,
@@ -256,13 +288,23 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
 
 
 def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
-    """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m]."""
+    """Run every case for every margin; 'auto' = 2 x the largest observed std so far [m].
+
+    Each case is surveyed once, and an execution another margin already ran (the same
+    trajectory, the same seed) is reused (run_case's cache); `twin_executions` in the report
+    counts those run.
+    """
     from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
     from obb_fabric_planner.risk import resolve_margin
     from obb_fabric_predictor.registry import load_predictor
+    from obb_fabric_sim.cloth import physics_by_name
+    physics = physics_by_name(scenario.physics or None).name
+    if scenario.physics and (scenario.monitor or scenario.disturbance.active):
+        raise ValueError('a scenario physics is not supported with the monitor or a '
+                         'disturbance (monitored_trial runs the default twin)')
     spec = str(_resolve(scenario.predictor))
     predictor = load_predictor(spec, precision=scenario.precision)
-    results, margins_used, sources = [], [], []
+    results, margins_used, sources, cache = [], [], [], {}
     for margin in scenario.margins:
         source = 'explicit'
         if margin == 'calibrated':
@@ -277,7 +319,7 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
         margins_used.append(float(margin))
         sources.append(source)
         for case in scenario.cases:
-            result = run_case(case, float(margin), scenario, predictor, workers)
+            result = run_case(case, float(margin), scenario, predictor, workers, cache)
             results.append(result)
             if progress:
                 row = result.summary()
@@ -286,7 +328,9 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
                          f'{result.collisions}/{row["trials"]} collisions, observed d_min '
                          f'{mean:.1f} +- {std:.1f} mm')
     rows = [r.summary() for r in results]
-    report = {'scenario': dataclasses.asdict(scenario), 'margins': margins_used,
+    report = {'scenario': dataclasses.asdict(scenario), 'physics': physics,
+              'twin_executions': sum(key[0] == 'run' for key in cache),
+              'margins': margins_used,
               'margin_sources': sources, 'results': rows,
               'summary': collision_summary(rows, margins_used, sources)}
     executions = [e for r in results for e in r.executions]

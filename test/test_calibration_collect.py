@@ -39,12 +39,18 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
                 and isinstance(calibration.draw_scene(s)['case'], str))
     out.write_text('{"seed": 99999, "pairs": [')            # a line cut by an interrupt
     assert calibration.done_seeds(out) == set()
-    calibration.collect(out, [seed], 'rigid', per_scene=2, workers=1, progress=False)
+    # the cheaper 'v1' twin: what is checked here does not depend on the physics
+    calibration.collect(out, [seed], 'rigid', per_scene=2, workers=1, progress=False,
+                        physics='v1')
     lines = out.read_text().splitlines()
     record = json.loads(lines[-1])
     assert record['seed'] == seed and calibration.done_seeds(out) == {seed}
+    assert record['physics'] == 'v1' and record['model_sha256'] is None
     assert calibration.collect(out, [seed], 'rigid', per_scene=2, workers=1,
-                               progress=False) == 0
+                               progress=False, physics='v1') == 0
+    assert out.read_text().splitlines() == lines
+    with pytest.raises(ValueError, match="physics \\['v1'\\], not v2"):
+        calibration.collect(out, [seed + 1], 'rigid', workers=1, progress=False, physics='v2')
     assert out.read_text().splitlines() == lines
     for pair in record['pairs']:
         assert -0.005 <= pair['predicted'] <= 0.045 and np.isfinite(pair['observed'])
@@ -73,6 +79,37 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
     data = risk.load_calibration(risk.calibration_path(model))
     assert data['n'] == 19 and data['margin'] == pytest.approx(0.017)
     assert data['card']['fabric'] == 'B' and 'fabric B' in data['card']['groups']
+
+
+def _pairs_file(path, records):
+    path.write_text(''.join(json.dumps({'fabric': 'A', 'margin': 0.0, 'pairs': [
+        {'predicted': 0.02, 'observed': 0.01, 'contact': False, 'chosen': False}] * 10, **r})
+        + '\n' for r in records))
+    return path
+
+
+def test_fit_refuses_pairs_of_two_twins_or_of_another_checkpoint(tmp_path, capsys):
+    model = tmp_path / 'm.pt'
+    model.write_bytes(b'the checkpoint')
+    digest = risk.checkpoint_digest(model)
+    fit = ['calibrate', 'fit', '--alpha', '0.1', '--model', str(model)]
+    mixed = _pairs_file(tmp_path / 'mixed.jsonl', [
+        {'seed': 1, 'physics': 'v1', 'model_sha256': digest},
+        {'seed': 2, 'physics': 'v2', 'model_sha256': digest}])
+    assert main([*fit, str(mixed)]) == 1
+    assert 'several twin physics' in capsys.readouterr().err
+    other = _pairs_file(tmp_path / 'other.jsonl', [
+        {'seed': 1, 'physics': 'v2', 'model_sha256': digest},
+        {'seed': 2, 'physics': 'v2', 'model_sha256': 'f' * 64}])
+    assert main([*fit, str(other)]) == 1
+    assert 'another checkpoint (sha256 ffffffffffff' in capsys.readouterr().err
+    good = _pairs_file(tmp_path / 'good.jsonl', [
+        {'seed': 1, 'physics': 'v2', 'model_sha256': digest},
+        {'seed': 2, 'physics': 'v2', 'model_sha256': digest}])
+    assert main([*fit, str(good)]) == 0
+    data = risk.load_calibration(risk.calibration_path(model))
+    assert data['model_sha256'] == digest and data['card']['physics'] == 'v2'
+    assert data['margin'] == pytest.approx(0.01)
 
 
 def test_collision_summary_counts_and_bounds():

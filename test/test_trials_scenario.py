@@ -44,3 +44,14 @@ def test_the_shipped_placements_cover_the_path():
     assert any(len(o) == 2 for o in obstacles)
     centres = [(b.x_min + b.x_max) / 2 for o in obstacles for b in o]
     assert min(centres) < -0.05 and max(centres) > 0.2      # near the goal and the start
+
+
+def test_a_scenario_names_the_twin_physics_or_gets_a_clear_error(tmp_path):
+    from obb_fabric_app.trials import run_scenario
+    path = tmp_path / 's.yaml'
+    path.write_text('physics: v1\ncases: [case1]\n')
+    assert Scenario.load(path).physics == 'v1'
+    with pytest.raises(ValueError, match="unknown twin physics 'v9'"):
+        run_scenario(Scenario(physics='v9'), progress=None)
+    with pytest.raises(ValueError, match='not supported with the monitor'):
+        run_scenario(Scenario(physics='v2', monitor=True), progress=None)
