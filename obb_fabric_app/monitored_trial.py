@@ -55,7 +55,8 @@ class MonitoredResult:
     time_to_goal [s] from the motion's start (nan when stopped); path_length [m] of the
     endpoint path executed; decisions: every action other than going on, as dicts;
     decision_times [s]: wall time of each decision; predicted: (frame time [s], predicted
-    d_min [m] of the running motion) of every decision.
+    d_min [m] of the running motion) of every decision. `decisions` also holds the frames that
+    went on with a predicted d_min below the margin (nothing predicted better).
     """
 
     seed: int
@@ -198,7 +199,7 @@ def monitor_summary(rows) -> list:
         mine = [r for r in rows if r['monitored'] == monitored]
         if not mine:
             continue
-        acted = [r for r in mine if r['actions']]
+        acted = [r for r in mine if 'replan' in r['actions'] or 'stop' in r['actions']]
         stops = [r for r in mine if 'stop' in r['actions']]
         times = [t for r in mine for t in r['decision_times']]
         reached = [r['time_to_goal'] for r in mine if r['reached_goal']]

@@ -59,3 +59,4 @@ def test_the_monitor_sees_a_late_obstacle_and_acts_before_the_contact():
     open_loop, monitored = monitor_summary(rows)
     assert (open_loop['collisions'], monitored['collisions']) == (1, 0)
     assert monitored['stops'] == 1 and monitored['false_stops'] == 0
+    assert monitored['interventions'] == 1 and open_loop['interventions'] == 0
