@@ -59,6 +59,9 @@ def register(subparsers, bench) -> None:
                         help="a learned predictor's matrix products (overrides; default float32)")
     trials.add_argument('--physics', help="the twin's cloth model, e.g. v1 (overrides; default: "
                                           "the twin's default)")
+    trials.add_argument('--cases', metavar='FIRST:END',
+                        help="only the scenario's cases FIRST..END-1 (0-based), e.g. a long "
+                             'verification in parts')
     trials.add_argument('--json', metavar='FILE', help='write all results as JSON')
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
     trials.set_defaults(func=_trials)
@@ -193,6 +196,15 @@ def _trials(args) -> int:
     scenario = Scenario.load(args.scenario or config_dir() / 'scenarios' / 'paper_table3.yaml')
     changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor),
                                  ('precision', args.precision), ('physics', args.physics)) if v}
+    if args.cases:
+        from obb_fabric_app.cli import CliError
+        try:
+            first, end = (int(v) for v in args.cases.split(':'))
+        except ValueError:
+            raise CliError(f'--cases: expected FIRST:END, got {args.cases!r}') from None
+        if not 0 <= first < end <= len(scenario.cases):
+            raise CliError(f'--cases {args.cases}: the scenario has {len(scenario.cases)} cases')
+        changes['cases'] = scenario.cases[first:end]
     scenario = dataclasses.replace(scenario, **changes)
     report = run_scenario(scenario)
     print(f"twin physics {report['physics']}; {report['twin_executions']} twin executions run "

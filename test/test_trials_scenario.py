@@ -55,3 +55,13 @@ def test_a_scenario_names_the_twin_physics_or_gets_a_clear_error(tmp_path):
         run_scenario(Scenario(physics='v9'), progress=None)
     with pytest.raises(ValueError, match='not supported with the monitor'):
         run_scenario(Scenario(physics='v2', monitor=True), progress=None)
+
+
+def test_trials_runs_a_slice_of_the_cases_or_says_why_not(capsys):
+    from obb_fabric.paths import config_dir
+    from obb_fabric_app.cli import main
+    verify = str(config_dir() / 'scenarios' / 'verify_calibrated.yaml')
+    assert main(['trials', '--scenario', verify, '--cases', '20:99']) == 1
+    assert 'the scenario has 25 cases' in capsys.readouterr().err
+    assert main(['trials', '--scenario', verify, '--cases', 'all']) == 1
+    assert 'expected FIRST:END' in capsys.readouterr().err
