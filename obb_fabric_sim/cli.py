@@ -36,7 +36,7 @@ def register(subparsers, bench) -> None:
                          help='scale of airflow and fabric variation (1 calibrated, 0 none)')
     collect.add_argument('--workers', type=int, default=2, help='processes')
     collect.add_argument('--prefix', default='trial', help='bag names: PREFIX_NNNN.mcap')
-    _physics_argument(collect)
+    _physics_argument(collect, three_d=True)
     collect.set_defaults(func=_collect)
     trial = verbs.add_parser('trial', help='execute one transport N times; print d_min')
     trial.add_argument('--control', required=True,
@@ -69,12 +69,17 @@ def register(subparsers, bench) -> None:
     speed.set_defaults(func=_bench)
 
 
-def _physics_argument(parser) -> None:
+def _physics_argument(parser, three_d=False) -> None:
     from obb_fabric_sim.cloth import DEFAULT_PHYSICS, PHYSICS
+    from obb_fabric_sim.collect import THREE_D_PHYSICS
 
-    parser.add_argument('--physics', choices=sorted(PHYSICS), default=DEFAULT_PHYSICS,
-                        help="cloth model: 'v1' (the shipped models' twin) or 'v2' (added mass "
-                        'of the air, converged discretisation); docs/digital-twin.md')
+    default = f'default {DEFAULT_PHYSICS!r}' + (
+        f", with --3d {THREE_D_PHYSICS!r} (the T-shirt model's twin)" if three_d else '')
+    parser.add_argument('--physics', choices=sorted(PHYSICS), default=None if three_d else
+                        DEFAULT_PHYSICS,
+                        help="cloth model: 'v2' (added mass of the air, converged "
+                        "discretisation; the shipped 2D models' twin) or 'v1' (the earlier "
+                        f'twin); {default}; docs/digital-twin.md')
 
 
 def _collect(args) -> int:

@@ -23,12 +23,13 @@ clamp's lip (row 1). Per substep of length `dt`:
    through the nearest face (no friction);
 6. velocities from the position change.
 
-Two models (`PHYSICS`): 'v1', the twin the shipped models were trained on (1 ms substeps, one
-constraint pass, no added mass, a global damping in the fixed frame, the clamped band one row
-spacing, edge columns with the full width's bending rigidity), and 'v2' (added mass of the air,
-the clamped band in metres, the edge columns' rigidity their half width, no global damping,
-substeps short enough that the sheet's numerical sag at rest is under 0.1 %), validated
-against textbook cases in `obb_fabric_sim.validation` (docs/digital-twin.md).
+Two models (`PHYSICS`): 'v2', the default, which the shipped 2D models are trained on (added
+mass of the air, the clamped band in metres, the edge columns' rigidity their half width, no
+global damping, substeps short enough that the sheet's numerical sag at rest is under 0.1 %),
+validated against textbook cases in `obb_fabric_sim.validation` (docs/digital-twin.md), and
+'v1', the earlier twin, which the 3D T-shirt model is trained on (1 ms substeps, one constraint
+pass, no added mass, a global damping in the fixed frame, the clamped band one row spacing,
+edge columns with the full width's bending rigidity).
 No self-collision: a hanging sheet in this task does not fold onto itself.
 """
 
@@ -102,8 +103,8 @@ PHYSICS = {
                        normal_coefficient=1.17, force_every=4, contact_every=4,
                        tool_collision=True, factor_scale=0.25),
 }
-#: The twin's default model.
-DEFAULT_PHYSICS = 'v1'
+#: The twin's default model (models/obb_transformer.pt and obb_lstm.pt are trained on it).
+DEFAULT_PHYSICS = 'v2'
 
 
 def physics_by_name(physics) -> SheetPhysics:

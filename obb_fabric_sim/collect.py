@@ -67,6 +67,11 @@ class CollectJob:
     physics: str | None = None
 
 
+#: The T-shirt scenario's cloth model: models/obb_transformer_3d.pt was trained on 'v1' data,
+#: and is not retrained on 'v2' yet (models/README.md).
+THREE_D_PHYSICS = 'v1'
+
+
 def trajectory_seed(seed: int, index: int) -> int:
     """Return the seed of the index-th trajectory of a collection seeded with `seed`."""
     return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
@@ -201,8 +206,11 @@ def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_
             prefix='trial', physics=None) -> list[dict]:
     """Record `trajectories` bags into `out` (PREFIX_NNNN.mcap) on `workers` processes.
 
-    physics: the cloth model's name (None: the default).
+    physics: the cloth model's name (None: cloth.DEFAULT_PHYSICS, and THREE_D_PHYSICS for the
+    T-shirt scenario).
     """
+    if physics is None and three_d:
+        physics = THREE_D_PHYSICS
     import multiprocessing
 
     from tqdm import tqdm

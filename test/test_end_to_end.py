@@ -61,6 +61,14 @@ def test_the_main_job_with_two_obstacles_given_on_the_command_line(tmp_path):
     assert sorted(round(o[0], 2) for o in report['obstacles']) == [-0.05, 0.17]
     assert report['success'] and report['contact'] is False
     assert report['kind'] in ('candidate', 'naive')
-    # the node's default margin: the shipped model's calibration (issue 14)
-    assert report['margin_source'].startswith('calibrated: obb_transformer.calibration.json')
+    # the node's default margin: the shipped model's calibration (issue 14), or the configured
+    # d*_min when the calibration file was fitted for another checkpoint (issue 19)
+    from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
+    from obb_fabric.paths import models_dir
+    from obb_fabric_planner.risk import resolve_margin
+    _, source = resolve_margin(models_dir() / 'obb_transformer.pt', 'calibrated',
+                               CLEARANCE_THRESHOLD)
+    expected = 'calibrated: obb_transformer.calibration.json' if source.startswith(
+        'calibrated') else 'configured (no calibration: calibration obb_transformer.calibration'
+    assert report['margin_source'].startswith(expected)
     assert report['path_length'] <= report['naive_path_length'] + 1e-9

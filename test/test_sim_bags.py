@@ -21,6 +21,8 @@ EXPECTED_TYPES = {
     '/sim/trial': 'std_msgs/msg/String',
 }
 WIDTH, HEIGHT = 56, 40
+#: The bags' plumbing on the cheaper cloth model (CI's budget; 'v2' costs 4 substeps per ms).
+PHYSICS = 'v1'
 
 
 @pytest.fixture(scope='module')
@@ -29,7 +31,7 @@ def bags(tmp_path_factory):
     paths = {}
     for name, seed in (('a', 5), ('b', 5), ('c', 6)):
         collect(root / name, 1, seed, obstacle='case1', width=WIDTH, height=HEIGHT, workers=1,
-                progress=False)
+                progress=False, physics=PHYSICS)
         paths[name] = root / name / 'trial_0000.mcap'
     return paths
 
@@ -96,7 +98,7 @@ def test_same_seed_same_bag_different_seed_different_bag(bags):
 
 def test_two_workers_give_the_same_bags_as_one(bags, tmp_path):
     collect(tmp_path, 2, 5, obstacle='case1', width=WIDTH, height=HEIGHT, workers=2,
-            progress=False)
+            progress=False, physics=PHYSICS)
     first = [(t, m) for t, m, _ in BagReader(tmp_path / 'trial_0000.mcap').messages()]
     assert first == [(t, m) for t, m, _ in BagReader(bags['a']).messages()]
     trials = [json.loads(next(m for _, m, _ in BagReader(tmp_path / f'trial_000{i}.mcap')

@@ -43,12 +43,14 @@ def test_fabric_at_rest_hangs_flat_and_vertical(fabric):
 
 def test_fabric_a_swings_like_the_sanity_anchor_along_case1():
     # DESIGN.md: along Table III case 1 the tilt peaks at about 30-40 deg and the lowest point
-    # rises about 50 mm relative to the endpoint; the heavier fabric B swings less.
+    # rises about 50 mm relative to the endpoint; the heavier fabric B swings less. That anchor
+    # is the cloth model 'v1''s (no added mass of the air); 'v2' swings about twice as far, as
+    # the rigid hinged plate with the added mass does (test_sim_textbook).
     trajectory = TransportTrajectory(START, CASE1.paper_control, GOAL)
     peaks = {}
     for fabric in ('A', 'B'):
         result = run_trial(trajectory, None, seed=0, fabric=fabric, variation=0.0,
-                           camera=None, render=False)
+                           camera=None, render=False, physics='v1')
         tilt = np.degrees(np.array([f.obb[6] for f in result.frames])) - 90.0
         lowest = np.array([f.mesh[..., 2].min() - f.endpoint[2] for f in result.frames])
         peaks[fabric] = tilt.max(), (lowest - lowest[0]).max()
@@ -60,7 +62,10 @@ def test_fabric_a_swings_like_the_sanity_anchor_along_case1():
 
 def test_trajectory_through_obstacle_registers_contact_and_far_above_does_not():
     trajectory = TransportTrajectory(START, (0.05, START[1], -1.0), GOAL)
-    through = run_trial(trajectory, 'case1', seed=1, camera=None, render=False)
+    # Case 1's obstacle raised to 50 mm below the clamp's lip: no swing lifts the fabric over
+    # it (with 'v2' the straight path clears case 1 itself, docs/digital-twin.md).
+    tall = Box((CASE1.x_min, 0.35, -2.3), (CASE1.x_max, 0.55, -1.05))
+    through = run_trial(trajectory, [tall], seed=1, camera=None, render=False)
     assert through.contact
     assert through.min_distance < 0.001
     assert any(f.contact for f in through.frames)
@@ -74,9 +79,10 @@ def test_trajectory_through_obstacle_registers_contact_and_far_above_does_not():
 
 def test_obstacle_pushes_the_fabric_out():
     trajectory = TransportTrajectory(START, (0.05, START[1], -1.0), GOAL)
-    result = run_trial(trajectory, 'case1', seed=1, camera=None, render=False)
+    tall = Box((CASE1.x_min, 0.35, -2.3), (CASE1.x_max, 0.55, -1.05))
+    result = run_trial(trajectory, [tall], seed=1, camera=None, render=False)
     # Nodes are pushed out; between nodes the box's sharp edge may poke a few mm into a cell.
-    assert result.min_distance > -0.006
+    assert result.contact and result.min_distance > -0.006
 
 
 def test_fabric_moved_edge_first_barely_swings():

@@ -36,22 +36,26 @@ def test_scenario_keys_build_the_disturbance(tmp_path):
 
 
 def test_open_loop_is_the_twins_own_trial_and_a_gust_changes_it():
+    # The wiring, on the cheaper cloth model 'v1' (CI's budget).
     cases = case_obstacles('case2')
-    trial = run_trial(PLAN, cases, seed=5, render=False, camera=None)
-    same = run_monitored(PLAN, cases, 5, 'A', [])
+    trial = run_trial(PLAN, cases, seed=5, render=False, camera=None, physics='v1')
+    same = run_monitored(PLAN, cases, 5, 'A', [], physics='v1')
     assert same.min_distance == pytest.approx(trial.min_distance, abs=1e-12)
     assert same.contact == trial.contact and same.reached_goal and not same.decisions
-    gusty = run_monitored(PLAN, cases, 5, 'A', [], disturbance=Disturbance(gust=Gust(0.6, 0.2)))
+    gusty = run_monitored(PLAN, cases, 5, 'A', [], disturbance=Disturbance(gust=Gust(0.6, 0.2)),
+                          physics='v1')
     assert abs(gusty.min_distance - same.min_distance) > 1e-3
 
 
 def test_the_monitor_sees_a_late_obstacle_and_acts_before_the_contact():
+    # On the cloth model 'v1': there the late obstacle is in the open-loop path; 'v2''s fabric A
+    # swings over it (31.5 mm clear), and the test is about the monitor's decisions.
     late = Disturbance(late_obstacles=tuple(case_obstacles('-0.12,-0.02,-1.36')), late_time=0.4)
-    blind = run_monitored(PLAN, [], 5, 'A', [], disturbance=late)
+    blind = run_monitored(PLAN, [], 5, 'A', [], disturbance=late, physics='v1')
     assert blind.contact
     # the rigid baseline: the fabric moved with the clamp, no lift clears it, a stop does
     seen = run_monitored(PLAN, [], 5, 'A', [], monitor=Monitor(RigidPredictor()),
-                         disturbance=late)
+                         disturbance=late, physics='v1')
     assert seen.decisions and all(d['time'] >= 0.4 for d in seen.decisions)
     assert seen.decisions[0]['action'] == STOP and not seen.reached_goal
     assert not seen.contact and seen.min_distance > 0.05

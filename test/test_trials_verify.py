@@ -9,6 +9,7 @@ import dataclasses
 
 import pytest
 
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
 from obb_fabric.paths import config_dir, models_dir
 from obb_fabric_app import trials
 from obb_fabric_app.trials import Scenario, observe_at_rest, run_scenario
@@ -40,10 +41,12 @@ def test_verification_smoke_calibrated_against_two_sigma(monkeypatch):
     paths = {tuple(r['control']) for r in report['results'] if r['planned']}
     assert report['twin_executions'] == 2 * len(paths)    # a plan two margins share runs once
     zero, auto, calibrated = report['summary']
-    calibration = risk.load_calibration(risk.calibration_path(models_dir() /
-                                                              'obb_transformer.pt'))
-    assert calibrated['margin'] == pytest.approx(calibration['margin'])
-    assert calibrated['source'].startswith('calibrated: obb_transformer.calibration.json')
+    # The shipped calibration's margin, or the configured d*_min when it was fitted for another
+    # checkpoint than the shipped one (a retrained model shipped before its calibration).
+    margin, source = risk.resolve_margin(models_dir() / 'obb_transformer.pt', 'calibrated',
+                                         CLEARANCE_THRESHOLD)
+    assert calibrated['margin'] == pytest.approx(margin)
+    assert calibrated['source'] == source
     assert auto['source'].startswith('auto')
     for row in (zero, auto, calibrated):
         if row['executions']:
