@@ -105,3 +105,12 @@ def test_two_workers_give_the_same_bags_as_one(bags, tmp_path):
                               .messages(['/sim/trial'])).data) for i in (0, 1)]
     assert trials[0]['control'] != trials[1]['control']
     assert trials[0]['seed'] != trials[1]['seed']
+
+
+def test_the_t_shirt_scenario_runs_on_the_twin_its_model_was_trained_on(tmp_path):
+    from obb_fabric_sim.cloth import DEFAULT_PHYSICS
+    from obb_fabric_sim.collect import THREE_D_PHYSICS
+    summary, = collect(tmp_path, 1, 7, three_d=True, width=WIDTH, height=HEIGHT, workers=1,
+                       progress=False)
+    assert summary['physics'] == THREE_D_PHYSICS == 'v1' != DEFAULT_PHYSICS
+    assert summary['fabric'] == 'tshirt'
