@@ -12,7 +12,8 @@ sim_cell:
     variation: 1.0
     # fabric face: across (perpendicular to the x travel, the default) or along (in the x-z plane)
     orientation: 'across'
-    # cloth model: v1 (the shipped models' twin) or v2 (added mass, converged); '': the default
+    # cloth model: v2 (added mass, converged; the shipped 2D models' twin) or v1 (the earlier
+    # twin, the 3D model's); '': the default (v2)
     physics: ''
     # camera image size [px] (the sensor's full resolution is 1120 x 800)
     camera_width: 280
