@@ -73,13 +73,13 @@ def realtime_section():
 
     A full cyclic garbage collection takes 8 ms in the bridge's process and 21 ms with rclpy
     loaded (measured on the shared test machine), one or two whole cycles. Inside the
-    section garbage collection is off: it collects once on entry, freezes what exists
-    (so a later collection skips it), and switches the GIL every SWITCH_INTERVAL_S
-    instead of 5 ms. On exit everything is as it was. Process-wide: for one stream at a time.
+    section garbage collection is off and what exists is frozen (no collection on entry: it
+    would itself be such a pause; garbage frozen now is collected after the section), and
+    the GIL is switched every SWITCH_INTERVAL_S instead of 5 ms. On exit everything is as it
+    was. Process-wide: for one stream at a time.
     """
     was_enabled, interval = gc.isenabled(), sys.getswitchinterval()
     gc.disable()
-    gc.collect()
     gc.freeze()
     sys.setswitchinterval(min(interval, SWITCH_INTERVAL_S))
     try:
