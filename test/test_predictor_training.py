@@ -198,7 +198,7 @@ def test_learning_rate_warms_up_then_decays_to_zero_on_a_cosine():
     assert lr_factor(60, 10, 110, 'cosine') == pytest.approx(0.5)
     assert lr_factor(110, 10, 110, 'cosine') == pytest.approx(0.0, abs=1e-12)
     assert lr_factor(500, 10, 110, 'constant') == 1.0
-    with pytest.raises(ValueError, match='lr_schedule must be one of'):
+    with pytest.raises(ValueError, match='lr_schedule: one of'):
         TrainConfig(lr_schedule='step')
 
 
@@ -242,7 +242,7 @@ def test_corner_loss_measures_the_box_outline_and_trains(data):
                       loss='corners')
     _, history = train(data, TINY['transformer'], cfg, progress=False)
     assert history[-1]['train_loss'] < 0.6 * history[0]['train_loss']
-    with pytest.raises(ValueError, match='loss must be one of'):
+    with pytest.raises(ValueError, match='loss: one of'):
         TrainConfig(loss='l1')
 
 
@@ -265,5 +265,5 @@ def test_residual_output_is_a_change_in_its_unit_to_the_carried_box(data, unit):
     carried[:, 0] += next_pv[0, :, 0]
     std = model.normalizer.ds_std if unit == 'delta' else model.normalizer.s_std
     torch.testing.assert_close(boxes[0], carried + torch.arange(7.0) * std)
-    with pytest.raises(ValueError, match='residual_unit must be one of'):
+    with pytest.raises(ValueError, match='residual_unit: one of'):
         ModelConfig(residual_unit='metre')
