@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 from driver_helpers import enter_slave, holder_and_other, open_robot
+from wait_helpers import wait_until
 
 from obb_fabric_driver import bcap_protocol as bp
 from obb_fabric_driver.bcap_client import BcapClient, ReplyTimeoutError, parse_connection
@@ -215,7 +216,6 @@ def test_a_second_client_cannot_take_the_arm_or_stop_slave_mode(fake):
         with pytest.raises(bp.AccessDeniedError):
             other.robot_execute(robot2, 'slvMove', [350.0, 450, -1000, 180, 0, 0, 5])
         assert other.robot_execute(robot2, 'slvGetMode') == 0x201
-    deadline = time.monotonic() + 2.0  # the owner's disconnect releases the arm
-    while (fake.slave_mode or fake.arm_taken) and time.monotonic() < deadline:
-        time.sleep(0.01)
+    # The owner's disconnect releases the arm.
+    wait_until(lambda: not (fake.slave_mode or fake.arm_taken), 2.0, period=0.01)
     assert fake.slave_mode == 0 and not fake.arm_taken

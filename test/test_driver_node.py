@@ -4,7 +4,6 @@ import contextlib
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -19,6 +18,7 @@ from obb_fabric_msgs.action import ExecuteTrajectory  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, PlannedTrajectory  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
+from wait_helpers import wait_until  # noqa: E402
 
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS  # noqa: E402
 from obb_fabric.tf_buffer import message_matrix  # noqa: E402
@@ -41,10 +41,8 @@ def trajectory_msg(traj, stamp):
 
 
 def spin_until(node, condition, timeout):
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return condition()
+    return wait_until(condition, timeout, every=lambda: rclpy.spin_once(node, timeout_sec=0.05),
+                      period=0.0)
 
 
 def run_goal(node, client, msg, cancel_after=None):

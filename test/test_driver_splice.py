@@ -4,10 +4,10 @@ Over real sockets: the controller sees one continuous stream within its limits.
 """
 
 import threading
-import time
 
 import numpy as np
 import pytest
+from wait_helpers import wait_until
 
 from obb_fabric.cell_geometry import GOAL, START
 from obb_fabric.trajectory import TransportTrajectory
@@ -56,10 +56,7 @@ def _run(fake, traj, splicer):
 
 
 def _wait_moving(fake, poses=30, timeout=10.0):
-    end = time.monotonic() + timeout
-    while fake.moves < poses and time.monotonic() < end:
-        time.sleep(0.002)
-    assert fake.moves >= poses
+    assert wait_until(lambda: fake.moves >= poses, timeout, period=0.002)
 
 
 def _assert_continuous(poses_m):

@@ -4,7 +4,6 @@ import os
 import pathlib
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ os.environ['ROS_DOMAIN_ID'] = '41'
 import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import FabricObb  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
+from wait_helpers import wait_until  # noqa: E402
 
 from obb_fabric.obb import obb_from_msg  # noqa: E402
 from obb_fabric.pointcloud import read_points  # noqa: E402
@@ -41,9 +41,8 @@ def test_obbs_and_big_cloud_cross_processes(node):
     sender = subprocess.Popen([sys.executable, str(SENDER), str(N_POINTS), '12'],
                               env=dict(os.environ))
     try:
-        deadline = time.monotonic() + 30
-        while (len(boxes) < 5 or len(clouds) < 2) and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
+        wait_until(lambda: len(boxes) >= 5 and len(clouds) >= 2, 30,
+                   every=lambda: rclpy.spin_once(node, timeout_sec=0.1), period=0.0)
     finally:
         sender.terminate()
         sender.wait(timeout=10)

@@ -18,6 +18,7 @@ os.environ['ROS_DOMAIN_ID'] = '47'
 import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from wait_helpers import wait_until  # noqa: E402
 
 from obb_fabric.obb import obb_to_msg  # noqa: E402
 from obb_fabric.paths import bags_dir  # noqa: E402
@@ -57,11 +58,9 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
     state = at_rest_observation(START, 1)[0][0]
     t0, count, window = 500.0, 20, predictor.window
     try:
-        deadline = time.monotonic() + 10.0
-        while predictor.count_subscribers('/fabric/predicted') < 1 or \
-                boxes.get_subscription_count() < 1 or endpoints.get_subscription_count() < 1:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+        assert wait_until(lambda: predictor.count_subscribers('/fabric/predicted') >= 1
+                          and boxes.get_subscription_count() >= 1
+                          and endpoints.get_subscription_count() >= 1, 10.0, period=0.05)
         for _loop in range(2):   # the same stamps twice: a looped bag jumps back in time
             for t in (t0 - 0.05, t0 - 0.03):   # the robot's state streams before the boxes
                 endpoints.publish(_endpoint(t))

@@ -18,6 +18,7 @@ os.environ['ROS_DOMAIN_ID'] = '81'
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, Obstacle, ObstacleArray  # noqa: E402
+from wait_helpers import wait_until
 
 from obb_fabric.bag import BagReader, BagWriter  # noqa: E402
 from obb_fabric.bag_player_node import BagPlayerNode  # noqa: E402
@@ -139,9 +140,7 @@ def _node_stream(path, rate: float, obstacles=None) -> list:
     probe.create_subscription(FabricObb, '/fabric/obb', received.append, RELIABLE_QOS)
     if obstacles is not None:
         probe.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS).publish(obstacles)
-        end = time.monotonic() + 5.0
-        while perception.obstacles is None and time.monotonic() < end:
-            time.sleep(0.05)
+        wait_until(lambda: perception.obstacles is not None, 5.0, period=0.05)
     time.sleep(1.0)
     player = threads.add(BagPlayerNode())
     try:

@@ -3,7 +3,6 @@
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -13,6 +12,7 @@ os.environ['ROS_DOMAIN_ID'] = '51'
 import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries  # noqa: E402
 from obb_fabric_msgs.srv import PredictFabricMotion  # noqa: E402
+from wait_helpers import wait_until  # noqa: E402
 
 from obb_fabric.obb import obb_from_msg, obb_to_msg  # noqa: E402
 from obb_fabric.qos import RELIABLE_QOS  # noqa: E402
@@ -98,8 +98,8 @@ def test_service_and_rolling_topic_match_the_in_process_rollout(checkpoint, clie
                                    RELIABLE_QOS)
         boxes = client.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)
         endpoints = client.create_publisher(EndpointState, '/robot/endpoint', RELIABLE_QOS)
-        deadline = time.monotonic() + 20
-        while not series and time.monotonic() < deadline:
+
+        def observe():
             for k in range(8):
                 t = 100 + k * CAMERA_PERIOD
                 endpoints.publish(endpoint_msg(t - 0.01, observed_pv[0]))
@@ -107,6 +107,8 @@ def test_service_and_rolling_topic_match_the_in_process_rollout(checkpoint, clie
                 rclpy.spin_once(client, timeout_sec=0.02)
                 boxes.publish(obb_to_msg(observed_s[0], seconds_stamp(t)))
                 rclpy.spin_once(client, timeout_sec=0.05)
+
+        wait_until(lambda: series, 20, every=observe, period=0.0)
         assert series, 'no /fabric/predicted series'
         assert len(series[0].boxes) == 13
         # The endpoint is still, so every predicted box is stamped one period after the last.
