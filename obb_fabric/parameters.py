@@ -10,7 +10,8 @@ A node's parameters, a training configuration or any other group of settings is 
   anything runs;
 - a CLI's flags (`add_arguments` and `overrides`, nanoGPT's configurator idea: every field can
   be overridden from the command line, with no flag written by hand);
-- the YAML files' tests (config/<node>.yaml equals the defaults).
+- the YAML files' tests (every value in config/<node>.yaml is a field, at its default; a
+  setting the YAML leaves out takes the field's default).
 
 A new setting is one new field.
 """
@@ -22,28 +23,25 @@ import numbers
 
 
 def param(default, description: str, unit: str = '', low=None, high=None, choices=None,
-          flags=(), check=None, any_length: bool = False, in_yaml: bool = True):
+          flags=(), check=None, any_length: bool = False):
     """Return a dataclass field for one setting.
 
     default: its value (a tuple for a fixed-length list of numbers); description: what it does;
     unit: SI unit ('' for names and switches, 'count', 'm', 's', ...); low, high: the allowed
     range, inclusive (None: open); choices: the allowed values of a string; flags: extra CLI
     option strings (old names); check: a function(value) raising ValueError for a bad value;
-    any_length: a tuple of names whose length may differ from the default's (a topic list);
-    in_yaml: False for a setting config/<node>.yaml leaves out on purpose (its default is the
-    cell geometry's, the one source).
+    any_length: a tuple of names whose length may differ from the default's (a topic list).
     """
     metadata = {'description': description, 'unit': unit, 'low': low, 'high': high,
                 'choices': tuple(choices) if choices is not None else None,
-                'flags': tuple(flags), 'check': check, 'any_length': any_length,
-                'in_yaml': in_yaml}
+                'flags': tuple(flags), 'check': check, 'any_length': any_length}
     return dataclasses.field(default=default, metadata=metadata)
 
 
 def _meta(f: dataclasses.Field) -> dict:
     return f.metadata if 'description' in f.metadata else {
         'description': '', 'unit': '', 'low': None, 'high': None, 'choices': None,
-        'flags': (), 'check': None, 'any_length': False, 'in_yaml': True}
+        'flags': (), 'check': None, 'any_length': False}
 
 
 def kind_of(value) -> type:

@@ -75,12 +75,14 @@ def _same(a, b) -> bool:
 
 
 def yaml_defaults_match(node: str, values: dict) -> list:
-    """Return the differences between a node's YAML values and its dataclass defaults."""
+    """Return the differences between a node's YAML values and its dataclass defaults.
+
+    Every value the YAML holds must be a parameter at its default; one it leaves out takes the
+    default (so a new parameter is one new field).
+    """
     cls = params_class(node)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     problems = [f'{name}: not a parameter' for name in sorted(set(values) - set(fields))]
-    problems += [f'{name}: missing from the YAML' for name in sorted(set(fields) - set(values))
-                 if fields[name].metadata.get('in_yaml', True)]
     for name in sorted(set(values) & set(fields)):
         value = check_value(fields[name], values[name])
         if not _same(value, check_value(fields[name], fields[name].default)):

@@ -67,15 +67,13 @@ class FabricObbParams(Settings):
     attach_offset: tuple = param(
         tuple(FABRIC_ATTACH_OFFSET),
         'fabric attachment point relative to the endpoint, base_link axes',
-        'm',
-        in_yaml=False)
+        'm')
     clamp_offset: tuple = param(
         tuple(CLAMP_TOOL_OFFSET),
         'clamp tool box center relative to the endpoint, base_link axes',
-        'm',
-        in_yaml=False)
+        'm')
     clamp_size: tuple = param(
-        tuple(CLAMP_TOOL_SIZE), 'clamp tool box size along base_link x, y, z', 'm', in_yaml=False)
+        tuple(CLAMP_TOOL_SIZE), 'clamp tool box size along base_link x, y, z', 'm')
     #: Margin removed around the clamp tool box (its surface noise and edge pixels).
     clamp_margin: float = param(0.003, 'margin removed around the clamp tool box', 'm')
     #: Margin removed around each known obstacle box (points of the obstacle, not the fabric).

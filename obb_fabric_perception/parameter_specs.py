@@ -26,10 +26,9 @@ class CameraParams(Settings):
                               'not relate it to base_link (clouds in any frame TF relates to '
                               'base_link are accepted)')
     camera_position: tuple = param(tuple(map(float, CAMERA_POSITION)), 'camera optical frame '
-                                   'position in base_link (x, y, z)', 'm', in_yaml=False)
+                                   'position in base_link (x, y, z)', 'm')
     camera_quaternion: tuple = param(tuple(map(float, CAMERA_QUATERNION)), 'camera optical '
-                                     'frame orientation in base_link, quaternion (x, y, z, w)',
-                                     in_yaml=False)
+                                     'frame orientation in base_link, quaternion (x, y, z, w)')
     warn_period: float = param(5.0, 'shortest interval between two warnings of the same kind',
                                's', 0.0)
     max_cloud_bytes: int = param(32 * 2**20, 'largest cloud processed (1120 x 800 x 32 B is '

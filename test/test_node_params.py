@@ -18,7 +18,7 @@ NODES = ['transport_planner', 'fabric_predictor', 'denso_bridge', 'sim_cell', 'b
 
 @pytest.mark.parametrize('node', sorted(n for n in NODE_PARAMS
                                          if (config_dir() / f'{n}.yaml').is_file()))
-def test_the_yaml_holds_every_parameter_at_its_default(node):
+def test_every_yaml_value_is_a_parameter_at_its_default(node):
     values = yaml.safe_load((config_dir() / f'{node}.yaml').read_text())[node]['ros__parameters']
     assert yaml_defaults_match(node, values) == []
 
@@ -26,6 +26,12 @@ def test_the_yaml_holds_every_parameter_at_its_default(node):
 @pytest.mark.parametrize('node', sorted(NODE_PARAMS))
 def test_every_parameter_has_a_description(node):
     assert all(f.metadata['description'] for f in dataclasses.fields(params_class(node)))
+
+
+def test_a_yaml_may_leave_a_parameter_out_but_not_name_an_unknown_one():
+    assert yaml_defaults_match('bag_player', {'rate': 1.0}) == []
+    assert yaml_defaults_match('bag_player', {'rate': 2.0, 'speed': 1}) == [
+        'speed: not a parameter', 'rate: YAML 2.0, default 1.0']
 
 
 def test_every_node_with_a_yaml_has_a_dataclass():
