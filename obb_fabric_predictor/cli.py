@@ -271,8 +271,8 @@ def register(subparsers, bench) -> None:
     evaluate.add_argument('--plot', type=pathlib.Path,
                           help='write a Fig. 8-like figure of the first trajectory (PNG)')
     evaluate.add_argument('--labels', nargs='+',
-                          help="the figure's panel titles, one per --model (it letters them (a), (b), ...; "
-                               'default: the file names)')
+                          help="the figure's panel titles, one per --model (lettered (a), "
+                               '(b), ... by the figure; default: the file names)')
     evaluate.add_argument('--candidates', type=pathlib.Path, nargs='+',
                           help='candidate sets (`candidates build`; several: their scenes '
                                'together): add their d_min figures')
