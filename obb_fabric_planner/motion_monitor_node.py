@@ -16,7 +16,6 @@
 The algorithm is in `monitor`; this module only wires it to ROS.
 """
 
-import sys
 import time
 from collections import deque
 
@@ -102,16 +101,9 @@ class MotionMonitorNode(Node):
                                f'{margin * 1000:.1f} mm ({source})')
 
     def _load_predictor(self):
-        from obb_fabric_predictor.registry import load_model
-        try:
-            predictor, name = load_model(self.params.model, 'cpu', self.params.precision)
-        except (FileNotFoundError, ValueError, NotImplementedError) as exc:
-            self.get_logger().fatal(f'cannot load the predictor: {exc}')
-            raise SystemExit(f'motion_monitor: cannot load the predictor: {exc}') from exc
-        torch = sys.modules.get('torch')      # loaded by a checkpoint, not by the baselines
-        if torch is not None:
-            torch.set_num_threads(self.params.threads)
-        return predictor, name
+        from obb_fabric_predictor.registry import load_for_node
+        return load_for_node('motion_monitor', self.params.model, 'cpu', self.params.precision,
+                             self.params.threads, self.get_logger().fatal)
 
     def _margin(self) -> tuple:
         from obb_fabric_planner.risk import resolve_margin

@@ -34,7 +34,6 @@ Goals (obb_fabric.guard, obb_fabric_driver.trajectory_check):
 - a malformed /obstacles array is rejected on arrival (logged) and the last good one kept.
 """
 
-import sys
 import threading
 from collections import deque
 from dataclasses import replace
@@ -83,7 +82,7 @@ from obb_fabric_planner.service_predictor import ServicePredictor
 from obb_fabric_planner.standard_msgs import multi_dof_trajectory
 from obb_fabric_planner.trajectory_msg import trajectory_to_msg
 from obb_fabric_planner.transport_planner_params import TransportPlannerParams
-from obb_fabric_predictor.registry import load_model
+from obb_fabric_predictor.registry import load_for_node
 
 #: The action's services: rclpy's default (reliable, depth 10) drops requests and answers of a
 #: burst beyond 10 that arrive before the executor takes them; 50 at once must all get one.
@@ -199,15 +198,10 @@ class TransportPlannerNode(Node):
             self.predictor_name = f'service {self.params.service_name}'
             return ServicePredictor(client, lambda: self.get_clock().now().to_msg(),
                                     self.params.service_window, self.params.service_timeout)
-        try:
-            predictor, self.predictor_name = load_model(self.params.model, self.params.device,
-                                                         self.params.precision)
-        except (FileNotFoundError, ValueError, NotImplementedError) as exc:
-            self.get_logger().fatal(f'cannot load the predictor: {exc}')
-            raise SystemExit(f'transport_planner: cannot load the predictor: {exc}') from exc
-        torch = sys.modules.get('torch')      # loaded by a checkpoint, not by the baselines
-        if torch is not None:
-            torch.set_num_threads(self.params.threads)
+        p = self.params
+        predictor, self.predictor_name = load_for_node(
+            'transport_planner', p.model, p.device, p.precision, p.threads,
+            self.get_logger().fatal)
         return predictor
 
     # --- inputs ------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ heavy imports that a rigid baseline does not need).
 """
 
 import pathlib
+import sys
 
 from obb_fabric.paths import models_dir
 from obb_fabric_predictor.rollout import Predictor
@@ -83,3 +84,21 @@ def load_model(spec: str = '', device: str = 'cpu', precision: str = 'float32'):
     """
     resolved = resolve_model(spec)
     return load_predictor(resolved, device=device, precision=precision), resolved
+
+
+def load_for_node(node: str, spec: str, device: str, precision: str, threads: int,
+                  fatal) -> tuple:
+    """Load the predictor of a node's `model` parameter (load_model); return (it, spec used).
+
+    One that cannot load is reported with fatal(message) and stops the node: SystemExit
+    naming it. A learned model's torch then runs on `threads` CPU threads.
+    """
+    try:
+        predictor, resolved = load_model(spec, device, precision)
+    except (FileNotFoundError, ValueError, NotImplementedError) as exc:
+        fatal(f'cannot load the predictor: {exc}')
+        raise SystemExit(f'{node}: cannot load the predictor: {exc}') from exc
+    torch = sys.modules.get('torch')      # loaded by a checkpoint, not by the baselines
+    if torch is not None:
+        torch.set_num_threads(threads)
+    return predictor, resolved
