@@ -45,15 +45,20 @@ def spin_until(node, condition, timeout):
                       period=0.0)
 
 
-def run_goal(node, client, msg, cancel_after=None):
+def run_goal(node, client, msg, cancel_after_poses=None):
+    """Send a goal; cancel it once feedback reports cancel_after_poses poses sent, if given.
+
+    A count, not a delay: on a loaded machine a fixed delay can end before the arm moved.
+    """
     feedback = []
     sent = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=msg),
                                   feedback_callback=lambda f: feedback.append(f.feedback))
     assert spin_until(node, sent.done, 10)
     handle = sent.result()
     assert handle.accepted
-    if cancel_after is not None:
-        spin_until(node, lambda: False, cancel_after)
+    if cancel_after_poses is not None:
+        assert spin_until(node, lambda: feedback and
+                          feedback[-1].poses_sent >= cancel_after_poses, 20)
         handle.cancel_goal_async()
     result = handle.get_result_async()
     assert spin_until(node, result.done, 20)
@@ -132,7 +137,7 @@ def action_goals(fake, node):
     here = fake.commanded_endpoint()
     back = rest_to_rest(here, start, 1.0)
     result, _ = run_goal(node, client, trajectory_msg(back, node.get_clock().now().to_msg()),
-                         cancel_after=0.5)
+                         cancel_after_poses=40)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert result.result.message.startswith('cancelled')
     stopped = fake.commanded_endpoint()
