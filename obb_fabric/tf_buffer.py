@@ -99,17 +99,22 @@ class TransformBuffer:
                       static: bool = False) -> None:
         """Record T_parent_child; a static one holds at every time.
 
-        Raises ValueError on an empty or equal frame name.
+        Raises ValueError on an empty or equal frame name, or a matrix that is not finite (a NaN
+        or infinite field, or a zero quaternion), so that no lookup ever returns one.
         """
         if not parent or not child or parent == child:
             raise ValueError(f'bad transform {parent!r} -> {child!r}')
+        with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
+            matrix = np.asarray(matrix, dtype=float)
+        if matrix.shape != (4, 4) or not np.isfinite(matrix).all():
+            raise ValueError(f'transform {parent!r} -> {child!r} is not a finite 4x4 matrix')
         self._parent[child] = parent
         if static:
-            self._static[child] = np.asarray(matrix, dtype=float)
+            self._static[child] = matrix
             self._timed.pop(child, None)
         else:
             self._static.pop(child, None)
-            self._timed.setdefault(child, _Timed(self.horizon)).add(stamp, np.asarray(matrix))
+            self._timed.setdefault(child, _Timed(self.horizon)).add(stamp, matrix)
 
     def add_message(self, msg, static: bool) -> int:
         """Record every transform of a tf2_msgs/TFMessage; return how many were valid."""

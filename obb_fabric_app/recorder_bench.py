@@ -76,6 +76,7 @@ def _count(args) -> None:
     """Count the sequence numbers received, written on SIGTERM (a process)."""
     import rclpy
     from obb_fabric_msgs.msg import EndpointState, ObstacleArray
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import PointCloud2
@@ -96,6 +97,11 @@ def _count(args) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGTERM's context shutdown can land inside spin_once, after its own check: then the
+        # wait set fails on an invalid context. The count is still complete, so write it.
+        if rclpy.ok():
+            raise
     pathlib.Path(out).write_text(json.dumps(got))
     node.destroy_node()
     rclpy.try_shutdown()

@@ -67,3 +67,19 @@ def test_tf_messages_round_trip_through_the_buffer():
     assert buffer.add_message(msg, static=True) == 1
     np.testing.assert_allclose(buffer.lookup('base_link', 'camera_link'), T_BASE_LINK,
                                atol=1e-12)
+
+
+@pytest.mark.parametrize('field, value', [('translation.x', float('nan')),
+                                          ('rotation.w', float('inf')),
+                                          ('rotation.w', 0.0)])   # with x = y = z = 0: no rotation
+def test_a_transform_that_is_not_finite_is_skipped_and_never_looked_up(field, value):
+    from builtin_interfaces.msg import Time
+    bad = transform_stamped('base_link', 'tool0', np.eye(4), Time(sec=3))
+    part, name = field.split('.')
+    setattr(getattr(bad.transform, part), name, value)
+    buffer = _camera_tree()
+    assert buffer.add_message(TFMessage(transforms=[bad]), static=False) == 0
+    with pytest.raises(TransformError, match='unknown'):
+        buffer.lookup('base_link', 'tool0', 3.0)
+    with pytest.raises(ValueError, match='not a finite'):
+        buffer.set_transform('base_link', 'tool0', np.full((4, 4), np.nan), 3.0)
