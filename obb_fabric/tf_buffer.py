@@ -37,6 +37,14 @@ def message_matrix(transform) -> np.ndarray:
     return transform_matrix((t.x, t.y, t.z), (r.x, r.y, r.z, r.w))
 
 
+def _rigid_inverse(matrix: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform: (R^T, -R^T t); never singular, unlike a general inverse."""
+    inverse = np.eye(4)
+    inverse[:3, :3] = matrix[:3, :3].T
+    inverse[:3, 3] = -matrix[:3, :3].T @ matrix[:3, 3]
+    return inverse
+
+
 def _interpolate(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
     """Transform a fraction of the way from a to b: linear translation, slerp rotation."""
     rotations = Rotation.from_matrix(np.stack([a[:3, :3], b[:3, :3]]))
@@ -155,8 +163,9 @@ class TransformBuffer:
     def lookup(self, target: str, source: str, stamp: float | None = None) -> np.ndarray:
         """Return T_target_source at `stamp` [s] (None: the newest samples).
 
-        Raises TransformError when a frame is unknown, the frames are in different trees or a
-        timed transform on the path has no sample near `stamp`.
+        Raises TransformError when a frame is unknown, the frames are in different trees, a
+        timed transform on the path has no sample near `stamp`, or the chain is not finite (each
+        transform is, but translations near the float limit can overflow when composed).
         """
         target, source = target.lstrip('/'), source.lstrip('/')
         if target == source:
@@ -168,5 +177,9 @@ class TransformBuffer:
         up_source = {f: m for f, m in self._to_root(source, stamp)}   # ancestor -> T_anc_source
         for frame, t_frame_target in self._to_root(target, stamp):    # ancestor -> T_anc_target
             if frame in up_source:
-                return np.linalg.inv(t_frame_target) @ up_source[frame]
+                with np.errstate(invalid='ignore', over='ignore'):
+                    result = _rigid_inverse(t_frame_target) @ up_source[frame]
+                if not np.isfinite(result).all():
+                    raise TransformError(f'the transform {target!r} -> {source!r} is not finite')
+                return result
         raise TransformError(f'frames {target!r} and {source!r} are not connected by TF')

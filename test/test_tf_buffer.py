@@ -83,3 +83,14 @@ def test_a_transform_that_is_not_finite_is_skipped_and_never_looked_up(field, va
         buffer.lookup('base_link', 'tool0', 3.0)
     with pytest.raises(ValueError, match='not a finite'):
         buffer.set_transform('base_link', 'tool0', np.full((4, 4), np.nan), 3.0)
+
+
+def test_a_chain_that_overflows_raises_instead_of_returning_inf():
+    buffer = TransformBuffer()
+    far = transform_matrix([1e308, 0, 0], [0, 0, 0, 1])
+    buffer.set_transform('base_link', 'a', far, static=True)
+    buffer.set_transform('a', 'b', far, static=True)
+    with pytest.raises(TransformError, match='not finite'):
+        buffer.lookup('base_link', 'b')
+    np.testing.assert_allclose(buffer.lookup('a', 'base_link'),    # the rigid inverse
+                               transform_matrix([-1e308, 0, 0], [0, 0, 0, 1]))
