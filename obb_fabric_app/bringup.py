@@ -267,6 +267,10 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        # Errors are the exits seen before the stop: a node that the stop's SIGINT interrupts
+        # (even inside an import, with a traceback and code 1) is not a failed node.
+        crashed = [n for n, p in processes.items()
+                   if n not in given_up and p.poll() is not None and p.returncode not in (0, -2)]
         for p in processes.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
@@ -275,8 +279,7 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
-    failed = given_up + [n for n, p in processes.items()
-                         if n not in given_up and p.returncode not in (0, -2)]
+    failed = given_up + crashed
     if failed:
         print(f'nodes exited with an error: {failed}', file=sys.stderr)
     return 1 if failed else 0
