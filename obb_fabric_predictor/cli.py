@@ -152,13 +152,14 @@ def _evaluate(args) -> int:
 
 
 def _msd_fit(args) -> int:
-    from obb_fabric_predictor.msd import fit_msd, save_params
+    from obb_fabric_predictor.msd import SEARCH_RANGES, fit_msd, save_params
     dataset = _load_dataset(args.data)
     params, history = fit_msd(dataset, args.trajectories, args.population, args.generations,
                               args.seed, progress=lambda m: print(m, file=sys.stderr))
     best = min(h[1] for h in history)
     save_params(args.out, params, {
         'data': str(args.data), 'score_mm': best, 'objective': 'rollout ADE + FDE [mm]',
+        'search_ranges': SEARCH_RANGES,
         'command': 'obb-fabric ' + ' '.join(sys.argv[1:]), 'history': history})
     print(json.dumps({'out': str(args.out), 'score_mm': best, 'params': params.to_dict()}))
     return 0

@@ -242,9 +242,15 @@ class MsdPredictor:
 
 # --- the fit -----------------------------------------------------------------------------
 
-#: Search ranges of each parameter (log-uniform) [units of MsdParams].
+#: Search ranges of each parameter (log-uniform) [units of MsdParams]. Set on twin 'v1' with
+#: drag <= 1 N s/m^3, mass scale >= 0.5 and dashpot >= 1e-6 N s/m; the 'v2' fit ended at the
+#: first two edges ('v2''s air adds inertia without weight, which a linear-drag sheet can only
+#: approach by damping more per unit mass), so they were widened 30x, 2.5x and 10x. Only the
+#: ratios of stiffness, dashpot and drag to the mass enter the motion (gravity scales with
+#: the mass too), so the mass scale's edge widens the others' reach. The widest corner still
+#: runs under MAX_SUBSTEPS (about 350 steps per camera period).
 SEARCH_RANGES = {'k_structural': (0.3, 20.0), 'k_shear': (0.01, 5.0), 'k_bend': (1e-4, 1.0),
-                 'damping': (1e-6, 1e-3), 'drag': (1e-3, 1.0), 'mass_scale': (0.5, 3.0)}
+                 'damping': (1e-7, 1e-3), 'drag': (1e-3, 30.0), 'mass_scale': (0.2, 3.0)}
 
 
 #: Shrink factor of the search step per generation.
