@@ -9,6 +9,7 @@ from obb_fabric.cell_geometry import FABRIC_ATTACH_OFFSET, START
 from obb_fabric_predictor.baselines import at_rest_observation, cloud_boxes
 from obb_fabric_predictor.msd import (
     GRAVITY,
+    SEARCH_RANGES,
     SHEET_SIZE,
     MsdParams,
     MsdPredictor,
@@ -114,6 +115,10 @@ def test_fit_is_seeded_beats_its_start_and_loads_as_a_predictor(tmp_path):
     assert len(history) == 8
     default_score = history[0][1]   # generation 0 starts from the defaults
     assert min(h[1] for h in history) <= default_score
+    for _, _, params in history:    # every set searched lies inside the documented ranges
+        for name, value in params.items():
+            low, high = SEARCH_RANGES[name]
+            assert low * (1 - 1e-9) <= value <= high * (1 + 1e-9), (name, value)
     path = save_params(tmp_path / 'msd.json', first, {'command': 'test'})
     assert json.loads(path.read_text())['params'] == first.to_dict()
     predictor = load_predictor(f'msd:{path}')
