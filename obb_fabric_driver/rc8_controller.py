@@ -45,10 +45,12 @@ from obb_fabric_driver.p_pose import MM_PER_M
 LOG = logging.getLogger(__name__)
 
 # Controller errors (docs/driver.md says where each comes from). The RC8's own codes, as
-# public drivers run against real controllers read them: motor off; joint j's command speed
-# too large (E_JOINT_SPEED + j - 1, j = 1..8); joint j beyond its software limit
-# (E_JOINT_RANGE + j - 1). E_BUF_EMPTY and E_NOT_SLAVE_MODE are in DENSO's own b-Cap.h.
+# public drivers run against real controllers read them: motor off; joint j's command
+# acceleration too large (E_JOINT_ACCEL + j - 1, j = 1..8) and command speed too large
+# (E_JOINT_SPEED + j - 1); joint j beyond its software limit (E_JOINT_RANGE + j - 1).
+# E_BUF_EMPTY and E_NOT_SLAVE_MODE are in DENSO's own b-Cap.h.
 E_MOTOR_OFF = 0x81501003
+E_JOINT_ACCEL = 0x84204041
 E_JOINT_SPEED = 0x84204051
 E_JOINT_RANGE = 0x83204071
 # Placeholders of the fake's own (ours, in a range no public DENSO source uses): checks whose
@@ -63,6 +65,7 @@ ERROR_TEXT = {
     bp.E_BUF_EMPTY: 'Position command buffer is empty.',
     bp.E_NOT_SLAVE_MODE: 'Slave move command was executed while slave mode was off.',
     E_MOTOR_OFF: 'Motor power is off.',
+    **{E_JOINT_ACCEL + j: f'Command acceleration of J{j + 1} is too large.' for j in range(8)},
     **{E_JOINT_SPEED + j: f'Command speed of J{j + 1} is too large.' for j in range(8)},
     **{E_JOINT_RANGE + j: f'J{j + 1} is beyond its software limit.' for j in range(8)},
     E_WORKSPACE: 'Command position out of the motion space.',
@@ -83,6 +86,10 @@ SEND_HANDIO, SEND_MINIIO, SEND_USERIO = 0x20, 0x100, 0x200
 POSE_SIZE = {POSE_P: 7, POSE_J: 8, POSE_T: 10}
 #: Joint speed limits [rad/s] (DENSO's VS-087 joint_limits.yaml).
 JOINT_SPEED_LIMITS = np.array([3.14, 2.88, 3.46, 4.32, 4.32, 6.91])
+#: Joint acceleration limits [rad/s^2]: a PLACEHOLDER (ours). DENSO publishes none for the
+#: VS-087; each joint may reach its speed limit in 40 ms. The paper's plans need at most
+#: 4-8 rad/s^2; an endpoint at the bridge's 15 m/s^2 needs up to 90 (J3) near the start.
+JOINT_ACCEL_LIMITS = JOINT_SPEED_LIMITS / 0.04
 #: Positions in the command buffer of the buffered (0x00x) modes.
 BUFFER_SIZE = 10
 #: Current errors the controller keeps (GetCurErrorCount at most this).
@@ -252,6 +259,7 @@ class Rc8Controller:
         self._max_step_m = max_speed_m_s * cycle_s
         self._max_turn_rad = np.radians(max_rotation_deg_s) * cycle_s
         self._max_joint_step = JOINT_SPEED_LIMITS * cycle_s
+        self._max_joint_step_change = JOINT_ACCEL_LIMITS * cycle_s**2
         self.type_name = type_name
         self.on_pose = on_pose
         self.max_empty_cycles = max_empty_cycles
@@ -278,6 +286,7 @@ class Rc8Controller:
         self._moving = False
         self._empty_run = 0
         self._hold_cycles = 0
+        self._step = np.zeros(6)  # joint change of the last command taken [rad per cycle]
         self._buffer = []
         self._latest = None
         self._sync = None  # (target, Deferred) of a synchronous slvMove
@@ -495,6 +504,7 @@ class Rc8Controller:
     def _stop_motion(self) -> None:
         self._moving = False
         self._buffer, self._latest, self._hold_cycles = [], None, 0
+        self._step = np.zeros(6)
         self._pose_arrived.notify_all()
 
     def _leave_mode(self) -> None:
@@ -825,6 +835,7 @@ class Rc8Controller:
             return None
         step = float(np.linalg.norm(target.pose[:3, 3] - self._flange[:3, 3]))
         self._moving = bool(step > 1e-9 or np.any(np.abs(target.q - self._q) > 1e-9))
+        self._step = target.q - self._q
         self._q, self._flange, self._p, self._fig = target.q, target.pose, target.p, target.fig
         self._log_t.append(t)
         self._log_pose.append(self._p_pose())
@@ -862,6 +873,11 @@ class Rc8Controller:
         too_fast = np.abs(q - self._q) > self._max_joint_step
         if np.any(too_fast):
             raise bp.BcapError(E_JOINT_SPEED + int(np.argmax(too_fast)))
+        # Over consecutive commands (a cycle a tolerant controller let pass empty is no
+        # stop); from rest after a stop or on entering slave mode.
+        jerked = np.abs(q - self._q - self._step) > self._max_joint_step_change
+        if np.any(jerked):
+            raise bp.BcapError(E_JOINT_ACCEL + int(np.argmax(jerked)))
         p = tuple(map(float, values[:7])) if kind == POSE_P else \
             tuple(kin.p_from_pose(pose, fig))
         return _Target(q, pose, p, fig)

@@ -21,11 +21,13 @@ from obb_fabric_driver.fake_rc8 import FakeRc8
 from obb_fabric_driver.rc8_controller import (
     E_CONNECTION_EXPIRED,
     E_FIGURE_JUMP,
+    E_JOINT_ACCEL,
     E_JOINT_RANGE,
     E_JOINT_SPEED,
     E_MOTOR_OFF,
     E_MOVE_HALTED,
     E_SPEED_LIMIT,
+    JOINT_ACCEL_LIMITS,
     Client,
     Deferred,
     Rc8Controller,
@@ -273,6 +275,33 @@ def test_joint_errors_carry_the_rc8_code_of_their_joint_and_end_slave_mode(joint
     newest = ctrl.controller_execute(client, h, Variant(VT.BSTR, 'GetCurErrorInfo'),
                                      Variant(VT.I4, 0))
     assert newest.value[0].value & 0xFFFFFFFF == bp.E_BUF_EMPTY  # index 0: the newest
+
+
+@pytest.mark.parametrize('case', ['ramp', 'jump from rest', 'sudden stop'])
+def test_joint_accelerations_are_checked_over_consecutive_commands(case):
+    """J1's acceleration over consecutive commands, on the model.
+
+    Up to 1 degree per cycle (2.2 rad/s, within its 3.14) in 0.05-degree steps of its step
+    (14 rad/s^2) is taken; the same speed from rest, or a stop from it within one cycle
+    (273 rad/s^2), is the RC8's 0x84204041 (J1's acceleration) and ends slave mode.
+    """
+    ctrl, client = Rc8Controller(), Client('model')
+    move = session(ctrl, client, 0x202)
+    q = np.degrees(ctrl.joints())
+    steps = {'ramp': np.arange(1, 21) * 0.05, 'jump from rest': [1.0],
+             'sudden stop': [*np.arange(1, 21) * 0.05, 0.0]}[case]
+    assert np.radians(1.0) / 0.008**2 > JOINT_ACCEL_LIMITS[0] > np.radians(0.05) / 0.008**2
+    replies = []
+    for k, step in enumerate(steps):
+        q = q + [step, 0, 0, 0, 0, 0]
+        move([*q, 0, 0]).then(lambda hresult, _: replies.append(hresult))
+        ctrl.run_cycle((k + 1) * 0.008)
+    if case == 'ramp':
+        assert replies == [bp.S_OK] * len(steps) and ctrl.slave_mode == 0x202
+        return
+    assert replies[-1] == E_JOINT_ACCEL and replies[:-1] == [bp.S_OK] * (len(steps) - 1)
+    assert ctrl.error_code == E_JOINT_ACCEL and ctrl.slave_mode == 0
+    assert len(ctrl.pose_log()[0]) == len(steps) - 1  # the refused pose was not taken
 
 
 def test_buffered_mode_reports_s_buf_full_then_refuses_with_e_buf_full():
