@@ -243,7 +243,7 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
     settings = PlannerSettings(clearance_threshold=margin, search=scenario.search,
                                on_no_safe_candidate=scenario.on_no_safe_candidate)
     try:
-        obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1], margin)
+        obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1])
     except SceneError as error:
         return CaseResult(case_name(case), float(margin), False, f'refused: {error}', [], nan,
                           nan, nan, [], 0, nan, nan, detected, 'refused')

@@ -167,8 +167,7 @@ def plan_request(predictor, params, start, goal, obstacles, observed: Observed,
     observed_sv, what = observation(observed, start, window, params.observation_max_age)
     outcome = RequestOutcome(None, '', start, goal, threshold, source)
     try:
-        outcome.obstacles = tuple(check_obstacles(obstacles, start, goal, observed_sv[0][-1],
-                                                  threshold))
+        outcome.obstacles = tuple(check_obstacles(obstacles, start, goal, observed_sv[0][-1]))
         controls = control_points(params, start, goal, planar)
         report(f'predicting from {what}', 0, len(controls))
         outcome.plan = plan_scene(predictor, start, goal, list(outcome.obstacles), observed_sv,

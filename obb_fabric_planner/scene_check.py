@@ -8,8 +8,17 @@ planned around:
   range for a 3D box, must overlap the workspace's, and its top lie inside its z range) or with
   non-finite bounds;
 - an obstacle that already touches the fabric hanging at rest under the start or the goal
-  (`rest_box` under the start, shifted to the goal), or is within d*_min of it: no transport
-  can avoid it, or keep the margin.
+  (`rest_box` under the start, shifted to the goal), or is within `tolerance` of it: no
+  transport can avoid it.
+
+Why a tolerance and not d*_min (issue 14): the margin d*_min bounds the error of the
+*predicted* boxes along a path (obb_fabric_planner.risk calibrates it on predicted against
+observed d_min). The fabric at rest is not predicted: under the start it is the camera's
+observed box, and at the goal the same fabric settled under a translated clamp. Its error is
+the perception's, so it gets the perception's tolerance (REST_TOLERANCE). The predicted sweep
+still starts at the observed box, so a box near the fabric at the start leaves no candidate
+with d_min > d*_min and the plan falls back to the naive path (a vertical lift first), which
+is what a large margin should do there, rather than refusing the scene.
 
 Overlapping obstacles are planned as they are: the clearance is the smallest over all boxes,
 which is that of their union (clearance.clearance). An obstacle inside another is dropped.
@@ -24,6 +33,12 @@ from obb_fabric.clearance import BoxObstacle, clearance
 #: workspace), z from the floor of the deepest cell to the endpoint's highest reach.
 WORKSPACE_MIN = (-0.6, 0.0, -2.5)
 WORKSPACE_MAX = (0.6, 0.9, -0.7)
+
+
+#: Perception tolerance of the fabric's box at rest [m]: the camera OBB's p95 center error
+#: (3.1 mm) plus its p95 size error (6.8 mm, the camera box the shorter) against the true
+#: mesh's box (docs/results.md, Perception), rounded up.
+REST_TOLERANCE = 0.010
 
 
 class SceneError(ValueError):
@@ -47,12 +62,13 @@ def _inside(inner: BoxObstacle, outer: BoxObstacle) -> bool:
             and bottom(outer) <= bottom(inner) and inner.z_max <= outer.z_max)
 
 
-def check_obstacles(obstacles, start, goal, rest_box, clearance_threshold: float = 0.0,
+def check_obstacles(obstacles, start, goal, rest_box, tolerance: float = REST_TOLERANCE,
                     workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX) -> list:
     """Return the obstacles to plan with; raise SceneError (module docstring).
 
-    clearance_threshold: d*_min [m]; an obstacle at most this far from the fabric at rest at
-    the start or the goal is refused too (no transport can keep the margin there).
+    rest_box: the fabric's observed box at rest under the start (7,); tolerance [m]: an
+    obstacle at most this far from it, or from it shifted to the goal, is refused (the
+    perception's error, not the prediction margin d*_min: module docstring).
     """
     low, high = np.asarray(workspace_min, dtype=float), np.asarray(workspace_max, dtype=float)
     obstacles = list(obstacles)
@@ -77,11 +93,11 @@ def check_obstacles(obstacles, start, goal, rest_box, clearance_threshold: float
                 raise SceneError(f'{describe(i, o)} touches the fabric hanging at rest at the '
                                  f'{where}: no transport can avoid it (overlap '
                                  f'{-distance * 1000:.1f} mm)')
-            if distance <= clearance_threshold:
+            if distance <= tolerance:
                 raise SceneError(f'{describe(i, o)} is {distance * 1000:.1f} mm from the fabric '
-                                 f'hanging at rest at the {where}, within d*_min = '
-                                 f'{clearance_threshold * 1000:.1f} mm: no transport keeps the '
-                                 'margin')
+                                 f'hanging at rest at the {where}, within the perception '
+                                 f'tolerance {tolerance * 1000:.1f} mm: no transport can be '
+                                 'sure to avoid it')
     return [o for i, o in enumerate(obstacles)
             if not any(j != i and _inside(o, p) and (o != p or j < i)
                        for j, p in enumerate(obstacles))]

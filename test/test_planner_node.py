@@ -181,10 +181,11 @@ def test_goal_threshold_overrides_the_default(client):
     result, _ = client.plan(goal)
     assert result.trajectory.clearance_threshold == pytest.approx(0.1)
     assert 'd*_min = 100.0 mm' in result.message and result.clearance_source == 'explicit (goal)'
-    # A margin wider than the gap to the fabric at rest is refused.
+    # A margin wider than the gap to the fabric at rest is no refusal (the scene check at rest
+    # uses the perception tolerance, issue 14): no candidate keeps it, so the fallback decides.
     result, _ = client.plan(PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)],
                                                clearance_threshold=0.5))
-    assert not result.success and 'within d*_min = 500.0 mm' in result.message
+    assert result.kind in ('naive', 'none') and 'refused' not in result.message
 
 
 def test_service_predictor_mode(client):

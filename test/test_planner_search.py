@@ -5,11 +5,11 @@ import pytest
 from test_planner_doubles import SwingPredictor
 
 from obb_fabric.cell_geometry import AT_REST, GOAL, PAPER_CASES, START
-from obb_fabric.clearance import BoxObstacle
+from obb_fabric.clearance import BoxObstacle, clearance
 from obb_fabric.trajectory import LiftMoveLower
 from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
-from obb_fabric_planner.scene_check import SceneError, check_obstacles
+from obb_fabric_planner.scene_check import REST_TOLERANCE, SceneError, check_obstacles
 from obb_fabric_planner.search import (
     COARSE_POINTS,
     X_EDGE,
@@ -152,7 +152,7 @@ def test_scene_checks_name_the_obstacle():
     with pytest.raises(SceneError, match=r'obstacle 0 .*at rest at the start'):
         check_obstacles([BoxObstacle(0.3, 0.5, -1.38)], START, GOAL, REST)
     with pytest.raises(SceneError, match=r'obstacle 0 .* 10\.0 mm from the fabric .* at the goal, '
-                                         r'within d\*_min = 17\.9 mm'):
+                                         r'within the perception tolerance 17\.9 mm'):
         check_obstacles([BoxObstacle(-0.176, -0.1, -1.35)], START, GOAL, REST, THRESHOLD)
     with pytest.raises(SceneError, match=r'obstacle 0 \(x 4000\.\.4100 mm.*outside the workspace'):
         check_obstacles([BoxObstacle(4.0, 4.1, -1.35)], START, GOAL, REST)
@@ -162,6 +162,25 @@ def test_scene_checks_name_the_obstacle():
     big, inner = BoxObstacle(0.0, 0.2, -1.35), BoxObstacle(0.05, 0.1, -1.36)
     overlap = BoxObstacle(0.15, 0.25, -1.34)
     assert check_obstacles([big, inner, overlap, big], START, GOAL, REST) == [big, overlap]
+
+
+def test_scene_check_at_rest_uses_the_perception_tolerance_not_the_margin():
+    # Issue 14: a box 15 mm from the fabric at rest at the goal is outside the default
+    # tolerance (10 mm) and is planned, whatever d*_min the plan then uses; 5 mm is refused.
+    near = BoxObstacle(-0.171, -0.1, -1.35)
+    distance = clearance(_at_goal(REST)[None, None], [near]).d_min[0]
+    assert REST_TOLERANCE < distance < 0.0179
+    assert check_obstacles([near], START, GOAL, REST) == [near]
+    closer = BoxObstacle(-0.181, -0.1, -1.35)
+    assert 0.0 < clearance(_at_goal(REST)[None, None], [closer]).d_min[0] < REST_TOLERANCE
+    with pytest.raises(SceneError, match='within the perception tolerance 10.0 mm'):
+        check_obstacles([closer], START, GOAL, REST)
+
+
+def _at_goal(rest):
+    box = np.array(rest, dtype=float)
+    box[:3] += np.asarray(GOAL) - np.asarray(START)
+    return box
 
 
 def test_overlapping_obstacles_plan_like_their_union():
