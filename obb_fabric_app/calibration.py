@@ -4,10 +4,14 @@
 obstacles anywhere along the path (x over the whole transport, tops 25-70 mm above the fabric
 at rest) or a placement of the coverage work (config/scenarios/placements.yaml), and plans each
 with the planner's own search (search.plan, the scene search, every candidate predicted in
-full) at a margin drawn from MARGINS, so the candidates refine around the boundary that margin
-sets. Of the candidates whose predicted d_min lies in WINDOW, `per_scene` are drawn uniformly
-across the predicted d_min (sorted, evenly spaced), the chosen one always among them, and each
-is executed once in the twin with its own seed (the hard-to-estimate factors drawn afresh).
+full) at every margin of MARGINS, so the candidates refine around each boundary. Executed
+once each in the twin with its own seed (the hard-to-estimate factors drawn afresh): first
+the candidate the planner chooses at each margin (what a transport runs: on twin 'v2' mostly
+the straight path, which the model can mispredict by 100 mm), then, up to `per_scene`, the
+other candidates spread evenly over their sorted predicted d_min >= 0 (the decision
+boundary and the clearances above it: the planner sends any candidate predicted above the
+margin). Until session 4 only candidates predicted in 0..45 mm were executed, which never
+showed the straight path's error (issue 14).
 A pair is (predicted d_min, observed true-mesh d_min, contact), as the candidate-set
 evaluation (obb_fabric_app.candidate_set) records it: the scene observed at rest through
 the perception code (trials.observe_at_rest), the execution by trials' own _execute.
@@ -27,10 +31,11 @@ import pathlib
 
 import numpy as np
 
-#: Margins d*_min the scenes are planned with [m]: 0, the configured one, a larger one.
-MARGINS = (0.0, 0.0156, 0.025)
-#: Predicted d_min of the candidates executed [m]: around any margin a plan could use.
-WINDOW = (0.0, 0.045)
+#: Margins d*_min every scene is planned with [m]: 0, the configured one, larger ones; the
+#: candidate chosen at each is executed.
+MARGINS = (0.0, 0.0156, 0.03, 0.06)
+#: Predicted d_min of the other candidates executed [m]: any a plan could send.
+WINDOW = (0.0, np.inf)
 #: Obstacle x range (x_min of the box) over the whole path, widths and tops [m].
 SCENE_X_MIN = (-0.16, 0.28)
 SCENE_WIDTH = (0.06, 0.22)
@@ -51,14 +56,14 @@ def _placements() -> list:
 
 
 def draw_scene(seed: int, fabrics=FABRICS) -> dict:
-    """Return scene `seed`: {'seed', 'fabric', 'case' (as trials take it), 'margin' [m]}.
+    """Return scene `seed`: {'seed', 'fabric', 'case' (as trials take it)}.
 
     fabrics: those drawn from (uniformly); the obstacles do not depend on it.
     """
     rng = np.random.default_rng([14, seed])
     fabric = str(rng.choice(FABRICS))
     fabric = fabric if fabric in fabrics else str(fabrics[seed % len(fabrics)])
-    margin = float(rng.choice(MARGINS))
+    rng.choice(MARGINS)  # the margin drawn until session 4: kept so that scenes stay the same
     if rng.uniform() < PLACEMENT_SHARE:
         placements = _placements()
         case = placements[int(rng.integers(len(placements)))]
@@ -74,23 +79,26 @@ def draw_scene(seed: int, fabrics=FABRICS) -> dict:
             spans.append((x_min, x_max))
             boxes.append(f'{x_min:.4f},{x_max:.4f},{rng.uniform(*SCENE_Z_MAX):.4f}')
         case = boxes[0] if len(boxes) == 1 else boxes
-    return {'seed': int(seed), 'fabric': fabric, 'case': case, 'margin': margin}
+    return {'seed': int(seed), 'fabric': fabric, 'case': case}
 
 
-def pick_candidates(predicted, chosen: int | None, count: int, window=WINDOW) -> list:
-    """Return up to `count` indices spread evenly over the sorted predicted d_min in `window`.
+def pick_candidates(predicted, chosen, count: int, window=WINDOW) -> list:
+    """Return up to `count` indices: the `chosen` ones first, then spread over `window`.
 
-    The chosen candidate (None: none) is always included when it lies in the window.
+    chosen: indices always taken (the plans of the margins; any predicted d_min), in order,
+    duplicates dropped; the rest are spread evenly over the sorted predicted d_min inside
+    `window` [m] (NaN never inside).
     """
     predicted = np.asarray(predicted, float)
+    picked = list(dict.fromkeys(int(i) for i in chosen))[:max(count, 0)]
     inside = np.flatnonzero((predicted >= window[0]) & (predicted <= window[1]))
-    if count <= 0 or not len(inside):
-        return []
-    inside = inside[np.argsort(predicted[inside], kind='stable')]
-    picked = list(inside[np.unique(np.linspace(0, len(inside) - 1, count).round().astype(int))])
-    if chosen is not None and chosen in inside and chosen not in picked:
-        picked[-1 if len(picked) == count else len(picked):] = [chosen]
-    return [int(i) for i in picked]
+    inside = np.array([i for i in inside[np.argsort(predicted[inside], kind='stable')]
+                       if i not in picked], int)
+    room = count - len(picked)
+    if room > 0 and len(inside):
+        spread = np.unique(np.linspace(0, len(inside) - 1, min(room, len(inside))).round())
+        picked += [int(i) for i in inside[spread.astype(int)]]
+    return picked
 
 
 _PREDICTOR = {}
@@ -109,7 +117,9 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
                   precision: str = 'float32', fabrics=FABRICS, physics=None) -> dict:
     """Draw, observe, plan and execute one scene; returns its JSON record (module docstring).
 
-    physics: the twin's cloth model (None: obb_fabric_sim.cloth.DEFAULT_PHYSICS).
+    physics: the twin's cloth model (None: obb_fabric_sim.cloth.DEFAULT_PHYSICS). A pair's
+    `chosen_at` lists the margins [m] whose plan it is, `straight` says whether its path is the
+    straight line (p_c^z at p_s^z) and `t_min` is when its predicted d_min is reached [s].
     """
     from obb_fabric.cell_geometry import GOAL, START
     from obb_fabric_app.trials import _execute, case_obstacles, observe_at_rest
@@ -119,28 +129,47 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
     from obb_fabric_sim.cloth import physics_by_name
     physics = physics_by_name(physics).name
     scene = draw_scene(seed, fabrics)
-    record = {**scene, 'physics': physics, 'pairs': []}
+    record = {**scene, 'physics': physics, 'margins': list(MARGINS), 'pairs': []}
     cases = case_obstacles(scene['case'])
     try:
         observed_s, observed_pv, obstacles = observe_at_rest(cases, scene['fabric'], seed,
                                                              physics)
-        obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1], scene['margin'])
+        obstacles = check_obstacles(obstacles, START, GOAL, observed_s[-1])
     except (RuntimeError, SceneError) as error:
         return {**record, 'skipped': str(error)}
-    settings = PlannerSettings(clearance_threshold=scene['margin'], prune=False)
-    result = plan(_predictor(predictor_spec, precision), START, GOAL, obstacles,
-                  (observed_s, observed_pv), settings)
-    search = result.search
-    chosen = search.chosen if result.kind == 'candidate' else None
-    for k, index in enumerate(pick_candidates(search.clearance.d_min, chosen, per_scene)):
-        trajectory = search.candidates[index]
+    # every margin's search, its candidates pooled by control point (the same point predicts
+    # the same d_min in every search: same observation, same predictor)
+    pool, chosen_at = {}, {}
+    for margin in MARGINS:
+        settings = PlannerSettings(clearance_threshold=margin, prune=False)
+        search = plan(_predictor(predictor_spec, precision), START, GOAL, obstacles,
+                      (observed_s, observed_pv), settings)
+        found = search.search
+        for index, control in enumerate(found.candidates.control):
+            key = tuple(np.round(control, 6))
+            if key not in pool:
+                # sweep step k joins boxes k and k + 1 (box 0: the last observed one)
+                step = int(found.clearance.closest_step[index]) + 1
+                pool[key] = (found.candidates[index], float(found.clearance.d_min[index]),
+                             float(found.path_lengths[index]),
+                             float(found.prediction_times[min(step, len(
+                                 found.prediction_times) - 1)]))
+            if search.kind == 'candidate' and index == found.chosen:
+                chosen_at.setdefault(key, []).append(margin)
+    keys = list(pool)
+    predicted = np.array([pool[k][1] for k in keys])
+    chosen = [keys.index(k) for k in chosen_at]
+    for k, index in enumerate(pick_candidates(predicted, chosen, per_scene)):
+        key = keys[index]
+        trajectory, d_pred, length, t_min = pool[key]
         d_min, contact = _execute((trajectory, cases, seed * SEED_STRIDE + k, scene['fabric'],
                                    physics))
         record['pairs'].append({
-            'control': [round(float(v), 5) for v in search.candidates.control[index]],
-            'path_length': float(search.path_lengths[index]), 'chosen': index == chosen,
-            'predicted': float(search.clearance.d_min[index]), 'observed': float(d_min),
-            'contact': bool(contact), 'exec_seed': seed * SEED_STRIDE + k})
+            'control': [round(float(v), 5) for v in key], 'path_length': length,
+            'chosen': bool(chosen_at.get(key)), 'chosen_at': chosen_at.get(key, []),
+            'straight': bool(abs(key[2] - START[2]) < 1e-3), 't_min': t_min,
+            'predicted': d_pred, 'observed': float(d_min), 'contact': bool(contact),
+            'exec_seed': seed * SEED_STRIDE + k})
     return record
 
 
@@ -236,17 +265,17 @@ def load_pairs(paths) -> dict:
             except ValueError:
                 continue
             for pair in record.get('pairs', []):
-                rows.append((record['seed'], record['fabric'], record['margin'], pair,
+                rows.append((record['seed'], record['fabric'], pair,
                              record.get('physics') or '', record.get('model_sha256') or ''))
     return {'seed': np.array([r[0] for r in rows], int),
             'fabric': np.array([r[1] for r in rows], str),
-            'margin': np.array([r[2] for r in rows], float),
-            'predicted': np.array([r[3]['predicted'] for r in rows], float),
-            'observed': np.array([r[3]['observed'] for r in rows], float),
-            'contact': np.array([r[3]['contact'] for r in rows], bool),
-            'chosen': np.array([r[3]['chosen'] for r in rows], bool),
-            'physics': np.array([r[4] for r in rows], str),
-            'model_sha256': np.array([r[5] for r in rows], str)}
+            'straight': np.array([bool(r[2].get('straight', False)) for r in rows], bool),
+            'predicted': np.array([r[2]['predicted'] for r in rows], float),
+            'observed': np.array([r[2]['observed'] for r in rows], float),
+            'contact': np.array([r[2]['contact'] for r in rows], bool),
+            'chosen': np.array([r[2]['chosen'] for r in rows], bool),
+            'physics': np.array([r[3] for r in rows], str),
+            'model_sha256': np.array([r[4] for r in rows], str)}
 
 
 #: Predicted-d_min bins of the fit's diagnostic table [m].

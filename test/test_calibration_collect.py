@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from obb_fabric.cell_geometry import START
 from obb_fabric_app import calibration
 from obb_fabric_app.cli import main
 from obb_fabric_planner import risk
@@ -13,7 +14,6 @@ from obb_fabric_planner import risk
 def test_scenes_cover_fabrics_placements_and_the_whole_path():
     scenes = [calibration.draw_scene(s) for s in range(200)]
     assert {s['fabric'] for s in scenes} == set(calibration.FABRICS)
-    assert {s['margin'] for s in scenes} == set(calibration.MARGINS)
     placements = [str(c) for c in calibration._placements()]
     assert sum(str(s['case']) in placements for s in scenes) > 20
     boxes = [s['case'] for s in scenes if str(s['case']) not in placements]
@@ -24,13 +24,18 @@ def test_scenes_cover_fabrics_placements_and_the_whole_path():
     assert calibration.draw_scene(7) == calibration.draw_scene(7)
 
 
-def test_candidates_are_spread_over_the_window_with_the_chosen_one():
-    predicted = np.array([-0.02, 0.0, 0.001, 0.002, 0.003, 0.01, 0.02, 0.03, 0.05, np.nan])
-    picked = calibration.pick_candidates(predicted, chosen=3, count=3)
-    assert 3 in picked and len(picked) == 3
-    assert all(-0.005 <= predicted[i] <= 0.045 for i in picked)
-    assert calibration.pick_candidates(predicted, None, 3) == [1, 4, 7]
-    assert calibration.pick_candidates(np.array([0.1]), None, 3) == []
+def test_candidates_are_the_chosen_plans_then_spread_over_the_predicted_d_min():
+    predicted = np.array([-0.02, 0.0, 0.001, 0.002, 0.003, 0.01, 0.02, 0.03, 0.12, np.nan])
+    # the plans first (any predicted d_min, duplicates once), then spread over d_min >= 0
+    assert calibration.pick_candidates(predicted, [8, 3, 8], 2) == [8, 3]
+    picked = calibration.pick_candidates(predicted, [8], 4)
+    assert picked[0] == 8 and len(picked) == 4 and len(set(picked)) == 4
+    assert all(predicted[i] >= 0 for i in picked)
+    assert calibration.pick_candidates(predicted, [], 3) == [1, 5, 8]
+    # a high predicted clearance is executed too (the straight path's error, issue 14)
+    assert 8 in calibration.pick_candidates(predicted, [], 3)
+    assert calibration.pick_candidates(np.array([-0.1, np.nan]), [], 3) == []
+    assert calibration.pick_candidates(predicted, [2], 0) == []
 
 
 def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
@@ -52,8 +57,14 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
     with pytest.raises(ValueError, match="physics \\['v1'\\], not v2"):
         calibration.collect(out, [seed + 1], 'rigid', workers=1, progress=False, physics='v2')
     assert out.read_text().splitlines() == lines
+    assert record['margins'] == list(calibration.MARGINS)
     for pair in record['pairs']:
-        assert -0.005 <= pair['predicted'] <= 0.045 and np.isfinite(pair['observed'])
+        assert pair['predicted'] >= 0 and np.isfinite(pair['observed'])
+        assert pair['chosen'] == bool(pair['chosen_at'])
+        assert set(pair['chosen_at']) <= set(calibration.MARGINS)
+        assert pair['straight'] == (abs(pair['control'][2] - START[2]) < 1e-3)
+        assert 0.0 < pair['t_min'] <= 3.0
+    assert any(pair['chosen'] for pair in record['pairs'])
 
     # the fit on known pairs: scores 0, 1, ..., 19 mm, alpha 0.1 -> rank 19 -> 18 mm
     with open(out, 'a') as f:
