@@ -167,23 +167,31 @@ def execute_pair(args) -> list:
     """Execute one seed open loop and, with `monitored`, with the monitor (a pool job).
 
     args: (motion, cases, seed, fabric, known_obstacles, disturbance, predictor spec,
-    precision, MonitorSettings, monitored). Returns the MonitoredResult rows. The predictor
-    is loaded once per worker process, with one torch thread.
+    precision, MonitorSettings, monitored). Returns the MonitoredResult rows, open loop
+    first. The predictor is loaded once per worker process, with one torch thread. A monitored
+    execution that never changed the motion is the open-loop one (the same physics draw, the
+    camera's own random stream), so the open-loop row is then its copy, not executed again
+    (test_trials_monitor checks they agree).
     """
     (motion, cases, seed, fabric, known, disturbance, spec, precision, settings,
      monitored) = args
-    rows = [run_monitored(motion, cases, seed, fabric, known, disturbance=disturbance).row()]
-    if monitored:
-        from obb_fabric_planner.monitor import Monitor
-        if (spec, precision) not in _PREDICTORS:
-            import torch
-            torch.set_num_threads(1)
-            from obb_fabric_predictor.registry import load_predictor
-            _PREDICTORS[spec, precision] = load_predictor(spec, precision=precision)
-        monitor = Monitor(_PREDICTORS[spec, precision], settings)
-        rows.append(run_monitored(motion, cases, seed, fabric, known, monitor=monitor,
-                                  disturbance=disturbance).row())
-    return rows
+    if not monitored:
+        return [run_monitored(motion, cases, seed, fabric, known, disturbance=disturbance).row()]
+    from obb_fabric_planner.monitor import Monitor
+    if (spec, precision) not in _PREDICTORS:
+        import torch
+        torch.set_num_threads(1)
+        from obb_fabric_predictor.registry import load_predictor
+        _PREDICTORS[spec, precision] = load_predictor(spec, precision=precision)
+    monitor = Monitor(_PREDICTORS[spec, precision], settings)
+    watched = run_monitored(motion, cases, seed, fabric, known, monitor=monitor,
+                            disturbance=disturbance)
+    if any(d['action'] != CONTINUE for d in watched.decisions):
+        blind = run_monitored(motion, cases, seed, fabric, known, disturbance=disturbance)
+    else:
+        blind = dataclasses.replace(watched, monitored=False, decisions=[], decision_times=[],
+                                    frames_decided=0, predicted=[])
+    return [blind.row(), watched.row()]
 
 
 def monitor_summary(rows) -> list:

@@ -251,7 +251,12 @@ class MonitorSettings:
     'rollout' (the predictor on the tail itself; see the module docstring); min_gain [m]:
     with no alternative predicted safe, how much better than going on one must be predicted
     to be chosen; stop_below [m]: a stop only when going on is predicted this close or
-    closer (0: touching) and the stop is predicted not to touch.
+    closer (0: touching) and the stop is predicted not to touch; tolerance [m]: going on is
+    kept while its predicted d_min >= margin - tolerance. A plan is the shortest candidate
+    predicted just above the margin, and its re-predictions during a nominal motion scatter
+    by a few mm around the plan's prediction (the window's perception noise and the fabric's
+    own variation): acting on every dip below the margin lifts most nominal transports (case 2
+    on 'v1': 19 of 20). A tail chosen must still be predicted >= margin.
     """
 
     margin: float = CLEARANCE_THRESHOLD
@@ -267,12 +272,15 @@ class MonitorSettings:
     tail_prediction: str = 'displaced'
     min_gain: float = 0.003
     stop_below: float = 0.0
+    tolerance: float = 0.006
 
     def __post_init__(self):
         """Reject settings no monitor can run with, naming them."""
         if self.tail_prediction not in TAIL_PREDICTIONS:
             raise ValueError(f'monitor tail_prediction {self.tail_prediction!r}: one of '
                              f'{TAIL_PREDICTIONS}')
+        if not self.tolerance >= 0:
+            raise ValueError(f'monitor tolerance must be >= 0 m, got {self.tolerance}')
         for name in ('lead_time', 'fall_time', 'period', 'max_acceleration'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'monitor setting {name} must be > 0, got {getattr(self, name)}')
@@ -404,14 +412,17 @@ class Monitor:
         """Return the index of the chosen candidate and why (see the module docstring)."""
         margin = self.settings.margin
         mm = [f'{label} {d * 1000:.1f} mm' for label, d in zip(labels, d_min, strict=True)]
-        if d_min[0] >= margin:
-            return 0, f'predicted d_min {d_min[0] * 1000:.1f} mm >= margin {margin * 1000:.1f} mm'
+        floor = margin - self.settings.tolerance
+        if d_min[0] >= floor:
+            return 0, (f'predicted d_min {d_min[0] * 1000:.1f} mm >= margin {margin * 1000:.1f} '
+                       f'mm - tolerance {self.settings.tolerance * 1000:.1f} mm')
         tails = [i for i, c in enumerate(candidates)
                  if i and isinstance(c, LiftTail | BlendTail)]
         stops = [i for i, c in enumerate(candidates) if isinstance(c, StopTail)]
         best_tail = max(tails, key=lambda i: d_min[i], default=None)
         best_stop = max(stops, key=lambda i: d_min[i], default=None)
-        why = f'predicted d_min below the margin {margin * 1000:.1f} mm: ' + ', '.join(mm)
+        why = (f'predicted d_min below the margin {margin * 1000:.1f} mm - tolerance '
+               f'{self.settings.tolerance * 1000:.1f} mm: ' + ', '.join(mm))
         safe = [i for i in tails if d_min[i] >= margin]
         if safe:  # the least extra lift predicted safe: the shortest safe tail
             return min(safe, key=lambda i: candidates[i].lift), why

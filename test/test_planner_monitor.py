@@ -109,6 +109,27 @@ def test_monitor_goes_on_when_clear_and_lifts_before_a_predicted_contact():
     assert len(decision.alternatives) == 1 + 3 + 2
 
 
+def test_monitor_goes_on_within_the_tolerance_below_the_margin():
+    # a rigid fabric whose plan clears an obstacle by 12 mm: between margin - tolerance
+    # (15.6 - 6 mm) and the margin it goes on; with no tolerance it lifts
+    s, pv = _observed_at(PLAN, 0.2)
+    strict = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156, tolerance=0.0))
+    probe = strict.decide(PLAN, 0.2, s, pv, [BoxObstacle(-0.05, 0.05, -1.4)]).d_min
+    top = -1.4 + probe - 0.012   # the obstacle's top 12 mm below the rigid fabric's path
+    obstacle = BoxObstacle(-0.05, 0.05, top)
+    banded = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156, tolerance=0.006))
+    decision = banded.decide(PLAN, 0.2, s, pv, [obstacle])
+    assert 0.0096 < decision.d_min < 0.0156
+    assert decision.action == CONTINUE and decision.motion is PLAN
+    assert strict.decide(PLAN, 0.2, s, pv, [obstacle]).action == REPLAN
+    # below the band it acts, and the tail it takes is predicted >= the margin itself
+    deeper = BoxObstacle(-0.05, 0.05, top + 0.007)
+    decision = banded.decide(PLAN, 0.2, s, pv, [deeper])
+    assert decision.action == REPLAN and decision.chosen_d_min >= 0.0156
+    with pytest.raises(ValueError, match='tolerance'):
+        MonitorSettings(tolerance=-0.001)
+
+
 def test_monitor_stops_when_no_tail_is_safe():
     # a wall too high to lift over, ahead of the fabric: only stopping keeps clear of it
     monitor = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156, lifts=(0.03,)))

@@ -10,7 +10,7 @@ from obb_fabric.cell_geometry import GOAL, START
 from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_app.monitored_trial import Disturbance, monitor_summary, run_monitored
 from obb_fabric_app.trials import Scenario, case_obstacles
-from obb_fabric_planner.monitor import STOP, Monitor
+from obb_fabric_planner.monitor import STOP, Monitor, MonitorSettings
 from obb_fabric_predictor.baselines import RigidPredictor
 from obb_fabric_sim.cell import run_trial
 from obb_fabric_sim.disturbances import Gust
@@ -45,6 +45,15 @@ def test_open_loop_is_the_twins_own_trial_and_a_gust_changes_it():
     gusty = run_monitored(PLAN, cases, 5, 'A', [], disturbance=Disturbance(gust=Gust(0.6, 0.2)),
                           physics='v1')
     assert abs(gusty.min_distance - same.min_distance) > 1e-3
+    # a monitor that never acts renders and decides on every frame, and changes nothing:
+    # execute_pair copies such an execution as its open-loop twin
+    watched = run_monitored(PLAN, cases, 5, 'A', [], monitor=Monitor(
+        RigidPredictor(), MonitorSettings(margin=-1.0)), physics='v1')
+    assert watched.frames_decided > 10 and not any(
+        d['action'] != 'continue' for d in watched.decisions)
+    assert watched.min_distance == pytest.approx(same.min_distance, abs=1e-12)
+    assert watched.contact == same.contact
+    assert watched.path_length == same.path_length
 
 
 def test_the_monitor_sees_a_late_obstacle_and_acts_before_the_contact():
