@@ -31,9 +31,9 @@ import pathlib
 
 import numpy as np
 
-#: Margins d*_min every scene is planned with [m]: 0, the configured one, larger ones; the
-#: candidate chosen at each is executed.
-MARGINS = (0.0, 0.0156, 0.03, 0.06)
+#: Margins d*_min every scene is planned with [m]: 0, the configured one, larger ones up to the
+#: straight path's worst error (issue 14); the candidate chosen at each is executed.
+MARGINS = (0.0, 0.0156, 0.03, 0.06, 0.10, 0.15)
 #: Predicted d_min of the other candidates executed [m]: any a plan could send.
 WINDOW = (0.0, np.inf)
 #: Obstacle x range (x_min of the box) over the whole path, widths and tops [m].
@@ -63,7 +63,7 @@ def draw_scene(seed: int, fabrics=FABRICS) -> dict:
     rng = np.random.default_rng([14, seed])
     fabric = str(rng.choice(FABRICS))
     fabric = fabric if fabric in fabrics else str(fabrics[seed % len(fabrics)])
-    rng.choice(MARGINS)  # the margin drawn until session 4: kept so that scenes stay the same
+    rng.integers(0, 3)  # the margin drawn until session 4 (3 of them): the scenes stay the same
     if rng.uniform() < PLACEMENT_SHARE:
         placements = _placements()
         case = placements[int(rng.integers(len(placements)))]

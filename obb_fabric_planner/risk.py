@@ -8,6 +8,20 @@ smallest score, a new exchangeable pair touches with probability at most P(s > q
 (Vovk et al.; Angelopoulos & Bates 2021, eq. 1). The guarantee is marginal over the pairs'
 distribution (the scenes and candidates the calibration drew), not conditional on one scene.
 
+The planner's own decision (Learn then Test, Angelopoulos, Bates et al. 2021): the pairs above
+are any candidates, but the planner sends the *shortest* candidate predicted above d*_min, a
+selection that favours optimistic predictions, and which candidate that is depends on d*_min.
+`decision_margin` therefore calibrates per margin m of a fixed grid on the plans chosen with
+m, one per calibration scene (the scenes are the exchangeable unit, so the per-pair
+dependence within a scene is gone): the loss of a scene is 1{a candidate is sent and its
+score > m} (a contact needs score >= predicted > m, so this bounds the contact risk of the
+sent candidates; a scene sent the naive path has loss 0, whose safety is geometric). H_m:
+risk(m) > alpha has the exact binomial p-value P(Binom(n, alpha) <= k_m); margins are tested
+from the largest down and the first not rejected at delta stops the sequence (fixed-sequence
+testing, no multiplicity correction), so with probability >= 1 - delta the margin chosen has
+risk <= alpha. k = 0 needs n >= log(delta) / log(1 - alpha) scenes (2,995 for alpha = 0.001,
+delta = 0.05).
+
 Clopper-Pearson: the exact one-sided upper bound on a collision rate from k collisions in n
 executions, the `confidence` quantile of Beta(k + 1, n - k) (k = 0: 1 - (1 - c)^(1/n)).
 
@@ -70,6 +84,41 @@ def conformal_margin(score, alpha: float = DEFAULT_ALPHA) -> tuple:
     score = np.sort(np.asarray(score, float).ravel())
     rank = conformal_rank(len(score), alpha)
     return float(score[rank - 1]), rank
+
+
+def ltt_p_value(k: int, n: int, alpha: float) -> float:
+    """Return P(Binom(n, alpha) <= k): the p-value of H: risk > alpha after k losses in n."""
+    if n < 1 or not 0 <= k <= n:
+        raise ValueError(f'need 0 <= k <= n and n >= 1, got k={k}, n={n}')
+    from scipy.stats import binom
+    return float(binom.cdf(k, n, alpha))
+
+
+def decision_margin(chosen_scores: dict, alpha: float = DEFAULT_ALPHA,
+                    delta: float = 1.0 - DEFAULT_CONFIDENCE) -> tuple:
+    """Return (d*_min [m] or None, rows): the smallest margin certified by Learn then Test.
+
+    chosen_scores: {margin [m]: scores (n,)}, per calibration scene the score of the candidate
+    chosen with that margin, NaN where the scene sent the naive path (its loss is 0). Margins
+    are tested from the largest down (module docstring); None when the largest is not
+    certified. rows: per margin, largest first, {'margin', 'n', 'losses', 'p_value',
+    'certified'} (margins after the first failure are reported, certified False).
+    """
+    if not 0.0 < alpha < 1.0 or not 0.0 < delta < 1.0:
+        raise CalibrationError(f'alpha and delta must be in (0, 1), got {alpha}, {delta}')
+    rows, best, going = [], None, True
+    for margin in sorted(chosen_scores, reverse=True):
+        score = np.asarray(chosen_scores[margin], float).ravel()
+        if not len(score):
+            raise CalibrationError(f'no calibration scene for margin {margin * 1000:.1f} mm')
+        losses = int(np.sum(np.nan_to_num(score, nan=-np.inf) > margin))
+        p_value = ltt_p_value(losses, len(score), alpha)
+        certified = going and p_value <= delta
+        going = certified
+        best = margin if certified else best
+        rows.append({'margin': float(margin), 'n': int(len(score)), 'losses': losses,
+                     'p_value': p_value, 'certified': bool(certified)})
+    return best, rows
 
 
 def clopper_pearson_upper(k: int, n: int, confidence: float = DEFAULT_CONFIDENCE) -> float:

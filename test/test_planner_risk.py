@@ -123,3 +123,34 @@ def test_a_calibration_of_another_checkpoint_is_not_used(tmp_path):
     margin, _ = risk.resolve_margin(model, 'calibrated', 0.0156, warnings.append)
     assert margin == 0.0156 and 'names no checkpoint' in warnings[-1]
 
+
+
+def test_ltt_p_value_is_the_binomial_tail():
+    assert risk.ltt_p_value(0, 2995, 0.001) == pytest.approx(0.999 ** 2995)
+    assert risk.ltt_p_value(0, 2995, 0.001) < 0.05 < risk.ltt_p_value(0, 2994, 0.001) + 1e-4
+    assert risk.ltt_p_value(1, 10, 0.1) == pytest.approx(0.9 ** 10 + 10 * 0.1 * 0.9 ** 9)
+    assert risk.ltt_p_value(10, 10, 0.5) == 1.0
+    with pytest.raises(ValueError):
+        risk.ltt_p_value(3, 2, 0.1)
+
+
+def test_decision_margin_is_the_smallest_of_the_certified_run():
+    # 40 scenes; scores of the plans chosen at each margin [m] (NaN: the naive path, loss 0).
+    # alpha 0.1, delta 0.05: k = 0 of 40 gives p = 0.9^40 = 0.015 (certified), k = 1 gives
+    # 0.9^40 + 40 * 0.1 * 0.9^39 = 0.080 (not).
+    n = 40
+    scores = {0.10: np.full(n, np.nan), 0.05: np.full(n, 0.01), 0.03: np.full(n, 0.02),
+              0.02: np.r_[0.025, np.full(n - 1, 0.0)], 0.01: np.full(n, 0.0)}
+    margin, rows = risk.decision_margin(scores, alpha=0.1, delta=0.05)
+    assert margin == 0.03
+    assert [r['margin'] for r in rows] == [0.10, 0.05, 0.03, 0.02, 0.01]
+    assert [r['losses'] for r in rows] == [0, 0, 0, 1, 0]
+    assert rows[0]['p_value'] == pytest.approx(0.9 ** 40)
+    # 0.01 would pass alone, but the sequence stopped at 0.02: it is not certified
+    assert [r['certified'] for r in rows] == [True, True, True, False, False]
+    # a score equal to the margin is no loss (a contact needs score >= predicted > margin)
+    assert risk.decision_margin({0.02: np.full(n, 0.02)}, 0.1)[0] == 0.02
+    # too few scenes for the risk: nothing is certified
+    assert risk.decision_margin({0.05: np.zeros(20)}, 0.1)[0] is None
+    with pytest.raises(risk.CalibrationError, match='no calibration scene'):
+        risk.decision_margin({0.05: []}, 0.1)
