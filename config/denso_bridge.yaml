@@ -20,9 +20,10 @@ denso_bridge:
     stream_connection: ''
     # Streamed pose type: P (Cartesian) or J (joints from the VS-087 model).
     pose_type: P
-    # sync: one pose per controller cycle (0x201); buffered: the bridge paces itself and keeps
-    # buffer_lead poses queued (0x001), so it may be that many cycles late [count].
-    stream_mode: sync
+    # buffered (a cell's default): the bridge paces itself and keeps buffer_lead poses queued
+    # (0x001), so it may be that many cycles late [count], and the robot lags as many; sync:
+    # one pose per controller cycle (0x201), for a real-time host that never stalls a cycle.
+    stream_mode: buffered
     buffer_lead: 6
     # Cycles the goal pose is held before leaving slave mode [count].
     settle_cycles: 3

@@ -50,10 +50,13 @@ MODES = {
 #: controller cycles in lockstep with the bridge (each tick waits up to 1 s for its pose), the
 #: fake tolerates 30 empty cycles, and the bridge waits 5 s for a reply instead of the real
 #: RC8's strict 8 ms and 50 ms: a pause only pauses the simulated cell, never the motion in it.
+#: Lockstep needs the bridge synchronous (a buffered bridge paces itself on wall time, ahead of
+#: a twin slower than real time); a cell's bridge streams buffered (docs/driver.md).
 #: config/denso_bridge.yaml keeps the real limits.
 SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoint:=false',
                  'sim_cell:fake_rc8_max_empty_cycles:=30',
-                 'sim_cell:fake_rc8_lockstep_timeout:=1.0', 'denso_bridge:cycle_timeout:=5.0']
+                 'sim_cell:fake_rc8_lockstep_timeout:=1.0', 'denso_bridge:cycle_timeout:=5.0',
+                 'denso_bridge:stream_mode:=sync']
 
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).

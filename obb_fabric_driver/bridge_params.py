@@ -19,6 +19,13 @@ from obb_fabric_driver.trajectory_check import MotionLimits
 _LIMITS = MotionLimits()
 _SESSION = SessionConfig()
 
+#: The stream mode a cell gets (docs/driver.md, "The default stream mode"): buffered, because
+#: a synchronous stream to a controller that is strict about one late cycle aborts on any
+#: host stall longer than a cycle (31-56 of 72-84 streams in 10 minutes here at SCHED_FIFO),
+#: where 6 queued poses aborted none; the price is 48 ms of lag. The library's
+#: SessionConfig and the twin (lockstep) stay synchronous.
+CELL_STREAM_MODE = 'buffered'
+
 
 def _param(default, unit, description, low=None, high=None, choices=None, address=False):
     return param(default, description, unit, low, high, choices=choices,
@@ -48,9 +55,11 @@ class BridgeParams(Settings):
                                     address=True)
     pose_type: str = _param(_SESSION.pose_type, '', 'streamed pose type: P (Cartesian) or J '
                             '(joints from the VS-087 model)', choices=tuple(POSE_TYPES))
-    stream_mode: str = _param(_SESSION.stream_mode, '', 'sync: one pose per controller cycle, '
-                              'paced by the controller (0x201); buffered: paced by the '
-                              'bridge, buffer_lead poses queued (0x001)',
+    stream_mode: str = _param(CELL_STREAM_MODE, '', "buffered (a cell's default): paced by "
+                              'the bridge, buffer_lead poses queued (0x001), so a host stall '
+                              'of up to buffer_lead cycles never starves the controller; sync: '
+                              "one pose per controller cycle (0x201, DENSO's driver), for a "
+                              'real-time host that never stalls a cycle',
                               choices=tuple(STREAM_MODES))
     buffer_lead: int = _param(_SESSION.buffer_lead, 'count', 'poses kept queued in buffered '
                               'mode (= cycles of lag, and of lateness tolerated)', 1, 9)

@@ -1,5 +1,6 @@
 """Verbs of obb_fabric_driver for the `obb-fabric` CLI: `fake-rc8` and `bench driver`."""
 
+from obb_fabric_driver.bridge_params import CELL_STREAM_MODE
 from obb_fabric_driver.cycle_clock import CYCLE_S
 
 
@@ -33,8 +34,9 @@ def register(subparsers, bench) -> None:
                         help='streams per row (each --seconds long) [count]')
     driver.add_argument('--soak', type=float, default=0.0, nargs='?', const=600.0,
                         help='stream back to back for this long [s] (default 600 = 10 min)')
-    driver.add_argument('--stream-mode', choices=('sync', 'buffered'), default='sync',
-                        help='bridge stream mode of the soak')
+    driver.add_argument('--stream-mode', choices=('sync', 'buffered'), default=CELL_STREAM_MODE,
+                        help="bridge stream mode of the soak (default: the bridge node's, "
+                        f'{CELL_STREAM_MODE})')
     driver.add_argument('--buffer-lead', type=int, default=None,
                         help='poses the buffered bridge keeps queued [count] (default: the '
                         "bridge's default)")

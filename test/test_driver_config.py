@@ -7,7 +7,7 @@ import yaml
 
 from obb_fabric.parameters import describe, from_values, ros_specs
 from obb_fabric.paths import config_dir
-from obb_fabric_driver.bridge_params import BridgeParams
+from obb_fabric_driver.bridge_params import CELL_STREAM_MODE, BridgeParams
 from obb_fabric_driver.cycle_clock import CYCLE_S
 from obb_fabric_driver.streaming import SessionConfig
 from obb_fabric_driver.trajectory_check import MotionLimits
@@ -40,7 +40,10 @@ def test_every_parameter_has_a_description_and_numbers_have_units_and_ranges():
 def test_the_defaults_are_those_of_the_algorithms():
     params = BridgeParams()
     assert params.cycle_period == CYCLE_S == SessionConfig().cycle_s
-    assert params.session_config() == SessionConfig()
+    # Every default is the algorithms' but the stream mode: a cell's bridge streams buffered,
+    # the library (and the twin's lockstep) synchronously.
+    assert params.session_config() == SessionConfig(stream_mode=CELL_STREAM_MODE)
+    assert CELL_STREAM_MODE == 'buffered' and SessionConfig().stream_mode == 'sync'
     assert params.motion_limits() == MotionLimits()
 
 

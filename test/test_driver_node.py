@@ -121,7 +121,10 @@ def action_goals(fake, node):
     assert [f.poses_sent for f in feedback] == sorted(f.poses_sent for f in feedback)
     streamed = [e for e in endpoints if e.velocity.x < -1e-3]  # replies while moving in -x
     assert len(streamed) > 50
-    assert min(e.position.x for e in endpoints) == pytest.approx((start + OFFSET)[0], abs=1e-9)
+    # The goal reached on /robot/endpoint (a buffered stream's last replies come while its
+    # queue still holds the last poses: then from the idle poll that follows).
+    assert spin_until(node, lambda: min(e.position.x for e in endpoints) == pytest.approx(
+        (start + OFFSET)[0], abs=1e-9), 5)
     def values(status):
         return {kv.key: kv.value for kv in status.status[0].values}
     assert spin_until(node, lambda: any(

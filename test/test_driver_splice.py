@@ -42,9 +42,9 @@ def fake():
         yield server
 
 
-def _run(fake, traj, splicer):
+def _run(fake, traj, splicer, **config):
     config = SessionConfig(connection=f'tcp:127.0.0.1:{fake.port}', timeout_s=1.0,
-                           cycle_timeout_s=CYCLE_TIMEOUT)
+                           cycle_timeout_s=CYCLE_TIMEOUT, **config)
     out = {}
 
     def body():
@@ -130,3 +130,33 @@ def test_bad_splices_are_refused_and_the_stream_goes_on(fake):
     thread.join(10.0)
     assert out['result'].success
     np.testing.assert_allclose(fake.pose_log()[1][-1, :3] / 1000, GOAL, atol=1e-9)
+
+
+def test_a_buffered_stream_splices_after_its_queue(fake):
+    """Buffered (a cell's default), the controller already holds `buffer_lead` poses.
+
+    A splice only 3 cycles after the robot (enough when synchronous) is refused: those
+    cycles are queued. One after the queue and the splicer's lead is taken, and the robot
+    runs the plan, then the tail, as one stream.
+    """
+    lead = SessionConfig().buffer_lead
+    splicer = StreamSplicer(LIMITS, CYCLE)
+    thread, out = _run(fake, _samples(PLAN), splicer, stream_mode='buffered')
+    assert wait_until(lambda: len(fake.pose_log()[0]) >= 30, 10.0, period=0.002)
+    robot = len(fake.pose_log()[0]) * CYCLE       # the cycles the robot has run
+    near = robot + (splicer.min_lead_cycles + 1) * CYCLE
+    refused = splicer.request_tail(near, _samples(LiftTail(PLAN, near, 0.06, 0.3, 0.6), near))
+    assert not refused.accepted and 'future' in refused.message
+    splice_time = len(fake.pose_log()[0]) * CYCLE + (lead + splicer.min_lead_cycles + 8) * CYCLE
+    tail = LiftTail(PLAN, splice_time, 0.06, 0.3, 0.6)
+    answer = splicer.request_tail(splice_time, _samples(tail, splice_time))
+    thread.join(10.0)
+    assert answer.accepted, answer.message
+    assert out['result'].success, out['result'].reason
+    poses_m = fake.pose_log()[1][:, :3] / 1000
+    times = np.arange(len(poses_m) - 3) * CYCLE
+    expected = np.where((times < answer.splice_time)[:, None],
+                        PLAN.sample(times)[0], tail.sample(times)[0])
+    np.testing.assert_allclose(poses_m[:-3], expected, atol=2e-6)
+    _assert_continuous(poses_m)
+    assert fake.error_code == 0
