@@ -86,10 +86,11 @@ SEND_HANDIO, SEND_MINIIO, SEND_USERIO = 0x20, 0x100, 0x200
 POSE_SIZE = {POSE_P: 7, POSE_J: 8, POSE_T: 10}
 #: Joint speed limits [rad/s] (DENSO's VS-087 joint_limits.yaml).
 JOINT_SPEED_LIMITS = np.array([3.14, 2.88, 3.46, 4.32, 4.32, 6.91])
-#: Joint acceleration limits [rad/s^2]: a PLACEHOLDER (ours). DENSO publishes none for the
-#: VS-087; each joint may reach its speed limit in 40 ms. The paper's plans need at most
-#: 4-8 rad/s^2; an endpoint at the bridge's 15 m/s^2 needs up to 90 (J3) near the start.
-JOINT_ACCEL_LIMITS = JOINT_SPEED_LIMITS / 0.04
+#: Joint acceleration limits [rad/s^2]: a PLACEHOLDER (ours; DENSO publishes none for the
+#: VS-087): each joint may reach its speed limit in two cycles (16 ms). Not lower, because
+#: DENSO WAVE's own RC8 slave-mode sample (bCapSlvMove.c, 2013) starts J2 from rest at
+#: 0.63 degrees in one cycle (171 rad/s^2). The paper's plans need 4-8 rad/s^2.
+JOINT_ACCEL_LIMITS = JOINT_SPEED_LIMITS / 0.016
 #: Positions in the command buffer of the buffered (0x00x) modes.
 BUFFER_SIZE = 10
 #: Current errors the controller keeps (GetCurErrorCount at most this).

@@ -304,6 +304,24 @@ def test_joint_accelerations_are_checked_over_consecutive_commands(case):
     assert len(ctrl.pose_log()[0]) == len(steps) - 1  # the refused pose was not taken
 
 
+def test_denso_s_rc8_slave_mode_sample_motion_is_taken():
+    """DENSO's own RC8 slave-mode sample motion is taken by the acceleration check.
+
+    DENSO WAVE's bCapSlvMove.c (2013, public) streams, in buffered J mode from rest,
+    J1 + k / 10 degrees and J2 + 10 sin(2 pi k / 100) degrees: 171 rad/s^2 on J2 in its
+    first cycle.
+    """
+    ctrl, client = Rc8Controller(), Client('model')
+    move = session(ctrl, client, 0x002, recv=0x02)
+    q0 = np.degrees(ctrl.joints())
+    for k in range(100):
+        q = q0 + [k / 10, 10 * np.sin(2 * np.pi * k / 100), 0, 0, 0, 0]
+        move([*q, 0, 0])
+        ctrl.run_cycle((k + 1) * 0.008)
+    assert ctrl.error_code == 0 and len(ctrl.pose_log()[0]) == 100
+    np.testing.assert_allclose(np.degrees(ctrl.joints())[:2], q[:2], atol=1e-9)
+
+
 def test_buffered_mode_reports_s_buf_full_then_refuses_with_e_buf_full():
     ctrl, client = Rc8Controller(max_empty_cycles=0), Client('model')
     move = session(ctrl, client, 0x001, recv=0x01)
