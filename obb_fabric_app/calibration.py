@@ -159,7 +159,9 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
     keys = list(pool)
     predicted = np.array([pool[k][1] for k in keys])
     chosen = [keys.index(k) for k in chosen_at]
-    for k, index in enumerate(pick_candidates(predicted, chosen, per_scene)):
+    # every margin's plan is executed (decision_scores needs them all), whatever per_scene
+    for k, index in enumerate(pick_candidates(predicted, chosen,
+                                              max(per_scene, len(chosen)))):
         key = keys[index]
         trajectory, d_pred, length, t_min = pool[key]
         d_min, contact = _execute((trajectory, cases, seed * SEED_STRIDE + k, scene['fabric'],
@@ -320,6 +322,9 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
     groups = {}
     for name in sorted(set(every['fabric'])):
         groups[f'fabric {name}'] = _group(s_every[every['fabric'] == name], data['quantile'])
+    for name, mask in (('straight path', sub['straight']), ('lifted path', ~sub['straight'])):
+        if mask.any():
+            groups[name] = _group(s[mask], data['quantile'])
     for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
         m = (sub['predicted'] >= lo) & (sub['predicted'] < hi)
         if m.any():
@@ -335,6 +340,70 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
                                    'exceedance_upper_95': float(beta.ppf(0.95, n + 1 - rank,
                                                                          rank))},
                     'groups': groups}
+    return data
+
+
+def decision_scores(paths, model_sha256: str | None = None) -> tuple:
+    """Return ({margin [m]: scores (n,)}, seeds (n,)) of the plans chosen per scene.
+
+    For risk.decision_margin: per collected scene (skipped ones left out) and per margin of
+    MARGINS that every scene was planned with, the score predicted - max(observed, 0) [m] of
+    the candidate chosen with that margin, NaN where the scene sent the naive path. Raises
+    ValueError for files of several physics or checkpoints, of another checkpoint than
+    `model_sha256` (when given), or without any planned scene.
+    """
+    from obb_fabric_planner.risk import scores
+    records = [r for path in paths for r in _records(path) if 'skipped' not in r]
+    records = [r for r in records if 'margins' in r]
+    if not records:
+        raise ValueError('no scene planned at the margins (collect with this version)')
+    for key in ('physics', 'model_sha256'):
+        values = {str(r.get(key)) for r in records}
+        if len(values) > 1:
+            raise ValueError(f'scenes of several {key} {sorted(values)}: fit one of them')
+    recorded = records[0].get('model_sha256')
+    if model_sha256 and recorded and recorded != model_sha256:
+        raise ValueError(f'scenes predicted by another checkpoint (sha256 {recorded[:12]}, the '
+                         f'model is {model_sha256[:12]}): collect with this model')
+    margins = sorted(set.intersection(*(set(r['margins']) for r in records)))
+    out = {}
+    for margin in margins:
+        row = []
+        for record in records:
+            plan = [p for p in record['pairs'] if margin in p.get('chosen_at', [])]
+            row.append(float(scores([plan[0]['predicted']], [plan[0]['observed']])[0])
+                       if plan else float('nan'))
+        out[margin] = np.array(row)
+    return out, np.array([int(r['seed']) for r in records])
+
+
+def fit_decision(paths, alpha: float, card: dict, delta: float = 0.05,
+                 model_sha256: str | None = None) -> dict:
+    """Return the calibration file's content for the planner's decision rule (Learn then Test).
+
+    risk.decision_margin over decision_scores(paths); raises CalibrationError (naming the
+    scenes it would need) when no margin of the grid is certified.
+    """
+    from obb_fabric_planner.risk import CALIBRATION_VERSION, CalibrationError, decision_margin
+    chosen, seeds = decision_scores(paths, model_sha256)
+    margin, rows = decision_margin(chosen, alpha, delta)
+    n = len(seeds)
+    if margin is None:
+        needed = int(np.ceil(np.log(delta) / np.log(1.0 - alpha)))
+        top = rows[0]
+        raise CalibrationError(
+            f'no margin certified at alpha {alpha:g}, delta {delta:g} over {n} scenes: the '
+            f'largest, {top["margin"] * 1000:.1f} mm, has {top["losses"]} losses (p = '
+            f'{top["p_value"]:.3g}); with no loss it needs {needed} scenes')
+    sent = {m: int(np.isfinite(v).sum()) for m, v in chosen.items()}
+    data = {'version': CALIBRATION_VERSION, 'rule': 'learn-then-test', 'margin': margin,
+            'alpha': alpha, 'delta': delta, 'n': n, 'rank': None,
+            'model_sha256': model_sha256, 'table': rows,
+            'card': {**card, 'scenes': n, 'seeds': [int(seeds.min()), int(seeds.max())],
+                     'candidates_sent': {f'{m * 1000:.1f} mm': k for m, k in sent.items()},
+                     'confidence': f'with probability >= {1 - delta:g} over calibration '
+                     f'scenes, P(a sent candidate scores above the margin) <= {alpha:g} '
+                     'per transport (exchangeable scenes)'}}
     return data
 
 

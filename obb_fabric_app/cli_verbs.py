@@ -96,6 +96,11 @@ def register(subparsers, bench) -> None:
                                                 "twin physics, collect commands)")
     fit.add_argument('--fabric', help='condition on one fabric: fit its pairs only (the '
                                       'card still lists every fabric)')
+    fit.add_argument('--rule', choices=('decision', 'pairs'), default='decision',
+                     help='decision (default): Learn then Test on the plans each scene '
+                     'chooses per margin; pairs: split conformal over every executed candidate')
+    fit.add_argument('--delta', type=float, default=0.05,
+                     help='decision rule: 1 - the confidence (default 0.05)')
     fit.set_defaults(func=_calibrate_fit)
 
     graph = bench.add_parser('graph', help='rates and capture-to-box latency of `bringup --bag` '
@@ -265,7 +270,7 @@ def _calibrate_fit(args) -> int:
     import subprocess
     import sys
 
-    from obb_fabric_app.calibration import fit_pairs, load_pairs
+    from obb_fabric_app.calibration import fit_decision, fit_pairs, load_pairs
     from obb_fabric_app.trials import _resolve
     from obb_fabric_planner.risk import calibration_path, checkpoint_digest, save_calibration
     model = _resolve(args.model)
@@ -273,6 +278,16 @@ def _calibrate_fit(args) -> int:
                             text=True).stdout.strip()
     card = {'model': args.model, 'data': args.pairs, 'commit': commit, 'note': args.note,
             'command': 'obb-fabric ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])}
+    if args.rule == 'decision':
+        data = fit_decision(args.pairs, args.alpha, card, args.delta, checkpoint_digest(model))
+        path = save_calibration(args.out or calibration_path(model), data)
+        print(f"margin {data['margin'] * 1000:.1f} mm at alpha {args.alpha:g}, delta "
+              f"{args.delta:g}: Learn then Test over {data['n']} scenes")
+        for row in data['table']:
+            print(f"  {row['margin'] * 1000:6.1f} mm  losses {row['losses']:3d} of {row['n']}"
+                  f"  p {row['p_value']:.3g}  {'certified' if row['certified'] else '-'}")
+        print(f'wrote {path}')
+        return 0
     data = fit_pairs(load_pairs(args.pairs), args.alpha, card, args.fabric,
                      checkpoint_digest(model))
     path = save_calibration(args.out or calibration_path(model), data)

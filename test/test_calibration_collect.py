@@ -1,5 +1,6 @@
 """Calibration pairs from the twin: scenes, candidate picking, resumable output, the fit."""
 
+import hashlib
 import json
 
 import numpy as np
@@ -76,17 +77,17 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
     record_pairs = [p for p in record['pairs'] if p['predicted'] >= 0]
     n = 19 + len(record_pairs)
     alpha = 0.1
-    assert main(['calibrate', 'fit', str(out), '--alpha', str(alpha), '--model',
-                 str(model)]) == 0
+    assert main(['calibrate', 'fit', str(out), '--rule', 'pairs', '--alpha', str(alpha),
+                 '--model', str(model)]) == 0
     data = risk.load_calibration(risk.calibration_path(model))
     assert data['n'] == n and data['rank'] == risk.conformal_rank(n, alpha)
     assert data['card']['command'].startswith('obb-fabric ') and data['card']['pairs'] == n
     assert 'fabric B' in data['card']['groups']
-    assert main(['calibrate', 'fit', str(out), '--model', str(model)]) == 1
+    assert main(['calibrate', 'fit', str(out), '--rule', 'pairs', '--model', str(model)]) == 1
     assert 'too few' in capsys.readouterr().err
     # conditioned on fabric B: its 19 pairs only, rank 18 of 19 at alpha 0.1 -> 17 mm
-    assert main(['calibrate', 'fit', str(out), '--alpha', '0.1', '--fabric', 'B', '--model',
-                 str(model)]) == 0
+    assert main(['calibrate', 'fit', str(out), '--rule', 'pairs', '--alpha', '0.1', '--fabric',
+                 'B', '--model', str(model)]) == 0
     data = risk.load_calibration(risk.calibration_path(model))
     assert data['n'] == 19 and data['margin'] == pytest.approx(0.017)
     assert data['card']['fabric'] == 'B' and 'fabric B' in data['card']['groups']
@@ -103,7 +104,7 @@ def test_fit_refuses_pairs_of_two_twins_or_of_another_checkpoint(tmp_path, capsy
     model = tmp_path / 'm.pt'
     model.write_bytes(b'the checkpoint')
     digest = risk.checkpoint_digest(model)
-    fit = ['calibrate', 'fit', '--alpha', '0.1', '--model', str(model)]
+    fit = ['calibrate', 'fit', '--rule', 'pairs', '--alpha', '0.1', '--model', str(model)]
     mixed = _pairs_file(tmp_path / 'mixed.jsonl', [
         {'seed': 1, 'physics': 'v1', 'model_sha256': digest},
         {'seed': 2, 'physics': 'v2', 'model_sha256': digest}])
@@ -135,3 +136,49 @@ def test_collision_summary_counts_and_bounds():
     assert a['executions'] == 1000 and a['upper_95'] == pytest.approx(0.0029912, abs=1e-7)
     assert a['mean_path_length'] == pytest.approx(0.7) and a['naive'] == 1
     assert b['rate'] == 0.01 and b['upper_95'] == pytest.approx(0.04656, abs=1e-5)
+
+
+DIGEST = hashlib.sha256(b'net').hexdigest()
+
+
+def _scene(seed, plans):
+    """Return a collected scene whose plan per margin has the (predicted, observed) [m]."""
+    pairs = [{'predicted': pred, 'observed': obs, 'contact': obs <= 0, 'chosen': True,
+              'chosen_at': [m], 'straight': True} for m, (pred, obs) in plans.items()]
+    return {'seed': seed, 'fabric': 'A', 'physics': 'v2', 'model_sha256': DIGEST,
+            'margins': [0.0, 0.02, 0.05], 'pairs': pairs}
+
+
+def test_decision_fit_on_known_scenes(tmp_path, capsys):
+    # 40 scenes; at 50 mm every scene sends the naive path, at 20 mm the plans score 10 mm
+    # (pred 30, obs 20), at 0 mm one plan touches (pred 5, obs -1: score 5 mm > 0).
+    out = tmp_path / 'pairs.jsonl'
+    scenes = [_scene(k, {0.02: (0.03, 0.02), 0.0: (0.005, -0.001 if k == 0 else 0.004)})
+              for k in range(40)]
+    out.write_text(''.join(json.dumps(s) + '\n' for s in scenes)
+                   + json.dumps({'seed': 99, 'fabric': 'A', 'skipped': 'refused'}) + '\n')
+    chosen, seeds = calibration.decision_scores([out])
+    assert sorted(chosen) == [0.0, 0.02, 0.05] and len(seeds) == 40
+    assert np.isnan(chosen[0.05]).all()
+    np.testing.assert_allclose(chosen[0.02], 0.01)
+    model = tmp_path / 'm.pt'
+    model.write_bytes(b'net')
+    assert main(['calibrate', 'fit', str(out), '--alpha', '0.1', '--model', str(model)]) == 0
+    data = risk.load_calibration(risk.calibration_path(model))
+    assert data['rule'] == 'learn-then-test' and data['n'] == 40
+    assert data['margin'] == pytest.approx(0.02)       # 0 mm fails: 1 loss in 40, p = 0.080
+    assert [r['certified'] for r in data['table']] == [True, True, False]
+    assert data['model_sha256'] == risk.checkpoint_digest(model)
+    assert risk.resolve_margin(model, 'calibrated', 0.0156)[0] == pytest.approx(0.02)
+    # alpha 0.01 needs 299 loss-free scenes: a clear error, no file written over
+    assert main(['calibrate', 'fit', str(out), '--alpha', '0.01', '--model', str(model),
+                 '--out', str(tmp_path / 'x.json')]) == 1
+    assert 'needs 299 scenes' in capsys.readouterr().err
+    assert not (tmp_path / 'x.json').exists()
+    # scenes predicted by another checkpoint than the model's are refused
+    other = tmp_path / 'other.pt'
+    other.write_bytes(b'another net')
+    assert main(['calibrate', 'fit', str(out), '--alpha', '0.1', '--model', str(other),
+                 '--out', str(tmp_path / 'x.json')]) == 1
+    assert 'another checkpoint' in capsys.readouterr().err
+    assert not (tmp_path / 'x.json').exists()
