@@ -22,7 +22,7 @@ from obb_fabric.clearance import Clearance, RunningClearance
 from obb_fabric.obb import obb_corners_3d
 from obb_fabric.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
-from obb_fabric_predictor.rollout import CAMERA_PERIOD
+from obb_fabric_predictor.rollout import CAMERA_PERIOD, WindowedPredictor
 
 #: Candidates per predictor call with early_stop and no batch_size [count].
 EARLY_STOP_CHUNK = 5
@@ -126,13 +126,67 @@ def future_endpoint(candidates: TransportTrajectory, times) -> np.ndarray:
     return np.concatenate([positions, velocities], axis=-1)
 
 
-def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progress):
+@dataclass
+class Rider:
+    """One more trajectory, predicted in the first predictor call of a plan.
+
+    future_pv (T, 6): its endpoint states (p [m], v [m/s]) at k * period, k = 1 .. T, from the
+    same observation as the candidates; boxes (T, 7): its predicted boxes, None until predicted.
+    Why: a learned model's window reads all its weights whatever the batch, so one trajectory
+    predicted alone costs nearly as much per window as 25 candidates (the naive path's 49 steps
+    are 10 windows); riding along, it shares the candidates' windows and its own last ones
+    run alone. Only a WindowedPredictor takes riders (it stops each row at its own horizon);
+    others leave `boxes` None and the caller predicts it on its own.
+    """
+
+    future_pv: np.ndarray
+    boxes: np.ndarray | None = None
+
+
+def _rollout(predictor, observed, future_pv, stop, rider):
+    """Return predictor.rollout of future_pv (B, T, 6), predicting `rider` in the same call.
+
+    The rows are padded to the longer horizon (at rest at their last state); each stops at its
+    own: `stop` sees only the candidates' steps up to T.
+    """
+    if rider is None or rider.boxes is not None or not isinstance(predictor, WindowedPredictor):
+        return predictor.rollout(*observed, future_pv, stop=stop)
+    count, steps = future_pv.shape[:2]
+    extra = np.asarray(rider.future_pv, dtype=float)
+    horizon = max(steps, len(extra))
+
+    def padded(future):
+        rest = np.repeat(future[..., -1:, :], horizon - future.shape[-2], axis=-2)
+        return np.concatenate([future, rest], axis=-2)
+
+    ends = np.append(np.full(count, steps), len(extra))
+    predicted = [0]  # steps predicted so far (the rollout calls joint_stop once a window)
+
+    def joint_stop(alive, boxes):
+        begin = predicted[0]
+        predicted[0] += boxes.shape[1]
+        flags = ends[alive] <= predicted[0]
+        candidates = alive < count
+        if stop is not None and candidates.any() and begin < steps:
+            flags[candidates] |= np.asarray(
+                stop(alive[candidates], boxes[candidates, :steps - begin]), dtype=bool)
+        return flags
+
+    boxes = predictor.rollout(*observed, np.concatenate([padded(future_pv), padded(extra)[None]]),
+                              stop=joint_stop)
+    rider.boxes = boxes[-1, :len(extra)]
+    return boxes[:count, :steps]
+
+
+def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progress,
+              rider=None):
     """Predict and check the candidates in `order`, in chunks; returns (predicted, Clearance).
 
     With settings.prune a candidate is predicted no further once it is unsafe (its later boxes
     stay NaN, its d_min is that of the steps before: clearance.RunningClearance). With
     settings.early_stop the loop ends after the first chunk holding a safe candidate; the
-    candidates left out keep NaN boxes and d_min (and closest_step -1).
+    candidates left out keep NaN boxes and d_min (and closest_step -1). `rider` (a Rider) is
+    predicted in the first call.
     """
     observed_s, observed_pv = observed
     total, steps = future_pv.shape[:2]
@@ -147,8 +201,8 @@ def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progre
         chunk = order[begin:begin + size]
         running = RunningClearance(observed_s[-1], len(chunk), obstacles,
                                    settings.clearance_threshold)
-        boxes = predictor.rollout(observed_s, observed_pv, future_pv[chunk],
-                                  stop=running.update if settings.prune else None)
+        boxes = _rollout(predictor, observed, future_pv[chunk],
+                         running.update if settings.prune else None, rider)
         predicted[chunk, 0] = observed_s[-1]
         predicted[chunk, 1:] = boxes
         part = running.result(boxes)
@@ -162,14 +216,15 @@ def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progre
 
 
 def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
-                   settings: PlannerSettings = PlannerSettings(), progress=None) -> Plan:
+                   settings: PlannerSettings = PlannerSettings(), progress=None,
+                   rider: Rider | None = None) -> Plan:
     """Plan the transport from `start` to `goal` over the control points `controls` (B, 3) [m].
 
     obstacles: clearance.BoxObstacle sequence; observed: (observed_S (L, 7), observed_pv (L, 6))
     with the robot at `start`, or None for the fabric at rest under `start`
     (obb_fabric_predictor.baselines.at_rest_observation); progress(evaluated, total): called
-    after each predictor call. Raises TrajectoryConstraintError for a candidate that violates
-    eq. 9.
+    after each predictor call; rider: a Rider predicted in the first predictor call (its
+    boxes are set then). Raises TrajectoryConstraintError for a candidate that violates eq. 9.
     """
     candidates = TransportTrajectory(start, np.atleast_2d(controls), goal,
                                      settings.control_velocity_x, settings.planar)
@@ -184,7 +239,7 @@ def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
     order = np.lexsort((heights, lengths)) if settings.early_stop else np.arange(len(lengths))
     future_pv = future_endpoint(candidates, times)
     predicted, result = _evaluate(predictor, observed, future_pv, order, obstacles, settings,
-                                  progress)
+                                  progress, rider)
     evaluated = ~np.isnan(result.d_min)
     safe = evaluated & (np.nan_to_num(result.d_min, nan=-np.inf) > settings.clearance_threshold)
     if settings.exact_closest and not safe.any() and not result.complete.all():

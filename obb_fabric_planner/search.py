@@ -36,6 +36,7 @@ from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.planner import (
     Plan,
     PlannerSettings,
+    Rider,
     naive_transport,
     plan_transport,
     prediction_times,
@@ -47,13 +48,19 @@ SEARCH_MODES = ('scene', 'paper')
 FALLBACKS = ('naive', 'naive_checked', 'fail')
 #: Grid points per axis of the scene search's first level (the paper's 5 x 5) [count].
 COARSE_POINTS = 5
-#: Control points keep this far inside the start and the goal along x [m].
-X_EDGE = 0.075
+#: Control points keep this far inside the start and the goal along x [m]: closer to an end the
+#: speed profile is extreme (most lifts exceed the acceleration limit there) and the learned
+#: predictors never saw it (their training draws p_c^x in ABCD, 100 mm inside the paper's p_s
+#: and p_g: obb_fabric_sim.collect).
+X_EDGE = 0.100
 #: The lift range reaches this far above the naive path's height [m]: a candidate swings the
 #: fabric, the naive path's estimate assumes it hangs still.
 LIFT_ABOVE_NAIVE = 0.04
 #: The paper's lift range above p_s^z [m]; the scene's box reaches at least as high.
 PAPER_LIFT = SEARCH_Z[1] - SEARCH_Z[0]
+#: Each level refines around this many of the shortest safe candidates so far [count]: the
+#: safe region's edge can hold two near-equal dips apart (a mid-path box: 65 mm apart in x).
+REFINE_SEEDS = 2
 #: Samples per candidate for its peak acceleration [count].
 _ACCELERATION_SAMPLES = 300
 
@@ -155,8 +162,11 @@ def merge_plans(plans, settings: PlannerSettings) -> Plan:
 
 
 def scene_search(predictor, start, goal, obstacles, observed, settings: PlannerSettings,
-                 progress=None) -> Plan:
-    """Search the scene's box coarse to fine (module docstring); returns all candidates' Plan."""
+                 progress=None, rider: Rider | None = None) -> Plan:
+    """Search the scene's box coarse to fine (module docstring); returns all candidates' Plan.
+
+    rider: a planner.Rider predicted in the first predictor call.
+    """
     box = scene_box(start, goal, obstacles, observed[0][-1], settings.clearance_threshold)
     spacing = np.array([box.x[1] - box.x[0], box.z[1] - box.z[0]]) / (COARSE_POINTS - 1)
     controls = box.grid(COARSE_POINTS, COARSE_POINTS)
@@ -171,7 +181,7 @@ def scene_search(predictor, start, goal, obstacles, observed, settings: PlannerS
             controls = controls[lengths < best_length - 1e-9]
         if len(controls):
             plans.append(plan_transport(predictor, start, goal, controls, obstacles, observed,
-                                        settings, progress))
+                                        settings, progress, rider))
             merged = merge_plans(plans, settings)
             if merged.success:
                 best = merged.candidates.control[merged.chosen]
@@ -179,9 +189,16 @@ def scene_search(predictor, start, goal, obstacles, observed, settings: PlannerS
         if best is None or level == settings.refine_levels:
             break
         evaluated = np.concatenate([p.candidates.control for p in plans])
-        unsafe = evaluated[~np.concatenate([p.safe for p in plans])]
-        controls = refine_controls(box, best, spacing, settings.refine_factor, evaluated,
-                                   unsafe)
+        d_min = np.concatenate([p.clearance.d_min for p in plans])
+        safe = np.concatenate([p.safe for p in plans])
+        # early_stop leaves some unevaluated (NaN): neither safe nor unsafe
+        unsafe = evaluated[~safe & ~np.isnan(d_min)]
+        lengths = np.concatenate([p.path_lengths for p in plans])
+        seeds = evaluated[np.flatnonzero(safe)[np.argsort(lengths[safe],
+                                                          kind='stable')][:REFINE_SEEDS]]
+        controls = np.concatenate([refine_controls(box, seed, spacing, settings.refine_factor,
+                                                   evaluated, unsafe) for seed in seeds])
+        controls = np.unique(controls.round(9), axis=0)
         spacing = spacing / settings.refine_factor
     if not plans:
         raise ValueError('no control point in the search box is within the acceleration '
@@ -227,18 +244,27 @@ class TransportPlan:
         return float(self.trajectory.max_height())
 
 
-def predict_naive(predictor, naive, obstacles, observed, settings: PlannerSettings):
-    """Predict the fabric along the naive path.
-
-    Returns its LiftMoveLower, the boxes (K + 1, 7) (the last observed one first), their times
-    (K + 1,) [s] and the predicted d_min [m].
-    """
+def naive_rider(naive, settings: PlannerSettings) -> tuple:
+    """Return the naive path's LiftMoveLower, its prediction times (K,) [s] and its Rider."""
     trajectory = naive.trajectory()
     times = prediction_times(trajectory.duration, settings.prediction_period,
                              settings.settle_time)
     positions, velocities, _ = trajectory.sample(times)
-    future = np.concatenate([positions, velocities], axis=-1)[None]
-    boxes = predictor.rollout(observed[0], observed[1], future)[0]
+    return trajectory, times, Rider(np.concatenate([positions, velocities], axis=-1))
+
+
+def predict_naive(predictor, naive, obstacles, observed, settings: PlannerSettings,
+                  rider: Rider | None = None):
+    """Predict the fabric along the naive path (`rider`'s boxes when it rode a search's call).
+
+    Returns its LiftMoveLower, the boxes (K + 1, 7) (the last observed one first), their times
+    (K + 1,) [s] and the predicted d_min [m].
+    """
+    trajectory, times, own = naive_rider(naive, settings)
+    rider = own if rider is None else rider
+    boxes = rider.boxes
+    if boxes is None:
+        boxes = predictor.rollout(observed[0], observed[1], rider.future_pv[None])[0]
     states = np.concatenate([observed[0][-1:], boxes])
     d_min = float(clearance(states[None], obstacles).d_min[0])
     return trajectory, states, np.concatenate([[0.0], times]), d_min
@@ -264,17 +290,19 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     if observed is None:
         observed = at_rest_observation(start, window=max(predictor.window, 1))
     observed = tuple(np.asarray(a, dtype=float) for a in observed)
+    naive = naive_transport(start, goal, obstacles, observed[0][-1],
+                            settings.clearance_threshold)
+    rider = naive_rider(naive, settings)[2]  # the naive path rides the search's first call
     if settings.search == 'scene' and settings.planar:
-        search = scene_search(predictor, start, goal, obstacles, observed, settings, progress)
+        search = scene_search(predictor, start, goal, obstacles, observed, settings, progress,
+                              rider)
     else:
         if controls is None:
             controls = paper_controls(start, goal)
         search = plan_transport(predictor, start, goal, controls, obstacles, observed, settings,
-                                progress)
-    naive = naive_transport(start, goal, obstacles, observed[0][-1],
-                            settings.clearance_threshold)
+                                progress, rider)
     naive_trajectory, naive_states, naive_times, naive_d_min = predict_naive(
-        predictor, naive, obstacles, observed, settings)
+        predictor, naive, obstacles, observed, settings, rider)
     naive_safe = naive_d_min > settings.clearance_threshold
     # Out of the robot's reach the naive path is no fallback.
     reachable = naive.height <= WORKSPACE_MAX[2]

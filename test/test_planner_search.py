@@ -13,6 +13,7 @@ from obb_fabric_planner.scene_check import REST_TOLERANCE, SceneError, check_obs
 from obb_fabric_planner.search import (
     COARSE_POINTS,
     X_EDGE,
+    naive_rider,
     peak_acceleration,
     plan,
     scene_box,
@@ -55,11 +56,12 @@ def test_the_scene_box_spans_the_path_and_reaches_above_the_naive_height():
     assert low.z[1] == pytest.approx(START[2] + 0.08)
 
 
+@pytest.mark.parametrize('early_stop', [False, True], ids=['every', 'shortest-first'])
 @pytest.mark.parametrize('name', sorted(SCENES))
-def test_scene_search_is_within_2_mm_of_a_ten_times_finer_grid(name):
+def test_scene_search_is_within_2_mm_of_a_ten_times_finer_grid(name, early_stop):
     obstacles = SCENES[name]
     predictor = RigidPredictor()
-    settings = PlannerSettings(clearance_threshold=THRESHOLD)
+    settings = PlannerSettings(clearance_threshold=THRESHOLD, early_stop=early_stop)
     result = plan(predictor, START, GOAL, obstacles, settings=settings)
     assert result.kind == 'candidate' and result.success
     box = scene_box(START, GOAL, obstacles, REST, THRESHOLD)
@@ -73,6 +75,29 @@ def test_scene_search_is_within_2_mm_of_a_ten_times_finer_grid(name):
     # ... with far fewer candidates predicted.
     assert len(result.search.candidates) < len(fine) / 10
     assert result.path_length < result.naive.path_length
+    if early_stop:  # the reference's settings evaluate every one: the same plan
+        assert result.path_length == pytest.approx(plan(
+            predictor, START, GOAL, obstacles,
+            settings=PlannerSettings(clearance_threshold=THRESHOLD)).path_length)
+
+
+def test_the_naive_path_rides_the_first_predictor_call():
+    predictor = SwingPredictor().windowed()
+    windows, step = [], predictor.step
+    predictor.step = lambda *args: (windows.append(len(args[2])), step(*args))[1]
+    settings = PlannerSettings(search='paper')
+    result = plan(predictor, START, GOAL, [box_obstacle(PAPER_CASES[0])], settings=settings)
+    assert result.kind == 'candidate'
+    # 25 candidates and the naive path in one call: 6 windows to the candidates' 26 steps,
+    # then the naive path's 49 alone (4 more), not 6 + 10 windows in two calls
+    steps = len(result.naive_prediction_times) - 1
+    assert windows[0] == 26 and len(windows) == -(-steps // predictor.window) == 10
+    alone = predictor.rollout(*at_rest_observation(START, predictor.window),
+                              naive_rider(result.naive, settings)[2].future_pv[None])[0]
+    np.testing.assert_allclose(result.naive_predicted[1:], alone)
+    grid = plan_transport(predictor, START, GOAL, grid_candidates(), [box_obstacle(PAPER_CASES[0])],
+                          settings=settings)
+    np.testing.assert_allclose(result.search.predicted, grid.predicted)
 
 
 @pytest.mark.parametrize('name', ['near the goal', 'two', 'higher top'])
