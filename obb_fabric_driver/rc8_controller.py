@@ -102,6 +102,13 @@ LOG_SIZE = 1 << 20
 DEFAULT_ORIENTATION = tuple(
     round(v, 9) + 0.0 for v in kin.p_from_pose(pose_matrix(START, TOOL_QUATERNION), 5.0)[3:])
 CONTROLLER_VERSION = '2.16.0'
+#: Command names as DENSO's driver spells them. The RC8 takes them in any case: DENSO WAVE's
+#: own RC8 sample (bCapSlvMove.c) sends "Takearm" and "Givearm", its ROS 2 driver "TakeArm".
+ROBOT_COMMANDS = {name.lower(): name for name in (
+    'slvMove', 'slvGetMode', 'slvChangeMode', 'HighCurJntEx', 'CurJnt', 'CurPos', 'CurTrn',
+    'GetSrvState', 'TakeArm', 'GiveArm', 'Motor', 'ExtSpeed', 'slvSendFormat', 'slvRecvFormat')}
+CONTROLLER_COMMANDS = {name.lower(): name for name in (
+    'ClearError', 'GetCurErrorCount', 'GetCurErrorInfo', 'GetErrorDescription')}
 #: Global variable kinds of the RC8 (name prefix -> VARIANT type, elements).
 GLOBALS = {'IO': (VT.BOOL, 0), 'I': (VT.I4, 0), 'F': (VT.R4, 0), 'D': (VT.R8, 0),
            'S': (VT.BSTR, 0), 'V': (VT.ARRAY | VT.R4, 3), 'P': (VT.ARRAY | VT.R4, 7),
@@ -519,6 +526,7 @@ class Rc8Controller:
         """
         self._handle(client, controller, 'controller')
         command = as_text(command)
+        command = CONTROLLER_COMMANDS.get(command.lower(), command)
         with self._lock:
             if command == 'ClearError':
                 self._errors.clear()
@@ -543,6 +551,7 @@ class Rc8Controller:
         """Robot_Execute; -> a reply Variant, None, or a `Deferred` (synchronous slvMove)."""
         self._handle(client, robot, 'robot')
         command = as_text(command)
+        command = ROBOT_COMMANDS.get(command.lower(), command)
         with self._lock:
             if command == 'slvMove':
                 return self._slv_move(client, param)
@@ -580,7 +589,8 @@ class Rc8Controller:
 
         comp 1: PTP (joints interpolated), 2: CP (a straight line, the orientation turned
         evenly); pose: a BSTR such as "@P P(x, y, z, rx, ry, rz, fig)", "J(j1, .., j6)",
-        "T(...)", or a VARIANT array [values, type (1 P, 2 J, 3 T: UNVERIFIED), pass]. Speed:
+        "T(...)", a global variable "@E J1" (DENSO's RC8 sample), or a VARIANT array [values,
+        type (1 P, 2 J, 3 T: UNVERIFIED), pass]. Speed:
         ExtSpeed % of the joint speed limits (PTP) or of 250 mm/s and 60 deg/s (CP).
         """
         self._handle(client, robot, 'robot')
@@ -596,7 +606,8 @@ class Rc8Controller:
                 raise bp.BcapError(self.error_code)
             if comp not in (1, 2):
                 raise bp.BcapError(bp.E_NOTIMPL, f'Robot_Move interpolation {comp}')
-            kind, values = _move_pose(pose)
+            kind, values = _move_pose(pose, lambda kind, index: self._read(
+                'controller', kind, index).value)
             path = self._move_path(comp, kind, values)
             deferred = Deferred()
             self._motion = (path, deferred)
@@ -980,7 +991,12 @@ class Success:
 
 
 def _empty(param) -> bool:
-    return param is None or (isinstance(param, Variant) and param.vt in (VT.EMPTY, VT.NULL))
+    """Return whether `param` is no argument: none, VT_EMPTY, VT_NULL or a blank BSTR.
+
+    DENSO WAVE's RC8 samples send "" for none (Takearm "", CurJnt "").
+    """
+    return param is None or (isinstance(param, Variant) and (
+        param.vt in (VT.EMPTY, VT.NULL) or (param.vt == VT.BSTR and not param.value.strip())))
 
 
 def _error_info(code: int, text: str) -> Variant:
@@ -1011,17 +1027,25 @@ def _global_name(text: str) -> tuple[str, int]:
     raise bp.BcapError(bp.E_INVALIDARG, f'no variable {text}')
 
 
-def _move_pose(pose) -> tuple[str, np.ndarray]:
-    """('P' | 'J' | 'T', values) of a Robot_Move pose (BSTR or [values, type, pass])."""
+def _move_pose(pose, stored) -> tuple[str, np.ndarray]:
+    """('P' | 'J' | 'T', values) of a Robot_Move pose (BSTR or [values, type, pass]).
+
+    stored(kind, index): the values of global variable P, J or T `index` ("@E J1").
+    """
     if isinstance(pose, Variant) and pose.vt == VT.BSTR:
         match = re.fullmatch(r'\s*(?:@\w+\s+)?([PJT])\s*\(([^)]*)\)\s*', pose.value, re.I)
-        if match is None:
+        variable = re.fullmatch(r'\s*(?:@\w+\s+)?([PJT])(\d+)\s*', pose.value, re.I)
+        if variable is not None:
+            kind = variable.group(1).upper()
+            values = np.array(stored(kind, int(variable.group(2))), float)
+        elif match is None:
             raise bp.BcapError(bp.E_INVALIDARG, f'pose {pose.value!r}')
-        kind = match.group(1).upper()
-        try:
-            values = np.array([float(x) for x in match.group(2).split(',')])
-        except ValueError:
-            raise bp.BcapError(bp.E_INVALIDARG, f'pose {pose.value!r}') from None
+        else:
+            kind = match.group(1).upper()
+            try:
+                values = np.array([float(x) for x in match.group(2).split(',')])
+            except ValueError:
+                raise bp.BcapError(bp.E_INVALIDARG, f'pose {pose.value!r}') from None
     elif isinstance(pose, Variant) and pose.vt == VT.ARRAY | VT.VARIANT and \
             len(pose.value) >= 2:
         kind = {1: 'P', 2: 'J', 3: 'T'}.get(as_int(pose.value[1]))

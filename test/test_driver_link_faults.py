@@ -304,22 +304,48 @@ def test_joint_accelerations_are_checked_over_consecutive_commands(case):
     assert len(ctrl.pose_log()[0]) == len(steps) - 1  # the refused pose was not taken
 
 
-def test_denso_s_rc8_slave_mode_sample_motion_is_taken():
-    """DENSO's own RC8 slave-mode sample motion is taken by the acceleration check.
+def test_denso_s_own_rc8_slave_mode_sample_runs_on_the_model():
+    """DENSO WAVE's RC8 slave-mode sample (bCapSlvMove.c, 2013, public), call by call.
 
-    DENSO WAVE's bCapSlvMove.c (2013, public) streams, in buffered J mode from rest,
-    J1 + k / 10 degrees and J2 + 10 sin(2 pi k / 100) degrees: 171 rad/s^2 on J2 in its
-    first cycle.
+    Its spelling ("Takearm", "Givearm"), "" for no argument, BSTR numbers ("1", "2"),
+    Robot_Move 1 "@E J1" (global J1), then buffered J mode from rest: J1 + k / 10 degrees
+    and J2 + 10 sin(2 pi k / 100) degrees, 171 rad/s^2 on J2 in its first cycle, which the
+    acceleration check must take.
     """
     ctrl, client = Rc8Controller(), Client('model')
-    move = session(ctrl, client, 0x002, recv=0x02)
-    q0 = np.degrees(ctrl.joints())
+    s = lambda v: Variant(VT.BSTR, v)  # noqa: E731
+    ctrl.service_start(client, '')
+    h = ctrl.connect(client, s(''), s('caoProv.DENSO.VRC'), s('192.168.0.1'), s(''))
+    robot = ctrl.get_robot(client, h, s(''), s(''))
+    taught = np.degrees(ctrl.joints()) + [5, 0, 0, 0, 0, 0]
+    j1 = ctrl.get_variable(client, h, s('J1'), 'controller')
+    ctrl.put_value(client, j1, Variant(VT.ARRAY | VT.R4, (*taught, 0, 0)))
+    ctrl.robot_execute(client, robot, s('Takearm'), s(''))
+    ctrl.robot_execute(client, robot, s('Motor'), s('1'))
+    arrived = []
+    ctrl.robot_move(client, robot, Variant(VT.I4, 1), s('@E J1'), s('')).then(
+        lambda hresult, _: arrived.append(hresult))
+    t = 0.0
+    while not arrived:
+        t += 0.008
+        ctrl.run_cycle(t)
+    assert arrived == [bp.S_OK]
+    q0 = np.array(ctrl.robot_execute(client, robot, s('CurJnt'), s('')).value)
+    np.testing.assert_allclose(q0[:6], taught, atol=1e-4)   # R4 global
+    ctrl.robot_execute(client, robot, s('slvChangeMode'), s('2'))
     for k in range(100):
-        q = q0 + [k / 10, 10 * np.sin(2 * np.pi * k / 100), 0, 0, 0, 0]
-        move([*q, 0, 0])
-        ctrl.run_cycle((k + 1) * 0.008)
-    assert ctrl.error_code == 0 and len(ctrl.pose_log()[0]) == 100
+        q = q0 + [k / 10, 10 * np.sin(2 * np.pi * k / 100), 0, 0, 0, 0, 0, 0]
+        ctrl.robot_execute(client, robot, s('slvMove'), Variant(VT.ARRAY | VT.R8, tuple(q)))
+        t += 0.008
+        ctrl.run_cycle(t)
+    ctrl.robot_execute(client, robot, s('slvMove'), Variant(VT.ARRAY | VT.R8, tuple(q)))
+    ctrl.run_cycle(t + 0.008)
+    assert ctrl.error_code == 0
     np.testing.assert_allclose(np.degrees(ctrl.joints())[:2], q[:2], atol=1e-9)
+    ctrl.robot_execute(client, robot, s('slvChangeMode'), s('0'))
+    ctrl.robot_execute(client, robot, s('Motor'), s('0'))
+    ctrl.robot_execute(client, robot, s('Givearm'), s(''))
+    assert not ctrl.arm_taken and not ctrl.servo_on and ctrl.error_code == 0
 
 
 def test_buffered_mode_reports_s_buf_full_then_refuses_with_e_buf_full():
