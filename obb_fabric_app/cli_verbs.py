@@ -70,8 +70,9 @@ def register(subparsers, bench) -> None:
         'calibrate', help="the risk margin: collect twin pairs over the planner's candidates, "
                           'fit the split-conformal margin (models/X.calibration.json)')
     steps = calibrate.add_subparsers(dest='step', metavar='STEP', required=True)
-    collect = steps.add_parser('collect', help='random scenes A-D, candidates near the '
-                                               'boundary executed in the twin (resumable)')
+    collect = steps.add_parser('collect', help='random scenes A-D planned at every margin: '
+                                               'their plans and other candidates executed in '
+                                               'the twin (resumable)')
     collect.add_argument('--out', default='out/calibration/pairs.jsonl', metavar='FILE',
                          help='JSON lines, appended; scenes already there are skipped')
     collect.add_argument('--scenes', default='0:200', metavar='FIRST:END',
