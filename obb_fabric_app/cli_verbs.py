@@ -62,6 +62,8 @@ def register(subparsers, bench) -> None:
     trials.add_argument('--cases', metavar='FIRST:END',
                         help="only the scenario's cases FIRST..END-1 (0-based), e.g. a long "
                              'verification in parts')
+    trials.add_argument('--workers', type=int, default=2,
+                        help='twin execution processes (default 2)')
     trials.add_argument('--json', metavar='FILE', help='write all results as JSON')
     trials.add_argument('--plot', metavar='FILE', help='write a Fig. 10-like plot (PNG)')
     trials.set_defaults(func=_trials)
@@ -212,7 +214,7 @@ def _trials(args) -> int:
             raise CliError(f'--cases {args.cases}: the scenario has {len(scenario.cases)} cases')
         changes['cases'] = scenario.cases[first:end]
     scenario = dataclasses.replace(scenario, **changes)
-    report = run_scenario(scenario)
+    report = run_scenario(scenario, workers=args.workers)
     print(f"twin physics {report['physics']}; {report['twin_executions']} twin executions run "
           '(an execution two margins share runs once)')
     print(f"{'case':8s} {'d*':>6s} {'kind':>9s} {'p_c x,z [mm]':>14s} {'path':>7s} "
