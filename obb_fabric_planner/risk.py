@@ -213,8 +213,10 @@ def resolve_margin(model, clearance, configured: float, warn=None) -> tuple:
         except CalibrationError as error:
             reason = str(error)
         else:
-            return float(data['margin']), (f'calibrated: {path.name} (alpha {data["alpha"]:g}, '
-                                           f'n {data["n"]})')
+            how = (f'learn-then-test, alpha {data["alpha"]:g}, delta {data.get("delta", 0):g}, '
+                   f'{data["n"]} scenes' if data.get('rule') == 'learn-then-test' else
+                   f'alpha {data["alpha"]:g}, n {data["n"]}')
+            return float(data['margin']), f'calibrated: {path.name} ({how})'
     message = (f'clearance calibrated: {reason}; using the configured d*_min = '
                f'{configured * 1000:.1f} mm')
     if warn is not None:

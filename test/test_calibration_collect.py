@@ -169,7 +169,10 @@ def test_decision_fit_on_known_scenes(tmp_path, capsys):
     assert data['margin'] == pytest.approx(0.02)       # 0 mm fails: 1 loss in 40, p = 0.080
     assert [r['certified'] for r in data['table']] == [True, True, False]
     assert data['model_sha256'] == risk.checkpoint_digest(model)
-    assert risk.resolve_margin(model, 'calibrated', 0.0156)[0] == pytest.approx(0.02)
+    margin, source = risk.resolve_margin(model, 'calibrated', 0.0156)
+    assert margin == pytest.approx(0.02)
+    assert source == ('calibrated: m.calibration.json (learn-then-test, alpha 0.1, delta 0.05, '
+                      '40 scenes)')
     # alpha 0.01 needs 299 loss-free scenes: a clear error, no file written over
     assert main(['calibrate', 'fit', str(out), '--alpha', '0.01', '--model', str(model),
                  '--out', str(tmp_path / 'x.json')]) == 1
