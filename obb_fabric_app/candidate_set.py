@@ -34,13 +34,22 @@ NEAR = 0.060
 SCENE_X_MIN = (0.13, 0.22)
 SCENE_WIDTH = (0.08, 0.22)
 SCENE_Z_MAX = (-1.37, -1.34)
+#: Scene ranges (x_min, width, z_max), each (low, high) [m]: 'paper', the ranges above; 'v2',
+#: taller and narrower obstacles that stay clear of the start, for twin 'v2', whose fabric
+#: swings back and up while it moves and clears the 'paper' scenes' mid-cell obstacles by
+#: 100-180 mm with every grid candidate (scenes 2101, 2102), so that none is near them.
+SCENE_RANGES = {'paper': (SCENE_X_MIN, SCENE_WIDTH, SCENE_Z_MAX),
+                'v2': ((0.08, 0.18), (0.06, 0.12), (-1.26, -1.22))}
 
 
-def draw_scene(seed: int) -> str:
-    """Return the obstacle 'XMIN,XMAX,ZMAX' [m] of held-out scene `seed`."""
+def draw_scene(seed: int, ranges: str = 'paper') -> str:
+    """Return the obstacle 'XMIN,XMAX,ZMAX' [m] of held-out scene `seed` (SCENE_RANGES[ranges])."""
+    if ranges not in SCENE_RANGES:
+        raise ValueError(f'scene ranges {ranges!r}: one of {", ".join(SCENE_RANGES)}')
+    x_range, width, z_max = SCENE_RANGES[ranges]
     rng = np.random.default_rng(seed)
-    x_min = rng.uniform(*SCENE_X_MIN)
-    return f'{x_min:.4f},{x_min + rng.uniform(*SCENE_WIDTH):.4f},{rng.uniform(*SCENE_Z_MAX):.4f}'
+    x_min = rng.uniform(*x_range)
+    return f'{x_min:.4f},{x_min + rng.uniform(*width):.4f},{rng.uniform(*z_max):.4f}'
 
 
 def _execute(job):
@@ -54,11 +63,12 @@ def _execute(job):
     return float(result.min_distance), bool(result.contact)
 
 
-def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=None) -> dict:
+def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=None,
+          ranges: str = 'paper') -> dict:
     """Observe and execute every grid candidate of each scene seed; returns the arrays.
 
-    physics: the twin's cloth model (None: cloth.DEFAULT_PHYSICS); its name is kept in the
-    arrays ('physics').
+    physics: the twin's cloth model (None: cloth.DEFAULT_PHYSICS); ranges: the scenes'
+    SCENE_RANGES; both names are kept in the arrays ('physics', 'ranges').
     """
     import concurrent.futures
 
@@ -71,7 +81,7 @@ def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=No
     controls = grid_candidates()
     out = {k: [] for k in SCENE_ARRAYS}
     for seed in seeds:
-        obstacle = draw_scene(seed)
+        obstacle = draw_scene(seed, ranges)
         observed_s, observed_pv, detected = observe_at_rest(parse_obstacle(obstacle), fabric,
                                                             seed, physics)
         jobs = [(START, c, GOAL, obstacle, seed, fabric, physics) for c in controls]
@@ -92,6 +102,7 @@ def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=No
     data['controls'] = controls
     data['fabric'] = np.asarray(fabric)
     data['physics'] = np.asarray(physics)
+    data['ranges'] = np.asarray(ranges)
     return data
 
 
@@ -111,14 +122,15 @@ SCENE_ARRAYS = ('seed', 'obstacle', 'detected', 'observed_s', 'observed_pv', 'd_
 def load(*paths) -> dict:
     """Read one candidate set written by `save`, or several built alike as one (their scenes).
 
-    Sets of other candidates, fabrics or twin physics, or a scene seed twice, raise ValueError.
+    Sets of other candidates, fabrics, twin physics or scene ranges, or a scene seed twice,
+    raise ValueError. A set without 'ranges' (written before they were kept) is 'paper'.
     """
     sets = []
     for path in map(pathlib.Path, paths):
         if not path.is_file():
             raise FileNotFoundError(f'candidate set not found: {path}')
         with np.load(path, allow_pickle=False) as z:
-            sets.append({k: z[k] for k in z.files})
+            sets.append({'ranges': np.asarray('paper'), **{k: z[k] for k in z.files}})
     if not sets:
         raise ValueError('no candidate set given')
     first = sets[0]

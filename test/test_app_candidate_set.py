@@ -45,6 +45,12 @@ def test_scenes_are_seeded_and_in_range():
     assert candidate_set.SCENE_X_MIN[0] <= x_min <= candidate_set.SCENE_X_MIN[1]
     assert candidate_set.SCENE_WIDTH[0] <= x_max - x_min <= candidate_set.SCENE_WIDTH[1]
     assert candidate_set.SCENE_Z_MAX[0] <= z_max <= candidate_set.SCENE_Z_MAX[1]
+    (x_range, width, tops) = candidate_set.SCENE_RANGES['v2']
+    x_min, x_max, z_max = map(float, candidate_set.draw_scene(7, 'v2').split(','))
+    assert x_range[0] <= x_min <= x_range[1] and width[0] <= x_max - x_min <= width[1]
+    assert tops[0] <= z_max <= tops[1]
+    with pytest.raises(ValueError, match='scene ranges'):
+        candidate_set.draw_scene(7, 'v3')
 
 
 def _scene_set(seed, physics='v2'):
@@ -66,3 +72,7 @@ def test_sets_built_alike_load_as_one(tmp_path):
         candidate_set.load(paths[0], other)
     with pytest.raises(ValueError, match='twice'):
         candidate_set.load(paths[0], paths[0])
+    assert str(data['ranges']) == 'paper'               # sets written before 'ranges' was kept
+    taller = candidate_set.save(tmp_path / 'v2.npz', {**_scene_set(4), 'ranges': np.asarray('v2')})
+    with pytest.raises(ValueError, match='ranges'):
+        candidate_set.load(paths[0], taller)
