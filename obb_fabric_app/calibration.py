@@ -344,11 +344,12 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
 
 
 def decision_scores(paths, model_sha256: str | None = None) -> tuple:
-    """Return ({margin [m]: scores (n,)}, seeds (n,)) of the plans chosen per scene.
+    """Return ({margin [m]: scores (n,)}, {margin: contacts (n,)}, seeds (n,)) per scene.
 
     For risk.decision_margin: per collected scene (skipped ones left out) and per margin of
     MARGINS that every scene was planned with, the score predicted - max(observed, 0) [m] of
-    the candidate chosen with that margin, NaN where the scene sent the naive path. Raises
+    the candidate chosen with that margin (NaN where the scene sent the naive path) and
+    whether it touched (False for the naive path, which is not executed here). Raises
     ValueError for files of several physics or checkpoints, of another checkpoint than
     `model_sha256` (when given), or without any planned scene.
     """
@@ -366,27 +367,37 @@ def decision_scores(paths, model_sha256: str | None = None) -> tuple:
         raise ValueError(f'scenes predicted by another checkpoint (sha256 {recorded[:12]}, the '
                          f'model is {model_sha256[:12]}): collect with this model')
     margins = sorted(set.intersection(*(set(r['margins']) for r in records)))
-    out = {}
+    out, touched = {}, {}
     for margin in margins:
-        row = []
+        row, hit = [], []
         for record in records:
             plan = [p for p in record['pairs'] if margin in p.get('chosen_at', [])]
             row.append(float(scores([plan[0]['predicted']], [plan[0]['observed']])[0])
                        if plan else float('nan'))
-        out[margin] = np.array(row)
-    return out, np.array([int(r['seed']) for r in records])
+            hit.append(bool(plan and plan[0]['contact']))
+        out[margin], touched[margin] = np.array(row), np.array(hit, bool)
+    return out, touched, np.array([int(r['seed']) for r in records])
 
 
 def fit_decision(paths, alpha: float, card: dict, delta: float = 0.05,
-                 model_sha256: str | None = None) -> dict:
+                 model_sha256: str | None = None, loss: str = 'contact') -> dict:
     """Return the calibration file's content for the planner's decision rule (Learn then Test).
 
-    risk.decision_margin over decision_scores(paths); raises CalibrationError (naming the
-    scenes it would need) when no margin of the grid is certified.
+    risk.decision_margin over decision_scores(paths), the loss of a scene being the contact
+    of the candidate sent (`loss` 'contact') or its score above the margin ('score');
+    raises CalibrationError (naming the scenes it would need) when no margin is certified.
     """
-    from obb_fabric_planner.risk import CALIBRATION_VERSION, CalibrationError, decision_margin
-    chosen, seeds = decision_scores(paths, model_sha256)
-    margin, rows = decision_margin(chosen, alpha, delta)
+    from obb_fabric_planner.risk import (
+        CALIBRATION_VERSION,
+        CalibrationError,
+        decision_margin,
+        score_losses,
+    )
+    if loss not in ('contact', 'score'):
+        raise ValueError(f"loss must be 'contact' or 'score', got {loss!r}")
+    chosen, touched, seeds = decision_scores(paths, model_sha256)
+    margin, rows = decision_margin(touched if loss == 'contact' else score_losses(chosen),
+                                   alpha, delta)
     n = len(seeds)
     if margin is None:
         needed = int(np.ceil(np.log(delta) / np.log(1.0 - alpha)))
@@ -396,14 +407,15 @@ def fit_decision(paths, alpha: float, card: dict, delta: float = 0.05,
             f'largest, {top["margin"] * 1000:.1f} mm, has {top["losses"]} losses (p = '
             f'{top["p_value"]:.3g}); with no loss it needs {needed} scenes')
     sent = {m: int(np.isfinite(v).sum()) for m, v in chosen.items()}
-    data = {'version': CALIBRATION_VERSION, 'rule': 'learn-then-test', 'margin': margin,
-            'alpha': alpha, 'delta': delta, 'n': n, 'rank': None,
+    event = 'touches' if loss == 'contact' else 'scores above the margin'
+    data = {'version': CALIBRATION_VERSION, 'rule': 'learn-then-test', 'loss': loss,
+            'margin': margin, 'alpha': alpha, 'delta': delta, 'n': n, 'rank': None,
             'model_sha256': model_sha256, 'table': rows,
             'card': {**card, 'scenes': n, 'seeds': [int(seeds.min()), int(seeds.max())],
                      'candidates_sent': {f'{m * 1000:.1f} mm': k for m, k in sent.items()},
                      'confidence': f'with probability >= {1 - delta:g} over calibration '
-                     f'scenes, P(a sent candidate scores above the margin) <= {alpha:g} '
-                     'per transport (exchangeable scenes)'}}
+                     f'scenes, P(the candidate sent {event}) <= {alpha:g} per transport '
+                     '(exchangeable scenes)'}}
     return data
 
 

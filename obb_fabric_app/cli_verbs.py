@@ -104,6 +104,9 @@ def register(subparsers, bench) -> None:
                      'chooses per margin; pairs: split conformal over every executed candidate')
     fit.add_argument('--delta', type=float, default=0.05,
                      help='decision rule: 1 - the confidence (default 0.05)')
+    fit.add_argument('--loss', choices=('contact', 'score'), default='contact',
+                     help="decision rule: a scene's loss, the contact of the candidate sent "
+                     '(default) or its score above the margin (stricter)')
     fit.set_defaults(func=_calibrate_fit)
 
     graph = bench.add_parser('graph', help='rates and capture-to-box latency of `bringup --bag` '
@@ -282,10 +285,11 @@ def _calibrate_fit(args) -> int:
     card = {'model': args.model, 'data': args.pairs, 'commit': commit, 'note': args.note,
             'command': 'obb-fabric ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])}
     if args.rule == 'decision':
-        data = fit_decision(args.pairs, args.alpha, card, args.delta, checkpoint_digest(model))
+        data = fit_decision(args.pairs, args.alpha, card, args.delta, checkpoint_digest(model),
+                            args.loss)
         path = save_calibration(args.out or calibration_path(model), data)
         print(f"margin {data['margin'] * 1000:.1f} mm at alpha {args.alpha:g}, delta "
-              f"{args.delta:g}: Learn then Test over {data['n']} scenes")
+              f"{args.delta:g}: Learn then Test over {data['n']} scenes, loss {args.loss}")
         for row in data['table']:
             print(f"  {row['margin'] * 1000:6.1f} mm  losses {row['losses']:3d} of {row['n']}"
                   f"  p {row['p_value']:.3g}  {'certified' if row['certified'] else '-'}")

@@ -13,9 +13,10 @@ are any candidates, but the planner sends the *shortest* candidate predicted abo
 selection that favours optimistic predictions, and which candidate that is depends on d*_min.
 `decision_margin` therefore calibrates per margin m of a fixed grid on the plans chosen with
 m, one per calibration scene (the scenes are the exchangeable unit, so the per-pair
-dependence within a scene is gone): the loss of a scene is 1{a candidate is sent and its
-score > m} (a contact needs score >= predicted > m, so this bounds the contact risk of the
-sent candidates; a scene sent the naive path has loss 0, whose safety is geometric). H_m:
+dependence within a scene is gone): the loss of a scene is the contact of the candidate sent
+with m, or, stricter, 1{its score > m} (a contact needs score >= predicted > m, so this bounds
+the contact risk and also counts near misses the model did not foresee); a scene sent the
+naive path has loss 0 (its safety is geometric). H_m:
 risk(m) > alpha has the exact binomial p-value P(Binom(n, alpha) <= k_m); margins are tested
 from the largest down and the first not rejected at delta stops the sequence (fixed-sequence
 testing, no multiplicity correction), so with probability >= 1 - delta the margin chosen has
@@ -94,29 +95,38 @@ def ltt_p_value(k: int, n: int, alpha: float) -> float:
     return float(binom.cdf(k, n, alpha))
 
 
-def decision_margin(chosen_scores: dict, alpha: float = DEFAULT_ALPHA,
+def score_losses(chosen_scores: dict) -> dict:
+    """Return {margin: losses (n,) bool}: score > margin; NaN (the naive path sent) is no loss.
+
+    chosen_scores: {margin [m]: scores (n,) [m]} of the plans chosen with each margin.
+    """
+    return {m: np.nan_to_num(np.asarray(v, float).ravel(), nan=-np.inf) > m
+            for m, v in chosen_scores.items()}
+
+
+def decision_margin(losses: dict, alpha: float = DEFAULT_ALPHA,
                     delta: float = 1.0 - DEFAULT_CONFIDENCE) -> tuple:
     """Return (d*_min [m] or None, rows): the smallest margin certified by Learn then Test.
 
-    chosen_scores: {margin [m]: scores (n,)}, per calibration scene the score of the candidate
-    chosen with that margin, NaN where the scene sent the naive path (its loss is 0). Margins
-    are tested from the largest down (module docstring); None when the largest is not
-    certified. rows: per margin, largest first, {'margin', 'n', 'losses', 'p_value',
-    'certified'} (margins after the first failure are reported, certified False).
+    losses: {margin [m]: (n,) 0/1}, per calibration scene the loss of what the planner sent
+    with that margin: a contact of the candidate sent, or its score above the margin
+    (score_losses), 0 where the naive path was sent. Margins are tested from the largest down
+    (module docstring); None when the largest is not certified. rows: per margin, largest
+    first, {'margin', 'n', 'losses', 'p_value', 'certified'} (margins after the first failure
+    are reported, certified False).
     """
     if not 0.0 < alpha < 1.0 or not 0.0 < delta < 1.0:
         raise CalibrationError(f'alpha and delta must be in (0, 1), got {alpha}, {delta}')
     rows, best, going = [], None, True
-    for margin in sorted(chosen_scores, reverse=True):
-        score = np.asarray(chosen_scores[margin], float).ravel()
-        if not len(score):
+    for margin in sorted(losses, reverse=True):
+        loss = np.asarray(losses[margin], bool).ravel()
+        if not len(loss):
             raise CalibrationError(f'no calibration scene for margin {margin * 1000:.1f} mm')
-        losses = int(np.sum(np.nan_to_num(score, nan=-np.inf) > margin))
-        p_value = ltt_p_value(losses, len(score), alpha)
+        p_value = ltt_p_value(int(loss.sum()), len(loss), alpha)
         certified = going and p_value <= delta
         going = certified
         best = margin if certified else best
-        rows.append({'margin': float(margin), 'n': int(len(score)), 'losses': losses,
+        rows.append({'margin': float(margin), 'n': int(len(loss)), 'losses': int(loss.sum()),
                      'p_value': p_value, 'certified': bool(certified)})
     return best, rows
 

@@ -157,7 +157,8 @@ def test_decision_fit_on_known_scenes(tmp_path, capsys):
               for k in range(40)]
     out.write_text(''.join(json.dumps(s) + '\n' for s in scenes)
                    + json.dumps({'seed': 99, 'fabric': 'A', 'skipped': 'refused'}) + '\n')
-    chosen, seeds = calibration.decision_scores([out])
+    chosen, touched, seeds = calibration.decision_scores([out])
+    assert touched[0.0].sum() == 1 and not touched[0.02].any()
     assert sorted(chosen) == [0.0, 0.02, 0.05] and len(seeds) == 40
     assert np.isnan(chosen[0.05]).all()
     np.testing.assert_allclose(chosen[0.02], 0.01)
@@ -173,6 +174,12 @@ def test_decision_fit_on_known_scenes(tmp_path, capsys):
     assert margin == pytest.approx(0.02)
     assert source == ('calibrated: m.calibration.json (learn-then-test, alpha 0.1, delta 0.05, '
                       '40 scenes)')
+    assert data['loss'] == 'contact' and data['table'][-1]['losses'] == 1
+    # the stricter loss: every plan at 0 mm was optimistic (score > 0), none at 20 mm by 20 mm
+    assert main(['calibrate', 'fit', str(out), '--alpha', '0.1', '--loss', 'score', '--model',
+                 str(model)]) == 0
+    data = risk.load_calibration(risk.calibration_path(model))
+    assert data['margin'] == pytest.approx(0.02) and data['table'][-1]['losses'] == 40
     # alpha 0.01 needs 299 loss-free scenes: a clear error, no file written over
     assert main(['calibrate', 'fit', str(out), '--alpha', '0.01', '--model', str(model),
                  '--out', str(tmp_path / 'x.json')]) == 1

@@ -141,7 +141,7 @@ def test_decision_margin_is_the_smallest_of_the_certified_run():
     n = 40
     scores = {0.10: np.full(n, np.nan), 0.05: np.full(n, 0.01), 0.03: np.full(n, 0.02),
               0.02: np.r_[0.025, np.full(n - 1, 0.0)], 0.01: np.full(n, 0.0)}
-    margin, rows = risk.decision_margin(scores, alpha=0.1, delta=0.05)
+    margin, rows = risk.decision_margin(risk.score_losses(scores), alpha=0.1, delta=0.05)
     assert margin == 0.03
     assert [r['margin'] for r in rows] == [0.10, 0.05, 0.03, 0.02, 0.01]
     assert [r['losses'] for r in rows] == [0, 0, 0, 1, 0]
@@ -149,8 +149,11 @@ def test_decision_margin_is_the_smallest_of_the_certified_run():
     # 0.01 would pass alone, but the sequence stopped at 0.02: it is not certified
     assert [r['certified'] for r in rows] == [True, True, True, False, False]
     # a score equal to the margin is no loss (a contact needs score >= predicted > margin)
-    assert risk.decision_margin({0.02: np.full(n, 0.02)}, 0.1)[0] == 0.02
+    assert risk.decision_margin(risk.score_losses({0.02: np.full(n, 0.02)}), 0.1)[0] == 0.02
+    # contacts as the loss: 0 of 40 at 20 mm certified, 2 of 40 at 10 mm not
+    contacts = {0.02: np.zeros(n, bool), 0.01: np.r_[True, True, np.zeros(n - 2, bool)]}
+    assert risk.decision_margin(contacts, 0.1)[0] == 0.02
     # too few scenes for the risk: nothing is certified
-    assert risk.decision_margin({0.05: np.zeros(20)}, 0.1)[0] is None
+    assert risk.decision_margin({0.05: np.zeros(20, bool)}, 0.1)[0] is None
     with pytest.raises(risk.CalibrationError, match='no calibration scene'):
         risk.decision_margin({0.05: []}, 0.1)
