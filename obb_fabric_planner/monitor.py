@@ -23,8 +23,10 @@ to bring the fabric closer to the obstacle (case 2 under a gust, the frame at 0.
 19.8 mm, 20 / 40 / 70 mm more lift 13.2 / 8.1 / 3.0 mm), where the twin's nominal physics
 and the fitted mass-spring-damper sheet both predict 15-20 mm more clearance for them.
 
-`Monitor.decide` returns a `Decision`: the replanned tail with the least extra lift among
-those predicted safe (the transport still reaches the goal, on the shortest safe path), else
+`Monitor.decide` returns a `Decision`: going on while it is predicted no more than
+`tolerance` below the margin (the scatter of a nominal motion's re-predictions), else the
+replanned tail with the least extra lift among those predicted safe (the transport still
+reaches the goal, on the shortest safe path), else
 the predicted safest of the best tail, the best stop and going on, where an alternative must
 be predicted clearly better (`min_gain`) and a stop, which abandons the transport, is taken
 only when going on is predicted to touch and the stop is not. Every motion
