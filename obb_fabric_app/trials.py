@@ -6,7 +6,8 @@ the planner (obb_fabric_planner.search.plan, the scene search by default) picks 
 candidate whose predicted d_min exceeds d*_min, or the naive path when no candidate is safe
 or it is shorter; that trajectory is executed N times in the twin with the hard-to-estimate
 factors (airflow, fabric properties) drawn afresh; each trial's observed d_min is the true
-mesh's smallest clearance, and contact is the physics' own contact test. A margin is a number
+mesh's smallest clearance, and contact is the physics' own contact test; the N executions
+of a plan run as one batch of seeds per worker (execute_seeds). A margin is a number
 [m], 'calibrated' (the default: the calibration file beside the model, obb_fabric_planner.risk;
 the configured 15.6 mm with a warning when it has none) or 'auto': with `margins` = [0, 'auto'],
 the first pass (d*_min = 0) gives the observed spread, and the second uses twice its largest
@@ -203,6 +204,18 @@ def _execute(args):
     return result.min_distance, result.contact
 
 
+def execute_seeds(trajectory, cases, seeds, fabric: str, physics=None) -> list:
+    """Execute one trajectory once per seed as one batch; [(observed d_min [m], contact)].
+
+    The same outcomes as `_execute` seed by seed (obb_fabric_sim.cell.run_trials: one
+    vectorized sheet for all seeds, a fraction of the cost); physics: the twin's cloth model
+    (None or '': its default).
+    """
+    from obb_fabric_sim.cell import run_trials
+    results = run_trials(trajectory, seeds, cases, fabric, physics=physics or None)
+    return [(r.min_distance, r.contact) for r in results]
+
+
 def _trajectory_key(trajectory) -> str:
     """Return a digest of what the twin executes: the endpoint path at 125 Hz, its duration."""
     import hashlib
@@ -270,12 +283,17 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
         path = _trajectory_key(result.trajectory)
         keys = [('run', case_name(case), path, scenario.seed + 1 + i)
                 for i in range(scenario.trials)]
-        jobs = [(result.trajectory, cases, key[-1], scenario.fabric, scenario.physics)
-                for key in keys if key not in cache]
-        if jobs:
-            with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-                for job, outcome in zip(jobs, pool.map(_execute, jobs), strict=True):
-                    cache['run', case_name(case), path, job[2]] = outcome
+        seeds = [key[-1] for key in keys if key not in cache]
+        # One batch of seeds per worker (execute_seeds).
+        parts = max(1, min(workers, len(seeds)))
+        batches = [[int(s) for s in b] for b in np.array_split(seeds, parts) if len(b)]
+        if batches:
+            with concurrent.futures.ProcessPoolExecutor(max_workers=len(batches)) as pool:
+                runs = [pool.submit(execute_seeds, result.trajectory, cases, batch,
+                                    scenario.fabric, scenario.physics) for batch in batches]
+                for batch, run in zip(batches, runs, strict=True):
+                    for seed, outcome in zip(batch, run.result(), strict=True):
+                        cache['run', case_name(case), path, int(seed)] = outcome
         for key in keys:
             d_min, contact = cache[key]
             observed.append(float(d_min))

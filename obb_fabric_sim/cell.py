@@ -2,8 +2,10 @@
 
 `SimCell` is the step-by-step API (what the sim_cell node and the fake RC8 drive);
 `run_trial` executes one endpoint trajectory from rest to rest and returns what a real trial
-would observe plus the ground truth (contact, true clearance, true OBBs). Times are simulation
-seconds; positions are metres in base_link. The endpoint follows the commanded positions
+would observe plus the ground truth (contact, true clearance, true OBBs); `run_trials`
+executes one trajectory for many seeds at once, as one vectorized batch of sheets (a SimCell
+made with a sequence of seeds), with the same results as `run_trial` seed by seed. Times are
+simulation seconds; positions are metres in base_link. The endpoint follows the commanded positions
 exactly (the controller's tracking error is far below the fabric's), linearly interpolated
 between commands over the physics substeps.
 """
@@ -99,6 +101,10 @@ class SimCell:
     default) or 'along' (face in the x-z plane); camera: a CameraModel, or None for no camera;
     physics: the cloth model, a name of cloth.PHYSICS or a SheetPhysics (None:
     cloth.DEFAULT_PHYSICS); nx, ny, dt: its grid and substep [s] (None: the model's).
+    A sequence of seeds makes a batch: one independent member per seed (its own factors, the
+    same endpoint), stepped as one vectorized sheet, without camera; the ground truth
+    (`min_distance_to_obstacles`, `true_obb`, `contact_steps`, ...) then has a leading member
+    axis (K,), and `variation` holds the draws stacked (`variations`: one per member).
     """
 
     def __init__(self, fabric='A', obstacles=None, seed=0, variation=1.0, orientation='across',
@@ -123,25 +129,33 @@ class SimCell:
         Arguments left None keep the previous choice (obstacles: pass 'none' to remove them).
         """
         if seed is not None:
-            self.seed = int(seed)
+            self.seed = int(seed) if np.ndim(seed) == 0 else tuple(int(s) for s in seed)
+        #: Members of the batch, or None for a single cell.
+        self.batch = None if isinstance(self.seed, int) else len(self.seed)
+        if self.batch is not None and self.camera is not None:
+            raise ValueError('a batch of seeds runs without camera (camera=None)')
+        if self.batch == 0:
+            raise ValueError('a batch needs at least one seed')
         if fabric is not None:
             self.fabric = fabric if isinstance(fabric, FabricSpec) else fabric_by_name(fabric)
         if obstacles is not None or not hasattr(self, 'obstacle_cases'):
             self._set_obstacles(obstacles)
-        physics_rng, camera_rng = np.random.default_rng(self.seed).spawn(2)
-        self._camera_rng = camera_rng
         nx, ny = self.grid
-        self.variation = TrialVariation.draw(physics_rng, (ny, nx),
-                                             self.variation_scale * self.physics.factor_scale)
-        var = self.variation
+        #: The draw of each member (one for a single cell).
+        self.variations = []
+        for seed in (self.seed,) if self.batch is None else self.seed:
+            physics_rng, self._camera_rng = np.random.default_rng(seed).spawn(2)
+            self.variations.append(TrialVariation.draw(
+                physics_rng, (ny, nx), self.variation_scale * self.physics.factor_scale))
+        self.variation = var = (self.variations[0] if self.batch is None
+                                else TrialVariation.stack(self.variations))
         spec = self.fabric
-        aero = AeroParams(normal=self.physics.normal_coefficient * var.drag_factor)
         self.endpoint = np.asarray(endpoint, dtype=float).copy()
         self.sheet = ClothSheet(
             spec, self._attach(self.endpoint), WIDTH_AXES[self.orientation], nx, ny, self.dt,
-            aero, mass_factors=var.mass_factor * var.node_mass_factors,
+            AeroParams(normal=self.physics.normal_coefficient), mass_factors=var.node_masses(),
             bending_factor=var.bending_factor, stiffness_factor=var.stiffness_factor,
-            physics=self.physics)
+            drag_factor=var.drag_factor, physics=self.physics)
         self.sheet.obstacles = self.boxes
         self.contact_distance = 0.5 * spec.thickness + 5e-4
         self.time = -PRESETTLE_TIME
@@ -165,16 +179,17 @@ class SimCell:
         self.floor_z = floor_height(self.obstacle_cases[0] if self.obstacle_cases else None)
 
     def _attach(self, endpoint) -> np.ndarray:
-        """Where this trial's clamp grips the fabric for an endpoint position [m]."""
+        """Where this trial's clamp grips the fabric for an endpoint position [m] ((K, 3))."""
         return endpoint + FABRIC_ATTACH_OFFSET + self.variation.attach_offset
 
     def reset_observations(self) -> None:
         """Forget the contact and clearance seen so far (they accumulate over steps)."""
-        self.contact_steps = int(self.in_contact())
+        touching = self.in_contact()
+        self.contact_steps = int(touching) if self.batch is None else touching.astype(int)
         self.min_distance_seen = self.min_distance_to_obstacles()
 
     @property
-    def contact_seen(self) -> bool:
+    def contact_seen(self):
         """Whether the fabric touched an obstacle at any substep since the last reset."""
         return self.contact_steps > 0
 
@@ -201,7 +216,7 @@ class SimCell:
             sheet.substep(sheet.clamp_positions(attach, var.attach_yaw), air)
             if self.boxes and (k % every == 0 or k == steps):
                 distance = self.min_distance_to_obstacles()
-                self.min_distance_seen = min(self.min_distance_seen, distance)
+                self.min_distance_seen = np.minimum(self.min_distance_seen, distance)
                 self.contact_steps += distance <= self.contact_distance
         self.endpoint = target.copy()
         self.time = float(t)
@@ -209,30 +224,40 @@ class SimCell:
     # --- ground truth -------------------------------------------------------------------------
 
     def fabric_vertices(self) -> np.ndarray:
-        """Vertices (N, 3) of the visible fabric: every row from the clamp's lip down [m]."""
-        return self.sheet.x[1:].reshape(-1, 3)
+        """Vertices (N, 3) of the visible fabric: every row from the clamp's lip down [m].
+
+        (K, N, 3) for a batch.
+        """
+        x = self.sheet.x[..., 1:, :, :]
+        return x.reshape(x.shape[:-3] + (-1, 3))
 
     def true_obb(self) -> np.ndarray:
-        """OBB S (7,) of the true fabric mesh by the paper's eqs 1-6 [m, rad, base_link]."""
-        return obb_from_points(self.fabric_vertices())
+        """OBB S (7,) of the true fabric mesh by the paper's eqs 1-6 [m, rad, base_link].
 
-    def min_distance_to_obstacles(self) -> float:
+        (K, 7) for a batch.
+        """
+        vertices = self.fabric_vertices()
+        if self.batch is None:
+            return obb_from_points(vertices)
+        return np.array([obb_from_points(v) for v in vertices])
+
+    def min_distance_to_obstacles(self):
         """Smallest distance between the fabric surface and any obstacle now [m] (inf: none).
 
-        The nodes first; the finer surface samples only where a node is within
-        FINE_CHECK_DISTANCE (farther, the sampling error does not matter).
+        A float, or (K,) for a batch. The nodes first; the finer surface samples only where a
+        node is within FINE_CHECK_DISTANCE (farther, the sampling error does not matter).
         """
         if not self.boxes:
-            return float('inf')
-        nodes = self.fabric_vertices()
-        distance = min(box.distance(nodes).min() for box in self.boxes)
-        if distance > FINE_CHECK_DISTANCE:
-            return float(distance)
-        samples = self.sheet.surface_samples()
-        return float(min(box.distance(samples).min() for box in self.boxes))
+            return float('inf') if self.batch is None else np.full(self.batch, np.inf)
+        distance = _nearest(self.boxes, self.fabric_vertices())
+        near = distance <= FINE_CHECK_DISTANCE
+        if np.any(near):
+            distance = np.where(near, _nearest(self.boxes, self.sheet.surface_samples()),
+                                distance)
+        return float(distance) if self.batch is None else distance
 
-    def in_contact(self) -> bool:
-        """Whether the fabric touches (or penetrates) an obstacle now."""
+    def in_contact(self):
+        """Whether the fabric touches (or penetrates) an obstacle now ((K,) for a batch)."""
         return self.min_distance_to_obstacles() <= self.contact_distance
 
     def fully_in_view(self) -> bool:
@@ -277,6 +302,11 @@ class SimCell:
         return self.camera.render(self.meshes(), self._camera_rng)
 
 
+def _nearest(boxes, points) -> np.ndarray:
+    """Smallest signed distance of points (..., N, 3) to any box: (...) [m]."""
+    return np.min([box.distance(points).min(axis=-1) for box in boxes], axis=0)
+
+
 def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
               orientation='across', camera: CameraModel | None = DEFAULT_CAMERA, rest=0.5,
               settle=0.5, endpoint_rate=125.0, render=True, cell: SimCell | None = None,
@@ -293,39 +323,93 @@ def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
     is fabric A and obstacles None is none, and `physics` names the cloth model (None: the
     default; a given cell keeps its own).
     """
-    duration = rest + float(trajectory.duration) + settle
     if cell is None:
         cell = SimCell(fabric or 'A', obstacles, seed, variation, orientation, camera,
                        endpoint=trajectory.sample(np.zeros(1))[0][0], physics=physics)
     else:
         cell.reset(seed, fabric, obstacles, trajectory.sample(np.zeros(1))[0][0])
-    rate = cell.camera.model.rate if cell.camera is not None else CameraModel.rate
-    endpoint_times = np.arange(0.0, duration + 1e-9, 1.0 / endpoint_rate)
-    frame_times = np.arange(0.0, duration + 1e-9, 1.0 / rate)
-    sampled = trajectory.sample(endpoint_times - rest)
-    positions, velocities = sampled[0], sampled[1]
     frames = []
-    frame_positions = trajectory.sample(frame_times - rest)[0]
-    events = sorted([(t, 1, i) for i, t in enumerate(endpoint_times)]
-                    + [(t, 0, i) for i, t in enumerate(frame_times)])
-    contact_steps = cell.contact_steps
-    for t, kind, i in events:
-        if kind == 1:
-            cell.step_to(t, positions[i])
-            continue
-        cell.step_to(t, frame_positions[i])
+    schedule = _Schedule(trajectory, rest, settle, endpoint_rate,
+                         cell.camera.model.rate if cell.camera is not None else CameraModel.rate)
+    for t, where, contact in schedule.execute(cell):
         frames.append(Frame(
-            time=float(t), endpoint=frame_positions[i].copy(), obb=cell.true_obb(),
-            partial=not cell.fully_in_view(), mesh=cell.sheet.x[1:].copy(),
-            contact=cell.contact_steps > contact_steps or cell.in_contact(),
+            time=t, endpoint=where.copy(), obb=cell.true_obb(), partial=not cell.fully_in_view(),
+            mesh=cell.sheet.x[1:].copy(), contact=bool(contact),
             min_distance=cell.min_distance_to_obstacles(),
             cloud=cell.render_cloud() if render and cell.camera is not None else None))
-        contact_steps = cell.contact_steps
     return TrialResult(
-        seed=cell.seed, fabric=cell.fabric.name, frames=frames, endpoint_times=endpoint_times,
-        endpoint_positions=positions, endpoint_velocities=velocities,
-        min_distance=cell.min_distance_seen, contact=bool(cell.contact_seen),
-        variation=cell.variation.summary(), obb_min_distance=_obb_clearance(frames, cell.boxes))
+        seed=cell.seed, fabric=cell.fabric.name, frames=frames,
+        endpoint_times=schedule.endpoint_times, endpoint_positions=schedule.positions,
+        endpoint_velocities=schedule.velocities, min_distance=float(cell.min_distance_seen),
+        contact=bool(cell.contact_seen), variation=cell.variation.summary(),
+        obb_min_distance=_obb_clearance(frames, cell.boxes))
+
+
+def run_trials(trajectory, seeds, obstacles=None, fabric='A', *, variation=1.0,
+               orientation='across', rest=0.5, settle=0.5, endpoint_rate=125.0, physics=None,
+               gust=None) -> list[TrialResult]:
+    """Execute one endpoint trajectory once per seed, all seeds as one vectorized batch.
+
+    The results are `run_trial(trajectory, obstacles, seed, fabric, camera=None,
+    render=False, ...)`'s for each seed (the same factors drawn from it, the same contact and
+    clearance tracking), in the order of `seeds`; frames carry no cloud. A batch of K costs
+    a fraction of K single executions (numpy's per-call cost is shared; `obb-fabric bench
+    sim` measures it). gust: extra air for every member, as SimCell.gust (a function of the
+    cell's time [s] -> (3,) [m/s], e.g. disturbances.Gust), or None.
+    """
+    seeds = [int(s) for s in seeds]
+    cell = SimCell(fabric, obstacles, seeds, variation, orientation, camera=None,
+                   endpoint=trajectory.sample(np.zeros(1))[0][0], physics=physics)
+    cell.gust = gust
+    schedule = _Schedule(trajectory, rest, settle, endpoint_rate, CameraModel.rate)
+    frames = [[] for _ in seeds]
+    for t, where, contact in schedule.execute(cell):
+        obbs, distance = cell.true_obb(), cell.min_distance_to_obstacles()
+        for k, member in enumerate(frames):
+            member.append(Frame(time=t, endpoint=where.copy(), obb=obbs[k], partial=False,
+                                mesh=cell.sheet.x[k, 1:].copy(), contact=bool(contact[k]),
+                                min_distance=float(distance[k])))
+    return [TrialResult(
+        seed=seed, fabric=cell.fabric.name, frames=frames[k],
+        endpoint_times=schedule.endpoint_times, endpoint_positions=schedule.positions,
+        endpoint_velocities=schedule.velocities, min_distance=float(cell.min_distance_seen[k]),
+        contact=bool(cell.contact_seen[k]), variation=cell.variations[k].summary(),
+        obb_min_distance=_obb_clearance(frames[k], cell.boxes)) for k, seed in enumerate(seeds)]
+
+
+class _Schedule:
+    """The endpoint samples and camera stamps of one trial, and its execution in a cell.
+
+    The trajectory starts after `rest` seconds at its start point and is followed by
+    `settle` seconds at the goal; endpoint samples at `endpoint_rate` [Hz], camera frames at
+    `rate` [Hz].
+    """
+
+    def __init__(self, trajectory, rest, settle, endpoint_rate, rate):
+        duration = rest + float(trajectory.duration) + settle
+        self.endpoint_times = np.arange(0.0, duration + 1e-9, 1.0 / endpoint_rate)
+        self.frame_times = np.arange(0.0, duration + 1e-9, 1.0 / rate)
+        sampled = trajectory.sample(self.endpoint_times - rest)
+        self.positions, self.velocities = sampled[0], sampled[1]
+        self.frame_positions = trajectory.sample(self.frame_times - rest)[0]
+
+    def execute(self, cell: SimCell):
+        """Step the cell through the trial, yielding at every camera stamp.
+
+        Yields (time [s], endpoint (3,) [m], contact since the previous stamp or now (a bool,
+        or (K,) for a batch)).
+        """
+        events = sorted([(t, 1, i) for i, t in enumerate(self.endpoint_times)]
+                        + [(t, 0, i) for i, t in enumerate(self.frame_times)])
+        contact_steps = np.array(cell.contact_steps)  # a batch's counts grow in place
+        for t, kind, i in events:
+            if kind == 1:
+                cell.step_to(t, self.positions[i])
+                continue
+            cell.step_to(t, self.frame_positions[i])
+            yield (float(t), self.frame_positions[i],
+                   (cell.contact_steps > contact_steps) | cell.in_contact())
+            contact_steps = np.array(cell.contact_steps)
 
 
 def _obb_clearance(frames, boxes) -> float:

@@ -66,6 +66,11 @@ def register(subparsers, bench) -> None:
                        help='fabrics A and B only, no convergence runs')
     speed.add_argument('--no-textbook', action='store_true', help='speed only')
     speed.add_argument('--no-speed', action='store_true', help='textbook checks only')
+    speed.add_argument('--batch', type=int, default=16, metavar='K',
+                       help='also time K seeds of case 1 as one batch (run_trials) against '
+                       'one by one, on the --physics model (0: not)')
+    speed.add_argument('--singles', type=int, default=3,
+                       help='how many of the batch seeds are timed one by one')
     speed.set_defaults(func=_bench)
 
 
@@ -137,7 +142,7 @@ def _figures(args) -> int:
 
 
 def _bench(args) -> int:
-    from obb_fabric_sim.speed import measure_speed
+    from obb_fabric_sim.speed import measure_batch, measure_speed
     from obb_fabric_sim.validation import table
 
     if not args.no_textbook:
@@ -147,5 +152,8 @@ def _bench(args) -> int:
             print(line, flush=True)
     if not args.no_speed:
         for line in measure_speed(*args.resolution):
+            print(line, flush=True)
+    if args.batch > 0:
+        for line in measure_batch(args.batch, max(1, args.singles), args.physics):
             print(line, flush=True)
     return 0

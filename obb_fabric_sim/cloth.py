@@ -173,20 +173,25 @@ class ClothSheet:
     cantilever, ASTM D1388); physics: a SheetPhysics or its name (None: DEFAULT_PHYSICS);
     nx, ny: nodes across the width and down the height (row 0 and 1 clamped), dt: substep [s]
     (None: the physics' defaults); aero: the coefficients (None: C_n of the physics);
-    mass_factors: (ny, nx) multipliers of the nodes' masses (non-uniform fabric);
-    bending_factor, stiffness_factor: multipliers of the spec's bending and in-plane stiffness.
+    mass_factors: (ny, nx) multipliers of the nodes' masses (non-uniform fabric), or (..., ny,
+    nx) per member of a batch; bending_factor, stiffness_factor, drag_factor: multipliers of the
+    spec's bending and in-plane stiffness and of aero's normal-force coefficient, scalars or
+    one per member (an array of the batch's shape: a batch of independent fabrics).
     """
 
     def __init__(self, spec: FabricSpec, attach_point, width_axis=(0.0, 1.0, 0.0), nx=None,
                  ny=None, dt=None, aero: AeroParams | None = None, mass_factors=None,
                  bending_factor=1.0, stiffness_factor=1.0, physics=None,
-                 hang_axis=(0.0, 0.0, -1.0)):
+                 hang_axis=(0.0, 0.0, -1.0), drag_factor=1.0):
         self.physics = model = physics_by_name(physics)
         self.spec = spec
         self.nx, self.ny = nx or model.nx, ny or model.ny
         nx, ny = self.nx, self.ny
         self.dt = float(dt or model.dt)
         self.aero = aero or AeroParams(normal=model.normal_coefficient)
+        #: Leading batch shape (() for one sheet).
+        self.batch = np.shape(attach_point)[:-1]
+        self._normal_coefficient = self.aero.normal * self._member(drag_factor, 3)
         self.damping = model.global_damping
         self.hx = spec.width / (nx - 1)
         if model.clamp_band is None:
@@ -204,13 +209,13 @@ class ClothSheet:
         self.rest = across[None, :, None] * width_axis + down[:, None, None] * hang_axis
         self.x = self.rest + np.asarray(attach_point, dtype=float)[..., None, None, :]
         self.v = np.zeros_like(self.x)
-        self.mass = self._lumped_masses(mass_factors)
-        self.inv_mass = np.zeros((ny, nx))
-        self.inv_mass[2:] = 1.0 / self.mass[2:]
+        self.mass = np.broadcast_to(self._lumped_masses(mass_factors), self.batch + (ny, nx)).copy()
+        self.inv_mass = np.zeros(self.mass.shape)
+        self.inv_mass[..., 2:, :] = 1.0 / self.mass[..., 2:, :]
         self._weight = self.mass[..., None] * GRAVITY
         self._constraints = self._build_constraints(stiffness_factor)
         # Linear bending stiffness per direction [N/m]: B * the node's share of the area / h^4.
-        bending = spec.bending_rigidity * bending_factor
+        bending = spec.bending_rigidity * self._member(bending_factor, 3)
         self._bend_rows = bending * self.hy / self.hx**3
         self._bend_cols = bending * self.hx / self.hy**3
         if model.edge_bending:
@@ -225,10 +230,10 @@ class ClothSheet:
         added = (model.added_mass * self.aero.air_density * np.pi * spec.width / 4.0
                  * self.hx * self.hy * np.outer(self._row_weights(), self._column_weights()))
         if model.added_mass and self.aero.air_density:
-            self._added_mass_share = (added / (self.mass + added))[2:, :, None]
-            self._added_mass_ratio = (added / self.mass)[2:, :, None]
-            self._kappa_full = np.zeros((ny, nx, 1))
-            self._kappa_full[2:] = self._added_mass_share
+            self._added_mass_share = (added / (self.mass + added))[..., 2:, :, None]
+            self._added_mass_ratio = (added / self.mass)[..., 2:, :, None]
+            self._kappa_full = np.zeros(self.mass.shape + (1,))
+            self._kappa_full[..., 2:, :, :] = self._added_mass_share
         self._air_previous = None
         self._substeps = 0
         self._force = self._normals = self._normal_rate = self._air_sets = None
@@ -237,6 +242,16 @@ class ClothSheet:
         #: Boxes the fabric is pushed out of but whose contact is no obstacle's (the tool).
         self.tool: list[Box] = []
         self.contact_margin = 0.5 * spec.thickness + 2e-4
+
+    def _member(self, value, trailing: int):
+        """Return a factor as is when scalar, else shaped (batch..., 1 x trailing)."""
+        if np.ndim(value) == 0:
+            return value
+        value = np.asarray(value, dtype=float)
+        if value.shape != self.batch:
+            raise ValueError(f'a per-member factor has shape {value.shape}, the batch '
+                             f'{self.batch}')
+        return value.reshape(self.batch + (1,) * trailing)
 
     def _row_weights(self) -> np.ndarray:
         """Each row's share (ny,) of one row spacing (the free hang's last row: half)."""
@@ -263,6 +278,7 @@ class ClothSheet:
         alpha = compliance / dt^2.
         """
         nx, ny, hx, hy = self.nx, self.ny, self.hx, self.hy
+        stiffness_factor = self._member(stiffness_factor, 2)
         stretch = self.spec.stretch_stiffness * stiffness_factor
         shear = self.spec.shear_stiffness * stiffness_factor
         diagonal = np.hypot(hx, hy)
@@ -279,18 +295,26 @@ class ClothSheet:
                          (slice(2 + o, ny, 2), slice(0, nx - 1)), diagonal, shear))
         built = []
         for sa, sb, rest, stiffness in sets:
-            wa, wb = self.inv_mass[sa], self.inv_mass[sb]
-            alpha = 1.0 / (stiffness * self.dt**2)
             # Indexed from the right, so that a leading batch axis passes through.
+            wa, wb = self.inv_mass[(Ellipsis, *sa)], self.inv_mass[(Ellipsis, *sb)]
+            alpha = 1.0 / (stiffness * self.dt**2)
             ia, ib = (Ellipsis, *sa, slice(None)), (Ellipsis, *sb, slice(None))
             built.append((ia, ib, rest, 1.0 / (wa + wb + alpha), alpha, wa[..., None],
                           wb[..., None]))
         return built
 
     def clamp_positions(self, attach_point, yaw=0.0) -> np.ndarray:
-        """Positions (2, nx, 3) of the clamped rows for an attach point [m] and a yaw [rad]."""
+        """Positions (..., 2, nx, 3) of the clamped rows for attach points [m] and yaws [rad].
+
+        attach_point (..., 3) and yaw (scalar or (...)) per member of a batch.
+        """
         rest = self.rest[:2]
-        if yaw:
+        if np.ndim(yaw):
+            c, s = np.cos(yaw)[..., None, None], np.sin(yaw)[..., None, None]
+            x, y = rest[..., 0], rest[..., 1]
+            rest = np.stack(np.broadcast_arrays(x * c - y * s, x * s + y * c, rest[..., 2]),
+                            axis=-1)
+        elif yaw:
             c, s = np.cos(yaw), np.sin(yaw)
             rest = rest @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1.0]])
         return rest + np.asarray(attach_point, dtype=float)[..., None, None, :]
@@ -322,7 +346,7 @@ class ClothSheet:
         tangential = relative - v_normal * normal
         speed_t = np.sqrt(_dot(tangential, tangential))[..., None]
         q = 0.25 * self.aero.air_density * twice_area / 3.0  # 0.5 rho A, shared by 3 nodes
-        share = q * (self.aero.normal * np.abs(v_normal) * v_normal * normal
+        share = q * (self._normal_coefficient * np.abs(v_normal) * v_normal * normal
                      + self.aero.tangential * speed_t * tangential)
         f = force[..., 1:, :, :]
         f[..., :-1, :-1, :] += share[0]
@@ -403,23 +427,29 @@ class ClothSheet:
         """Per constraint set, what W's projection needs while the normals are held.
 
         Each: (index a, index b, rest, alpha, w_a + w_b + alpha, w_a, w_b, w_a kappa_a,
-        w_b kappa_b, stack (d, n_a, n_b), kappa_a n_a, kappa_b n_b); the scalars are (..., m,
-        k), the vectors component first (3, ..., m, k), indexed into positions stored component
-        first; d (the constraint's vector b - a) is written into the stack by the projection.
+        w_b kappa_b, stack (d, n_a, n_b), kappa_a n_a, kappa_b n_b) in the solver's layout
+        (`_solver_layout`): the scalars (m, k, batch...), the vectors (3, m, k, batch...),
+        indexed into positions in that layout; d (the constraint's vector b - a) is written
+        into the stack by the projection.
         """
+        layout = self._solver_layout
         if self._air_static is None:
             kappa = self._kappa_full[..., 0]
             self._air_static = []
             for sa, sb, rest, _scale, alpha, wa, wb in self._constraints:
-                rows_a, rows_b = sa[1:-1], sb[1:-1]
-                ia, ib = (slice(None), Ellipsis, *rows_a), (slice(None), Ellipsis, *rows_b)
+                rows_a, rows_b = sa[-3:-1], sb[-3:-1]
+                ia, ib = (slice(None), *rows_a, Ellipsis), (slice(None), *rows_b, Ellipsis)
                 wa, wb = wa[..., 0], wb[..., 0]
-                stack = np.zeros((3, 3) + self.x[..., rows_a[0], rows_a[1], :].shape[:-1])
-                self._air_static.append((ia, ib, rest, alpha, wa + wb + alpha, wa, wb,
-                                         wa * kappa[rows_a], wb * kappa[rows_b], stack))
-        normal = np.zeros((3,) + self.x.shape[:-1])
-        normal[:, ..., 2:, :] = np.moveaxis(self._normals, -1, 0)
-        weighted = self._kappa_full[..., 0] * normal
+                total = wa + wb + alpha
+                if np.ndim(alpha):
+                    alpha = layout(np.broadcast_to(alpha, total.shape))
+                stack = np.zeros((3, 3) + layout(self.x, vector=True)[ia].shape[1:])
+                self._air_static.append((ia, ib, rest, alpha, layout(total), layout(wa),
+                                         layout(wb), layout(wa * kappa[(Ellipsis, *rows_a)]),
+                                         layout(wb * kappa[(Ellipsis, *rows_b)]), stack))
+        normal = np.zeros((3, self.ny, self.nx) + self.batch)
+        normal[:, 2:] = layout(self._normals, vector=True)
+        weighted = layout(self._kappa_full[..., 0]) * normal
         built = []
         for static in self._air_static:
             ia, ib, stack = static[0], static[1], static[-1]
@@ -433,14 +463,13 @@ class ClothSheet:
         For a distance constraint along u: w = u^T W u = (1 - kappa (n . u)^2) / m, and a node
         moves along W u = (u - kappa (n . u) n) / m, so the constraint holds after the pass
         while the air's added mass resists the normal part of the correction. The positions
-        are solved component first (3, ..., ny, nx): numpy's per-call cost dominates on
-        arrays this small, and a trailing axis of 3 makes every call several times slower.
+        are solved in `_solver_layout`.
         """
         if self._air_sets is None:
             self._air_sets = self._air_constraints()
         iterations = self.physics.iterations
         multipliers = [0.0] * len(self._air_sets)
-        q = np.moveaxis(p, -1, 0).copy()
+        q = np.ascontiguousarray(self._solver_layout(p, vector=True))
         for _ in range(iterations):
             for k, (ia, ib, rest, alpha, total, wa, wb, wka, wkb, stack, kna,
                     knb) in enumerate(self._air_sets):
@@ -461,18 +490,33 @@ class ClothSheet:
                 sa, sb = wa * step, wb * step
                 a += (sa / length) * d - (sa * ca) * kna
                 b -= (sb / length) * d - (sb * cb) * knb
-        p[...] = np.moveaxis(q, 0, -1)
+        self._solver_layout(p, vector=True)[...] = q
+
+    def _solver_layout(self, array, vector=False) -> np.ndarray:
+        """Return a view of a per-node array (batch..., ny, nx[, 3]) as ([3,] ny, nx, batch...).
+
+        Components first: numpy's per-call cost dominates on arrays this small, and a
+        trailing axis of 3 makes every call several times slower; a batch last, so that the
+        innermost loop of every call runs over the members, contiguous.
+        """
+        nb, nd = len(self.batch), np.ndim(array)
+        node_axes = tuple(range(nb, nd - 1)) if vector else tuple(range(nb, nd))
+        return np.transpose(array, ((nd - 1,) if vector else ()) + node_axes + tuple(range(nb)))
 
     def substep(self, clamp_rows, air_velocity) -> None:
-        """Advance one substep dt with the clamp rows (2, nx, 3) at their end-of-step pose."""
+        """Advance one substep dt with the clamp rows (..., 2, nx, 3) at their end-of-step pose.
+
+        air_velocity: (3,), or (..., 3) per member of a batch [m/s, base_link].
+        """
         dt = self.dt
         fresh = self._substeps % self.physics.force_every == 0
         self._substeps += 1
+        air = np.asarray(air_velocity, dtype=float)
+        air = air.reshape(air.shape[:-1] + (1, 1, 3))
         if fresh:
-            self._force = self._external_forces(air_velocity)
+            self._force = self._external_forces(air)
         force = self._force.copy()
         self._add_bending(force)
-        air = np.asarray(air_velocity, dtype=float)
         if self._added_mass_share is None:
             self.v = self.v + dt * force * self.inv_mass[..., None]
         else:
@@ -514,7 +558,7 @@ class ClothSheet:
         self.x = p
 
     def surface_samples(self) -> np.ndarray:
-        """Points (N, 3) on the free sheet for distance checks: nodes, edge midpoints, centres.
+        """Points (..., N, 3) on the free sheet for distance checks: nodes, edge midpoints, centres.
 
         Spacing half the grid's (about 10 mm), so a distance is overestimated by under 1 mm
         for clearances of 15 mm and more.
@@ -523,7 +567,9 @@ class ClothSheet:
         mid_rows = 0.5 * (x[..., :, :-1, :] + x[..., :, 1:, :])
         mid_cols = 0.5 * (x[..., :-1, :, :] + x[..., 1:, :, :])
         centres = 0.5 * (mid_rows[..., :-1, :, :] + mid_rows[..., 1:, :, :])
-        return np.concatenate([a.reshape(-1, 3) for a in (x, mid_rows, mid_cols, centres)])
+        batch = x.shape[:-3] + (-1, 3)
+        return np.concatenate([a.reshape(batch) for a in (x, mid_rows, mid_cols, centres)],
+                              axis=-2)
 
     def triangles(self) -> np.ndarray:
         """Triangle indices (T, 3) into the flattened nodes of the free sheet (rows 1..)."""

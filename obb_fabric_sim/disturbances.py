@@ -38,10 +38,18 @@ class Airflow:
         self.amplitude = scale * rng.standard_normal((AIR_COMPONENTS, 3)) / np.sqrt(
             AIR_COMPONENTS)
 
+    @classmethod
+    def stack(cls, flows) -> 'Airflow':
+        """Return the airflows of a batch as one, called for all at once: (K, 3) [m/s]."""
+        stacked = cls.__new__(cls)
+        for name in ('mean', 'frequency', 'phase', 'amplitude'):
+            setattr(stacked, name, np.stack([getattr(f, name) for f in flows]))
+        return stacked
+
     def __call__(self, t: float) -> np.ndarray:
-        """Air velocity (3,) at time t [s]."""
+        """Air velocity (3,) at time t [s] ((K, 3) for a stack)."""
         return self.mean + np.sum(
-            self.amplitude * np.sin(2 * np.pi * self.frequency * t + self.phase), axis=0)
+            self.amplitude * np.sin(2 * np.pi * self.frequency * t + self.phase), axis=-2)
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,18 @@ class TrialVariation:
             attach_yaw=float(s * ATTACH_YAW_STD * rng.standard_normal()),
             airflow=Airflow(rng, s * AIR_SPEED_STD),
         )
+
+    @classmethod
+    def stack(cls, draws) -> 'TrialVariation':
+        """Return the draws of a batch as one: each field with a leading member axis (K, ...)."""
+        fields = {name: np.array([getattr(d, name) for d in draws])
+                  for name in ('mass_factor', 'node_mass_factors', 'bending_factor',
+                               'stiffness_factor', 'drag_factor', 'attach_offset', 'attach_yaw')}
+        return cls(**fields, airflow=Airflow.stack([d.airflow for d in draws]))
+
+    def node_masses(self) -> np.ndarray:
+        """Return the nodes' mass multipliers (..., ny, nx): the piece's times the node's."""
+        return np.asarray(self.mass_factor)[..., None, None] * self.node_mass_factors
 
     def summary(self) -> dict:
         """Return the scalar factors as a JSON-ready dict."""
