@@ -1,7 +1,8 @@
 """Pure-Python bring-up of the node graph, for installs without `ros2 launch`.
 
-Starts the nodes of one mode either in this process (an executor and a thread per node) or as
-separate OS processes (one console script each), with the same config/*.yaml as
+Starts the nodes of one mode as separate OS processes (one console script each, the default
+of `obb-fabric bringup`, as `ros2 launch` runs them) or in this process (an executor and a
+thread per node: `--in-process`, the demo, tests), with the same config/*.yaml as
 launch/obb_fabric.launch.py. Parameter overrides are given as `node:param:=value`.
 """
 
@@ -61,6 +62,14 @@ SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoin
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).
 MULTITHREADED = {'transport_planner', 'denso_bridge', 'motion_monitor'}
+
+#: GIL switch interval of the in-process graph [s] (CPython's default is 5 ms). Each numpy
+#: or torch call and each executor wait lets the lock go; with a core free (a quiet machine)
+#: another node's thread takes it at once, and the caller waits up to the whole interval to
+#: get it back, many times per frame. With 5 ms the one-process graph kept 3-11 of the
+#: camera's 13 Hz on a quiet machine, with 0.5 ms all of it (docs/results.md, "The running
+#: graph"); under others' load the free core, and so the effect, was rare.
+SWITCH_INTERVAL = 0.0005
 
 
 def node_class(name: str):
@@ -158,11 +167,13 @@ class NodeThreads:
     thread, as separate processes would, while DDS still carries all traffic. A node that
     waits on an action or service inside a callback gets a two-thread executor (its own
     MultiThreadedExecutor costs the rest a fifth of their rate, so only those get one).
+    All of them share one GIL: the process's switch interval is set to SWITCH_INTERVAL.
     """
 
     def __init__(self):
-        """Start with no node."""
+        """Start with no node; set the process's GIL switch interval (SWITCH_INTERVAL)."""
         self.nodes, self._executors, self._threads = [], [], []
+        sys.setswitchinterval(SWITCH_INTERVAL)
 
     def add(self, node, multithreaded: bool = False):
         """Start spinning `node`; return it."""

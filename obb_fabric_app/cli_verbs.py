@@ -34,8 +34,12 @@ def register(subparsers, bench) -> None:
     mode.add_argument('--standard', action='store_true',
                       help='a real camera driver and a robot with standard interfaces '
                            '(PoseStamped/TwistStamped or TF; endpoint_adapter)')
-    bringup.add_argument('--processes', action='store_true',
-                         help='one OS process per node (default: all in this process)')
+    where = bringup.add_mutually_exclusive_group()
+    where.add_argument('--processes', action='store_true',
+                       help='one OS process per node, as ros2 launch runs them (the default)')
+    where.add_argument('--in-process', action='store_true',
+                       help='all nodes in this process, an executor and a thread each (tests, '
+                            'debugging; they share one interpreter lock)')
     bringup.add_argument('--duration', type=float, metavar='S',
                          help='stop after S seconds (default: until Ctrl-C)')
     bringup.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
@@ -115,7 +119,12 @@ def register(subparsers, bench) -> None:
                        help='bag to replay, looped (default: the shipped twin_A_case1_s2)')
     graph.add_argument('--duration', type=float, default=20.0, metavar='S',
                        help='seconds measured (default 20)')
-    graph.add_argument('--processes', action='store_true', help='one process per node')
+    graph_where = graph.add_mutually_exclusive_group()
+    graph_where.add_argument('--processes', action='store_true',
+                             help='only one process per node (default: both ways, one after '
+                                  'the other)')
+    graph_where.add_argument('--in-process', action='store_true',
+                             help='only all nodes in one process')
     graph.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                        help='a parameter override for the graph, as bringup takes it')
     graph.add_argument('--baseline-tree', metavar='DIR',
@@ -180,7 +189,7 @@ def _bringup(args) -> int:
         raise CliError(f'-p {error}') from None
     sim_time = {'auto': None, 'true': True, 'false': False}[args.use_sim_time]
     shared = graph_args(mode, args.namespace, sim_time, args.remap, overrides)
-    runner = run_processes if args.processes else run_in_process
+    runner = run_in_process if args.in_process else run_processes
     where = f' in /{args.namespace.strip("/")}' if args.namespace else ''
     print(f'bring-up {mode}{where}: {", ".join(MODES[mode])}')
     return runner(MODES[mode], overrides, args.duration, shared)
@@ -195,7 +204,8 @@ def _bench_graph(args) -> int:
     from obb_fabric.paths import bags_dir
     from obb_fabric_app.graph_bench import run
     bag = args.bag or str(bags_dir() / 'twin_A_case1_s2_0000.mcap')
-    return run(bag, args.duration, args.processes, args.param, args.baseline_tree)
+    ways = [True] if args.processes else [False] if args.in_process else [True, False]
+    return run(bag, args.duration, ways, args.param, args.baseline_tree)
 
 
 def _trials(args) -> int:

@@ -1,7 +1,8 @@
 """Benchmark `bench graph`: rates and latency of the running node graph, measured over DDS.
 
-`obb-fabric bringup --bag BAG` runs in its own process (the bag looped at real time) and a
-probe node in this one subscribes to the camera, the boxes and the predictions:
+`obb-fabric bringup --bag BAG` runs in its own process (the bag looped at real time), by
+default once with one process per node and once with all nodes in one process, and a probe
+node in this one subscribes to the camera, the boxes and the predictions:
 
 - rates [Hz] of `camera/points`, `fabric/obb` and `fabric/predicted` at the probe;
 - capture -> box latency [ms]: when a box arrives at the probe, minus when the probe received
@@ -16,6 +17,7 @@ the latency). The machine's load average is printed beside them.
 """
 
 import os
+import resource
 import subprocess
 import sys
 import threading
@@ -118,7 +120,10 @@ def offline_baseline(bag: str, frames: int = 20) -> float:
 def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -> dict:
     """Run `bringup --bag` (looped) for `duration` s with a probe; return `summarize`'s dict.
 
-    tree: run the bring-up of another checkout of obb_fabric (its folder) instead of this one.
+    processes: one process per node, else all nodes in one. tree: run the bring-up of another
+    checkout of obb_fabric (its folder, e.g. `git archive` of an older commit) instead of this
+    one: its packages come first on PYTHONPATH, so that its nodes, in one process or as this
+    venv's console scripts, are its code (the venv's editable install is this tree).
     """
     import rclpy
     from obb_fabric_msgs.msg import FabricObb, FabricObbSeries
@@ -154,8 +159,15 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
                '-p', 'bag_player:loop:=true', '-p', 'bag_player:delay:=8.0', *extra]
     if processes:
         command.append('--processes')
+    elif tree is None or _knows_in_process(tree):   # older trees ran in one process by default
+        command.append('--in-process')
+    env = dict(os.environ)
+    if tree:
+        env['PYTHONPATH'] = os.pathsep.join([os.path.abspath(tree),
+                                             *filter(None, [env.get('PYTHONPATH')])])
+    cpu_before = _children_cpu()
     graph = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                             cwd=tree)
+                             cwd=tree, env=env)
     try:
         deadline = time.monotonic() + 60.0
         while not record.clouds and time.monotonic() < deadline and graph.poll() is None:
@@ -170,7 +182,24 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
         executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown()
-    return summarize(record, WINDOW, 1.0 / CameraModel().rate)
+    figures = summarize(record, WINDOW, 1.0 / CameraModel().rate)
+    figures['graph_cpu_s'] = _children_cpu() - cpu_before
+    return figures
+
+
+def _children_cpu() -> float:
+    """CPU time [s, user + system] of this process's finished children and theirs."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _knows_in_process(tree: str) -> bool:
+    """Whether the bring-up of checkout `tree` has `--in-process` (else it runs in one)."""
+    try:
+        with open(os.path.join(tree, 'obb_fabric_app', 'cli_verbs.py')) as verbs:
+            return "'--in-process'" in verbs.read()
+    except FileNotFoundError:
+        return False
 
 
 def _print(figures: dict, bag_hz: float, baseline_ms: float) -> None:
@@ -186,33 +215,33 @@ def _print(figures: dict, bag_hz: float, baseline_ms: float) -> None:
           f'with L before them got a prediction; {figures["partial_boxes"]} boxes partial; '
           f'counting all boxes: {figures["predicted_of_due_all"]} of '
           f'{figures["predictions_due_all"]})')
+    print(f'graph CPU       {figures["graph_cpu_s"]:6.1f} s   (all its processes, start-up '
+          'included)')
 
 
-def run(bag: str, duration: float = 20.0, processes: bool = False, params=(),
+def run(bag: str, duration: float = 20.0, ways=(True, False), params=(),
         baseline_tree=None) -> int:
-    """Print the graph's figures beside their baselines; return 0.
+    """Print the graph's figures beside their baselines, for each way of running it; return 0.
 
-    params: 'NODE:NAME:=VALUE' overrides of the graph's parameters. baseline_tree: also
-    measure the graph of another checkout (e.g. an older commit), right after this one.
+    ways: for each entry, one run: True = one process per node (bringup's default), False =
+    all nodes in one process (`bringup --in-process`). params: 'NODE:NAME:=VALUE' overrides
+    of the graph's parameters. baseline_tree: also measure the graph of another checkout
+    (e.g. an older commit) the same way, right after each.
     """
     from obb_fabric.bag import BagReader
-    load_before = os.getloadavg()
     baseline_ms = offline_baseline(bag)
     times = [t for _, _, t in BagReader(bag).messages(['/camera/points'])]
     bag_hz = (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)
     extra_args = [a for p in params for a in ('-p', p)]
-    figures = run_graph(bag, duration, processes, extra_args)
-    load_after = os.getloadavg()
-    how = 'one process per node' if processes else 'all nodes in one process'
     extra = f' ({", ".join(params)})' if params else ''
-    print(f'bench graph: bringup --bag {bag} at real time, looped, {duration:.0f} s, '
-          f'{how}{extra}')
-    print(f'load average before {load_before[0]:.2f}, after {load_after[0]:.2f} '
-          f'({os.cpu_count()} cores)')
-    _print(figures, bag_hz, baseline_ms)
-    if baseline_tree:
-        old = run_graph(bag, duration, processes, extra_args, baseline_tree)
-        print(f'baseline: the bring-up of {baseline_tree}, load average after '
-              f'{os.getloadavg()[0]:.2f}')
-        _print(old, bag_hz, baseline_ms)
+    print(f'bench graph: bringup --bag {bag} at real time, looped, {duration:.0f} s per run'
+          f'{extra}; {os.cpu_count()} cores')
+    for processes in ways:
+        how = 'one process per node' if processes else 'all nodes in one process'
+        for tree in [None, baseline_tree] if baseline_tree else [None]:
+            load_before = os.getloadavg()[0]
+            figures = run_graph(bag, duration, processes, extra_args, tree)
+            print(f'{how}, {"this tree" if tree is None else "baseline " + tree}: load '
+                  f'average before {load_before:.2f}, after {os.getloadavg()[0]:.2f}')
+            _print(figures, bag_hz, baseline_ms)
     return 0

@@ -17,7 +17,9 @@
 - obstacles: the goal's, else the latest `/obstacles` (ObstacleArray, latched);
 - observed fabric: the last L non-partial boxes on `/fabric/obb` (shifted by start - latest
   `/robot/endpoint` position, since the plan starts from rest at the start); before any
-  observation, or when they are older than `observation_max_age`, the fabric at rest;
+  observation, or when the newest one's capture stamp is older than `observation_max_age`
+  on the node clock, the fabric at rest. Boxes and endpoint states are read on demand, when a
+  goal is planned (obb_fabric.on_demand), not through the executor at 13 and 125 Hz;
 - the predictor in-process (`model`), or over the `predict_fabric_motion` service
   (`predictor_mode: service`).
 
@@ -59,6 +61,7 @@ from obb_fabric.guard import (
     finite_obb,
     finite_vector,
     guarded,
+    stamp_of,
 )
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.on_demand import on_demand_subscription, take_pending
@@ -88,6 +91,11 @@ from obb_fabric_predictor.registry import load_for_node
 #: burst beyond 10 that arrive before the executor takes them; 50 at once must all get one.
 GOAL_SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE)
+
+
+#: Boxes a planning run can take [messages]: more than `observation_max_age`'s 2 s at 13 Hz,
+#: so that partial boxes among them (skipped) still leave the last L whole ones.
+BOX_HISTORY = 32
 
 
 class _Cancelled(Exception):
@@ -161,10 +169,13 @@ class TransportPlannerNode(Node):
         self.create_subscription(ObstacleArray, p.obstacles_topic,
                                  guarded(self, p.obstacles_topic, self._on_obstacles),
                                  LATCHED_QOS, callback_group=self.group)
-        self.create_subscription(FabricObb, p.obb_topic, guarded(self, p.obb_topic, self._on_box),
-                                 RELIABLE_QOS, callback_group=self.group)
-        # Only the newest endpoint state is used, when a goal is planned: taken then (depth 1),
-        # not at 125 Hz through the multithreaded executor (obb_fabric.on_demand).
+        # Boxes and the endpoint state are used only when a goal is planned: taken then (the
+        # last BOX_HISTORY boxes, the newest state), not through the multithreaded executor
+        # at 13 and 125 Hz (obb_fabric.on_demand).
+        self.box_sub = on_demand_subscription(
+            self, FabricObb, p.obb_topic, guarded(self, p.obb_topic, self._on_box),
+            QoSProfile(depth=max(BOX_HISTORY, self.window),
+                       reliability=RELIABLE_QOS.reliability, durability=RELIABLE_QOS.durability))
         self.endpoint_sub = on_demand_subscription(
             self, EndpointState, p.endpoint_topic,
             guarded(self, p.endpoint_topic, self._on_endpoint),
@@ -213,7 +224,7 @@ class TransportPlannerNode(Node):
     def _on_box(self, msg: FabricObb) -> None:
         if not msg.partial:
             finite_obb(msg)
-            self.boxes.append((self._now(), obb_from_msg(msg)))
+            self.boxes.append((stamp_of(msg.header), obb_from_msg(msg)))
 
     def _now(self) -> float:
         """Return the node clock [s]: the observations' age is simulation time in bag mode."""
@@ -308,6 +319,7 @@ class TransportPlannerNode(Node):
                 self.get_logger().error(result.message)
                 return result
             start, end = (pose[:3, :3] @ p + pose[:3, 3] for p in (start, end))
+        take_pending(self.box_sub)
         take_pending(self.endpoint_sub)
         observed = Observed(list(self.boxes), self.endpoint, self._now())
         obstacles = obstacles_from_msgs(goal.obstacles or self.obstacles, is_planar(start, end))

@@ -2,8 +2,8 @@
 
 `bringup --namespace` writes the graph's parameters keyed by full node name into a temporary
 file (bringup.namespaced_parameters); it must exist while the graph runs (a respawned node
-reads it again) and be gone once the bring-up has stopped. With `--processes`, SIGTERM stops
-the node processes too.
+reads it again) and be gone once the bring-up has stopped. With one process per node (the
+default), SIGTERM stops the node processes too.
 """
 
 import os
@@ -40,9 +40,9 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in out.split()]
 
 
-@pytest.mark.parametrize('how', ['duration', 'sigterm_processes'])
+@pytest.mark.parametrize('how', ['duration_in_process', 'sigterm_processes'])
 def test_the_parameter_file_lives_as_long_as_the_graph(tmp_path, how):
-    extra = ['--duration', '6'] if how == 'duration' else ['--processes']
+    extra = ['--duration', '6', '--in-process'] if how == 'duration_in_process' else []
     graph = _bringup(tmp_path, *extra)
     try:
         assert wait_until(lambda: _files(tmp_path), 30.0), 'no parameter file written'
