@@ -100,8 +100,11 @@ def test_started_before_the_publisher_records_with_its_qos_and_finishes_on_signa
     assert counts['/obstacles'] == 1 and counts['/camera/points'] >= len(seqs) - 3
     with open(path, 'rb') as f:            # finished: the summary section is there
         from mcap.reader import make_reader
-        summary = make_reader(f).get_summary()
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert summary is not None and summary.statistics.message_count == sum(counts.values())
+    assert metadata['rosbag2']['ROS_DISTRO'] == 'jazzy'   # what `ros2 bag info` shows
 
 
 def test_killed_with_sigkill_the_recording_is_readable_up_to_its_last_flush(tmp_path):
