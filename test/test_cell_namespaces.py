@@ -3,7 +3,9 @@
 Each cell replays its own shipped bag (one with an obstacle, one without) under its own
 namespace; a probe checks that every stream, the latched obstacles, /clock and TF stay in
 their cell, that nothing is published outside the namespaces, and that bag mode runs the
-pipeline on simulation time while the player keeps the wall clock.
+pipeline on simulation time while the player keeps the wall clock: cell2's planner, asked to
+plan, takes the observed boxes as fresh (their capture stamps against its /clock time, both
+the bag's; on the wall clock they would be years old).
 """
 
 import os
@@ -16,8 +18,10 @@ os.environ['ROS_DOMAIN_ID'] = '44'
 
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
+from obb_fabric_msgs.action import PlanTransport  # noqa: E402
 from obb_fabric_msgs.msg import FabricObb, ObstacleArray  # noqa: E402
 from rcl_interfaces.srv import GetParameters  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
@@ -81,6 +85,7 @@ def test_two_namespaced_bag_cells_run_side_by_side_without_cross_talk():
                 and any(m.obstacles for m in got['cell2']['obstacles'])
 
         wait_until(ready, 60.0, every=lambda: rclpy.spin_once(probe, timeout_sec=0.1), period=0)
+        stages = _plan_stages(probe, '/cell2/plan_transport')
     finally:
         for process in cells.values():
             process.send_signal(signal.SIGINT)
@@ -100,3 +105,20 @@ def test_two_namespaced_bag_cells_run_side_by_side_without_cross_talk():
     assert all(len(m.obstacles) == 0 for m in got['cell1']['obstacles'])
     assert [len(m.obstacles) for m in got['cell2']['obstacles']][-1] == 1
     assert stray == []
+    # (not 'the fabric at rest', the planner's choice for stale boxes)
+    assert any(s.startswith('predicting from the last') for s in stages), stages
+
+
+def _plan_stages(node, action):
+    """Send a PlanTransport goal (the paper's start and goal, no execution); return its stages."""
+    client = ActionClient(node, PlanTransport, action)
+    assert client.wait_for_server(timeout_sec=20.0), action
+    stages = []
+    sent = client.send_goal_async(PlanTransport.Goal(),
+                                  feedback_callback=lambda f: stages.append(f.feedback.stage))
+    rclpy.spin_until_future_complete(node, sent, timeout_sec=10.0)
+    assert sent.result() is not None and sent.result().accepted
+    result = sent.result().get_result_async()
+    rclpy.spin_until_future_complete(node, result, timeout_sec=30.0)
+    assert result.result() is not None, stages
+    return stages
