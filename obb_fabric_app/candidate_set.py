@@ -37,9 +37,13 @@ SCENE_Z_MAX = (-1.37, -1.34)
 #: Scene ranges (x_min, width, z_max), each (low, high) [m]: 'paper', the ranges above; 'v2',
 #: taller and narrower obstacles that stay clear of the start, for twin 'v2', whose fabric
 #: swings back and up while it moves and clears the 'paper' scenes' mid-cell obstacles by
-#: 100-180 mm with every grid candidate (scenes 2101, 2102), so that none is near them.
+#: 100-180 mm with every grid candidate (scenes 2101, 2102), so that none is near them;
+#: 'v2_goal', low boxes just before the goal, where the fabric swings forward as the endpoint
+#: stops (on 'v2' the shipped Transformer's straight path was ~100 mm optimistic there in
+#: issue 14's calibration scenes).
 SCENE_RANGES = {'paper': (SCENE_X_MIN, SCENE_WIDTH, SCENE_Z_MAX),
-                'v2': ((0.08, 0.18), (0.06, 0.12), (-1.26, -1.22))}
+                'v2': ((0.08, 0.18), (0.06, 0.12), (-1.26, -1.22)),
+                'v2_goal': ((-0.18, -0.08), (0.06, 0.14), (-1.37, -1.33))}
 
 
 def draw_scene(seed: int, ranges: str = 'paper') -> str:
