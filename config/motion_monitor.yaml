@@ -7,6 +7,8 @@ motion_monitor:
     # Predictor: a checkpoint path, 'rigid' or 'physics'; empty = the shipped
     # models/obb_transformer.pt.
     model: ''
+    # Torch device of a learned model (one of cpu, cuda, auto).
+    device: cpu
     # Torch CPU threads of a learned model in this node [count] (range 1 .. 64).
     threads: 1
     # Matrix products of a learned model (bfloat16, as fabric_predictor's rolling prediction: 0.5

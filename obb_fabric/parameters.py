@@ -181,17 +181,18 @@ def _flag(name: str) -> str:
     return '--' + name.replace('_', '-')
 
 
-def add_arguments(parser, cls, skip=(), defaults=None) -> None:
+def add_arguments(parser, cls, skip=(), defaults=None, only=None) -> None:
     """Add one option per field of `cls` to the argparse `parser`, its help from the field.
 
     Every option defaults to None (= the dataclass default, which the help shows), so
     `overrides(cls, args)` holds only what the command line set. Bools get --x / --no-x.
     skip: field names the caller handles itself; defaults: {name: shown default} where the
-    caller's own default differs from the dataclass's.
+    caller's own default differs from the dataclass's; only: just these field names (a CLI
+    that shares some of a node's settings).
     """
     defaults = defaults or {}
     for f in dataclasses.fields(cls):
-        if f.name in skip:
+        if f.name in skip or (only is not None and f.name not in only):
             continue
         meta = _meta(f)
         default = defaults.get(f.name, f.default)
@@ -210,8 +211,11 @@ def add_arguments(parser, cls, skip=(), defaults=None) -> None:
         parser.add_argument(_flag(f.name), *meta['flags'], **kwargs)
 
 
-def overrides(cls, args) -> dict:
-    """Return {field: value} of the options `add_arguments` added that the command line set."""
+def overrides(cls, args, only=None) -> dict:
+    """Return {field: value} of the options `add_arguments` added that the command line set.
+
+    only: just these field names (as given to add_arguments).
+    """
     values = vars(args)
     return {f.name: values[f.name] for f in dataclasses.fields(cls)
-            if values.get(f.name) is not None}
+            if values.get(f.name) is not None and (only is None or f.name in only)}

@@ -20,6 +20,8 @@ import sys
 import tempfile
 import time
 
+from obb_fabric.processes import stop_processes
+
 CLOUD_TOPIC = '/camera/points'
 ENDPOINT_TOPIC = '/robot/endpoint'
 LATCHED_TOPIC = '/obstacles'
@@ -178,15 +180,7 @@ def run(seconds: float = 60.0, order: str = 'before', width: int = 280, height: 
         publisher.wait(timeout=seconds + 60)
         time.sleep(0.5)
     finally:
-        for proc in (recorder, counter):
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-        for proc in (recorder, counter):
-            if proc is not None:
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+        stop_processes([recorder, counter], signal.SIGTERM, timeout=30)
     published = json.loads(sent.read_text())
     counts = json.loads(counted.read_text())
     recorded = _bag_sequences(bag)

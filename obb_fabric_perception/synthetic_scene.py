@@ -93,6 +93,10 @@ class SyntheticCamera:
     #: Rays hitting a surface at a grazing angle (|cos| below this) return nothing.
     min_incidence_cos: float = 0.1
 
+    def pose_array(self) -> np.ndarray:
+        """Return the camera pose as a 4x4 array (base_link <- camera, m)."""
+        return np.asarray(self.pose)
+
     def focal(self) -> float:
         """Return the focal length fx = fy [px]."""
         return 0.5 * self.width / np.tan(0.5 * HORIZONTAL_FOV)
@@ -140,3 +144,11 @@ def obstacle_box(case) -> tuple:
     half_depth = 0.5 * OBSTACLE_A_SIZE[1]
     return ((case.x_min, START[1] - half_depth, case.z_floor),
             (case.x_max, START[1] + half_depth, case.z_max))
+
+
+def half_resolution_camera(**kwargs) -> SyntheticCamera:
+    """Return the camera's optics at half its resolution: a quarter of the rays (fast tests).
+
+    kwargs: other SyntheticCamera fields (noise, pose, ...).
+    """
+    return SyntheticCamera(width=FRAME_WIDTH // 2, height=FRAME_HEIGHT // 2, **kwargs)

@@ -6,9 +6,14 @@ Arguments are in SI units (m); reports print mm like the paper.
 import argparse
 import sys
 
-from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES, SEARCH_DX, SEARCH_DZ
-from obb_fabric_planner.search import FALLBACKS, SEARCH_MODES
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES
+from obb_fabric.parameters import add_arguments, overrides
+from obb_fabric_planner.transport_planner_params import TransportPlannerParams
 from obb_fabric_predictor.config import PRECISIONS
+
+#: The transport_planner parameters `plan` takes as options (--search, --dx, --no-prune, ...).
+PLAN_POLICY = ('search', 'on_no_safe_candidate', 'search_dx', 'search_dz', 'prune',
+               'early_stop')
 
 
 def register(subparsers, bench) -> None:
@@ -38,22 +43,9 @@ def register(subparsers, bench) -> None:
                       help="safety margin d*_min [m], or 'calibrated' (default): the model's "
                       'calibration file (models/X.calibration.json), else, with a warning, '
                       f'{CLEARANCE_THRESHOLD}')
-    plan.add_argument('--search', default='scene', choices=SEARCH_MODES,
-                      help="scene: a box from the scene searched coarse to fine (default); "
-                      "paper: the paper's 25-candidate grid over ABCD")
-    plan.add_argument('--on-no-safe-candidate', default='naive', choices=FALLBACKS,
-                      help='with no safe candidate: send the naive path (default), only if it '
-                      'is predicted safe too (naive_checked), or nothing (fail)')
-    plan.add_argument('--dx', type=float, default=SEARCH_DX, metavar='M',
-                      help=f'paper grid: step along x [m] (default {SEARCH_DX})')
-    plan.add_argument('--dz', type=float, default=SEARCH_DZ, metavar='M',
-                      help=f'paper grid: step along z [m] (default {SEARCH_DZ})')
-    plan.add_argument('--no-prune', dest='prune', action='store_false',
-                      help='predict every candidate to the end, unsafe ones too (exact d_min in '
-                      'the whole table; slower)')
-    plan.add_argument('--early-stop', action='store_true',
-                      help='evaluate shortest first, stop at the first safe chunk (same plan, '
-                      'fewer predictions; the rest of the table stays empty)')
+    # The search policy is the planner node's: its parameters' flags, help and checks.
+    add_arguments(plan.add_argument_group('planning policy (transport_planner parameters)'),
+                  TransportPlannerParams, only=PLAN_POLICY)
     plan.add_argument('--json', action='store_true', help='print the result as JSON')
     plan.add_argument('--plot', metavar='FILE', help='write a figure like Figs 6 and 11')
     plan.set_defaults(func=_plan)
@@ -111,6 +103,7 @@ def _plan(args) -> int:
     from obb_fabric_predictor.baselines import at_rest_observation
     from obb_fabric_predictor.registry import load_model
 
+    policy = TransportPlannerParams(**overrides(TransportPlannerParams, args, PLAN_POLICY))
     obstacles = list(args.obstacle) + list(args.box)
     if args.case:
         case = next(c for c in PAPER_CASES if c.name == args.case)
@@ -137,16 +130,16 @@ def _plan(args) -> int:
             print('give at least one --obstacle XMIN,XMAX,ZMAX or --case NAME')
             return 2
         start, goal = START, GOAL
-        controls = grid_candidates(dx=args.dx, dz=args.dz)
+        controls = grid_candidates(dx=policy.search_dx, dz=policy.search_dz)
         observed = at_rest_observation(start, window)
     try:
         obstacles = check_obstacles(obstacles, start, goal, observed[0][-1], margin)
     except SceneError as error:
         raise CliError(str(error)) from None
     settings = PlannerSettings(clearance_threshold=margin, planar=not args.three_d,
-                               prune=args.prune, early_stop=args.early_stop,
-                               search='paper' if args.three_d else args.search,
-                               on_no_safe_candidate=args.on_no_safe_candidate)
+                               prune=policy.prune, early_stop=policy.early_stop,
+                               search='paper' if args.three_d else policy.search,
+                               on_no_safe_candidate=policy.on_no_safe_candidate)
     result = plan_scene(predictor, start, goal, obstacles, observed, settings, controls)
     summary = {**_summary(result, model), 'clearance_source': margin_source}
     if args.json:

@@ -8,8 +8,10 @@ declares them with `ros_node.declare_dataclass`, and `settings(margin)` gives th
 from dataclasses import dataclass
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
-from obb_fabric.parameters import Settings, param
+from obb_fabric.parameters import param
+from obb_fabric.topics import SceneTopics
 from obb_fabric_planner.monitor import MonitorSettings
+from obb_fabric_predictor.config import PRECISIONS, RuntimeParams
 
 _S = MonitorSettings()
 
@@ -20,15 +22,13 @@ def _margin(value) -> None:
 
 
 @dataclass(frozen=True)
-class MonitorParams(Settings):
+class MonitorParams(RuntimeParams, SceneTopics):
     """Every parameter of the motion_monitor node (SI units; frames named)."""
 
-    model: str = param('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
-                       'shipped models/obb_transformer.pt')
     threads: int = param(1, 'torch CPU threads of a learned model in this node', 'count', 1, 64)
     precision: str = param('bfloat16', 'matrix products of a learned model (bfloat16, as '
                            "fabric_predictor's rolling prediction: 0.5 mm from float32, "
-                           'faster with AMX)', choices=('float32', 'bfloat16'))
+                           'faster with AMX)', choices=PRECISIONS)
     margin: str = param('calibrated', "predicted d_min below which the monitor acts: "
                         "'calibrated' (the calibration file beside the model, the planner's "
                         'margin) or a number in metres', check=_margin)
@@ -56,9 +56,6 @@ class MonitorParams(Settings):
                            "the plan's clock", 's', 1e-3, 10.0)
     trajectory_topic: str = param('planner/trajectory', 'the plan being executed '
                                   '(PlannedTrajectory)')
-    obb_topic: str = param('fabric/obb', 'observed fabric boxes (FabricObb)')
-    endpoint_topic: str = param('robot/endpoint', 'endpoint states (EndpointState)')
-    obstacles_topic: str = param('obstacles', 'detected obstacles (ObstacleArray)')
     decision_topic: str = param('planner/monitor', 'every decision (MonitorDecision)')
     splice_service: str = param('splice_trajectory', "the bridge's SpliceTrajectory service")
     frame_id: str = param('base_link', 'frame of plans, boxes, obstacles and tails')

@@ -102,8 +102,9 @@ class MotionMonitorNode(Node):
 
     def _load_predictor(self):
         from obb_fabric_predictor.registry import load_for_node
-        return load_for_node('motion_monitor', self.params.model, 'cpu', self.params.precision,
-                             self.params.threads, self.get_logger().fatal)
+        p = self.params
+        return load_for_node('motion_monitor', p.model, p.device, p.precision, p.threads,
+                             self.get_logger().fatal)
 
     def _margin(self) -> tuple:
         from obb_fabric_planner.risk import resolve_margin

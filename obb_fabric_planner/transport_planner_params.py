@@ -18,6 +18,7 @@ from obb_fabric.cell_geometry import (
     SETTLE_TIME,
 )
 from obb_fabric.parameters import param
+from obb_fabric.topics import SceneTopics
 from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
 from obb_fabric_planner.planner import MAX_ACCELERATION
 from obb_fabric_planner.search import FALLBACKS, SEARCH_MODES
@@ -30,13 +31,11 @@ EXECUTE_VIA = ('execute_trajectory', 'follow_joint_trajectory')
 
 
 @dataclass(frozen=True)
-class TransportPlannerParams(RuntimeParams):
+class TransportPlannerParams(RuntimeParams, SceneTopics):
     """Every parameter of the transport_planner node (SI units; frames named)."""
 
     predictor_mode: str = param('in_process', "'in_process' (the model parameter) or 'service'",
                                 choices=('in_process', 'service'))
-    model: str = param('', "in-process predictor: a checkpoint path, 'rigid' or 'physics'; "
-                       'empty = the shipped models/obb_transformer.pt, else rigid')
     service_name: str = param('predict_fabric_motion', 'PredictFabricMotion service name')
     service_window: int = param(WINDOW, 'observed boxes the service predictor needs', 'count',
                                 1, 100)
@@ -45,9 +44,6 @@ class TransportPlannerParams(RuntimeParams):
     execute_action: str = param('execute_trajectory', 'driver ExecuteTrajectory action name')
     execute_timeout: float = param(60.0, 'time the driver may take to execute a plan', 's',
                                    1e-3, 3600.0)
-    obstacles_topic: str = param('obstacles', 'detected obstacles (ObstacleArray)')
-    obb_topic: str = param('fabric/obb', 'observed fabric boxes (FabricObb)')
-    endpoint_topic: str = param('robot/endpoint', 'endpoint states (EndpointState)')
     trajectory_topic: str = param('planner/trajectory', 'the plan (PlannedTrajectory, latched)')
     path_topic: str = param('planner/path', 'the plan as nav_msgs/Path (latched)')
     markers_topic: str = param('planner/markers', 'MarkerArray of each planning run (latched)')
@@ -59,9 +55,9 @@ class TransportPlannerParams(RuntimeParams):
     search_lift: float = param(round(SEARCH_Z[1] - SEARCH_Z[0], 9), 'search area ABCD: highest '
                                'control point above p_s^z (eq. 10b)', 'm', 0.0, 2.0)
     search_dx: float = param(SEARCH_DX, 'grid step of the control points along x', 'm',
-                             1e-4, 2.0)
+                             1e-4, 2.0, flags=('--dx',))
     search_dz: float = param(SEARCH_DZ, 'grid step of the control points along z', 'm',
-                             1e-4, 2.0)
+                             1e-4, 2.0, flags=('--dz',))
     search_dy: float = param(0.05, '3D only: grid step of the control points along y, between '
                              'p_s^y and p_g^y', 'm', 1e-4, 2.0)
     control_velocity_x: float = param(CONTROL_VELOCITY_X, 'endpoint x velocity at p_c, < 0',

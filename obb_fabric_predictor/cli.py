@@ -224,6 +224,12 @@ def _bench(args) -> int:
     return 0
 
 
+def _data_and_out(parser, out_help: str) -> None:
+    """Add the required --data (a dataset npz) and --out of a fitting verb."""
+    parser.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
+    parser.add_argument('--out', required=True, type=pathlib.Path, help=out_help)
+
+
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
     dataset = subparsers.add_parser('dataset', help='OBB datasets for the predictors')
@@ -245,8 +251,7 @@ def register(subparsers, bench) -> None:
     build.set_defaults(func=_dataset_build)
 
     train = subparsers.add_parser('train', help='train OBB-Transformer or OBB-LSTM')
-    train.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
-    train.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
+    _data_and_out(train, 'checkpoint to write')
     train.add_argument('--init', type=pathlib.Path, help='checkpoint to fine-tune from')
     train.add_argument('--device', default='cpu', choices=('cpu', 'cuda', 'auto'))
     train.add_argument('--max-minutes', type=float,
@@ -282,8 +287,7 @@ def register(subparsers, bench) -> None:
     msd = subparsers.add_parser('msd', help='the mass-spring-damper sheet predictor')
     msd_verbs = msd.add_subparsers(dest='msd_verb', metavar='VERB', required=True)
     fit = msd_verbs.add_parser('fit', help='fit its parameters on training rollouts (seeded)')
-    fit.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
-    fit.add_argument('--out', required=True, type=pathlib.Path, help='parameter JSON to write')
+    _data_and_out(fit, 'parameter JSON to write')
     fit.add_argument('--trajectories', type=int, default=16,
                      help='training trajectories the objective runs over')
     fit.add_argument('--population', type=int, default=16, help='parameter sets per generation')
@@ -294,8 +298,7 @@ def register(subparsers, bench) -> None:
     point = subparsers.add_parser('point-lstm', help='the PointLSTM point-cloud predictor')
     point_verbs = point.add_subparsers(dest='point_verb', metavar='VERB', required=True)
     ptrain = point_verbs.add_parser('train', help='train on the fabric points of a dataset')
-    ptrain.add_argument('--data', required=True, type=pathlib.Path, help='dataset npz')
-    ptrain.add_argument('--out', required=True, type=pathlib.Path, help='checkpoint to write')
+    _data_and_out(ptrain, 'checkpoint to write')
     ptrain.add_argument('--max-minutes', type=float, default=0.0,
                         help='wall-time limit [min] (0: none)')
     ptrain.add_argument('--threads', type=int, default=1, help='torch CPU threads')

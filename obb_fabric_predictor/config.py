@@ -30,6 +30,8 @@ FRAMES = ('base_link', 'endpoint')
 class RuntimeParams(Settings):
     """How a learned model runs in a node: the parameters every node that loads one shares."""
 
+    model: str = param('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
+                       'shipped models/obb_transformer.pt')
     device: str = param('cpu', 'torch device of a learned model', choices=('cpu', 'cuda', 'auto'))
     threads: int = param(2, 'torch CPU threads of a learned model', 'count', 1, 64)
     precision: str = param('float32', 'matrix products of a learned model (bfloat16: several '

@@ -8,16 +8,15 @@ with `ros_node.declare_dataclass`; config/fabric_predictor.yaml holds their defa
 from dataclasses import dataclass
 
 from obb_fabric.parameters import param
+from obb_fabric.topics import FabricTopics
 from obb_fabric_predictor.config import PRECISIONS, RuntimeParams
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 
 @dataclass(frozen=True)
-class FabricPredictorParams(RuntimeParams):
+class FabricPredictorParams(RuntimeParams, FabricTopics):
     """Every parameter of the fabric_predictor node (SI units)."""
 
-    model: str = param('', "predictor: a checkpoint path, 'rigid' or 'physics'; empty = the "
-                       'shipped models/obb_transformer.pt')
     # One prediction (batch 1) gains nothing from a second thread, whose spinning costs the
     # rest of the graph the CPU (docs/results.md, the running graph).
     threads: int = param(1, 'torch CPU threads of a learned model in this node', 'count', 1, 64)
@@ -26,8 +25,6 @@ class FabricPredictorParams(RuntimeParams):
     max_box_wait: float = param(CAMERA_PERIOD, 'longest a box may wait in the queue and still '
                                 'be rolled out at once; later ones are buffered only (the '
                                 'newest is predicted when caught up)', 's', 0.0, 10.0)
-    obb_topic: str = param('fabric/obb', 'observed fabric boxes (FabricObb)')
-    endpoint_topic: str = param('robot/endpoint', 'endpoint states (EndpointState)')
     predicted_topic: str = param('fabric/predicted', 'rolling prediction (FabricObbSeries)')
     service_name: str = param('predict_fabric_motion', 'name of the PredictFabricMotion service')
     horizon: float = param(1.0, 'time span of the rolling prediction', 's', 0.0, 60.0)

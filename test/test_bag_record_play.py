@@ -6,19 +6,17 @@ reader; bag_player replays a bag with its QoS, timing and /clock.
 
 import os
 import pathlib
-import threading
 import time
 
 import numpy as np
 import pytest
-from wait_helpers import wait_until
+from wait_helpers import spin_in_thread, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '42'
 
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from obb_fabric_msgs.msg import FabricObb, ObstacleArray  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
 from obb_fabric.bag import BagReader, BagWriter  # noqa: E402
@@ -37,8 +35,7 @@ def _start(params: dict):
     for key, value in params.items():
         args += ['-p', f'{key}:={value}']
     rclpy.init(args=args)
-    executor = MultiThreadedExecutor(num_threads=4)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(threads=4)
     return executor
 
 

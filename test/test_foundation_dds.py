@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 os.environ['ROS_DOMAIN_ID'] = '41'
 
@@ -23,16 +22,8 @@ SENDER = pathlib.Path(__file__).with_name('dds_sender.py')
 N_POINTS = 200_000
 
 
-@pytest.fixture()
-def node():
-    rclpy.init()
-    node = rclpy.create_node('dds_receiver')
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
-
-
-def test_obbs_and_big_cloud_cross_processes(node):
+def test_obbs_and_big_cloud_cross_processes(ros_client):
+    node = ros_client
     sys.path.insert(0, str(SENDER.parent))
     from dds_sender import known_points
     boxes, clouds = [], []

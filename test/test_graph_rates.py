@@ -7,7 +7,6 @@
 """
 
 import os
-import threading
 import time
 
 import numpy as np
@@ -17,8 +16,7 @@ os.environ['ROS_DOMAIN_ID'] = '47'
 
 import rclpy  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb, FabricObbSeries  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
-from wait_helpers import wait_until  # noqa: E402
+from wait_helpers import spin_in_thread, wait_until  # noqa: E402
 
 from obb_fabric.obb import obb_to_msg  # noqa: E402
 from obb_fabric.paths import bags_dir  # noqa: E402
@@ -47,10 +45,7 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
         rollout = predictor.rolling.rollout
         predictor.rolling.rollout = lambda *a: (time.sleep(slow_rollout), rollout(*a))[1]
     probe = rclpy.create_node('rate_probe')
-    executor = MultiThreadedExecutor(num_threads=3)
-    for node in (predictor, probe):
-        executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(predictor, probe, threads=3)
     series = []
     probe.create_subscription(FabricObbSeries, '/fabric/predicted', series.append, RELIABLE_QOS)
     boxes = probe.create_publisher(FabricObb, '/fabric/obb', RELIABLE_QOS)

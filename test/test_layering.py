@@ -31,7 +31,7 @@ LAYERS = ['core', 'ROS', 'obb_fabric_driver', 'obb_fabric_perception', 'obb_fabr
 #: The modules of obb_fabric that form the core (no rclpy, nothing of the ROS layer).
 CORE = {'obb_fabric', 'obb_fabric.obb', 'obb_fabric.geometry', 'obb_fabric.cell_geometry',
         'obb_fabric.trajectory', 'obb_fabric.clearance', 'obb_fabric.paths',
-        'obb_fabric.parameters'}
+        'obb_fabric.parameters', 'obb_fabric.topics', 'obb_fabric.processes'}
 #: Module names that belong to the application layer in whichever package they are.
 APP_MODULES = {'cli', 'bench'}
 

@@ -19,11 +19,14 @@ from obb_fabric_perception.fabric_obb import (
     fabric_obb,
     fabric_obb_naive,
 )
-from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, obstacle_box
+from obb_fabric_perception.synthetic_scene import (
+    SheetPose,
+    half_resolution_camera,
+    obstacle_box,
+)
 
-#: Half-resolution camera: the same optics, a quarter of the rays (fast tests).
-CAMERA = SyntheticCamera(width=560, height=400)
-POSE = np.asarray(CAMERA.pose)
+CAMERA = half_resolution_camera()
+POSE = CAMERA.pose_array()
 PARAMS = FabricObbParams()
 
 
@@ -38,7 +41,7 @@ def expected_obb(sheet: SheetPose) -> np.ndarray:
 
 def visible_obb(sheet: SheetPose, obstacle=None) -> np.ndarray:
     """OBB of the sheet's visible part: the noise-free hits in its region, not filtered."""
-    cloud = SyntheticCamera(width=560, height=400, noise=0.0).render(sheet, obstacle)
+    cloud = half_resolution_camera(noise=0.0).render(sheet, obstacle)
     points = transform_points(POSE, cloud.reshape(-1, 3))
     boxes = [obstacle] if obstacle else []
     return obb_from_points(points[fabric_mask(points, sheet.endpoint, PARAMS, boxes)])
@@ -107,7 +110,7 @@ def test_known_sheet_gives_its_obb(tilt_deg, bow):
 def test_noise_and_dropouts_keep_the_obb():
     sheet = SheetPose(tilt=np.radians(15.0))
     # The worst structured-light noise of the cell (0.5 mm), 5 % dropouts, flying pixels.
-    noisy = SyntheticCamera(width=560, height=400, noise=0.0005)
+    noisy = half_resolution_camera(noise=0.0005)
     cloud = noisy.render(sheet, seed=5)
     drop = np.random.default_rng(5).random(cloud.shape[:2]) < 0.05
     cloud[drop] = np.nan

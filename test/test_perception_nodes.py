@@ -30,12 +30,13 @@ from obb_fabric_perception.obstacle_detector_node import ObstacleDetectorNode  #
 from obb_fabric_perception.synthetic_scene import (  # noqa: E402
     SheetPose,
     SyntheticCamera,
+    half_resolution_camera,
     obstacle_box,
 )
 
 #: Quarter resolution keeps a frame at 0.7 MB over best-effort DDS.
 CAMERA = SyntheticCamera(width=280, height=200)
-POSE = np.asarray(CAMERA.pose)
+POSE = CAMERA.pose_array()
 SHEET = SheetPose(tilt=np.radians(20.0))
 BOX = obstacle_box(PAPER_CASES[0])
 
@@ -169,7 +170,7 @@ def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     detector.set_parameters([Parameter('pixel_stride', Parameter.Type.INTEGER, 1),
                              Parameter('redetect', Parameter.Type.BOOL, True)])
     received['obstacles'].clear()
-    cloud = make_cloud(SyntheticCamera(width=560, height=400).render(SHEET, BOX), 'camera',
+    cloud = make_cloud(half_resolution_camera().render(SHEET, BOX), 'camera',
                        _stamp(1_700_000_200.0))
     assert wait_until(lambda: received['obstacles'], timeout=20.0,
                       every=lambda: pubs['cloud'].publish(cloud), period=0.1)

@@ -10,10 +10,14 @@ from obb_fabric_perception.obstacle import (
     average_obstacles,
     detect_obstacles,
 )
-from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, obstacle_box
+from obb_fabric_perception.synthetic_scene import (
+    SheetPose,
+    half_resolution_camera,
+    obstacle_box,
+)
 
-CAMERA = SyntheticCamera(width=560, height=400)
-POSE = np.asarray(CAMERA.pose)
+CAMERA = half_resolution_camera()
+POSE = CAMERA.pose_array()
 PARAMS = ObstacleParams()
 
 

@@ -8,12 +8,11 @@ controller's goal, and the arm must come to rest short of the goal and stay ther
 import os
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 from test_planner_doubles import rigid_low_top
-from wait_helpers import wait_until
+from wait_helpers import spin_in_thread, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '137'
 
@@ -22,7 +21,6 @@ from action_msgs.msg import GoalStatus  # noqa: E402
 from obb_fabric_msgs.action import PlanTransport  # noqa: E402
 from obb_fabric_msgs.msg import Obstacle  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from obb_fabric.cell_geometry import GOAL, START  # noqa: E402
@@ -53,10 +51,7 @@ def test_cancel_during_execution_stops_the_controller_and_the_arm():
     from obb_fabric_planner.transport_planner_node import TransportPlannerNode
     planner = TransportPlannerNode()
     cell = rclpy.create_node('fjt_cancel_client')
-    executor = MultiThreadedExecutor(num_threads=4)
-    for node in (planner, cell):
-        executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(planner, cell, threads=4)
     states = []
     cell.create_subscription(JointState, '/joint_states',
                              lambda m: states.append((time.monotonic(), np.array(m.position),

@@ -7,12 +7,11 @@ trajectory_msgs/MultiDOFJointTrajectory and as a nav_msgs/Path stamped with real
 """
 
 import os
-import threading
 
 import numpy as np
 import pytest
 from test_planner_doubles import rigid_low_top
-from wait_helpers import wait_until
+from wait_helpers import spin_in_thread, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '46'
 
@@ -22,7 +21,6 @@ from nav_msgs.msg import Path  # noqa: E402
 from obb_fabric_msgs.action import PlanTransport  # noqa: E402
 from obb_fabric_msgs.msg import Obstacle, PlannedTrajectory  # noqa: E402
 from rclpy.action import ActionClient, ActionServer  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
@@ -50,10 +48,7 @@ def test_goal_in_a_tf_frame_runs_through_follow_joint_trajectory():
     from obb_fabric_planner.transport_planner_node import TransportPlannerNode
     planner = TransportPlannerNode()
     cell = rclpy.create_node('cell_stand_in')
-    executor = MultiThreadedExecutor(num_threads=4)
-    for node in (planner, cell):
-        executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(planner, cell, threads=4)
     got = {'joint': [], 'multi': [], 'path': [], 'plan': []}
 
     def follow(goal_handle):
@@ -155,10 +150,7 @@ def test_an_injected_predictor_is_the_one_that_plans():
     predictor = CountingRigid()
     planner = TransportPlannerNode(predictor=predictor)
     cell = rclpy.create_node('cell_stand_in')
-    executor = MultiThreadedExecutor(num_threads=4)
-    for node in (planner, cell):
-        executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(planner, cell, threads=4)
     obstacle = Obstacle()
     obstacle.header.frame_id = 'base_link'
     obstacle.x_min, obstacle.x_max, obstacle.z_max = 0.0, 0.2, rigid_low_top()

@@ -51,16 +51,8 @@ def checkpoint(tmp_path_factory):
                            weights_dtype='float32')
 
 
-@pytest.fixture()
-def client():
-    rclpy.init()
-    node = rclpy.create_node('predictor_test_client')
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
-
-
-def test_service_and_rolling_topic_match_the_in_process_rollout(checkpoint, client):
+def test_service_and_rolling_topic_match_the_in_process_rollout(checkpoint, ros_client):
+    client = ros_client
     process = start_node(checkpoint)
     try:
         cli = client.create_client(PredictFabricMotion, 'predict_fabric_motion')

@@ -141,6 +141,21 @@ def ros():
     rclpy.shutdown()
 
 
+def _fuzz(examples: int):
+    """Return hypothesis settings for `examples` random inputs to a live node."""
+    return settings(max_examples=examples, deadline=None, database=None,
+                    suppress_health_check=list(HealthCheck))
+
+
+def _call_counting(escaped: list, label: str, callback, *args) -> None:
+    """Call `callback(*args)`; an exception that escapes it goes into `escaped`, re-raised."""
+    try:
+        callback(*args)
+    except Exception as error:  # noqa: BLE001 (what this test counts)
+        escaped.append(f'{label}{type(error).__name__}: {error}')
+        raise
+
+
 NODE_NAMES = ['fabric_perception', 'obstacle_detector', 'transport_planner', 'fabric_predictor',
               'sim_cell']
 
@@ -155,8 +170,7 @@ def test_no_message_kills_a_node(ros, name):
         endpoint = next((s for s in subscriptions if s.topic_name.endswith('robot/endpoint')),
                         None)
 
-        @settings(max_examples=150, deadline=None, database=None,
-                  suppress_health_check=list(HealthCheck))
+        @_fuzz(150)
         @given(data=st.data())
         def feed(data):
             sub = data.draw(st.sampled_from(subscriptions))
@@ -172,11 +186,7 @@ def test_no_message_kills_a_node(ros, name):
             # A callback that takes rclpy's message info too gets one, as from a fresh take.
             info = {'source_timestamp': time.time_ns(), 'received_timestamp': time.time_ns()}
             args = (msg, info) if len(inspect.signature(sub.callback).parameters) == 2 else (msg,)
-            try:
-                sub.callback(*args)
-            except Exception as error:  # noqa: BLE001 (what this test counts)
-                escaped.append(f'{sub.topic_name}: {type(error).__name__}: {error}')
-                raise
+            _call_counting(escaped, f'{sub.topic_name}: ', sub.callback, *args)
 
         feed()
     finally:
@@ -305,15 +315,10 @@ def test_no_request_kills_the_prediction_service(ros):
     try:
         service = next(s for s in node.services if s.srv_name.endswith('predict_fabric_motion'))
 
-        @settings(max_examples=100, deadline=None, database=None,
-                  suppress_health_check=list(HealthCheck))
+        @_fuzz(100)
         @given(request=message(service.srv_type.Request))
         def feed(request):
-            try:
-                service.callback(request, service.srv_type.Response())
-            except Exception as error:  # noqa: BLE001 (what this test counts)
-                escaped.append(f'{type(error).__name__}: {error}')
-                raise
+            _call_counting(escaped, '', service.callback, request, service.srv_type.Response())
 
         feed()
     finally:

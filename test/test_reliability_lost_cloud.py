@@ -10,13 +10,12 @@ import os
 import subprocess
 import sys
 import textwrap
-import threading
 import time
 
 os.environ['ROS_DOMAIN_ID'] = '132'
 
 import rclpy  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from wait_helpers import spin_in_thread  # noqa: E402
 
 from obb_fabric.ros_node import ros_args_with_defaults  # noqa: E402
 
@@ -65,9 +64,7 @@ def test_a_60_mb_cloud_lost_by_dds_is_logged():
         error = info = warning
 
     node.input_log.logger = Lines()
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(node, threads=2)
     try:
         subprocess.run([sys.executable, '-c', PUBLISHER], timeout=90, check=True)
         time.sleep(1.0)

@@ -25,6 +25,7 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse  # noqa: E40
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 
+from obb_fabric.processes import stop_processes  # noqa: E402
 from obb_fabric.qos import LATCHED_QOS  # noqa: E402
 
 LOW_TOP = rigid_low_top()
@@ -98,12 +99,7 @@ def cell(tmp_path_factory):
         test_cell.executor.shutdown()
         test_cell.node.destroy_node()
         rclpy.shutdown()
-        process.terminate()
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop_processes([process])
         log_file.close()
         print(log_path.read_text()[-5000:])
 

@@ -8,12 +8,11 @@
 """
 
 import os
-import threading
 import time
 
 import numpy as np
 import pytest
-from wait_helpers import wait_until
+from wait_helpers import spin_in_thread, wait_until
 
 os.environ['ROS_DOMAIN_ID'] = '45'
 
@@ -21,7 +20,6 @@ import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from obb_fabric_msgs.msg import EndpointState, FabricObb  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
@@ -52,8 +50,7 @@ def _stamp(seconds: float) -> Time:
 @pytest.fixture(scope='module')
 def ros():
     rclpy.init()
-    executor = MultiThreadedExecutor(num_threads=3)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    executor = spin_in_thread(threads=3)
     yield executor
     executor.shutdown()
     rclpy.shutdown()
