@@ -1,10 +1,12 @@
 """`obb-fabric bench planner`: latency of a whole plan; paper grid versus scene search.
 
 Part 1 (`bench_search`): the paper's 25-candidate grid and the scene-derived coarse-to-fine
-search (search.plan, each with its naive path predicted) side by side on `BENCH_SCENES`:
-candidates predicted, boxes predicted, median wall time, the trajectory chosen; the ratio of
-the two times in the same run, against `TARGET_RATIO`, and each whole plan against
-`TARGET_25`. Part 2 (`bench_planner`), below:
+search (search.plan, each with its naive path predicted) side by side on `BENCH_SCENES`, each
+way of evaluating them (`SEARCH_VARIANTS`: every candidate, shortest first with early stop,
+the naive path riding the first call or in its own): candidates, candidates evaluated, boxes
+predicted, median wall time, the trajectory chosen, and the 10x finer grid's shortest safe
+path (`fine_reference`); the ratios of the times in the same run against `TARGET_RATIO`,
+and each whole plan against `TARGET_25`. Part 2 (`bench_planner`), below:
 
 A whole plan = sampling the candidates, predicting the fabric along all of them, the Shapely
 clearance and the selection (planner.plan_transport), for the paper's 25 candidates and for a
@@ -57,26 +59,82 @@ def _median_time(function, repeats: int) -> tuple:
     return statistics.median(samples), result
 
 
-def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0.0179) -> list:
-    """Return one dict per scene and search: candidates, boxes predicted, median [s], choice.
+class _OwnCalls:
+    """A predictor behind a plain object, so that the naive path gets its own call.
 
-    report(row): called as soon as a row is measured. d*_min: the cell's margin.
+    As before planner.Rider, which rides only a WindowedPredictor.
+    """
+
+    def __init__(self, predictor):
+        self.predictor, self.window = predictor, predictor.window
+
+    def rollout(self, observed_s, observed_pv, future_pv, stop=None):
+        """Return the wrapped predictor's rollout."""
+        return self.predictor.rollout(observed_s, observed_pv, future_pv, stop=stop)
+
+
+#: Part 1's ways of planning, side by side: (label, PlannerSettings fields, naive path in its
+#: own call). 'sf' = shortest first with early stop (planner.PlannerSettings.early_stop,
+#: chunks of 5 or of batch_size); 'scene-sf' is the transport_planner's default.
+SEARCH_VARIANTS = (
+    ('paper', {'search': 'paper'}, False),
+    ('paper-sf', {'search': 'paper', 'early_stop': True}, False),
+    ('scene', {'search': 'scene'}, False),
+    ('scene-sf', {'search': 'scene', 'early_stop': True}, False),
+    ('scene-sf1', {'search': 'scene', 'early_stop': True, 'batch_size': 1}, False),
+    ('scene-sf-own', {'search': 'scene', 'early_stop': True}, True),
+)
+#: The reference of part 1: the scene box's grid this many times finer per axis [count].
+FINE_FACTOR = 10
+#: Candidates per predictor call of that reference (shortest first, early stop) [count].
+FINE_CHUNK = 25
+
+
+def fine_reference(predictor, obstacles, clearance_threshold: float):
+    """Return the shortest predicted-safe path [m] of the scene box's 10x finer grid (NaN: none).
+
+    Evaluated shortest first in chunks (the same shortest safe path as predicting all 1681).
+    """
+    from obb_fabric_planner.search import COARSE_POINTS, peak_acceleration, scene_box
+    from obb_fabric_predictor.baselines import at_rest_observation
+    settings = PlannerSettings(clearance_threshold=clearance_threshold, early_stop=True,
+                               batch_size=FINE_CHUNK, exact_closest=False)
+    observed = at_rest_observation(START, window=max(predictor.window, 1))
+    box = scene_box(START, GOAL, obstacles, observed[0][-1], clearance_threshold)
+    points = FINE_FACTOR * (COARSE_POINTS - 1) + 1
+    fine = box.grid(points, points)
+    fine = fine[peak_acceleration(START, fine, GOAL, settings.control_velocity_x)
+                <= settings.max_acceleration]
+    reference = plan_transport(predictor, START, GOAL, fine, obstacles, observed, settings)
+    return float(reference.path_lengths[reference.chosen]) if reference.success else np.nan
+
+
+def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0.0179) -> list:
+    """Return one dict per scene and variant: candidates, evaluated, boxes, median [s], choice.
+
+    Variants: SEARCH_VARIANTS. report(row): called as soon as a row is measured. d*_min: the
+    cell's margin. Each scene's last row also holds `fine_path_length` (fine_reference).
     """
     from obb_fabric_planner.search import plan
     rows = []
     for name, boxes in BENCH_SCENES:
         obstacles = [BoxObstacle(*box) for box in boxes]
-        for search in ('paper', 'scene'):
-            settings = PlannerSettings(clearance_threshold=clearance_threshold, search=search)
-            wall, result = _median_time(lambda s=settings, o=obstacles: plan(
-                predictor, START, GOAL, o, settings=s), repeats)
+        for label, fields, own_call in SEARCH_VARIANTS:
+            settings = PlannerSettings(clearance_threshold=clearance_threshold, **fields)
+            runner = _OwnCalls(predictor) if own_call else predictor
+            wall, result = _median_time(lambda s=settings, o=obstacles, r=runner: plan(
+                r, START, GOAL, o, settings=s), repeats)
             predicted = result.search.predicted[:, 1:, 0]
-            rows.append({'scene': name, 'search': search, 'wall_s': wall,
+            rows.append({'scene': name, 'search': label, 'wall_s': wall,
                          'candidates': len(result.search.candidates),
+                         'evaluated': int(np.isfinite(result.search.clearance.d_min).sum()),
                          'boxes': int(np.isfinite(predicted).sum()), 'kind': result.kind,
                          'success': result.success, 'path_length': result.path_length,
                          'naive_path_length': result.naive.path_length,
-                         'd_min': result.d_min})
+                         'd_min': result.d_min, 'fine_path_length': None})
+            if label == SEARCH_VARIANTS[-1][0]:
+                rows[-1]['fine_path_length'] = fine_reference(predictor, obstacles,
+                                                              clearance_threshold)
             if report is not None:
                 report(rows[-1])
     return rows
@@ -84,34 +142,47 @@ def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0
 
 def print_search_header() -> None:
     """Print part 1's header."""
-    print(f'{"scene":10s} {"search":6s} {"cands":>5s} {"boxes":>6s} {"wall ms":>8s} '
-          f'{"chosen":>9s} {"path mm":>8s} {"naive mm":>8s} {"d_min mm":>8s}', flush=True)
+    print(f'{"scene":10s} {"search":12s} {"cands":>5s} {"eval":>4s} {"boxes":>6s} '
+          f'{"wall ms":>8s} {"chosen":>9s} {"path mm":>8s} {"naive mm":>8s} {"d_min mm":>8s}'
+          f' {"fine mm":>8s}', flush=True)
 
 
 def print_search_row(row) -> None:
-    """Print one scene's row of part 1."""
-    print(f'{row["scene"]:10s} {row["search"]:6s} {row["candidates"]:5d} {row["boxes"]:6d} '
-          f'{row["wall_s"] * 1e3:8.1f} {row["kind"]:>9s} {row["path_length"] * 1e3:8.1f} '
-          f'{row["naive_path_length"] * 1e3:8.1f} {row["d_min"] * 1e3:8.1f}', flush=True)
+    """Print one scene's row of part 1 (the 10x finer grid's shortest safe path on its last)."""
+    fine = row['fine_path_length']
+    fine = '' if fine is None else f'{fine * 1e3:8.1f}'
+    print(f'{row["scene"]:10s} {row["search"]:12s} {row["candidates"]:5d} '
+          f'{row["evaluated"]:4d} {row["boxes"]:6d} {row["wall_s"] * 1e3:8.1f} '
+          f'{row["kind"]:>9s} {row["path_length"] * 1e3:8.1f} '
+          f'{row["naive_path_length"] * 1e3:8.1f} {row["d_min"] * 1e3:8.1f} {fine}', flush=True)
 
 
 def print_search_verdict(rows) -> None:
-    """Print the scene search's cost against the paper grid's and both against TARGET_25."""
-    paper = [r['wall_s'] for r in rows if r['search'] == 'paper']
-    scene = [r['wall_s'] for r in rows if r['search'] == 'scene']
-    ratios = [b / a for a, b in zip(paper, scene, strict=True)]
-    ratio = statistics.median(ratios)
-    shorter = sum(b['path_length'] < a['path_length'] - 1e-6
-                  for a, b in zip(rows[::2], rows[1::2], strict=True))
-    print(f'scene / paper wall time: median {ratio:.2f} (per scene '
-          f'{", ".join(f"{r:.2f}" for r in ratios)}), '
-          f'{"meets" if ratio <= TARGET_RATIO else "MISSES"} the {TARGET_RATIO}x target; '
-          f'shorter path in {shorter} of {len(ratios)} scenes')
-    for name, times in (('paper grid', paper), ('scene search', scene)):
-        median = statistics.median(times)
-        print(f'whole plan, {name}: median {median * 1e3:.1f} ms over the scenes, '
+    """Print each variant's whole plan against TARGET_25, and scene against paper grid."""
+    by = {}
+    for row in rows:
+        by.setdefault(row['search'], []).append(row)
+    for label, *_ in SEARCH_VARIANTS:
+        median = statistics.median(r['wall_s'] for r in by[label])
+        print(f'whole plan, {label}: median {median * 1e3:.1f} ms over the scenes, '
               f'{"meets" if median <= TARGET_25 else "MISSES"} the '
               f'{TARGET_25 * 1e3:.0f} ms target', flush=True)
+    for scene, paper in (('scene', 'paper'), ('scene-sf', 'paper-sf'), ('scene-sf', 'paper')):
+        ratios = [b['wall_s'] / a['wall_s'] for a, b in zip(by[paper], by[scene], strict=True)]
+        ratio = statistics.median(ratios)
+        shorter = sum(b['path_length'] < a['path_length'] - 1e-6
+                      for a, b in zip(by[paper], by[scene], strict=True))
+        print(f'{scene} / {paper} wall time: median {ratio:.2f} (per scene '
+              f'{", ".join(f"{r:.2f}" for r in ratios)}), '
+              f'{"meets" if ratio <= TARGET_RATIO else "MISSES"} the {TARGET_RATIO}x target; '
+              f'shorter path in {shorter} of {len(ratios)} scenes')
+    gaps = [(r['path_length'] - f['fine_path_length']) * 1e3
+            for r, f in zip(by['scene-sf'], by[SEARCH_VARIANTS[-1][0]], strict=True)
+            if r['kind'] == 'candidate' and np.isfinite(f['fine_path_length'])]
+    if gaps:
+        print(f"scene-sf path - the 10x finer grid's shortest safe path: "
+              f'{", ".join(f"{g:+.1f}" for g in gaps)} mm, '
+              f'{"within" if max(gaps) <= 2.0 else "NOT within"} 2 mm', flush=True)
 
 
 def bench_planner(predictor, repeats: int = 5, report=None) -> list:

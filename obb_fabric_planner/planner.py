@@ -24,8 +24,9 @@ from obb_fabric.trajectory import LiftMoveLower, TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, WindowedPredictor
 
-#: Candidates per predictor call with early_stop and no batch_size [count].
-EARLY_STOP_CHUNK = 5
+#: Candidates in the first predictor call with early_stop and no batch_size, doubling after
+#: [count].
+EARLY_STOP_FIRST = 1
 #: Scene search: refinements after the first level, and the lattice's refinement each time.
 REFINE_LEVELS = 3
 REFINE_FACTOR = 2
@@ -37,10 +38,11 @@ MAX_ACCELERATION = 15.0
 class PlannerSettings:
     """Planner parameters: v_c^x [m/s], d*_min [m], prediction period and settle time [s].
 
-    batch_size: candidates per predictor call (0: all at once, or EARLY_STOP_CHUNK with
-    early_stop; 1: a per-candidate loop). prune: stop predicting a candidate once its d_min
-    is at or below d*_min (the same plan, fewer predictions; an unsafe candidate's d_min is
-    then an upper bound, its later boxes NaN; when no candidate is safe they are all
+    batch_size: candidates per predictor call (0: all at once, or with early_stop
+    EARLY_STOP_FIRST then doubling; 1: a per-candidate loop). prune: stop predicting a
+    candidate once its d_min is at or below d*_min (the same plan, fewer predictions; an
+    unsafe candidate's d_min is then an upper bound, its later boxes NaN; when no candidate
+    is safe they are all
     predicted again in full, so the closest one is exact). early_stop: evaluate the
     candidates shortest first and stop after the first chunk with a safe one (the same plan,
     fewer predictions; the others' d_min stay NaN). planar: enforce eq. 9 in full (2D); False
@@ -131,23 +133,28 @@ class Rider:
     """One more trajectory, predicted in the first predictor call of a plan.
 
     future_pv (T, 6): its endpoint states (p [m], v [m/s]) at k * period, k = 1 .. T, from the
-    same observation as the candidates; boxes (T, 7): its predicted boxes, None until predicted.
-    Why: a learned model's window reads all its weights whatever the batch, so one trajectory
-    predicted alone costs nearly as much per window as 25 candidates (the naive path's 49 steps
-    are 10 windows); riding along, it shares the candidates' windows and its own last ones
-    run alone. Only a WindowedPredictor takes riders (it stops each row at its own horizon);
-    others leave `boxes` None and the caller predicts it on its own.
+    same observation as the candidates; path_length [m]: its path's; boxes (T, 7): its
+    predicted boxes, None until predicted, NaN after a stop.
+    Why: a learned model's window reads all its weights whatever the batch, so a trajectory
+    predicted alone costs nearly as much per window as several candidates (the naive path's 49
+    steps are 10 windows); riding along, it shares the candidates' windows. It goes on alone
+    past their horizon only while its prediction can still matter: it stops with them when one
+    of them is predicted safe and shorter than it (it cannot be chosen then; its d_min is that
+    of the steps predicted, an upper bound). Only a WindowedPredictor takes riders (it stops
+    each row at its own horizon); others leave `boxes` None and the caller predicts it alone.
     """
 
     future_pv: np.ndarray
+    path_length: float
     boxes: np.ndarray | None = None
 
 
-def _rollout(predictor, observed, future_pv, stop, rider):
+def _rollout(predictor, observed, future_pv, stop, rider, lengths):
     """Return predictor.rollout of future_pv (B, T, 6), predicting `rider` in the same call.
 
     The rows are padded to the longer horizon (at rest at their last state); each stops at its
-    own: `stop` sees only the candidates' steps up to T.
+    own: `stop` sees only the candidates' steps up to T. lengths (B,): the candidates' path
+    lengths [m] (Rider: when the rider stops with them).
     """
     if rider is None or rider.boxes is not None or not isinstance(predictor, WindowedPredictor):
         return predictor.rollout(*observed, future_pv, stop=stop)
@@ -167,9 +174,14 @@ def _rollout(predictor, observed, future_pv, stop, rider):
         predicted[0] += boxes.shape[1]
         flags = ends[alive] <= predicted[0]
         candidates = alive < count
-        if stop is not None and candidates.any() and begin < steps:
-            flags[candidates] |= np.asarray(
-                stop(alive[candidates], boxes[candidates, :steps - begin]), dtype=bool)
+        if stop is None or not candidates.any() or begin >= steps:
+            return flags
+        unsafe = np.asarray(stop(alive[candidates], boxes[candidates, :steps - begin]), bool)
+        flags[candidates] |= unsafe
+        if predicted[0] >= steps:  # the candidates' last window: those not unsafe are safe
+            safe = alive[candidates][~unsafe]
+            if len(safe) and lengths[safe].min() < rider.path_length:
+                flags[~candidates] = True
         return flags
 
     boxes = predictor.rollout(*observed, np.concatenate([padded(future_pv), padded(extra)[None]]),
@@ -178,38 +190,56 @@ def _rollout(predictor, observed, future_pv, stop, rider):
     return boxes[:count, :steps]
 
 
+def _chunks(total: int, settings) -> list:
+    """Return the predictor calls' sizes [count].
+
+    batch_size each; with early_stop and batch_size 0, EARLY_STOP_FIRST then doubling (a safe
+    shortest candidate costs one small call, a run of unsafe ones few calls); else all at once.
+    """
+    if settings.batch_size > 0:
+        return [settings.batch_size] * -(-total // settings.batch_size)
+    if not settings.early_stop:
+        return [total]
+    sizes, size = [], EARLY_STOP_FIRST
+    while sum(sizes) < total:
+        sizes.append(size)
+        size *= 2
+    return sizes
+
+
 def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progress,
-              rider=None):
+              rider=None, lengths=None):
     """Predict and check the candidates in `order`, in chunks; returns (predicted, Clearance).
 
     With settings.prune a candidate is predicted no further once it is unsafe (its later boxes
     stay NaN, its d_min is that of the steps before: clearance.RunningClearance). With
     settings.early_stop the loop ends after the first chunk holding a safe candidate; the
     candidates left out keep NaN boxes and d_min (and closest_step -1). `rider` (a Rider) is
-    predicted in the first call.
+    predicted in the first call; lengths (B,): the candidates' path lengths [m].
     """
     observed_s, observed_pv = observed
     total, steps = future_pv.shape[:2]
-    size = settings.batch_size if settings.batch_size > 0 else (
-        EARLY_STOP_CHUNK if settings.early_stop else total)
     predicted = np.full((total, steps + 1, 7), np.nan)
     d_min = np.full(total, np.nan)
     collides, complete = np.zeros(total, bool), np.zeros(total, bool)
     closest_step = np.full(total, -1)
     closest_obstacle = np.full(total, -1)
-    for begin in range(0, total, size):
+    lengths = np.zeros(total) if lengths is None else np.asarray(lengths)
+    begin = 0
+    for size in _chunks(total, settings):
         chunk = order[begin:begin + size]
+        begin += size
         running = RunningClearance(observed_s[-1], len(chunk), obstacles,
                                    settings.clearance_threshold)
         boxes = _rollout(predictor, observed, future_pv[chunk],
-                         running.update if settings.prune else None, rider)
+                         running.update if settings.prune else None, rider, lengths[chunk])
         predicted[chunk, 0] = observed_s[-1]
         predicted[chunk, 1:] = boxes
         part = running.result(boxes)
         d_min[chunk], collides[chunk], complete[chunk] = part.d_min, part.collides, part.complete
         closest_step[chunk], closest_obstacle[chunk] = part.closest_step, part.closest_obstacle
         if progress is not None:
-            progress(min(begin + size, total), total)
+            progress(min(begin, total), total)
         if settings.early_stop and np.any(part.d_min > settings.clearance_threshold):
             break
     return predicted, Clearance(d_min, collides, closest_step, closest_obstacle, complete)
@@ -239,7 +269,7 @@ def plan_transport(predictor, start, goal, controls, obstacles, observed=None,
     order = np.lexsort((heights, lengths)) if settings.early_stop else np.arange(len(lengths))
     future_pv = future_endpoint(candidates, times)
     predicted, result = _evaluate(predictor, observed, future_pv, order, obstacles, settings,
-                                  progress, rider)
+                                  progress, rider, lengths)
     evaluated = ~np.isnan(result.d_min)
     safe = evaluated & (np.nan_to_num(result.d_min, nan=-np.inf) > settings.clearance_threshold)
     if settings.exact_closest and not safe.any() and not result.complete.all():

@@ -215,7 +215,10 @@ class TransportPlan:
     candidate, not to be executed). success: `trajectory` is to be sent: predicted safe
     (d_min > d*_min), or the naive fallback under on_no_safe_candidate 'naive'.
     search: the Plan over every candidate predicted; naive: the NaiveTransport, with its
-    trajectory, predicted boxes and d_min [m]. predicted (K + 1, 7) at prediction_times [s].
+    trajectory, predicted boxes and d_min [m]; naive_complete False: its prediction stopped
+    once a shorter candidate was predicted safe (planner.Rider: the boxes after are NaN, its
+    d_min is that of the steps before, an upper bound). predicted (K + 1, 7) at
+    prediction_times [s].
     """
 
     success: bool
@@ -232,6 +235,7 @@ class TransportPlan:
     naive_d_min: float
     naive_predicted: np.ndarray
     naive_prediction_times: np.ndarray
+    naive_complete: bool = True
 
     @property
     def path_length(self) -> float:
@@ -250,15 +254,17 @@ def naive_rider(naive, settings: PlannerSettings) -> tuple:
     times = prediction_times(trajectory.duration, settings.prediction_period,
                              settings.settle_time)
     positions, velocities, _ = trajectory.sample(times)
-    return trajectory, times, Rider(np.concatenate([positions, velocities], axis=-1))
+    return trajectory, times, Rider(np.concatenate([positions, velocities], axis=-1),
+                                    naive.path_length)
 
 
 def predict_naive(predictor, naive, obstacles, observed, settings: PlannerSettings,
                   rider: Rider | None = None):
     """Predict the fabric along the naive path (`rider`'s boxes when it rode a search's call).
 
-    Returns its LiftMoveLower, the boxes (K + 1, 7) (the last observed one first), their times
-    (K + 1,) [s] and the predicted d_min [m].
+    Returns its LiftMoveLower, the boxes (K + 1, 7) (the last observed one first; NaN after
+    the rider stopped), their times (K + 1,) [s], the predicted d_min [m] over the boxes
+    predicted, and whether they are all (planner.Rider: else the d_min is an upper bound).
     """
     trajectory, times, own = naive_rider(naive, settings)
     rider = own if rider is None else rider
@@ -266,8 +272,9 @@ def predict_naive(predictor, naive, obstacles, observed, settings: PlannerSettin
     if boxes is None:
         boxes = predictor.rollout(observed[0], observed[1], rider.future_pv[None])[0]
     states = np.concatenate([observed[0][-1:], boxes])
-    d_min = float(clearance(states[None], obstacles).d_min[0])
-    return trajectory, states, np.concatenate([[0.0], times]), d_min
+    known = int(np.isfinite(states[:, 0]).cumprod().sum())
+    d_min = float(clearance(states[None, :known], obstacles).d_min[0])
+    return trajectory, states, np.concatenate([[0.0], times]), d_min, known == len(states)
 
 
 def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSettings = None,
@@ -301,7 +308,7 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
             controls = paper_controls(start, goal)
         search = plan_transport(predictor, start, goal, controls, obstacles, observed, settings,
                                 progress, rider)
-    naive_trajectory, naive_states, naive_times, naive_d_min = predict_naive(
+    naive_trajectory, naive_states, naive_times, naive_d_min, naive_complete = predict_naive(
         predictor, naive, obstacles, observed, settings, rider)
     naive_safe = naive_d_min > settings.clearance_threshold
     # Out of the robot's reach the naive path is no fallback.
@@ -309,8 +316,10 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     naive_safe = naive_safe and reachable
     threshold = f'd*_min = {settings.clearance_threshold * 1000:.1f} mm'
     count = f'{int(search.safe.sum())} of {len(search.candidates)} candidates'
+    seconds = naive_times[np.isfinite(naive_states[:, 0])][-1]
     naive_text = (f'the naive path ({naive.path_length * 1000:.1f} mm, predicted d_min '
-                  f'{naive_d_min * 1000:.1f} mm)')
+                  + (f'{naive_d_min * 1000:.1f} mm)' if naive_complete else
+                     f'<= {naive_d_min * 1000:.1f} mm over its first {seconds:.1f} s)'))
     closest = search.trajectory
     shorter_naive = naive_safe and naive.path_length < search.path_lengths[search.chosen]
     if search.success and not shorter_naive:
@@ -343,7 +352,7 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
         predicted, times = search.predicted[search.chosen], search.prediction_times
     return TransportPlan(success, kind, message, trajectory, float(d_min), predicted, times,
                          search, settings.search, naive, naive_trajectory, naive_d_min,
-                         naive_states, naive_times)
+                         naive_states, naive_times, naive_complete)
 
 
 def _mm(point) -> str:

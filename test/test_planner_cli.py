@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 from test_planner_doubles import rigid_low_top
 
 from obb_fabric_app.cli import main
@@ -90,3 +91,27 @@ def test_bench_prints_both_grids(capsys):
     assert [row['candidates'] for row in rows] == [25, 1681]
     assert all(row['batched_s'] > 0 and row['loop_s'] > 0 and row['unpruned_s'] > 0
                for row in rows)
+
+
+def test_bench_search_prints_every_variant_and_the_fine_reference(capsys):
+    from obb_fabric_planner.bench import (
+        BENCH_SCENES,
+        SEARCH_VARIANTS,
+        bench_search,
+        print_search_verdict,
+    )
+    from obb_fabric_predictor.baselines import RigidPredictor
+    rows = bench_search(RigidPredictor(), repeats=1)
+    assert len(rows) == len(BENCH_SCENES) * len(SEARCH_VARIANTS)
+    by = {(row['scene'], row['search']): row for row in rows}
+    for scene, _ in BENCH_SCENES:
+        every, first = by[scene, 'scene'], by[scene, 'scene-sf']
+        # shortest first: the same path from no more candidates evaluated
+        assert first['path_length'] == pytest.approx(every['path_length'])
+        assert first['evaluated'] <= every['evaluated']
+        fine = by[scene, SEARCH_VARIANTS[-1][0]]['fine_path_length']
+        if first['kind'] == 'candidate':
+            assert first['path_length'] <= fine + 0.002
+    print_search_verdict(rows)
+    out = capsys.readouterr().out
+    assert 'whole plan, scene-sf: median' in out and 'within 2 mm' in out

@@ -81,23 +81,47 @@ def test_scene_search_is_within_2_mm_of_a_ten_times_finer_grid(name, early_stop)
             settings=PlannerSettings(clearance_threshold=THRESHOLD)).path_length)
 
 
-def test_the_naive_path_rides_the_first_predictor_call():
-    predictor = SwingPredictor().windowed()
+def _counting(predictor):
+    """Return the predictor and the list of its windows' batch sizes, appended per window."""
     windows, step = [], predictor.step
     predictor.step = lambda *args: (windows.append(len(args[2])), step(*args))[1]
+    return predictor, windows
+
+
+def test_the_naive_path_rides_the_first_predictor_call():
+    predictor, windows = _counting(SwingPredictor().windowed())
     settings = PlannerSettings(search='paper')
-    result = plan(predictor, START, GOAL, [box_obstacle(PAPER_CASES[0])], settings=settings)
-    assert result.kind == 'candidate'
-    # 25 candidates and the naive path in one call: 6 windows to the candidates' 26 steps,
-    # then the naive path's 49 alone (4 more), not 6 + 10 windows in two calls
-    steps = len(result.naive_prediction_times) - 1
-    assert windows[0] == 26 and len(windows) == -(-steps // predictor.window) == 10
+    obstacles = [box_obstacle(PAPER_CASES[0])]
+    result = plan(predictor, START, GOAL, obstacles, settings=settings)
+    assert result.kind == 'candidate' and result.path_length < result.naive.path_length
+    # 25 candidates and the naive path in one call; a shorter candidate is safe, so the naive
+    # path stops with them at their 26 steps (6 windows), not 6 + 10 windows in two calls
+    steps = result.search.predicted.shape[1] - 1
+    assert windows[0] == 26 and len(windows) == -(-steps // predictor.window) == 6
+    ridden = len(windows) * predictor.window     # through the candidates' last window
+    assert not result.naive_complete
+    assert f'over its first {ridden / 13:.1f} s' in result.message
+    known = np.isfinite(result.naive_predicted[:, 0])
+    assert known.sum() == ridden + 1 and not known[ridden + 1:].any()
     alone = predictor.rollout(*at_rest_observation(START, predictor.window),
                               naive_rider(result.naive, settings)[2].future_pv[None])[0]
-    np.testing.assert_allclose(result.naive_predicted[1:], alone)
-    grid = plan_transport(predictor, START, GOAL, grid_candidates(), [box_obstacle(PAPER_CASES[0])],
+    np.testing.assert_allclose(result.naive_predicted[1:ridden + 1], alone[:ridden])
+    assert result.naive_d_min == pytest.approx(
+        clearance(result.naive_predicted[None, :ridden + 1], obstacles).d_min[0])
+    grid = plan_transport(predictor, START, GOAL, grid_candidates(), obstacles,
                           settings=settings)
     np.testing.assert_allclose(result.search.predicted, grid.predicted)
+    # No candidate safe: it goes on alone to its end, in that same call.
+    windows.clear()
+    high = [BoxObstacle(0.0, 0.1, -1.30)]
+    fallback = plan(predictor, START, GOAL, high, settings=settings)
+    assert fallback.kind == 'naive' and fallback.naive_complete
+    naive_steps = len(fallback.naive_prediction_times) - 1
+    assert windows[0] == 26 and len(windows) == -(-naive_steps // predictor.window) > 6
+    alone = predictor.rollout(*at_rest_observation(START, predictor.window),
+                              naive_rider(fallback.naive, settings)[2].future_pv[None])
+    assert fallback.naive_d_min == pytest.approx(clearance(np.concatenate(
+        [fallback.naive_predicted[None, :1], alone], axis=1), high).d_min[0])
 
 
 @pytest.mark.parametrize('name', ['near the goal', 'two', 'higher top'])
