@@ -195,7 +195,7 @@ def _candidates_build(args) -> int:
     seeds = range(args.seed, args.seed + args.scenes)
     data = candidate_set.build(seeds, args.fabric, args.workers,
                                progress=lambda m: print(m, file=sys.stderr),
-                               physics=args.physics)
+                               physics=args.physics, ranges=args.ranges)
     candidate_set.save(args.out, data)
     print(json.dumps({'out': str(args.out), 'scenes': len(seeds), 'physics': str(data['physics']),
                       'near': int((data['d_min'] < candidate_set.NEAR).sum()),
@@ -316,6 +316,9 @@ def register(subparsers, bench) -> None:
     cbuild.add_argument('--fabric', default='A')
     cbuild.add_argument('--workers', type=int, default=1, help='processes')
     cbuild.add_argument('--physics', help="the twin's cloth model (default: the twin's)")
+    cbuild.add_argument('--ranges', default='paper',
+                        help="the scenes' obstacle ranges: a name of candidate_set.SCENE_RANGES "
+                             "('paper', 'v2', 'v2_goal')")
     cbuild.set_defaults(func=_candidates_build)
 
     predictor = bench.add_parser('predictor', help='rollout latency, batched vs one at a time')
