@@ -52,12 +52,13 @@ MODES = {
 #: fake tolerates 30 empty cycles, and the bridge waits 5 s for a reply instead of the real
 #: RC8's strict 8 ms and 50 ms: a pause only pauses the simulated cell, never the motion in it.
 #: Lockstep needs the bridge synchronous (a buffered bridge paces itself on wall time, ahead of
-#: a twin slower than real time); a cell's bridge streams buffered (docs/driver.md).
+#: a twin slower than real time); a cell's bridge streams buffered (docs/driver.md), so the
+#: monitor's splice margin drops to the synchronous bridge's 0.04 s here.
 #: config/denso_bridge.yaml keeps the real limits.
 SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoint:=false',
                  'sim_cell:fake_rc8_max_empty_cycles:=30',
                  'sim_cell:fake_rc8_lockstep_timeout:=1.0', 'denso_bridge:cycle_timeout:=5.0',
-                 'denso_bridge:stream_mode:=sync']
+                 'denso_bridge:stream_mode:=sync', 'motion_monitor:splice_margin:=0.04']
 
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).
