@@ -65,9 +65,10 @@ transport_planner:
     # Stop predicting a candidate once its predicted d_min is at or below d*_min (more steps can
     # only lower it): the same plan with fewer predictions; its d_min is then an upper bound.
     prune: true
-    # Evaluate the candidates shortest first and stop after the first chunk (batch_size, or 5)
-    # holding a safe one: the same plan with fewer predictions; the paper evaluates all.
-    early_stop: false
+    # Evaluate the candidates shortest first and stop after the first chunk (batch_size, or 1
+    # then doubling) holding a safe one: the same plan with fewer predictions (false: all of
+    # them, as the paper).
+    early_stop: true
     # Sample rate of the published plan [Hz] (the RC8's 8 ms slave-mode cycle).
     command_rate: 125.0
     # Refuse to plan when no obstacle is known (the goal gives none, /obstacles has none).

@@ -74,14 +74,15 @@ class _OwnCalls:
 
 
 #: Part 1's ways of planning, side by side: (label, PlannerSettings fields, naive path in its
-#: own call). 'sf' = shortest first with early stop (planner.PlannerSettings.early_stop,
-#: chunks of 5 or of batch_size); 'scene-sf' is the transport_planner's default.
+#: own call). 'sf' = shortest first with early stop (planner.PlannerSettings.early_stop: 1
+#: candidate, then doubling chunks; 'sf5': chunks of 5); 'scene-sf' is the
+#: transport_planner's default; 'own': the naive path predicted alone and in full.
 SEARCH_VARIANTS = (
     ('paper', {'search': 'paper'}, False),
     ('paper-sf', {'search': 'paper', 'early_stop': True}, False),
     ('scene', {'search': 'scene'}, False),
     ('scene-sf', {'search': 'scene', 'early_stop': True}, False),
-    ('scene-sf1', {'search': 'scene', 'early_stop': True, 'batch_size': 1}, False),
+    ('scene-sf5', {'search': 'scene', 'early_stop': True, 'batch_size': 5}, False),
     ('scene-sf-own', {'search': 'scene', 'early_stop': True}, True),
 )
 #: The reference of part 1: the scene box's grid this many times finer per axis [count].

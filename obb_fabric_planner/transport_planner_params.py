@@ -73,8 +73,9 @@ class TransportPlannerParams(RuntimeParams, SceneTopics):
     batch_size: int = param(0, 'candidates per predictor call (0 = all at once)', 'count', 0)
     prune: bool = param(True, 'stop predicting a candidate once it is unsafe (same plan, fewer '
                         'predictions)')
-    early_stop: bool = param(False, 'evaluate candidates shortest first and stop at the first '
-                             'chunk with a safe one (same plan, fewer predictions)')
+    early_stop: bool = param(True, 'evaluate candidates shortest first (1, then doubling '
+                             'chunks, or batch_size) and stop at the first chunk with a safe '
+                             'one (same plan, fewer predictions; false: all, as the paper)')
     search: str = param('scene', "2D control points: 'scene' (a box from the scene, coarse to "
                         "fine) or 'paper' (the grid over search_x_min..search_dz)",
                         choices=SEARCH_MODES)

@@ -213,7 +213,7 @@ def test_service_predictor_mode(client):
         [sys.executable, '-m', 'obb_fabric_planner.transport_planner_node', '--ros-args',
          '-r', '__node:=service_planner', '-p', 'predictor_mode:=service',
          '-p', 'service_name:=test_predict', '-p', 'action_name:=plan_by_service',
-         '-p', 'search:=paper',
+         '-p', 'search:=paper', '-p', 'early_stop:=false',
          '-p', 'trajectory_topic:=/service_planner/trajectory'], env=dict(os.environ),
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -252,7 +252,8 @@ def test_observed_boxes_seed_the_prediction(client):
     goal = PlanTransport.Goal(obstacles=[obstacle(0.0, 0.2, LOW_TOP)])
     result, feedback = client.plan(goal)
     assert 'observed' in feedback[0].feedback.stage
-    assert result.success and result.candidates_safe == 25
+    # early stop (the default): the shortest chunk (batch_size 5) is all safe, nothing else
+    assert result.success and result.candidates_safe == 5
     assert result.trajectory.path_length == pytest.approx(0.6)
     lowest = obb_corners_3d(box)[:, 2].min()
     assert result.trajectory.predicted_min_distance == pytest.approx(lowest - LOW_TOP, abs=1e-6)
