@@ -29,6 +29,9 @@ motion_monitor:
     fall_time: 0.6
     # Durations of the controlled stops [s].
     stop_times: [0.3, 0.6]
+    # How far below the margin the predicted d_min of going on may fall before the monitor acts
+    # (the scatter of a nominal motion's re-predictions) [m] (range 0.0 .. 1.0).
+    tolerance: 0.006
     # With nothing predicted safe, how much better than going on an alternative must be predicted
     # [m] (range 0.0 .. 1.0).
     min_gain: 0.003

@@ -41,6 +41,9 @@ class MonitorParams(RuntimeParams, SceneTopics):
     fall_time: float = param(_S.fall_time, 'lowering of a lifted naive path onto its goal',
                              's', 1e-3, 10.0)
     stop_times: tuple = param(_S.stop_times, 'durations of the controlled stops', 's')
+    tolerance: float = param(_S.tolerance, 'how far below the margin the predicted d_min of '
+                             'going on may fall before the monitor acts (the scatter of a '
+                             "nominal motion's re-predictions)", 'm', 0.0, 1.0)
     min_gain: float = param(_S.min_gain, 'with nothing predicted safe, how much better than '
                             'going on an alternative must be predicted', 'm', 0.0, 1.0)
     max_acceleration: float = param(_S.max_acceleration, 'largest endpoint acceleration of a '
@@ -67,5 +70,5 @@ class MonitorParams(RuntimeParams, SceneTopics):
         return MonitorSettings(
             margin=margin, lead_time=self.lead_time, lifts=tuple(self.lifts),
             rise_times=tuple(self.rise_times), fall_time=self.fall_time,
-            stop_times=tuple(self.stop_times), min_gain=self.min_gain,
+            stop_times=tuple(self.stop_times), min_gain=self.min_gain, tolerance=self.tolerance,
             max_acceleration=self.max_acceleration, max_height=self.max_height)
