@@ -7,7 +7,12 @@ velocity interpolated linearly from /robot/endpoint to that stamp. The camera po
 the bag records (`obb_fabric_perception.offline.recorded_camera_pose`: the twin's /sim/trial
 summary names its camera, e.g. the T-shirt scenario's), else the configured one. Frames
 flagged partial (fabric not fully in view) and frames without a box are dropped, as in the paper
-(V-C1); a trajectory is cut into contiguous segments where a frame is missing. Each kept frame
+(V-C1); a trajectory is cut into contiguous segments where a frame is missing. With
+`partial='truth'` (twin bags only) such a frame takes the bag's true box (/sim/fabric_obb)
+instead: the twin's camera loses the fabric near the goal, so without them no window shows the
+deceleration, the stop and the back-swing, which the planner's candidates end with (issue 14
+found the model ~100 mm optimistic there). A real cell gets those frames from a view that
+covers the goal. Each kept frame
 also keeps up to `n_points` of its fabric points (NaN-padded) for the point-coverage metrics.
 
 On disk (`save` / `load`, npz): state (N, 7), pv (N, 6), time (N,) [s since the bag's first
@@ -22,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from obb_fabric.geometry import pose_matrix
+from obb_fabric.obb import obb_from_msg
 from obb_fabric.parameters import from_values
 from obb_fabric.paths import config_dir
 from obb_fabric_perception.cloud_input import cloud_points
@@ -30,6 +36,10 @@ from obb_fabric_perception.parameter_specs import FabricPerceptionParams
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 SPLITS = ('train', 'val', 'test')
+#: What a frame the camera does not see whole becomes: dropped, or the twin's true box.
+PARTIAL_FRAMES = ('drop', 'truth')
+#: The twin bags' true box of the mesh at each camera stamp (obb_fabric_sim.collect).
+TRUTH_TOPIC = '/sim/fabric_obb'
 #: A gap between frames longer than this many camera periods starts a new segment.
 GAP_PERIODS = 1.5
 
@@ -186,16 +196,30 @@ def _stamp_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
+def _stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def frames_from_bag(path, perceive, n_points: int = 256, cloud_topic: str = '/camera/points',
-                    endpoint_topic: str = '/robot/endpoint'):
+                    endpoint_topic: str = '/robot/endpoint', partial: str = 'drop'):
     """Yield (time [s], S (7,), pv (6,), points (n_points, 3)) for each usable frame of a bag.
 
     `perceive(cloud_msg, endpoint_position) -> (S, fabric_points, partial) | None` is the
-    perception step (`perception_step()` gives the nodes' own); partial and failed frames, and
-    frames outside the span of the endpoint samples, are skipped.
+    perception step (`perception_step()` gives the nodes' own); frames outside the span of the
+    endpoint samples are skipped. Partial and failed frames are skipped (`partial='drop'`) or
+    take the box the bag's /sim/fabric_obb has at the cloud's stamp (`partial='truth'`, with
+    the perceived points if any); a bag without that topic raises ValueError.
     """
     from obb_fabric.bag import BagReader  # rclpy (serialization): only where bags are used
+    if partial not in PARTIAL_FRAMES:
+        raise ValueError(f'partial must be one of {PARTIAL_FRAMES}, not {partial!r}')
     reader = BagReader(path)
+    truth = {}
+    if partial == 'truth':
+        truth = {_stamp_ns(m.header.stamp): obb_from_msg(m)
+                 for _, m, _ in reader.messages([TRUTH_TOPIC])}
+        if not truth:
+            raise ValueError(f'{path}: partial=truth needs {TRUTH_TOPIC} (a twin bag)')
     samples = [(_stamp_s(m.header.stamp), (m.position.x, m.position.y, m.position.z),
                 (m.velocity.x, m.velocity.y, m.velocity.z))
                for _, m, _ in reader.messages([endpoint_topic])]
@@ -211,11 +235,11 @@ def frames_from_bag(path, perceive, n_points: int = 256, cloud_topic: str = '/ca
             continue
         pv = interpolate_endpoint(stamps, positions, velocities, t)
         result = perceive(cloud, pv[:3])
-        if result is None:
-            continue
-        state, fabric_points, partial = result
-        if partial:
-            continue
+        state, fabric_points, cut = result if result is not None else (None, (), True)
+        if cut:
+            state = truth.get(_stamp_ns(cloud.header.stamp))
+            if state is None:
+                continue
         yield t, np.asarray(state, dtype=np.float64), pv, subsample_points(fabric_points,
                                                                            n_points)
 
@@ -252,8 +276,12 @@ def perception_step(fabric_size=None, camera_pose=None):
 
 def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: float = 0.15,
                   test_fraction: float = 0.0, seed: int = 0, n_points: int = 256,
-                  progress: bool = True, fabric_size=None) -> FabricDataset:
+                  progress: bool = True, fabric_size=None, partial: str = 'drop'
+                  ) -> FabricDataset:
     """Build a dataset from bags (one trajectory each), split by trajectory with `seed`.
+
+    partial: 'drop' the frames the camera does not see whole, or take the twin's 'truth' box
+    for them (frames_from_bag).
 
     `perceive` defaults to `perception_step(fabric_size, pose)` with each bag's recorded camera
     pose (None, the configured one, for a bag without it).
@@ -265,7 +293,7 @@ def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: flo
     rows = []
     for k, path in enumerate(tqdm(bag_paths, desc='bags', disable=not progress)):
         step = perceive or perception_step(fabric_size, recorded_camera_pose(path))
-        frames = list(frames_from_bag(path, step, n_points))
+        frames = list(frames_from_bag(path, step, n_points, partial=partial))
         t0 = frames[0][0] if frames else 0.0
         rows.extend((k, t - t0, s, pv, pts) for t, s, pv, pts in frames)
     if not rows:
@@ -276,4 +304,5 @@ def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: flo
                          [fabric] * len(bag_paths),
                          {'seed': seed, 'val_fraction': val_fraction,
                           'test_fraction': test_fraction, 'n_points': n_points,
+                          'partial': partial,
                           'bags': [str(p) for p in bag_paths]})

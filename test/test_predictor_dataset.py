@@ -154,3 +154,37 @@ def test_camera_pose_recorded_in_the_bag_is_used(sheet_bag, tmp_path):
                                atol=np.radians(1.0))
     # The same clouds read with the configured (2D cell's) camera pose give no box at all.
     assert not list(frames_from_bag(bag, perception_step(), 64))
+
+
+def test_partial_frames_take_the_twins_true_box():
+    from obb_fabric.bag import BagReader
+    from obb_fabric.obb import obb_from_msg
+    from obb_fabric.paths import bags_dir
+    bag = bags_dir() / 'twin_A_none_s1_0000.mcap'
+    dropped = build_dataset([bag], val_fraction=0, progress=False)
+    filled = build_dataset([bag], val_fraction=0, progress=False, partial='truth')
+    assert filled.meta['partial'] == 'truth'
+    truth = {round(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, 6): (obb_from_msg(m),
+                                                                           m.partial)
+             for _, m, _ in BagReader(bag).messages(['/sim/fabric_obb'])}
+    assert any(cut for _, cut in truth.values())  # the twin's camera loses the fabric
+    # Every camera frame is kept, in one segment through the stop; the perceived frames are
+    # those of 'drop', the others the bag's true boxes.
+    assert len(filled.state) == len(truth) > len(dropped.state)
+    assert len(filled.segments()) == 1
+    t0 = min(truth)
+    kept = {round(t, 6): s for t, s in zip(dropped.time, dropped.state, strict=True)}
+    for t, state in zip(filled.time, filled.state, strict=True):
+        if round(t, 6) in kept:
+            np.testing.assert_array_equal(state, kept[round(t, 6)])
+        else:
+            stamp = min(truth, key=lambda s: abs(s - t0 - t))
+            assert abs(stamp - t0 - t) < 1e-3
+            np.testing.assert_allclose(state, truth[stamp][0], atol=1e-9)
+
+
+def test_partial_truth_needs_a_twin_bag(sheet_bag):
+    with pytest.raises(ValueError, match='/sim/fabric_obb'):
+        list(frames_from_bag(sheet_bag, lambda cloud, endpoint: None, partial='truth'))
+    with pytest.raises(ValueError, match='partial must be one of'):
+        list(frames_from_bag(sheet_bag, lambda cloud, endpoint: None, partial='guess'))
