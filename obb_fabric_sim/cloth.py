@@ -545,11 +545,11 @@ class ClothSheet:
         boxes = self.obstacles + self.tool
         if boxes:
             free = p[..., 2:, :, :].reshape(-1, 3)
-            # One test of every node against every box first: usually none is inside.
+            # The free nodes' bounding box against every box first: usually it meets none
+            # (a node inside a box is inside the bounding box too).
             low = np.array([box.min_corner for box in boxes]) - self.contact_margin
             high = np.array([box.max_corner for box in boxes]) + self.contact_margin
-            points = free[:, None, :]
-            near = np.logical_and(points > low, points < high).all(axis=-1).any(axis=0)
+            near = np.all((free.max(axis=0) > low) & (free.min(axis=0) < high), axis=-1)
             if near.any():
                 for box in boxes[int(np.argmax(near)):]:
                     box.push_out(free, self.contact_margin)
