@@ -136,7 +136,7 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
     from obb_fabric_sim.camera import CameraModel
     apply_network_defaults()   # the graph's DDS surface, so that the probe reaches it
     record = ProbeRecord()
-    rclpy.init()
+    rclpy.init(args=[])   # not the bench's own argv (its -p rules are the graph's)
     probe = rclpy.create_node('graph_probe')
     probe.create_subscription(PointCloud2, '/camera/points',
                               lambda m: record.note('clouds', m.header.stamp), SENSOR_QOS)
