@@ -315,7 +315,10 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     reachable = naive.height <= WORKSPACE_MAX[2]
     naive_safe = naive_safe and reachable
     threshold = f'd*_min = {settings.clearance_threshold * 1000:.1f} mm'
-    count = f'{int(search.safe.sum())} of {len(search.candidates)} candidates'
+    evaluated = int(np.isfinite(search.clearance.d_min).sum())
+    count = f'{int(search.safe.sum())} of {len(search.candidates)} candidates' + (
+        f' ({evaluated} evaluated, shortest first)' if evaluated < len(search.candidates)
+        else '')
     seconds = naive_times[np.isfinite(naive_states[:, 0])][-1]
     naive_text = (f'the naive path ({naive.path_length * 1000:.1f} mm, predicted d_min '
                   + (f'{naive_d_min * 1000:.1f} mm)' if naive_complete else
