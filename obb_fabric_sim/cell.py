@@ -275,8 +275,13 @@ class SimCell:
 
     @staticmethod
     def tool_boxes(endpoint) -> list[Box]:
-        """Return the clamp tool and the robot flange on top of it at an endpoint [m]."""
+        """Return the clamp tool and the robot flange on top of it at an endpoint [m].
+
+        endpoint (3,), or (K, 3) for a batch: then each box is one per member (K, 1, 3).
+        """
         endpoint = np.asarray(endpoint, dtype=float)
+        if endpoint.ndim > 1:
+            endpoint = endpoint[..., None, :]
         tool = Box(endpoint + CLAMP_TOOL_OFFSET - CLAMP_TOOL_SIZE / 2,
                    endpoint + CLAMP_TOOL_OFFSET + CLAMP_TOOL_SIZE / 2)
         flange_base = endpoint + [0.0, 0.0, CLAMP_TOOL_OFFSET[2] + CLAMP_TOOL_SIZE[2] / 2]
@@ -348,68 +353,102 @@ def run_trial(trajectory, obstacles=None, seed=0, fabric=None, *, variation=1.0,
 def run_trials(trajectory, seeds, obstacles=None, fabric='A', *, variation=1.0,
                orientation='across', rest=0.5, settle=0.5, endpoint_rate=125.0, physics=None,
                gust=None) -> list[TrialResult]:
-    """Execute one endpoint trajectory once per seed, all seeds as one vectorized batch.
+    """Execute endpoint trajectories once per seed, all seeds as one vectorized batch.
 
-    The results are `run_trial(trajectory, obstacles, seed, fabric, camera=None,
-    render=False, ...)`'s for each seed (the same factors drawn from it, the same contact and
-    clearance tracking), in the order of `seeds`; frames carry no cloud. A batch of K costs
-    a fraction of K single executions (numpy's per-call cost is shared; `obb-fabric bench
-    sim` measures it). gust: extra air for every member, as SimCell.gust (a function of the
-    cell's time [s] -> (3,) [m/s], e.g. disturbances.Gust), or None.
+    trajectory: one for every seed, or a list of them, one per seed (e.g. a scene's
+    candidates; they may differ in duration). The results are `run_trial(trajectory,
+    obstacles, seed, fabric, camera=None, render=False, ...)`'s for each seed and its
+    trajectory (the same factors drawn from the seed, the same contact and clearance
+    tracking), in the order of `seeds`; frames carry no cloud. A member whose trial ends
+    before the longest one's rests at its goal, untracked. A batch of K costs a fraction of
+    K single executions (numpy's per-call cost is shared; `obb-fabric bench sim` measures
+    it). gust: extra air for every member, as SimCell.gust (a function of the cell's time [s]
+    -> (3,) [m/s], e.g. disturbances.Gust), or None.
     """
     seeds = [int(s) for s in seeds]
+    trajectories = list(trajectory) if isinstance(trajectory, list | tuple) else [trajectory]
+    trajectories *= len(seeds) if len(trajectories) == 1 else 1
+    if len(trajectories) != len(seeds):
+        raise ValueError(f'{len(trajectories)} trajectories for {len(seeds)} seeds')
+    schedule = _Schedule(trajectories, rest, settle, endpoint_rate, CameraModel.rate)
+    # Each member's (T, 3) samples, from the shared (T, 3) or the batch's (T, K, 3).
+    member = ((lambda a, k: a) if schedule.positions.ndim == 2 else (lambda a, k: a[:, k]))
     cell = SimCell(fabric, obstacles, seeds, variation, orientation, camera=None,
-                   endpoint=trajectory.sample(np.zeros(1))[0][0], physics=physics)
+                   endpoint=schedule.positions[0], physics=physics)
     cell.gust = gust
-    schedule = _Schedule(trajectory, rest, settle, endpoint_rate, CameraModel.rate)
     frames = [[] for _ in seeds]
     for t, where, contact in schedule.execute(cell):
         obbs, distance = cell.true_obb(), cell.min_distance_to_obstacles()
-        for k, member in enumerate(frames):
-            member.append(Frame(time=t, endpoint=where.copy(), obb=obbs[k], partial=False,
-                                mesh=cell.sheet.x[k, 1:].copy(), contact=bool(contact[k]),
-                                min_distance=float(distance[k])))
-    return [TrialResult(
-        seed=seed, fabric=cell.fabric.name, frames=frames[k],
-        endpoint_times=schedule.endpoint_times, endpoint_positions=schedule.positions,
-        endpoint_velocities=schedule.velocities, min_distance=float(cell.min_distance_seen[k]),
-        contact=bool(cell.contact_seen[k]), variation=cell.variations[k].summary(),
-        obb_min_distance=_obb_clearance(frames[k], cell.boxes)) for k, seed in enumerate(seeds)]
+        for k in np.flatnonzero(t <= schedule.ends):
+            frames[k].append(Frame(time=t, endpoint=member(where[None], k)[0].copy(),
+                                   obb=obbs[k], partial=False, mesh=cell.sheet.x[k, 1:].copy(),
+                                   contact=bool(contact[k]), min_distance=float(distance[k])))
+    results = []
+    for k, seed in enumerate(seeds):
+        n = schedule.samples[k]
+        seen, steps = schedule.finished[k]  # the tracking until the member's last event
+        results.append(TrialResult(
+            seed=seed, fabric=cell.fabric.name, frames=frames[k],
+            endpoint_times=schedule.endpoint_times[:n],
+            endpoint_positions=member(schedule.positions, k)[:n],
+            endpoint_velocities=member(schedule.velocities, k)[:n], min_distance=seen,
+            contact=steps > 0, variation=cell.variations[k].summary(),
+            obb_min_distance=_obb_clearance(frames[k], cell.boxes)))
+    return results
 
 
 class _Schedule:
-    """The endpoint samples and camera stamps of one trial, and its execution in a cell.
+    """The endpoint samples and camera stamps of a trial, and its execution in a cell.
 
-    The trajectory starts after `rest` seconds at its start point and is followed by
-    `settle` seconds at the goal; endpoint samples at `endpoint_rate` [Hz], camera frames at
-    `rate` [Hz].
+    A trajectory starts after `rest` seconds at its start point and is followed by `settle`
+    seconds at the goal; endpoint samples at `endpoint_rate` [Hz], camera frames at `rate`
+    [Hz]. `trajectories` is one, or a list of one per member of a batch: then the samples
+    run to the end of the longest trial, positions are (T, K, 3), and each member's own
+    samples, stamps and events are the first ones (`samples`, `ends` [s]).
     """
 
-    def __init__(self, trajectory, rest, settle, endpoint_rate, rate):
-        duration = rest + float(trajectory.duration) + settle
-        self.endpoint_times = np.arange(0.0, duration + 1e-9, 1.0 / endpoint_rate)
-        self.frame_times = np.arange(0.0, duration + 1e-9, 1.0 / rate)
-        sampled = trajectory.sample(self.endpoint_times - rest)
-        self.positions, self.velocities = sampled[0], sampled[1]
-        self.frame_positions = trajectory.sample(self.frame_times - rest)[0]
+    def __init__(self, trajectories, rest, settle, endpoint_rate, rate):
+        items = trajectories if isinstance(trajectories, list) else [trajectories]
+        durations = [rest + float(t.duration) + settle for t in items]
+        step = 1.0 / endpoint_rate
+        self.endpoint_times = np.arange(0.0, max(durations) + 1e-9, step)
+        self.frame_times = np.arange(0.0, max(durations) + 1e-9, 1.0 / rate)
+        # One trajectory for every member: its samples (T, 3) drive them all.
+        shared = all(t is items[0] for t in items)
+        own = items[:1] if shared else items
+        sampled = [t.sample(self.endpoint_times - rest) for t in own]
+        framed = [t.sample(self.frame_times - rest)[0] for t in own]
+        pick = (lambda arrays: arrays[0]) if shared else (lambda arrays: np.stack(arrays, 1))
+        self.positions = pick([s[0] for s in sampled])
+        self.velocities = pick([s[1] for s in sampled])
+        self.frame_positions = pick(framed)
+        #: Per member: its endpoint samples and its last event's time [s].
+        self.samples = np.array([len(np.arange(0.0, d + 1e-9, step)) for d in durations])
+        self.ends = np.array([max(self.endpoint_times[n - 1],
+                                  self.frame_times[len(np.arange(0.0, d + 1e-9, 1.0 / rate)) - 1])
+                              for n, d in zip(self.samples, durations, strict=True)])
+        #: Filled by execute for a batch: member -> (smallest clearance [m], contact steps).
+        self.finished = {}
 
     def execute(self, cell: SimCell):
         """Step the cell through the trial, yielding at every camera stamp.
 
-        Yields (time [s], endpoint (3,) [m], contact since the previous stamp or now (a bool,
-        or (K,) for a batch)).
+        Yields (time [s], endpoint (3,) or (K, 3) [m], contact since the previous stamp or
+        now (a bool, or (K,) for a batch)).
         """
         events = sorted([(t, 1, i) for i, t in enumerate(self.endpoint_times)]
                         + [(t, 0, i) for i, t in enumerate(self.frame_times)])
         contact_steps = np.array(cell.contact_steps)  # a batch's counts grow in place
         for t, kind, i in events:
-            if kind == 1:
-                cell.step_to(t, self.positions[i])
-                continue
-            cell.step_to(t, self.frame_positions[i])
-            yield (float(t), self.frame_positions[i],
-                   (cell.contact_steps > contact_steps) | cell.in_contact())
-            contact_steps = np.array(cell.contact_steps)
+            cell.step_to(t, (self.positions if kind == 1 else self.frame_positions)[i])
+            if kind == 0:
+                yield (float(t), self.frame_positions[i],
+                       (cell.contact_steps > contact_steps) | cell.in_contact())
+                contact_steps = np.array(cell.contact_steps)
+            if cell.batch is not None:
+                for k in np.flatnonzero(self.ends == t):
+                    self.finished[int(k)] = (float(cell.min_distance_seen[k]),
+                                             int(cell.contact_steps[k]))
 
 
 def _obb_clearance(frames, boxes) -> float:

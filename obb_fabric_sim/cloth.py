@@ -132,11 +132,23 @@ def _cross(a, b):
 
 
 class Box:
-    """An axis-aligned box obstacle [m, base_link]."""
+    """An axis-aligned box obstacle [m, base_link].
+
+    Corners (3,), or (..., 1, 3) for one box per member of a batch (against points (..., N,
+    3)).
+    """
 
     def __init__(self, min_corner, max_corner):
-        self.min_corner = np.asarray(min_corner, dtype=float).reshape(3)
-        self.max_corner = np.asarray(max_corner, dtype=float).reshape(3)
+        self.min_corner = np.asarray(min_corner, dtype=float)
+        self.max_corner = np.asarray(max_corner, dtype=float)
+        if self.min_corner.ndim < 2:
+            self.min_corner = self.min_corner.reshape(3)
+            self.max_corner = self.max_corner.reshape(3)
+            #: Corners of the box that holds every member's [m] (the box itself unless batched).
+            self.low, self.high = self.min_corner, self.max_corner
+        else:
+            self.low = self.min_corner.reshape(-1, 3).min(axis=0)
+            self.high = self.max_corner.reshape(-1, 3).max(axis=0)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance of points (..., 3) to the box [m]: negative inside."""
@@ -146,7 +158,7 @@ class Box:
         return np.sqrt(_dot(outside, outside)) + inside
 
     def push_out(self, points: np.ndarray, margin: float) -> None:
-        """Move points (N, 3) that lie within `margin` of the box out through the nearest face."""
+        """Move points (..., N, 3) within `margin` of the box out through the nearest face."""
         low = points - (self.min_corner - margin)
         high = (self.max_corner + margin) - points
         inside = np.all((low > 0) & (high > 0), axis=-1)
@@ -544,12 +556,13 @@ class ClothSheet:
             self._project_in_air(p)
         boxes = self.obstacles + self.tool
         if boxes:
-            free = p[..., 2:, :, :].reshape(-1, 3)
+            free = p[..., 2:, :, :].reshape(self.batch + (-1, 3))
             # The free nodes' bounding box against every box first: usually it meets none
             # (a node inside a box is inside the bounding box too).
-            low = np.array([box.min_corner for box in boxes]) - self.contact_margin
-            high = np.array([box.max_corner for box in boxes]) + self.contact_margin
-            near = np.all((free.max(axis=0) > low) & (free.min(axis=0) < high), axis=-1)
+            low = np.array([box.low for box in boxes]) - self.contact_margin
+            high = np.array([box.high for box in boxes]) + self.contact_margin
+            nodes = free.reshape(-1, 3)
+            near = np.all((nodes.max(axis=0) > low) & (nodes.min(axis=0) < high), axis=-1)
             if near.any():
                 for box in boxes[int(np.argmax(near)):]:
                     box.push_out(free, self.contact_margin)
