@@ -205,8 +205,9 @@ def _execute(args):
 
 
 def execute_seeds(trajectory, cases, seeds, fabric: str, physics=None) -> list:
-    """Execute one trajectory once per seed as one batch; [(observed d_min [m], contact)].
+    """Execute a trajectory once per seed as one batch; [(observed d_min [m], contact)].
 
+    trajectory: one for all seeds, or a list of one per seed (e.g. a scene's candidates).
     The same outcomes as `_execute` seed by seed (obb_fabric_sim.cell.run_trials: one
     vectorized sheet for all seeds, a fraction of the cost); physics: the twin's cloth model
     (None or '': its default).
