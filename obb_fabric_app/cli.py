@@ -3,34 +3,29 @@
 Each package's `cli.py` has `register(subparsers, bench)`, which adds its verbs to `subparsers`
 and its benchmarks to `bench` (the verbs of `obb-fabric bench`); a parser sets
 `func(args) -> int`. Heavy imports (torch, open3d, rclpy) happen inside the verbs, so
-`obb-fabric --help` stays fast.
+`obb-fabric --help` stays fast. The verb modules are imported here, at the top, so that the
+layering test sees this module import them (and that none of them imports it back).
 
 Errors: a verb that fails prints one line, `obb-fabric VERB: error: ...`, and exits 1 (a bad
 argument: argparse's usage line and 2); `--debug` shows the traceback instead. A verb raises
-CliError for the errors it words itself.
+`obb_fabric.errors.CliError` for the errors it words itself.
 """
 
 import argparse
-import importlib
 import re
 import sys
 
 from obb_fabric import __version__
+from obb_fabric_app import cli_verbs, recorder_bench
+from obb_fabric_driver import cli as driver_cli
+from obb_fabric_perception import cli as perception_cli
+from obb_fabric_planner import cli as planner_cli
+from obb_fabric_predictor import cli as predictor_cli
+from obb_fabric_sim import cli as sim_cli
 
 #: Modules that contribute verbs, in the order their verbs appear in --help.
-VERB_MODULES = (
-    'obb_fabric_app.cli_verbs',
-    'obb_fabric_sim.cli',
-    'obb_fabric_perception.cli',
-    'obb_fabric_predictor.cli',
-    'obb_fabric_planner.cli',
-    'obb_fabric_driver.cli',
-    'obb_fabric_app.recorder_bench',
-)
-
-
-class CliError(Exception):
-    """An error a verb reports as one line (a bad path, file or argument)."""
+VERB_MODULES = (cli_verbs, sim_cli, perception_cli, predictor_cli, planner_cli, driver_cli,
+                recorder_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,8 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench_parser = subparsers.add_parser(
         'bench', help='benchmarks: each measures the project against its baseline in one run')
     bench = bench_parser.add_subparsers(dest='bench', metavar='BENCH', required=True)
-    for name in VERB_MODULES:
-        importlib.import_module(name).register(subparsers, bench)
+    for module in VERB_MODULES:
+        module.register(subparsers, bench)
     _accept_negative_lists(parser)
     return parser
 

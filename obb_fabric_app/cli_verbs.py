@@ -1,5 +1,6 @@
 """Verbs of the shared package for the `obb-fabric` CLI: bring-up and bag inspection."""
 
+from obb_fabric.errors import CliError
 from obb_fabric_predictor.config import PRECISIONS
 
 
@@ -152,7 +153,6 @@ def _demo(args) -> int:
     from obb_fabric_app.main_job import run_demo
     gust = None
     if args.gust:
-        from obb_fabric_app.cli import CliError
         try:
             values = [float(v) for v in args.gust.split(',')]
         except ValueError:
@@ -176,7 +176,6 @@ def _bringup(args) -> int:
         run_in_process,
         run_processes,
     )
-    from obb_fabric_app.cli import CliError
     from obb_fabric_app.node_params import check_overrides
     mode = 'sim' if args.sim else 'live' if args.live else 'standard' if args.standard \
         else 'bag'
@@ -218,7 +217,6 @@ def _trials(args) -> int:
     changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor),
                                  ('precision', args.precision), ('physics', args.physics)) if v}
     if args.cases:
-        from obb_fabric_app.cli import CliError
         try:
             first, end = (int(v) for v in args.cases.split(':'))
         except ValueError:
@@ -268,7 +266,6 @@ def _trials(args) -> int:
 
 def _calibrate_collect(args) -> int:
     from obb_fabric_app.calibration import collect
-    from obb_fabric_app.cli import CliError
     from obb_fabric_app.trials import _resolve
     try:
         first, end = (int(v) for v in args.scenes.split(':'))

@@ -20,6 +20,7 @@ import sys
 import tempfile
 import time
 
+from obb_fabric.errors import CliError
 from obb_fabric.processes import stop_processes
 
 CLOUD_TOPIC = '/camera/points'
@@ -231,7 +232,6 @@ def register(subparsers, bench) -> None:
 
 
 def _bench(args) -> int:
-    from obb_fabric_app.cli import CliError
     try:
         width, height = (int(v) for v in args.size.lower().split('x'))
     except ValueError:

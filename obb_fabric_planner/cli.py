@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES
+from obb_fabric.errors import CliError
 from obb_fabric.parameters import add_arguments, overrides
 from obb_fabric_planner.transport_planner_params import TransportPlannerParams
 from obb_fabric_predictor.config import PRECISIONS
@@ -14,6 +15,8 @@ from obb_fabric_predictor.config import PRECISIONS
 #: The transport_planner parameters `plan` takes as options (--search, --dx, --no-prune, ...).
 PLAN_POLICY = ('search', 'on_no_safe_candidate', 'search_dx', 'search_dz', 'prune',
                'early_stop')
+#: Where `plan` differs from the node: its table and figure show every candidate's d_min.
+PLAN_DEFAULTS = {'early_stop': False}
 
 
 def register(subparsers, bench) -> None:
@@ -45,7 +48,7 @@ def register(subparsers, bench) -> None:
                       f'{CLEARANCE_THRESHOLD}')
     # The search policy is the planner node's: its parameters' flags, help and checks.
     add_arguments(plan.add_argument_group('planning policy (transport_planner parameters)'),
-                  TransportPlannerParams, only=PLAN_POLICY)
+                  TransportPlannerParams, only=PLAN_POLICY, defaults=PLAN_DEFAULTS)
     plan.add_argument('--json', action='store_true', help='print the result as JSON')
     plan.add_argument('--plot', metavar='FILE', help='write a figure like Figs 6 and 11')
     plan.set_defaults(func=_plan)
@@ -94,7 +97,6 @@ def _plan(args) -> int:
 
     from obb_fabric.cell_geometry import GOAL, START, TSHIRT_SCENARIO
     from obb_fabric.clearance import BoxObstacle
-    from obb_fabric_app.cli import CliError
     from obb_fabric_planner.candidates import box_candidates, grid_candidates
     from obb_fabric_planner.planner import PlannerSettings
     from obb_fabric_planner.risk import resolve_margin
@@ -103,7 +105,8 @@ def _plan(args) -> int:
     from obb_fabric_predictor.baselines import at_rest_observation
     from obb_fabric_predictor.registry import load_model
 
-    policy = TransportPlannerParams(**overrides(TransportPlannerParams, args, PLAN_POLICY))
+    policy = TransportPlannerParams(**{**PLAN_DEFAULTS,
+                                       **overrides(TransportPlannerParams, args, PLAN_POLICY)})
     obstacles = list(args.obstacle) + list(args.box)
     if args.case:
         case = next(c for c in PAPER_CASES if c.name == args.case)

@@ -8,13 +8,14 @@ import json
 import pathlib
 import sys
 
+from obb_fabric.errors import CliError
 from obb_fabric.parameters import add_arguments, overrides
+from obb_fabric_app import candidate_set
 from obb_fabric_predictor.config import PRECISIONS, ModelConfig, PointLSTMConfig, TrainConfig
 
 
 def _load_dataset(path):
     """Return the FabricDataset at `path`, or raise CliError saying why it is not one."""
-    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.dataset import FabricDataset
     path = pathlib.Path(path)
     if not path.is_file():
@@ -29,7 +30,6 @@ def _load_dataset(path):
 
 def _load_predictor(spec: str, device: str, precision: str):
     """Return the predictor `spec` names, or raise CliError saying why it cannot load."""
-    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.registry import load_predictor
     try:
         return load_predictor(spec, device, precision)
@@ -62,7 +62,6 @@ def _dataset_build(args) -> int:
 
 
 def _train(args) -> int:
-    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.checkpoint import load_checkpoint, resolve_device, save_checkpoint
     from obb_fabric_predictor.evaluate import evaluate
     from obb_fabric_predictor.model import parameter_count
@@ -106,7 +105,6 @@ def _train(args) -> int:
 
 
 def _evaluate(args) -> int:
-    from obb_fabric_app.cli import CliError
     from obb_fabric_predictor.evaluate import evaluate
     dataset = _load_dataset(args.data)
     if not len(dataset.trajectory_ids(args.split)):
@@ -117,7 +115,6 @@ def _evaluate(args) -> int:
                   for name in args.model}
     results = {name: evaluate(p, dataset, args.split) for name, p in predictors.items()}
     if args.candidates:
-        from obb_fabric_app import candidate_set
         data = candidate_set.load(*args.candidates)
         for name, p in predictors.items():
             results[name]['candidates'] = candidate_set.evaluate(p, data)
@@ -191,7 +188,6 @@ def _point_lstm_train(args) -> int:
 
 
 def _candidates_build(args) -> int:
-    from obb_fabric_app import candidate_set
     seeds = range(args.seed, args.seed + args.scenes)
     data = candidate_set.build(seeds, args.fabric, args.workers,
                                progress=lambda m: print(m, file=sys.stderr),
