@@ -15,10 +15,11 @@ Why a tolerance and not d*_min (issue 14): the margin d*_min bounds the error of
 *predicted* boxes along a path (obb_fabric_planner.risk calibrates it on predicted against
 observed d_min). The fabric at rest is not predicted: under the start it is the camera's
 observed box, and at the goal the same fabric settled under a translated clamp. Its error is
-the perception's, so it gets the perception's tolerance (REST_TOLERANCE). The predicted sweep
-still starts at the observed box, so a box near the fabric at the start leaves no candidate
-with d_min > d*_min and the plan falls back to the naive path (a vertical lift first), which
-is what a large margin should do there, rather than refusing the scene.
+the perception's and the rest shape's, so it gets their tolerance (REST_TOLERANCE). The
+predicted sweep still starts at the observed box, so a box near the fabric at the start
+leaves no candidate with d_min > d*_min and the plan falls back to the naive path (a
+vertical lift first), which is what a large margin should do there, rather than refusing
+the scene.
 
 Overlapping obstacles are planned as they are: the clearance is the smallest over all boxes,
 which is that of their union (clearance.clearance). An obstacle inside another is dropped.
@@ -35,10 +36,13 @@ WORKSPACE_MIN = (-0.6, 0.0, -2.5)
 WORKSPACE_MAX = (0.6, 0.9, -0.7)
 
 
-#: Perception tolerance of the fabric's box at rest [m]: the camera OBB's p95 center error
-#: (3.1 mm) plus its p95 size error (6.8 mm, the camera box the shorter) against the true
-#: mesh's box (docs/results.md, Perception), rounded up.
-REST_TOLERANCE = 0.010
+#: Tolerance of the fabric's box at rest [m]: the camera OBB's p95 center error (3.1 mm) plus
+#: its p95 size error (6.8 mm, the camera box the shorter) against the true mesh's box
+#: (docs/results.md, Perception), and the rest shape's change between the draw of the
+#: hard-to-estimate factors the survey saw and an execution's: on twin 'v2' a fabric observed
+#: 10.8 mm from a box touched it (-6.6 mm) in both executions (issue 14's verification), so
+#: 10 mm did not hold; 20 mm covers that 17.4 mm.
+REST_TOLERANCE = 0.020
 
 
 class SceneError(ValueError):

@@ -214,15 +214,16 @@ def test_scene_checks_name_the_obstacle():
 
 
 def test_scene_check_at_rest_uses_the_perception_tolerance_not_the_margin():
-    # Issue 14: a box 15 mm from the fabric at rest at the goal is outside the default
-    # tolerance (10 mm) and is planned, whatever d*_min the plan then uses; 5 mm is refused.
-    near = BoxObstacle(-0.171, -0.1, -1.35)
+    # Issue 14: a box 25 mm from the fabric at rest at the goal is outside the default
+    # tolerance (20 mm) and is planned, whatever d*_min the plan then uses (here it would be
+    # 28.9 mm, the size of the v2 fit that refused the paper's case 1); 15 mm is refused.
+    near = BoxObstacle(-0.161, -0.1, -1.35)
     distance = clearance(_at_goal(REST)[None, None], [near]).d_min[0]
-    assert REST_TOLERANCE < distance < 0.0179
+    assert REST_TOLERANCE < distance < 0.0289
     assert check_obstacles([near], START, GOAL, REST) == [near]
-    closer = BoxObstacle(-0.181, -0.1, -1.35)
+    closer = BoxObstacle(-0.171, -0.1, -1.35)
     assert 0.0 < clearance(_at_goal(REST)[None, None], [closer]).d_min[0] < REST_TOLERANCE
-    with pytest.raises(SceneError, match='within the perception tolerance 10.0 mm'):
+    with pytest.raises(SceneError, match='within the perception tolerance 20.0 mm'):
         check_obstacles([closer], START, GOAL, REST)
 
 
