@@ -38,16 +38,8 @@ from obb_fabric_driver.bridge_params import BridgeParams
 from obb_fabric_driver.p_pose import position_m
 from obb_fabric_driver.splice import StreamSplicer
 from obb_fabric_driver.streaming import DensoSession, StreamResult, run_trajectory
-from obb_fabric_driver.trajectory_check import TrajectoryRejected, make_trajectory
+from obb_fabric_driver.trajectory_check import TrajectoryRejected, checked_trajectory
 from obb_fabric_driver.vs087_kinematics import pose_from_p
-
-
-def trajectory_from_msg(msg: PlannedTrajectory):
-    """Return the samples of a PlannedTrajectory as a checked `Trajectory` (SI, base_link)."""
-    def xyz(points):
-        return np.array([[q.x, q.y, q.z] for q in points], dtype=float).reshape(-1, 3)
-    return make_trajectory(np.asarray(msg.time_from_start, dtype=float), xyz(msg.positions),
-                           xyz(msg.velocities), xyz(msg.accelerations))
 
 
 class DensoBridgeNode(Node):
@@ -131,7 +123,7 @@ class DensoBridgeNode(Node):
                                                timeout)
         else:
             try:
-                tail = trajectory_from_msg(request.tail)
+                tail = checked_trajectory(request.tail)
             except TrajectoryRejected as exc:
                 answer = None
                 response.accepted, response.message = False, f'splice rejected: {exc}'
@@ -189,7 +181,7 @@ class DensoBridgeNode(Node):
             return StreamResult(False, f'rejected: frame {msg.header.frame_id!r}, '
                                 f'not {self.params.frame_id!r}')
         try:
-            traj = trajectory_from_msg(msg)
+            traj = checked_trajectory(msg)
         except TrajectoryRejected as exc:
             return StreamResult(False, f'rejected before any motion: {exc}')
         with self._link:

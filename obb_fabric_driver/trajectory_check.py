@@ -5,7 +5,9 @@ are well formed (same lengths, finite, time strictly increasing from 0) and the 
 stream stays inside the workspace box, under the speed and acceleration limits, starts where
 the robot is and ends at rest. Resampling uses quintic Hermite interpolation of the samples'
 positions, velocities and accelerations, so a piecewise-quintic plan (paper IV-A) is
-reproduced exactly whatever its sampling.
+reproduced exactly whatever its sampling. A PlannedTrajectory message's samples are read here
+too (`samples_from_msg`, `checked_trajectory`: duck-typed, no message import), so the bridge,
+the planner and the twin read them alike.
 """
 
 from dataclasses import dataclass
@@ -49,6 +51,20 @@ class MotionLimits:
     max_accel: float = 15.0
     start_tolerance: float = 0.001
     end_speed: float = 0.01
+
+
+def samples_from_msg(msg):
+    """Return the samples of a plan: times (T,) [s], positions, velocities, accelerations (T, 3)."""
+    def rows(values):
+        return np.array([[v.x, v.y, v.z] for v in values], dtype=float).reshape(-1, 3)
+
+    return (np.asarray(msg.time_from_start, dtype=float), rows(msg.positions),
+            rows(msg.velocities), rows(msg.accelerations))
+
+
+def checked_trajectory(msg) -> Trajectory:
+    """Return a PlannedTrajectory's samples as a checked Trajectory (make_trajectory; SI)."""
+    return make_trajectory(*samples_from_msg(msg))
 
 
 def make_trajectory(t, p, v, a) -> Trajectory:

@@ -37,6 +37,7 @@ from obb_fabric.guard import finite_obb, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_from_msg
 from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS
 from obb_fabric.ros_node import declare_dataclass, run
+from obb_fabric_driver.trajectory_check import samples_from_msg
 from obb_fabric_planner.monitor import (
     CONTINUE,
     Monitor,
@@ -46,7 +47,7 @@ from obb_fabric_planner.monitor import (
 )
 from obb_fabric_planner.monitor_params import MonitorParams
 from obb_fabric_planner.plan_msgs import obstacles_from_msgs
-from obb_fabric_planner.trajectory_msg import samples_from_msg, trajectory_from_msg
+from obb_fabric_planner.trajectory_msg import trajectory_from_msg
 from obb_fabric_predictor.dataset import interpolate_endpoint
 
 #: Endpoint states kept for the interpolation at box stamps (2 s at 125 Hz).

@@ -26,7 +26,7 @@ from obb_fabric.geometry import pose_matrix
 from obb_fabric.tf_buffer import matrix_quaternion
 from obb_fabric_driver import vs087_kinematics as kinematics
 from obb_fabric_driver.fake_rc8 import DEFAULT_ORIENTATION
-from obb_fabric_planner.trajectory_msg import samples_from_msg
+from obb_fabric_driver.trajectory_check import samples_from_msg
 
 #: The endpoint's orientation during transport in base_link (3x3, paper II-A: tool down).
 TOOL_ORIENTATION = pose_matrix((0.0, 0.0, 0.0), TOOL_QUATERNION)[:3, :3]

@@ -72,15 +72,6 @@ def trajectory_from_msg(msg: PlannedTrajectory, planar: bool = False) -> Transpo
                                msg.control_velocity.x, planar=planar)
 
 
-def samples_from_msg(msg: PlannedTrajectory):
-    """Return the samples of a plan: times (T,) [s], positions, velocities, accelerations (T, 3)."""
-    def rows(values):
-        return np.array([[v.x, v.y, v.z] for v in values], dtype=float).reshape(-1, 3)
-
-    return (np.asarray(msg.time_from_start, dtype=float), rows(msg.positions),
-            rows(msg.velocities), rows(msg.accelerations))
-
-
 def predicted_from_msg(msg: PlannedTrajectory) -> np.ndarray:
     """Return the predicted OBB states (T, 7) of a plan."""
     return np.array([obb_from_msg(box) for box in msg.predicted.boxes]).reshape(-1, 7)

@@ -71,8 +71,12 @@ from obb_fabric.ros_node import config_parameters, declare_dataclass, run
 from obb_fabric.tf_buffer import TransformError
 from obb_fabric.tf_io import TfListener
 from obb_fabric_driver.bridge_params import BridgeParams
-from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
-from obb_fabric_driver.trajectory_check import TrajectoryRejected, check_stream, resample
+from obb_fabric_driver.trajectory_check import (
+    TrajectoryRejected,
+    check_stream,
+    checked_trajectory,
+    resample,
+)
 from obb_fabric_planner.joint_execution import (
     JointTrajectoryExecutor,
     follow_result,
@@ -293,7 +297,7 @@ class TransportPlannerNode(Node):
     def _check_plan(self, trajectory_msg, start) -> None:
         """Raise BadMessage unless the bridge would accept the plan (every resampled pose)."""
         try:
-            traj = trajectory_from_msg(trajectory_msg)
+            traj = checked_trajectory(trajectory_msg)
             check_stream(resample(traj, self.limits_cycle), start, self.limits,
                          self.limits_cycle)
         except TrajectoryRejected as error:

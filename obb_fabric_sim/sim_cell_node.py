@@ -185,10 +185,9 @@ class SimCellNode(Node):
         if stamp == self._last_plan_stamp or not msg.positions:
             return
         self._last_plan_stamp = stamp
-        from obb_fabric_driver.denso_bridge_node import trajectory_from_msg
-        from obb_fabric_driver.trajectory_check import TrajectoryRejected
+        from obb_fabric_driver.trajectory_check import TrajectoryRejected, checked_trajectory
         try:
-            trajectory_from_msg(msg)   # the bridge's sample checks: finite, time-ordered
+            checked_trajectory(msg)   # the bridge's sample checks: finite, time-ordered
         except TrajectoryRejected as error:
             self.get_logger().error(f'trajectory rejected: {error}')
             return

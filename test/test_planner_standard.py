@@ -29,7 +29,7 @@ from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS  # noqa: E402
 from obb_fabric.tf_buffer import message_matrix, transform_matrix  # noqa: E402
 from obb_fabric.tf_io import TfBroadcaster  # noqa: E402
 from obb_fabric_driver import vs087_kinematics as kinematics  # noqa: E402
-from obb_fabric_planner.trajectory_msg import samples_from_msg  # noqa: E402
+from obb_fabric_driver.trajectory_check import samples_from_msg  # noqa: E402
 
 #: A fixture frame: base_link turned a quarter about z and shifted.
 T_BASE_FIXTURE = transform_matrix([0.2, -0.1, 0.0], [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)])

@@ -6,9 +6,9 @@ from builtin_interfaces.msg import Time
 
 from obb_fabric.cell_geometry import CONTROL_VELOCITY_X, GOAL, PAPER_CASES, START
 from obb_fabric.trajectory import TrajectoryConstraintError, TransportTrajectory
+from obb_fabric_driver.trajectory_check import samples_from_msg
 from obb_fabric_planner.trajectory_msg import (
     predicted_from_msg,
-    samples_from_msg,
     trajectory_from_msg,
     trajectory_to_msg,
 )
