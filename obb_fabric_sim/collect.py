@@ -38,7 +38,7 @@ from obb_fabric.pointcloud import make_cloud
 from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_sim.camera import TSHIRT_CAMERA, CameraModel
 from obb_fabric_sim.cell import SimCell, run_trial
-from obb_fabric_sim.cloth import Box
+from obb_fabric_sim.cloth import Box, physics_by_name
 
 #: Rest before the motion [s] (7 camera frames at 13 Hz); after it, cell_geometry.SETTLE_TIME.
 REST_TIME = 0.5
@@ -142,9 +142,12 @@ def endpoint_state(position, velocity, stamp):
 
 
 def record_trial(job: CollectJob) -> dict:
-    """Simulate one trajectory, write its bag to job.path; return the trial's summary."""
-    from std_msgs.msg import Bool, Float64, String
+    """Simulate one trajectory, write its bag to job.path; return the trial's summary.
 
+    The bag is written as job.path + '.part' and renamed when complete, so a bag under its
+    own name is always whole (`collect` skips it on a rerun).
+    """
+    from std_msgs.msg import Bool, Float64, String
 
     trajectory = make_trajectory(job.control, job.three_d)
     camera = replace(TSHIRT_CAMERA if job.three_d else CameraModel(), width=job.width,
@@ -177,7 +180,8 @@ def record_trial(job: CollectJob) -> dict:
     events.sort(key=lambda e: (e[0], e[1] != 'endpoint', e[2]))
     pathlib.Path(job.path).parent.mkdir(parents=True, exist_ok=True)
     from obb_fabric.bag import BagWriter  # rclpy (serialization): only where bags are used
-    with BagWriter(job.path) as bag:
+    part = pathlib.Path(job.path + '.part')
+    with BagWriter(part) as bag:
         stamp0 = _stamp(0.0)
         bag.write('/sim/obstacles', obstacle_array(cell, stamp0), BASE_STAMP_NS, 'latched')
         bag.write('/sim/trial', String(data=json.dumps(summary, sort_keys=True)),
@@ -198,7 +202,16 @@ def record_trial(job: CollectJob) -> dict:
                                                      stamp), ns)
             bag.write('/sim/contact', Bool(data=bool(frame.contact)), ns)
             bag.write('/sim/clearance', Float64(data=float(frame.min_distance)), ns)
+    part.replace(job.path)
     return summary
+
+
+def recorded_summary(path) -> dict:
+    """Return the `/sim/trial` summary of a bag `record_trial` wrote."""
+    from obb_fabric.bag import BagReader
+    for _, msg, _ in BagReader(path).messages(['/sim/trial']):
+        return json.loads(msg.data)
+    raise ValueError(f'{path} has no /sim/trial')
 
 
 def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_d=False,
@@ -207,7 +220,9 @@ def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_
     """Record `trajectories` bags into `out` (PREFIX_NNNN.mcap) on `workers` processes.
 
     physics: the cloth model's name (None: cloth.DEFAULT_PHYSICS, and THREE_D_PHYSICS for the
-    T-shirt scenario).
+    T-shirt scenario). Resumable: a bag already complete under its name is kept (its summary
+    read back) when it was recorded with the same seed, control and physics, else it is an
+    error (another collection into the same names); a '.part' left by an interrupt is redone.
     """
     if physics is None and three_d:
         physics = THREE_D_PHYSICS
@@ -221,16 +236,31 @@ def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_
     jobs = [CollectJob(str(out / f'{prefix}_{i:04d}.mcap'), trajectory_seed(seed, i), fabric,
                        obstacle, tuple(map(float, controls[i])), three_d, width, height,
                        variation, physics) for i in range(trajectories)]
-    summaries = []
-    bar = tqdm(total=len(jobs), desc='sim collect', unit='traj', disable=not progress)
+    done = {}
+    for job in jobs:
+        if pathlib.Path(job.path).is_file():
+            done[job.path] = _check_recorded(job)
+    todo = [job for job in jobs if job.path not in done]
+    bar = tqdm(total=len(todo), desc='sim collect', unit='traj', disable=not progress)
     if workers <= 1:
-        for job in jobs:
-            summaries.append(record_trial(job))
+        for job in todo:
+            done[job.path] = record_trial(job)
             bar.update()
     else:
         with multiprocessing.get_context('spawn').Pool(workers) as pool:
-            for summary in pool.imap(record_trial, jobs):
-                summaries.append(summary)
+            for job, summary in zip(todo, pool.imap(record_trial, todo), strict=True):
+                done[job.path] = summary
                 bar.update()
     bar.close()
-    return summaries
+    return [done[job.path] for job in jobs]
+
+
+def _check_recorded(job: CollectJob) -> dict:
+    """Return the summary of job's existing bag; ValueError when it is another trial's."""
+    summary = recorded_summary(job.path)
+    expected = (job.seed, list(job.control), physics_by_name(job.physics).name)
+    found = (summary.get('seed'), summary.get('control'), summary.get('physics'))
+    if found != expected:
+        raise ValueError(f'{job.path} exists with seed, control, physics {found}, not '
+                         f'{expected}: collect into another folder or prefix')
+    return summary

@@ -114,3 +114,20 @@ def test_the_t_shirt_scenario_runs_on_the_twin_its_model_was_trained_on(tmp_path
                        progress=False)
     assert summary['physics'] == THREE_D_PHYSICS == 'v1' != DEFAULT_PHYSICS
     assert summary['fabric'] == 'tshirt'
+
+
+def test_a_collection_resumes_and_refuses_another_into_the_same_names(tmp_path):
+    first, = collect(tmp_path, 1, 5, width=WIDTH, height=HEIGHT, workers=1, progress=False,
+                     physics=PHYSICS)
+    kept = tmp_path / 'trial_0000.mcap'
+    written = kept.stat().st_mtime_ns
+    (tmp_path / 'trial_0001.mcap.part').write_bytes(b'cut by an interrupt')
+    summaries = collect(tmp_path, 2, 5, width=WIDTH, height=HEIGHT, workers=1,
+                        progress=False, physics=PHYSICS)
+    assert kept.stat().st_mtime_ns == written and summaries[0] == first
+    assert summaries[1]['seed'] != first['seed']
+    assert list(BagReader(tmp_path / 'trial_0001.mcap', strict=True).messages(['/sim/trial']))
+    assert not (tmp_path / 'trial_0001.mcap.part').exists()
+    with pytest.raises(ValueError, match='exists with seed'):
+        collect(tmp_path, 1, 6, width=WIDTH, height=HEIGHT, workers=1, progress=False,
+                physics=PHYSICS)
