@@ -69,7 +69,10 @@ MULTITHREADED = {'transport_planner', 'denso_bridge', 'motion_monitor'}
 #: another node's thread takes it at once, and the caller waits up to the whole interval to
 #: get it back, many times per frame. With 5 ms the one-process graph kept 3-11 of the
 #: camera's 13 Hz on a quiet machine, with 0.5 ms all of it (docs/results.md, "The running
-#: graph"); under others' load the free core, and so the effect, was rare.
+#: graph"); under others' load the free core, and so the effect, was rare. Set by
+#: `bringup --in-process` only: the demo (main_job) with it failed to find the planner's
+#: action server within 10 s in 2 of 4 runs of test_end_to_end (0 of 5 without; not
+#: understood), so NodeThreads leaves the interval alone.
 SWITCH_INTERVAL = 0.0005
 
 
@@ -168,13 +171,11 @@ class NodeThreads:
     thread, as separate processes would, while DDS still carries all traffic. A node that
     waits on an action or service inside a callback gets a two-thread executor (its own
     MultiThreadedExecutor costs the rest a fifth of their rate, so only those get one).
-    All of them share one GIL: the process's switch interval is set to SWITCH_INTERVAL.
     """
 
     def __init__(self):
-        """Start with no node; set the process's GIL switch interval (SWITCH_INTERVAL)."""
+        """Start with no node."""
         self.nodes, self._executors, self._threads = [], [], []
-        sys.setswitchinterval(SWITCH_INTERVAL)
 
     def add(self, node, multithreaded: bool = False):
         """Start spinning `node`; return it."""
@@ -206,9 +207,11 @@ def run_in_process(nodes: list[str], overrides: list[str] = (), duration: float 
                    shared: list[str] = ()):
     """Run `nodes` in this process until Ctrl-C (or `duration` seconds); return 0.
 
-    shared: ROS arguments of every node (`graph_args`).
+    shared: ROS arguments of every node (`graph_args`). The nodes share this process's GIL:
+    its switch interval is set to SWITCH_INTERVAL.
     """
     import rclpy
+    sys.setswitchinterval(SWITCH_INTERVAL)
 
     rclpy.init(args=ros_args_with_defaults(['obb-fabric'],
                                            [*shared, *override_args(overrides)]))
