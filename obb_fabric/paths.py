@@ -4,6 +4,8 @@ import os
 import pathlib
 import sys
 
+from ament_index_python.packages import get_package_share_directory
+
 _SOURCE_ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
@@ -11,7 +13,6 @@ def share_dir() -> pathlib.Path:
     """Return the package's data root: the source tree if present, else share/obb_fabric."""
     if (_SOURCE_ROOT / 'config').is_dir() and (_SOURCE_ROOT / 'package.xml').is_file():
         return _SOURCE_ROOT
-    from ament_index_python.packages import get_package_share_directory
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     return pathlib.Path(get_package_share_directory('obb_fabric'))
 

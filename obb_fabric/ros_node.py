@@ -1,9 +1,12 @@
 """What every obb_fabric node's `main()` shares: parameters from YAML, spin, clean shutdown."""
 
+import dataclasses
 import math
 import pathlib
 import sys
 from types import SimpleNamespace
+
+import yaml
 
 from obb_fabric.network import apply_network_defaults
 from obb_fabric.parameters import describe, from_values, ros_default, ros_range
@@ -24,8 +27,6 @@ def default_parameter_args() -> list[str]:
 
 def config_parameters(config=None) -> dict:
     """Node name -> its parameters, from every config/*.yaml (or those of folder `config`)."""
-    import yaml
-
     nodes = {}
     for path in sorted(pathlib.Path(config or config_dir()).glob('*.yaml')):
         for name, section in (yaml.safe_load(path.read_text()) or {}).items():
@@ -69,8 +70,6 @@ def declare_dataclass(node, cls):
     (YAML, command line, else the defaults), checked: a bad value raises SystemExit naming
     the node, the parameter and what it must be.
     """
-    import dataclasses
-
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
     values = {}

@@ -6,13 +6,17 @@ thread per node: `--in-process`, the demo, tests), with the same config/*.yaml a
 launch/obb_fabric.launch.py. Parameter overrides are given as `node:param:=value`.
 """
 
+import atexit
 import importlib
 import pathlib
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+
+import yaml
 
 from obb_fabric.ros_node import config_parameters, ros_args_with_defaults
 
@@ -143,10 +147,6 @@ def namespaced_parameters(ns: str, overrides=()) -> pathlib.Path:
     is removed when this process exits (its nodes, in-process or child processes, read it when
     they start, a respawned one again).
     """
-    import atexit
-    import tempfile
-
-    import yaml
     nodes = config_parameters()
     for item in overrides:
         name, rest = item.split(':', 1)
@@ -179,8 +179,6 @@ class NodeThreads:
 
     def add(self, node, multithreaded: bool = False):
         """Start spinning `node`; return it."""
-        import threading
-
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         executor = MultiThreadedExecutor(num_threads=2) if multithreaded else \
             SingleThreadedExecutor()

@@ -10,8 +10,10 @@ the candidate the planner chooses at each margin (what a transport runs: on twin
 the straight path, which the model can mispredict by 100 mm), then, up to `per_scene`, the
 other candidates spread evenly over their sorted predicted d_min >= 0 (the decision
 boundary and the clearances above it: the planner sends any candidate predicted above the
-margin). Until session 4 only candidates predicted in 0..45 mm were executed, which never
-showed the straight path's error (issue 14).
+margin), and the naive path of every margin that sends it (the fallback is sent whatever its
+prediction, so what a transport risks includes it: a 'v2' verification scene touched with
+it). Until session 4 only candidates predicted in 0..45 mm were executed, which never showed
+the straight path's error (issue 14).
 A pair is (predicted d_min, observed true-mesh d_min, contact), as the candidate-set
 evaluation (obb_fabric_app.candidate_set) records it: the scene observed at rest through
 the perception code (trials.observe_at_rest), the execution by trials' own _execute.
@@ -26,10 +28,30 @@ a scene adds one survey at rest (two settled sheets) and one scene search; the e
 dominate (v2: about 12,000 substeps each).
 """
 
+import concurrent.futures
 import json
 import pathlib
 
 import numpy as np
+from tqdm import tqdm
+
+from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.paths import config_dir
+from obb_fabric_app.trials import Scenario, _execute, case_obstacles, observe_at_rest
+from obb_fabric_planner.planner import PlannerSettings
+from obb_fabric_planner.risk import (
+    CALIBRATION_VERSION,
+    CalibrationError,
+    checkpoint_digest,
+    decision_margin,
+    fit,
+    score_losses,
+    scores,
+)
+from obb_fabric_planner.scene_check import SceneError, check_obstacles
+from obb_fabric_planner.search import plan
+from obb_fabric_predictor.registry import load_predictor
+from obb_fabric_sim.cloth import physics_by_name
 
 #: Margins d*_min every scene is planned with [m]: 0, the configured one, larger ones up to the
 #: straight path's worst error (issue 14); the candidate chosen at each is executed.
@@ -50,8 +72,6 @@ SEED_STRIDE = 100
 
 
 def _placements() -> list:
-    from obb_fabric.paths import config_dir
-    from obb_fabric_app.trials import Scenario
     return list(Scenario.load(config_dir() / 'scenarios' / 'placements.yaml').cases)
 
 
@@ -108,7 +128,6 @@ def _predictor(spec: str, precision: str):
     if (spec, precision) not in _PREDICTOR:
         import torch
         torch.set_num_threads(1)
-        from obb_fabric_predictor.registry import load_predictor
         _PREDICTOR[(spec, precision)] = load_predictor(spec, precision=precision)
     return _PREDICTOR[(spec, precision)]
 
@@ -121,12 +140,6 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
     `chosen_at` lists the margins [m] whose plan it is, `straight` says whether its path is the
     straight line (p_c^z at p_s^z) and `t_min` is when its predicted d_min is reached [s].
     """
-    from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric_app.trials import _execute, case_obstacles, observe_at_rest
-    from obb_fabric_planner.planner import PlannerSettings
-    from obb_fabric_planner.scene_check import SceneError, check_obstacles
-    from obb_fabric_planner.search import plan
-    from obb_fabric_sim.cloth import physics_by_name
     physics = physics_by_name(physics).name
     scene = draw_scene(seed, fabrics)
     record = {**scene, 'physics': physics, 'margins': list(MARGINS), 'pairs': []}
@@ -139,7 +152,7 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
         return {**record, 'skipped': str(error)}
     # every margin's search, its candidates pooled by control point (the same point predicts
     # the same d_min in every search: same observation, same predictor)
-    pool, chosen_at = {}, {}
+    pool, chosen_at, naive = {}, {}, {}
     for margin in MARGINS:
         settings = PlannerSettings(clearance_threshold=margin, prune=False)
         search = plan(_predictor(predictor_spec, precision), START, GOAL, obstacles,
@@ -156,6 +169,10 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
                                  found.prediction_times) - 1)]))
             if search.kind == 'candidate' and index == found.chosen:
                 chosen_at.setdefault(key, []).append(margin)
+        if search.kind == 'naive':   # sent whatever its prediction: its risk is counted too
+            height = round(float(search.naive.height), 6)
+            naive.setdefault(height, [search.trajectory, float(search.d_min), []])[2].append(
+                margin)
     keys = list(pool)
     predicted = np.array([pool[k][1] for k in keys])
     chosen = [keys.index(k) for k in chosen_at]
@@ -172,6 +189,14 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
             'straight': bool(abs(key[2] - START[2]) < 1e-3), 't_min': t_min,
             'predicted': d_pred, 'observed': float(d_min), 'contact': bool(contact),
             'exec_seed': seed * SEED_STRIDE + k})
+    record['naive'] = []
+    for j, (height, (trajectory, d_pred, margins)) in enumerate(naive.items()):
+        exec_seed = seed * SEED_STRIDE + SEED_STRIDE // 2 + j
+        d_min, contact = _execute((trajectory, cases, exec_seed, scene['fabric'], physics))
+        record['naive'].append({'height': height, 'path_length': float(trajectory.path_length()),
+                                'chosen_at': margins, 'predicted': d_pred,
+                                'observed': float(d_min), 'contact': bool(contact),
+                                'exec_seed': exec_seed})
     return record
 
 
@@ -201,7 +226,6 @@ def done_seeds(path) -> set:
 
 def _model_digest(predictor_spec: str):
     """Return the SHA-256 of a checkpoint file, None for a named predictor ('rigid', ...)."""
-    from obb_fabric_planner.risk import checkpoint_digest
     return checkpoint_digest(predictor_spec) if pathlib.Path(predictor_spec).is_file() else None
 
 
@@ -214,11 +238,6 @@ def collect(path, seeds, predictor_spec: str, per_scene: int = 8, workers: int =
     scenes of another physics or another checkpoint (pairs of two twins or two models are not
     one calibration).
     """
-    import concurrent.futures
-
-    from tqdm import tqdm
-
-    from obb_fabric_sim.cloth import physics_by_name
     physics = physics_by_name(physics).name
     digest = _model_digest(predictor_spec)
     path = pathlib.Path(path)
@@ -300,7 +319,6 @@ def fit_pairs(pairs: dict, alpha: float, card: dict, fabric: str | None = None,
     """
     from scipy.stats import beta
 
-    from obb_fabric_planner.risk import fit, scores
     physics = sorted(set(pairs['physics']) - {''})
     if len(physics) > 1:
         raise ValueError(f'pairs of several twin physics {physics}: fit one of them')
@@ -349,11 +367,11 @@ def decision_scores(paths, model_sha256: str | None = None) -> tuple:
     For risk.decision_margin: per collected scene (skipped ones left out) and per margin of
     MARGINS that every scene was planned with, the score predicted - max(observed, 0) [m] of
     the candidate chosen with that margin (NaN where the scene sent the naive path) and
-    whether it touched (False for the naive path, which is not executed here). Raises
+    whether what was sent touched (the naive path's own execution; False for a file from
+    before naive paths were executed). Raises
     ValueError for files of several physics or checkpoints, of another checkpoint than
     `model_sha256` (when given), or without any planned scene.
     """
-    from obb_fabric_planner.risk import scores
     records = [r for path in paths for r in _records(path) if 'skipped' not in r]
     records = [r for r in records if 'margins' in r]
     if not records:
@@ -374,6 +392,7 @@ def decision_scores(paths, model_sha256: str | None = None) -> tuple:
             plan = [p for p in record['pairs'] if margin in p.get('chosen_at', [])]
             row.append(float(scores([plan[0]['predicted']], [plan[0]['observed']])[0])
                        if plan else float('nan'))
+            plan = plan or [p for p in record.get('naive', []) if margin in p['chosen_at']]
             hit.append(bool(plan and plan[0]['contact']))
         out[margin], touched[margin] = np.array(row), np.array(hit, bool)
     return out, touched, np.array([int(r['seed']) for r in records])
@@ -387,17 +406,11 @@ def fit_decision(paths, alpha: float, card: dict, delta: float = 0.05,
     of the candidate sent (`loss` 'contact') or its score above the margin ('score');
     raises CalibrationError (naming the scenes it would need) when no margin is certified.
     """
-    from obb_fabric_planner.risk import (
-        CALIBRATION_VERSION,
-        CalibrationError,
-        decision_margin,
-        score_losses,
-    )
     if loss not in ('contact', 'score'):
         raise ValueError(f"loss must be 'contact' or 'score', got {loss!r}")
     chosen, touched, seeds = decision_scores(paths, model_sha256)
-    margin, rows = decision_margin(touched if loss == 'contact' else score_losses(chosen),
-                                   alpha, delta)
+    margin, rows = decision_margin(
+        touched if loss == 'contact' else score_losses(chosen, touched), alpha, delta)
     n = len(seeds)
     if margin is None:
         needed = int(np.ceil(np.log(delta) / np.log(1.0 - alpha)))

@@ -21,10 +21,21 @@ measures exactly that, on held-out scenes:
 Units: m in the arrays, mm in the summary; base_link.
 """
 
+import concurrent.futures
 import json
 import pathlib
 
 import numpy as np
+
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, GOAL, START
+from obb_fabric.clearance import BoxObstacle
+from obb_fabric.trajectory import TransportTrajectory
+from obb_fabric_app.trials import observe_at_rest
+from obb_fabric_planner.candidates import grid_candidates
+from obb_fabric_planner.planner import PlannerSettings, plan_transport
+from obb_fabric_sim.cell import run_trial
+from obb_fabric_sim.cloth import physics_by_name
+from obb_fabric_sim.scene import parse_obstacle
 
 #: Candidates count as next to the obstacle when their observed d_min is below this [m].
 NEAR = 0.060
@@ -57,9 +68,6 @@ def draw_scene(seed: int, ranges: str = 'paper') -> str:
 
 
 def _execute(job):
-    from obb_fabric.trajectory import TransportTrajectory
-    from obb_fabric_sim.cell import run_trial
-    from obb_fabric_sim.scene import parse_obstacle
     start, control, goal, obstacle, seed, fabric, physics = job
     trajectory = TransportTrajectory(start, np.atleast_2d(control), goal)[0]
     result = run_trial(trajectory, parse_obstacle(obstacle), seed=seed, fabric=fabric,
@@ -74,13 +82,6 @@ def build(seeds, fabric: str = 'A', workers: int = 1, progress=print, physics=No
     physics: the twin's cloth model (None: cloth.DEFAULT_PHYSICS); ranges: the scenes'
     SCENE_RANGES; both names are kept in the arrays ('physics', 'ranges').
     """
-    import concurrent.futures
-
-    from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric_app.trials import observe_at_rest
-    from obb_fabric_planner.candidates import grid_candidates
-    from obb_fabric_sim.cloth import physics_by_name
-    from obb_fabric_sim.scene import parse_obstacle
     physics = physics_by_name(physics).name
     controls = grid_candidates()
     out = {k: [] for k in SCENE_ARRAYS}
@@ -150,9 +151,6 @@ def load(*paths) -> dict:
 
 def predicted_d_min(predictor, data: dict, threshold: float) -> np.ndarray:
     """Return the planner's predicted d_min (scenes, candidates) [m] of every candidate."""
-    from obb_fabric.cell_geometry import GOAL, START
-    from obb_fabric.clearance import BoxObstacle
-    from obb_fabric_planner.planner import PlannerSettings, plan_transport
     settings = PlannerSettings(clearance_threshold=threshold, prune=False)
     out = []
     for k in range(len(data['seed'])):
@@ -185,7 +183,6 @@ def score(predicted, observed, contact, threshold: float, near: float = NEAR) ->
 
 def evaluate(predictor, data: dict, threshold: float | None = None) -> dict:
     """Candidate-set figures of `predictor` on a built set (module docstring)."""
-    from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
     threshold = CLEARANCE_THRESHOLD if threshold is None else threshold
     predicted = predicted_d_min(predictor, data, threshold)
     return {**score(predicted, data['d_min'], data['contact'], threshold),

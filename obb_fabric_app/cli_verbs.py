@@ -1,6 +1,21 @@
 """Verbs of the shared package for the `obb-fabric` CLI: bring-up and bag inspection."""
 
+import collections
+import dataclasses
+import json
+import shlex
+import subprocess
+import sys
+
 from obb_fabric.errors import CliError
+from obb_fabric.paths import bags_dir, config_dir
+from obb_fabric_app import graph_bench, monitor_bench
+from obb_fabric_app.bringup import MODES, SIM_OVERRIDES, graph_args, run_in_process, run_processes
+from obb_fabric_app.calibration import collect, fit_decision, fit_pairs, load_pairs
+from obb_fabric_app.main_job import run_demo
+from obb_fabric_app.node_params import check_overrides
+from obb_fabric_app.trials import Scenario, _resolve, run_scenario
+from obb_fabric_planner.risk import calibration_path, checkpoint_digest, save_calibration
 from obb_fabric_predictor.config import PRECISIONS
 
 
@@ -147,10 +162,6 @@ def register(subparsers, bench) -> None:
 
 
 def _demo(args) -> int:
-    import dataclasses
-    import json
-
-    from obb_fabric_app.main_job import run_demo
     gust = None
     if args.gust:
         try:
@@ -169,14 +180,6 @@ def _demo(args) -> int:
 
 
 def _bringup(args) -> int:
-    from obb_fabric_app.bringup import (
-        MODES,
-        SIM_OVERRIDES,
-        graph_args,
-        run_in_process,
-        run_processes,
-    )
-    from obb_fabric_app.node_params import check_overrides
     mode = 'sim' if args.sim else 'live' if args.live else 'standard' if args.standard \
         else 'bag'
     overrides = (SIM_OVERRIDES if mode == 'sim' else []) + list(args.param)
@@ -195,24 +198,16 @@ def _bringup(args) -> int:
 
 
 def _bench_monitor(args) -> int:
-    from obb_fabric_app.monitor_bench import run
-    return run(args.model, args.threads, args.seed, args.precision)
+    return monitor_bench.run(args.model, args.threads, args.seed, args.precision)
 
 
 def _bench_graph(args) -> int:
-    from obb_fabric.paths import bags_dir
-    from obb_fabric_app.graph_bench import run
     bag = args.bag or str(bags_dir() / 'twin_A_case1_s2_0000.mcap')
     ways = [True] if args.processes else [False] if args.in_process else [True, False]
-    return run(bag, args.duration, ways, args.param, args.baseline_tree)
+    return graph_bench.run(bag, args.duration, ways, args.param, args.baseline_tree)
 
 
 def _trials(args) -> int:
-    import dataclasses
-    import json
-
-    from obb_fabric.paths import config_dir
-    from obb_fabric_app.trials import Scenario, run_scenario
     scenario = Scenario.load(args.scenario or config_dir() / 'scenarios' / 'paper_table3.yaml')
     changes = {k: v for k, v in (('trials', args.trials), ('predictor', args.predictor),
                                  ('precision', args.precision), ('physics', args.physics)) if v}
@@ -265,8 +260,6 @@ def _trials(args) -> int:
 
 
 def _calibrate_collect(args) -> int:
-    from obb_fabric_app.calibration import collect
-    from obb_fabric_app.trials import _resolve
     try:
         first, end = (int(v) for v in args.scenes.split(':'))
     except ValueError:
@@ -279,13 +272,6 @@ def _calibrate_collect(args) -> int:
 
 
 def _calibrate_fit(args) -> int:
-    import shlex
-    import subprocess
-    import sys
-
-    from obb_fabric_app.calibration import fit_decision, fit_pairs, load_pairs
-    from obb_fabric_app.trials import _resolve
-    from obb_fabric_planner.risk import calibration_path, checkpoint_digest, save_calibration
     model = _resolve(args.model)
     commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
                             text=True).stdout.strip()
@@ -317,8 +303,6 @@ def _calibrate_fit(args) -> int:
 
 
 def _bag_info(args) -> int:
-    import collections
-
     from obb_fabric.bag import BagReader
     reader = BagReader(args.bag)
     counts, first, last = collections.Counter(), {}, {}

@@ -26,6 +26,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from obb_fabric.network import apply_network_defaults
+from obb_fabric_perception.bench import recorded_frames
+from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
+from obb_fabric_predictor.rollout import WINDOW
+from obb_fabric_sim.camera import CameraModel
+
 
 def _stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -106,8 +112,6 @@ def _predicted(record: ProbeRecord, due) -> int:
 
 def offline_baseline(bag: str, frames: int = 20) -> float:
     """Median time [ms] of the perception pipeline alone on `frames` frames of `bag`."""
-    from obb_fabric_perception.bench import recorded_frames
-    from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
     picked = recorded_frames(bag, frames)
     times = []
     for cloud, pose, endpoint, boxes in picked * 2:
@@ -130,10 +134,7 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import PointCloud2
 
-    from obb_fabric.network import apply_network_defaults
     from obb_fabric.qos import RELIABLE_QOS, SENSOR_QOS
-    from obb_fabric_predictor.rollout import WINDOW
-    from obb_fabric_sim.camera import CameraModel
     apply_network_defaults()   # the graph's DDS surface, so that the probe reaches it
     record = ProbeRecord()
     rclpy.init(args=[])   # not the bench's own argv (its -p rules are the graph's)

@@ -19,6 +19,17 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.obb import obb_corners_xz, obb_from_msg
+from obb_fabric.ros_node import ros_args_with_defaults
+from obb_fabric_app.bringup import (
+    MODES,
+    MULTITHREADED,
+    SIM_OVERRIDES,
+    NodeThreads,
+    node_class,
+    override_args,
+)
+from obb_fabric_planner.planner import naive_transport
 
 #: The robot is at rest at the start within these [m], [m/s].
 REST_TOLERANCE = 0.005
@@ -185,8 +196,6 @@ class DemoClient:
     def plan(self, timeout: float, say=print):
         """Send the PlanTransport goal (executing it in sim mode); return the result."""
         from geometry_msgs.msg import Point
-
-        from obb_fabric.obb import obb_from_msg
         if not self.action.wait_for_server(timeout_sec=10.0):
             raise TimeoutError('the plan_transport action server is not available')
         goal = self._goal_type(start=Point(x=START[0], y=START[1], z=START[2]),
@@ -217,7 +226,6 @@ def _wait_future(future, timeout: float, message: str):
 
 def _report(result, client: DemoClient) -> DemoReport:
     from obb_fabric_planner.plan_msgs import obstacles_from_msgs
-    from obb_fabric_planner.planner import naive_transport
     traj = result.trajectory
     obstacles = obstacles_from_msgs(client.obstacles.obstacles)
     naive = naive_transport(START, GOAL, obstacles, client.rest_box)
@@ -248,7 +256,6 @@ def plot_demo(result, client: DemoClient, report: DemoReport, path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon, Rectangle
 
-    from obb_fabric.obb import obb_corners_xz, obb_from_msg
     mm = 1000.0
     fig, ax = plt.subplots(figsize=(8, 6))
     for o in client.obstacles.obstacles:
@@ -295,15 +302,6 @@ def run_demo(obstacle='case1', bag: str | None = None, model: str = '',
     obstacles = [obstacle] if isinstance(obstacle, str) else list(obstacle)
     import rclpy
 
-    from obb_fabric.ros_node import ros_args_with_defaults
-    from obb_fabric_app.bringup import (
-        MODES,
-        MULTITHREADED,
-        SIM_OVERRIDES,
-        NodeThreads,
-        node_class,
-        override_args,
-    )
     mode = 'bag' if bag else 'sim'
     overrides = [f'{node}:model:={model}' for node in ('transport_planner', 'fabric_predictor')
                  if model]

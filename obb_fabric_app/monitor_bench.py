@@ -22,6 +22,18 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric_app.monitored_trial import _corners
+from obb_fabric_app.trials import observe_at_rest
+from obb_fabric_driver.splice import StreamSplicer
+from obb_fabric_driver.trajectory_check import MotionLimits, make_trajectory, plan_stream
+from obb_fabric_perception.fabric_obb import fabric_obb
+from obb_fabric_planner.monitor import CONTINUE, Monitor, MonitorSettings, tail_samples
+from obb_fabric_planner.planner import PlannerSettings
+from obb_fabric_planner.risk import resolve_margin
+from obb_fabric_planner.search import plan
+from obb_fabric_predictor.registry import load_model
+from obb_fabric_sim.cell import SimCell
+from obb_fabric_sim.scene import parse_obstacle
 
 #: The target: one camera period at 13 Hz [s] (issue 15).
 TARGET = 0.077
@@ -29,7 +41,6 @@ TARGET = 0.077
 
 def _frames(trajectory, case, fabric: str, seed: int):
     """Render the twin along `trajectory`: [(time from the motion's start [s], cloud, p, v)]."""
-    from obb_fabric_sim.cell import SimCell
     cell = SimCell(fabric, [case], seed, endpoint=START)
     period, rest = 1.0 / cell.camera.model.rate, 0.5
     out = []
@@ -68,18 +79,7 @@ def run(model: str = '', threads: int = 1, seed: int = 7, precision: str = 'bflo
     """Run the benchmark and print the table; returns 0 when the target is met."""
     import torch
     torch.set_num_threads(threads)
-    from obb_fabric_app.monitored_trial import _corners
-    from obb_fabric_app.trials import observe_at_rest
-    from obb_fabric_driver.splice import StreamSplicer
-    from obb_fabric_driver.trajectory_check import MotionLimits, make_trajectory, plan_stream
-    from obb_fabric_perception.fabric_obb import fabric_obb
     from obb_fabric_perception.offline import default_camera_pose
-    from obb_fabric_planner.monitor import CONTINUE, Monitor, MonitorSettings, tail_samples
-    from obb_fabric_planner.planner import PlannerSettings
-    from obb_fabric_planner.risk import resolve_margin
-    from obb_fabric_planner.search import plan
-    from obb_fabric_predictor.registry import load_model
-    from obb_fabric_sim.scene import parse_obstacle
 
     predictor, name = load_model(model, precision=precision)
     margin, _ = resolve_margin(name, 'calibrated', 0.0156)

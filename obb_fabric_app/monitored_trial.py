@@ -18,7 +18,12 @@ import dataclasses
 
 import numpy as np
 
-from obb_fabric_planner.monitor import CONTINUE, STOP, path_length
+from obb_fabric.clearance import BoxObstacle
+from obb_fabric_perception.fabric_obb import fabric_obb
+from obb_fabric_planner.monitor import CONTINUE, STOP, Monitor, path_length
+from obb_fabric_predictor.registry import load_predictor
+from obb_fabric_sim.cell import DEFAULT_CAMERA, SimCell
+from obb_fabric_sim.scene import obstacle_box
 
 #: Observed boxes the monitor needs (the predictor's window L).
 WINDOW = 5
@@ -95,11 +100,7 @@ def run_monitored(motion, cases, seed: int, fabric: str, known_obstacles, *, mon
     known_obstacles: the BoxObstacles the plan was made with (the monitor's, and cut out of
     the fabric's region by perception); fabric: the planned fabric.
     """
-    from obb_fabric.clearance import BoxObstacle
-    from obb_fabric_perception.fabric_obb import fabric_obb
     from obb_fabric_perception.offline import default_camera_pose
-    from obb_fabric_sim.cell import DEFAULT_CAMERA, SimCell
-    from obb_fabric_sim.scene import obstacle_box
 
     late = [obstacle_box(c) for c in disturbance.late_obstacles]
     late_known = [BoxObstacle.from_corners(b.min_corner, b.max_corner) for b in late]
@@ -177,11 +178,9 @@ def execute_pair(args) -> list:
      monitored) = args
     if not monitored:
         return [run_monitored(motion, cases, seed, fabric, known, disturbance=disturbance).row()]
-    from obb_fabric_planner.monitor import Monitor
     if (spec, precision) not in _PREDICTORS:
         import torch
         torch.set_num_threads(1)
-        from obb_fabric_predictor.registry import load_predictor
         _PREDICTORS[spec, precision] = load_predictor(spec, precision=precision)
     monitor = Monitor(_PREDICTORS[spec, precision], settings)
     watched = run_monitored(motion, cases, seed, fabric, known, monitor=monitor,

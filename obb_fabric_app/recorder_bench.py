@@ -20,7 +20,10 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 from obb_fabric.errors import CliError
+from obb_fabric.network import apply_network_defaults
 from obb_fabric.processes import stop_processes
 
 CLOUD_TOPIC = '/camera/points'
@@ -30,7 +33,6 @@ LATCHED_TOPIC = '/obstacles'
 
 def _publish(args) -> None:
     """Publish clouds, endpoint states and one latched message for `seconds` (a process)."""
-    import numpy as np
     import rclpy
     from builtin_interfaces.msg import Time
     from obb_fabric_msgs.msg import EndpointState, ObstacleArray
@@ -144,7 +146,6 @@ def run(seconds: float = 60.0, order: str = 'before', width: int = 280, height: 
         cloud_rate: float = 12.5, endpoint_rate: float = 125.0, network: str = 'project',
         workdir=None) -> dict:
     """Run one measurement; return its figures (see the module docstring)."""
-    from obb_fabric.network import apply_network_defaults
     if order not in ('before', 'after'):
         raise ValueError(f"order must be 'before' or 'after', got {order!r}")
     if network not in NETWORKS:

@@ -17,12 +17,28 @@ collision rate over all executions and its exact (Clopper-Pearson) 95% upper bou
 
 import concurrent.futures
 import dataclasses
+import hashlib
 import pathlib
 
 import numpy as np
 import yaml
 
-from obb_fabric.cell_geometry import GOAL, START
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, GOAL, START
+from obb_fabric.clearance import BoxObstacle
+from obb_fabric.paths import share_dir
+from obb_fabric_app.monitored_trial import Disturbance, execute_pair, monitor_summary
+from obb_fabric_perception.fabric_obb import fabric_obb
+from obb_fabric_perception.obstacle import average_obstacles, detect_obstacles
+from obb_fabric_planner.monitor import MonitorSettings
+from obb_fabric_planner.planner import PlannerSettings
+from obb_fabric_planner.risk import clopper_pearson_upper, resolve_margin
+from obb_fabric_planner.scene_check import SceneError, check_obstacles
+from obb_fabric_planner.search import plan
+from obb_fabric_predictor.registry import is_named_predictor, load_predictor
+from obb_fabric_sim.cell import SimCell, run_trial, run_trials
+from obb_fabric_sim.cloth import physics_by_name
+from obb_fabric_sim.disturbances import Gust
+from obb_fabric_sim.scene import parse_obstacle
 
 #: Camera frames observed at rest before planning (the model's window L).
 OBSERVED_FRAMES = 5
@@ -67,8 +83,6 @@ class Scenario:
     @property
     def disturbance(self):
         """The scenario's monitored_trial.Disturbance."""
-        from obb_fabric_app.monitored_trial import Disturbance
-        from obb_fabric_sim.disturbances import Gust
         gust = None
         if self.gust is not None:
             gust = Gust(**{k: tuple(v) if isinstance(v, list) else v
@@ -96,7 +110,6 @@ class Scenario:
 
 def case_obstacles(case) -> list:
     """Return the ObstacleCases of one scenario case: a name or 'XMIN,XMAX,ZMAX', or a list."""
-    from obb_fabric_sim.scene import parse_obstacle
     items = [case] if isinstance(case, str) else list(case)
     return [parse_obstacle(str(item)) for item in items]
 
@@ -152,11 +165,7 @@ def observe_at_rest(case, fabric: str, seed: int, physics=None):
     default). Returns (observed_S (L, 7), observed_pv (L, 6), obstacles [BoxObstacle]); raises
     RuntimeError when the fabric or an obstacle is not seen.
     """
-    from obb_fabric.clearance import BoxObstacle
-    from obb_fabric_perception.fabric_obb import fabric_obb
-    from obb_fabric_perception.obstacle import average_obstacles, detect_obstacles
     from obb_fabric_perception.offline import default_camera_pose
-    from obb_fabric_sim.cell import SimCell
 
     # The obstacles are surveyed with the robot parked at the goal, as a cell is set up: from
     # the start, the hanging fabric hides a narrow obstacle's top (docs/perception.md); one
@@ -197,7 +206,6 @@ def observe_at_rest(case, fabric: str, seed: int, physics=None):
 
 def _execute(args):
     """Execute (trajectory, cases, seed, fabric[, physics]) once; (observed d_min [m], contact)."""
-    from obb_fabric_sim.cell import run_trial
     trajectory, case, seed, fabric, *physics = args
     result = run_trial(trajectory, case, seed=seed, fabric=fabric, render=False, camera=None,
                        physics=physics[0] if physics and physics[0] else None)
@@ -212,14 +220,12 @@ def execute_seeds(trajectory, cases, seeds, fabric: str, physics=None) -> list:
     vectorized sheet for all seeds, a fraction of the cost); physics: the twin's cloth model
     (None or '': its default).
     """
-    from obb_fabric_sim.cell import run_trials
     results = run_trials(trajectory, seeds, cases, fabric, physics=physics or None)
     return [(r.min_distance, r.contact) for r in results]
 
 
 def _trajectory_key(trajectory) -> str:
     """Return a digest of what the twin executes: the endpoint path at 125 Hz, its duration."""
-    import hashlib
     times = np.arange(0.0, float(trajectory.duration) + 1e-9, 1.0 / 125.0)
     positions = np.ascontiguousarray(trajectory.sample(times)[0], dtype=float)
     return hashlib.sha256(positions.tobytes() + repr(float(trajectory.duration)).encode()
@@ -235,10 +241,6 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
     trajectory with a seed (the twin is deterministic in its seed, so two margins that choose
     the same trajectory get the same executions; they are run once).
     """
-    from obb_fabric_planner.planner import PlannerSettings
-    from obb_fabric_planner.scene_check import SceneError, check_obstacles
-    from obb_fabric_planner.search import plan
-
     cases = case_obstacles(case)
     nan = float('nan')
     cache = {} if cache is None else cache
@@ -265,8 +267,6 @@ def run_case(case, margin: float, scenario: Scenario, predictor,
     observed, collisions, executions = [], 0, []
     disturbance = scenario.disturbance
     if result.success and (scenario.monitor or disturbance.active):
-        from obb_fabric_app.monitored_trial import execute_pair
-        from obb_fabric_planner.monitor import MonitorSettings
         monitor_margin = margin if scenario.monitor_margin == 'plan' else float(
             scenario.monitor_margin)
         jobs = [(result.trajectory, cases, scenario.seed + 1 + i, scenario.fabric, obstacles,
@@ -313,10 +313,6 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
     trajectory, the same seed) is reused (run_case's cache); `twin_executions` in the report
     counts those run.
     """
-    from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
-    from obb_fabric_planner.risk import resolve_margin
-    from obb_fabric_predictor.registry import load_predictor
-    from obb_fabric_sim.cloth import physics_by_name
     physics = physics_by_name(scenario.physics or None).name
     if scenario.physics and (scenario.monitor or scenario.disturbance.active):
         raise ValueError('a scenario physics is not supported with the monitor or a '
@@ -354,7 +350,6 @@ def run_scenario(scenario: Scenario, progress=print, workers: int = 2) -> dict:
               'summary': collision_summary(rows, margins_used, sources)}
     executions = [e for r in results for e in r.executions]
     if executions:
-        from obb_fabric_app.monitored_trial import monitor_summary
         report['monitor'] = monitor_summary(executions)
     return report
 
@@ -365,7 +360,6 @@ def collision_summary(rows, margins, sources=None) -> list:
     rows: CaseResult.summary() dicts. Executions count every trial of every planned case; the
     mean path length [m] is over the cases planned (a trajectory sent).
     """
-    from obb_fabric_planner.risk import clopper_pearson_upper
     out = []
     for k, margin in enumerate(margins):
         mine = [r for r in rows if r['margin'] == margin]
@@ -383,8 +377,6 @@ def collision_summary(rows, margins, sources=None) -> list:
 
 def _resolve(spec: str) -> str:
     """Return the predictor spec with a relative checkpoint path made absolute (share dir)."""
-    from obb_fabric_predictor.registry import is_named_predictor
     if is_named_predictor(spec) or pathlib.Path(spec).is_absolute():
         return spec
-    from obb_fabric.paths import share_dir
     return str(share_dir() / spec)

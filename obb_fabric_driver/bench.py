@@ -31,6 +31,8 @@ import numpy as np
 from obb_fabric.cell_geometry import START
 from obb_fabric_driver.cycle_clock import make_realtime
 from obb_fabric_driver.demo_trajectory import out_and_back, rest_to_rest
+from obb_fabric_driver.fake_rc8 import FakeRc8
+from obb_fabric_driver.fuzz import fuzz_codec, fuzz_packets, fuzz_server
 from obb_fabric_driver.p_pose import position_m
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
 from obb_fabric_driver.trajectory_check import MotionLimits
@@ -236,8 +238,6 @@ def run_wakeup(seconds: float, realtime: bool) -> int:
 
 def run_fuzz(count: int) -> int:
     """Fuzz the codec and a fake's server with `count` inputs each; print the counts."""
-    from obb_fabric_driver.fake_rc8 import FakeRc8
-    from obb_fabric_driver.fuzz import fuzz_codec, fuzz_packets, fuzz_server
     rng = np.random.default_rng()
     started = time.monotonic()
     codec = fuzz_codec(fuzz_packets(rng, count))

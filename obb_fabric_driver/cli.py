@@ -1,22 +1,21 @@
 """Verbs of obb_fabric_driver for the `obb-fabric` CLI: `fake-rc8` and `bench driver`."""
 
+from obb_fabric_driver.bench import run_bench
 from obb_fabric_driver.bridge_params import CELL_STREAM_MODE
 from obb_fabric_driver.cycle_clock import CYCLE_S
+from obb_fabric_driver.fake_rc8 import add_arguments, serve
 
 
 def _fake_rc8(args) -> int:
-    from obb_fabric_driver.fake_rc8 import serve
     return serve(args)
 
 
 def _bench(args) -> int:
-    from obb_fabric_driver.bench import run_bench
     return run_bench(args)
 
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
-    from obb_fabric_driver.fake_rc8 import add_arguments
     fake = subparsers.add_parser('fake-rc8', help='run a fake DENSO RC8 b-CAP controller')
     add_arguments(fake)
     fake.set_defaults(func=_fake_rc8)

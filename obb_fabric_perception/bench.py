@@ -12,11 +12,11 @@ import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, PAPER_CASES, START
 from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb, fabric_obb_naive
+from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, obstacle_box
 
 
 def synthetic_frames(count: int, seed: int = 0) -> list:
     """Return [(cloud, camera_pose, endpoint, obstacle boxes)] of `count` synthetic frames."""
-    from obb_fabric_perception.synthetic_scene import SheetPose, SyntheticCamera, obstacle_box
     rng = np.random.default_rng(seed)
     camera = SyntheticCamera()
     box = obstacle_box(PAPER_CASES[0])

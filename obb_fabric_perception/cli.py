@@ -7,6 +7,10 @@ obb-fabric bench perception [--frames N] [--naive-frames N] [--bag BAG] [--json]
 
 import json
 
+from obb_fabric_perception import bench
+from obb_fabric_perception.fabric_obb import FabricObbParams
+from obb_fabric_sim.fabrics import fabric_by_name
+
 
 def register(subparsers, bench) -> None:
     """Add this package's verbs to `subparsers` and its benchmarks to `bench`."""
@@ -51,8 +55,6 @@ def _obstacle_text(o) -> str:
 
 def _perceive(args) -> int:
     from obb_fabric_perception import offline
-    from obb_fabric_perception.fabric_obb import FabricObbParams
-    from obb_fabric_sim.fabrics import fabric_by_name
     spec = fabric_by_name(args.fabric)
     params = FabricObbParams(fabric_width=spec.width, fabric_height=spec.height)
     all_frames, obstacle_rows = [], []
@@ -106,7 +108,6 @@ def _obstacles(args) -> int:
 
 
 def _bench(args) -> int:
-    from obb_fabric_perception import bench
     frames = (bench.recorded_frames(args.bag, args.frames) if args.bag
               else bench.synthetic_frames(args.frames))
     summary = bench.run_benchmark(frames, args.naive_frames, args.repeats)

@@ -17,6 +17,7 @@ from the cloud), so only the window's pixels are read.
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from obb_fabric.cell_geometry import (
     CAMERA_DEPTH_RANGE,
@@ -204,7 +205,6 @@ def attached_mask(points: np.ndarray, endpoint, params: FabricObbParams) -> np.n
     """
     if params.connect_distance <= 0.0 or len(points) == 0:
         return np.ones(len(points), dtype=bool)
-    from scipy import ndimage
     cells = np.floor((points - points.min(axis=0)) / params.connect_distance).astype(np.int64)
     grid = np.zeros(tuple(cells.max(axis=0) + 1), dtype=bool)
     grid[tuple(cells.T)] = True

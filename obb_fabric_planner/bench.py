@@ -31,6 +31,8 @@ from obb_fabric.cell_geometry import GOAL, PAPER_CASES, SEARCH_DX, SEARCH_DZ, ST
 from obb_fabric.clearance import BoxObstacle
 from obb_fabric_planner.candidates import grid_candidates
 from obb_fabric_planner.planner import PlannerSettings, plan_transport
+from obb_fabric_planner.search import COARSE_POINTS, peak_acceleration, plan, scene_box
+from obb_fabric_predictor.baselines import at_rest_observation
 
 #: Target latency of a whole plan on 2 cores [s] (issues 6 and 13).
 TARGET_25 = 0.050
@@ -96,8 +98,6 @@ def fine_reference(predictor, obstacles, clearance_threshold: float):
 
     Evaluated shortest first in chunks (the same shortest safe path as predicting all 1681).
     """
-    from obb_fabric_planner.search import COARSE_POINTS, peak_acceleration, scene_box
-    from obb_fabric_predictor.baselines import at_rest_observation
     settings = PlannerSettings(clearance_threshold=clearance_threshold, early_stop=True,
                                batch_size=FINE_CHUNK, exact_closest=False)
     observed = at_rest_observation(START, window=max(predictor.window, 1))
@@ -116,7 +116,6 @@ def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0
     Variants: SEARCH_VARIANTS. report(row): called as soon as a row is measured. d*_min: the
     cell's margin. Each scene's last row also holds `fine_path_length` (fine_reference).
     """
-    from obb_fabric_planner.search import plan
     rows = []
     for name, boxes in BENCH_SCENES:
         obstacles = [BoxObstacle(*box) for box in boxes]

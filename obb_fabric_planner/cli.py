@@ -4,13 +4,35 @@ Arguments are in SI units (m); reports print mm like the paper.
 """
 
 import argparse
+import json
+import os
 import sys
 
-from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, PAPER_CASES
+from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD, GOAL, PAPER_CASES, START, TSHIRT_SCENARIO
+from obb_fabric.clearance import BoxObstacle
 from obb_fabric.errors import CliError
 from obb_fabric.parameters import add_arguments, overrides
+from obb_fabric_planner.bench import (
+    bench_planner,
+    bench_search,
+    print_grid_header,
+    print_header,
+    print_row,
+    print_search_header,
+    print_search_row,
+    print_search_verdict,
+    print_verdict,
+)
+from obb_fabric_planner.candidates import box_candidates, grid_candidates
+from obb_fabric_planner.planner import PlannerSettings
+from obb_fabric_planner.plot import plot_plan
+from obb_fabric_planner.risk import resolve_margin
+from obb_fabric_planner.scene_check import SceneError, check_obstacles
+from obb_fabric_planner.search import plan as plan_scene
 from obb_fabric_planner.transport_planner_params import TransportPlannerParams
+from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.config import PRECISIONS
+from obb_fabric_predictor.registry import load_model
 
 #: The transport_planner parameters `plan` takes as options (--search, --dx, --no-prune, ...).
 PLAN_POLICY = ('search', 'on_no_safe_candidate', 'search_dx', 'search_dz', 'prune',
@@ -71,7 +93,6 @@ def register(subparsers, bench) -> None:
 
 def _obstacle(text: str):
     """Parse 'XMIN,XMAX,ZMAX' [m] into a 2D BoxObstacle."""
-    from obb_fabric.clearance import BoxObstacle
     try:
         x_min, x_max, z_max = (float(v) for v in text.split(','))
         return BoxObstacle(x_min, x_max, z_max)
@@ -81,7 +102,6 @@ def _obstacle(text: str):
 
 def _box(text: str):
     """Parse 'XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX' [m] into a 3D BoxObstacle."""
-    from obb_fabric.clearance import BoxObstacle
     try:
         values = [float(v) for v in text.split(',')]
         if len(values) != 6:
@@ -93,17 +113,7 @@ def _box(text: str):
 
 
 def _plan(args) -> int:
-    import json
 
-    from obb_fabric.cell_geometry import GOAL, START, TSHIRT_SCENARIO
-    from obb_fabric.clearance import BoxObstacle
-    from obb_fabric_planner.candidates import box_candidates, grid_candidates
-    from obb_fabric_planner.planner import PlannerSettings
-    from obb_fabric_planner.risk import resolve_margin
-    from obb_fabric_planner.scene_check import SceneError, check_obstacles
-    from obb_fabric_planner.search import plan as plan_scene
-    from obb_fabric_predictor.baselines import at_rest_observation
-    from obb_fabric_predictor.registry import load_model
 
     policy = TransportPlannerParams(**{**PLAN_DEFAULTS,
                                        **overrides(TransportPlannerParams, args, PLAN_POLICY)})
@@ -150,7 +160,6 @@ def _plan(args) -> int:
     else:
         _print_summary(summary)
     if args.plot:
-        from obb_fabric_planner.plot import plot_plan
         plot_plan(result, obstacles, args.plot)
         if not args.json:
             print(f'figure: {args.plot}')
@@ -207,21 +216,6 @@ def _print_summary(summary: dict) -> None:
 
 
 def _bench(args) -> int:
-    import os
-    import sys
-
-    from obb_fabric_planner.bench import (
-        bench_planner,
-        bench_search,
-        print_grid_header,
-        print_header,
-        print_row,
-        print_search_header,
-        print_search_row,
-        print_search_verdict,
-        print_verdict,
-    )
-    from obb_fabric_predictor.registry import load_model
     predictor, model = load_model(args.model, precision=args.precision)
     if 'torch' in sys.modules:
         sys.modules['torch'].set_num_threads(args.threads)

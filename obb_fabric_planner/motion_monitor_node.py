@@ -47,8 +47,10 @@ from obb_fabric_planner.monitor import (
 )
 from obb_fabric_planner.monitor_params import MonitorParams
 from obb_fabric_planner.plan_msgs import obstacles_from_msgs
+from obb_fabric_planner.risk import resolve_margin
 from obb_fabric_planner.trajectory_msg import trajectory_from_msg
 from obb_fabric_predictor.dataset import interpolate_endpoint
+from obb_fabric_predictor.registry import load_for_node
 
 #: Endpoint states kept for the interpolation at box stamps (2 s at 125 Hz).
 ENDPOINT_HISTORY = 250
@@ -102,13 +104,11 @@ class MotionMonitorNode(Node):
                                f'{margin * 1000:.1f} mm ({source})')
 
     def _load_predictor(self):
-        from obb_fabric_predictor.registry import load_for_node
         p = self.params
         return load_for_node('motion_monitor', p.model, p.device, p.precision, p.threads,
                              self.get_logger().fatal)
 
     def _margin(self) -> tuple:
-        from obb_fabric_planner.risk import resolve_margin
         try:
             return resolve_margin(self.model_name, self.params.margin,
                                   self.params.configured_margin, self.get_logger().warning)

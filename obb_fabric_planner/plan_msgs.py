@@ -12,6 +12,7 @@ All in base_link, m.
 import numpy as np
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Vector3
 from nav_msgs.msg import Path
+from scipy.spatial.transform import Rotation
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -65,7 +66,6 @@ def path_msg(result, stamp, rate_hz: float, frame_id: str = 'base_link') -> Path
 
 def _quaternion(matrix) -> Quaternion:
     """Return the quaternion of a rotation matrix whose columns are the box axes."""
-    from scipy.spatial.transform import Rotation
     x, y, z, w = Rotation.from_matrix(matrix).as_quat()
     return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
 

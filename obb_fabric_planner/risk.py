@@ -16,7 +16,7 @@ m, one per calibration scene (the scenes are the exchangeable unit, so the per-p
 dependence within a scene is gone): the loss of a scene is the contact of the candidate sent
 with m, or, stricter, 1{its score > m} (a contact needs score >= predicted > m, so this bounds
 the contact risk and also counts near misses the model did not foresee); a scene sent the
-naive path has loss 0 (its safety is geometric). H_m:
+naive path has its naive execution's contact as its loss. H_m:
 risk(m) > alpha has the exact binomial p-value P(Binom(n, alpha) <= k_m); margins are tested
 from the largest down and the first not rejected at delta stops the sequence (fixed-sequence
 testing, no multiplicity correction), so with probability >= 1 - delta the margin chosen has
@@ -95,13 +95,21 @@ def ltt_p_value(k: int, n: int, alpha: float) -> float:
     return float(binom.cdf(k, n, alpha))
 
 
-def score_losses(chosen_scores: dict) -> dict:
-    """Return {margin: losses (n,) bool}: score > margin; NaN (the naive path sent) is no loss.
+def score_losses(chosen_scores: dict, naive_contacts: dict | None = None) -> dict:
+    """Return {margin: losses (n,) bool}: score > margin, or for the naive path its contact.
 
-    chosen_scores: {margin [m]: scores (n,) [m]} of the plans chosen with each margin.
+    chosen_scores: {margin [m]: scores (n,) [m]} of the candidates chosen with each margin,
+    NaN where the naive path was sent; naive_contacts: {margin: (n,) bool}, where that naive
+    path touched (None: no loss).
     """
-    return {m: np.nan_to_num(np.asarray(v, float).ravel(), nan=-np.inf) > m
-            for m, v in chosen_scores.items()}
+    out = {}
+    for m, v in chosen_scores.items():
+        v = np.asarray(v, float).ravel()
+        loss = np.nan_to_num(v, nan=-np.inf) > m
+        if naive_contacts is not None:
+            loss |= np.isnan(v) & np.asarray(naive_contacts[m], bool).ravel()
+        out[m] = loss
+    return out
 
 
 def decision_margin(losses: dict, alpha: float = DEFAULT_ALPHA,
@@ -109,8 +117,8 @@ def decision_margin(losses: dict, alpha: float = DEFAULT_ALPHA,
     """Return (d*_min [m] or None, rows): the smallest margin certified by Learn then Test.
 
     losses: {margin [m]: (n,) 0/1}, per calibration scene the loss of what the planner sent
-    with that margin: a contact of the candidate sent, or its score above the margin
-    (score_losses), 0 where the naive path was sent. Margins are tested from the largest down
+    with that margin: a contact of what was sent, or the candidate's score above the margin
+    (score_losses). Margins are tested from the largest down
     (module docstring); None when the largest is not certified. rows: per margin, largest
     first, {'margin', 'n', 'losses', 'p_value', 'certified'} (margins after the first failure
     are reported, certified False).

@@ -15,6 +15,7 @@ import numpy as np
 from obb_fabric.cell_geometry import AT_REST
 from obb_fabric.obb import STATE_DIM, obb_from_points
 from obb_fabric_predictor.rollout import CAMERA_PERIOD, WINDOW, check_rollout_inputs
+from obb_fabric_sim.cell import nominal_rollout
 
 
 def at_rest_observation(endpoint, window: int = WINDOW, at_rest=AT_REST):
@@ -97,7 +98,6 @@ class PhysicsPredictor:
     window = 1
 
     def __init__(self, fabric: str = 'A', substeps: int = 8):
-        from obb_fabric_sim.cell import nominal_rollout
         self._nominal_rollout = nominal_rollout
         self.fabric = fabric
         self.substeps = substeps

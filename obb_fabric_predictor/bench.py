@@ -9,13 +9,13 @@ import time
 import numpy as np
 
 from obb_fabric.cell_geometry import GOAL, SEARCH_X, SEARCH_Z, START
+from obb_fabric.trajectory import TransportTrajectory
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 
 def candidate_futures(n: int, seed: int = 0) -> np.ndarray:
     """Future endpoint states (n, T, 6) of n random transport candidates [m, m/s]."""
-    from obb_fabric.trajectory import TransportTrajectory
     rng = np.random.default_rng(seed)
     controls = np.stack([rng.uniform(*SEARCH_X, n), np.full(n, START[1]),
                          rng.uniform(*SEARCH_Z, n)], -1)

@@ -11,7 +11,12 @@ import sys
 from obb_fabric.errors import CliError
 from obb_fabric.parameters import add_arguments, overrides
 from obb_fabric_app import candidate_set
+from obb_fabric_predictor.bench import bench_rollout
 from obb_fabric_predictor.config import PRECISIONS, ModelConfig, PointLSTMConfig, TrainConfig
+from obb_fabric_predictor.figures import plot_rollouts
+from obb_fabric_predictor.msd import SEARCH_RANGES, fit_msd, save_params
+from obb_fabric_predictor.registry import load_predictor, shipped_checkpoint
+from obb_fabric_sim.fabrics import fabric_by_name
 
 
 def _load_dataset(path):
@@ -30,7 +35,6 @@ def _load_dataset(path):
 
 def _load_predictor(spec: str, device: str, precision: str):
     """Return the predictor `spec` names, or raise CliError saying why it cannot load."""
-    from obb_fabric_predictor.registry import load_predictor
     try:
         return load_predictor(spec, device, precision)
     except (FileNotFoundError, ValueError, NotImplementedError) as error:
@@ -51,7 +55,6 @@ def _dataset_build(args) -> int:
     if not bags:
         print('no .mcap bag given', file=sys.stderr)
         return 2
-    from obb_fabric_sim.fabrics import fabric_by_name
     spec = fabric_by_name(args.fabric)  # the perception must know the fabric's size
     dataset = build_dataset(bags, fabric=args.fabric, val_fraction=args.val_fraction,
                             test_fraction=args.test_fraction, seed=args.seed,
@@ -120,7 +123,6 @@ def _evaluate(args) -> int:
             results[name]['candidates'] = candidate_set.evaluate(p, data)
             results[name]['candidates'].pop('predicted_d_min')
     if args.plot:
-        from obb_fabric_predictor.figures import plot_rollouts
         if args.labels and len(args.labels) != len(args.model):
             raise CliError(f'--labels: {len(args.labels)} names for {len(args.model)} models')
         labels = args.labels or [pathlib.Path(n).stem for n in args.model]
@@ -149,7 +151,6 @@ def _evaluate(args) -> int:
 
 
 def _msd_fit(args) -> int:
-    from obb_fabric_predictor.msd import SEARCH_RANGES, fit_msd, save_params
     dataset = _load_dataset(args.data)
     params, history = fit_msd(dataset, args.trajectories, args.population, args.generations,
                               args.seed, progress=lambda m: print(m, file=sys.stderr))
@@ -202,8 +203,6 @@ def _candidates_build(args) -> int:
 def _bench(args) -> int:
     import torch
 
-    from obb_fabric_predictor.bench import bench_rollout
-    from obb_fabric_predictor.registry import load_predictor, shipped_checkpoint
     torch.set_num_threads(args.threads)
     model = args.model or str(shipped_checkpoint())
     rows = bench_rollout(load_predictor(model, args.device, args.precision),

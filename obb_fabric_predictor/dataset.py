@@ -25,6 +25,8 @@ import pathlib
 from dataclasses import dataclass
 
 import numpy as np
+import yaml
+from tqdm import tqdm
 
 from obb_fabric.geometry import pose_matrix
 from obb_fabric.obb import obb_from_msg
@@ -253,8 +255,6 @@ def perception_step(fabric_size=None, camera_pose=None):
     `camera_pose` (T_base_camera (4, 4) [m]) the configured camera pose. Bags of the training
     protocol hold no obstacle, so none is cut out.
     """
-    import yaml
-
     values = {}
     path = config_dir() / 'fabric_perception.yaml'
     if path.is_file():
@@ -286,8 +286,6 @@ def build_dataset(bag_paths, perceive=None, fabric: str = 'A', val_fraction: flo
     `perceive` defaults to `perception_step(fabric_size, pose)` with each bag's recorded camera
     pose (None, the configured one, for a bag without it).
     """
-    from tqdm import tqdm
-
     from obb_fabric_perception.offline import recorded_camera_pose  # bags: rclpy
     bag_paths = [pathlib.Path(p) for p in bag_paths]
     rows = []

@@ -42,7 +42,7 @@ from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric_predictor.dataset import interpolate_endpoint
 from obb_fabric_predictor.fabric_predictor_params import FabricPredictorParams
-from obb_fabric_predictor.registry import is_named_predictor, load_predictor
+from obb_fabric_predictor.registry import is_named_predictor, load_predictor, shipped_checkpoint
 from obb_fabric_predictor.rollout import CAMERA_PERIOD
 
 #: Endpoint states kept for interpolation at box stamps (the endpoint streams at >= 125 Hz).
@@ -111,7 +111,6 @@ class FabricPredictorNode(Node):
         if self.params.model:
             self.model_name = self.params.model
         else:
-            from obb_fabric_predictor.registry import shipped_checkpoint
             self.model_name = str(shipped_checkpoint())
         try:
             return load_predictor(self.model_name, self.params.device, precision)

@@ -9,6 +9,8 @@ import pathlib
 import sys
 
 from obb_fabric.paths import models_dir
+from obb_fabric_predictor.baselines import PhysicsPredictor, RigidPredictor
+from obb_fabric_predictor.msd import load_msd, shipped_params
 from obb_fabric_predictor.rollout import Predictor
 
 #: File name of the shipped OBB-Transformer checkpoint in models/.
@@ -44,13 +46,10 @@ def load_predictor(spec: str, device: str = 'cpu', precision: str = 'float32') -
     checkpoint.
     """
     if spec == 'rigid':
-        from obb_fabric_predictor.baselines import RigidPredictor
         return RigidPredictor()
     if spec == 'physics' or spec.startswith('physics:'):
-        from obb_fabric_predictor.baselines import PhysicsPredictor
         return PhysicsPredictor(spec.partition(':')[2] or 'A')
     if spec == 'msd' or spec.startswith('msd:'):
-        from obb_fabric_predictor.msd import load_msd, shipped_params
         return load_msd(spec.partition(':')[2] or shipped_params())
     from obb_fabric_predictor.point_lstm import is_point_lstm_checkpoint, load_point_lstm
     if is_point_lstm_checkpoint(spec):

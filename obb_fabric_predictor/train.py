@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from obb_fabric_predictor.config import ModelConfig, TrainConfig
 from obb_fabric_predictor.dataset import FabricDataset, Windows
@@ -113,7 +114,6 @@ def train(dataset: FabricDataset, model_config: ModelConfig | None = None,
     Validation windows come from the 'val' split; without one the training loss decides
     early stopping (the history says so).
     """
-    from tqdm import tqdm
     train_config = train_config or TrainConfig()
     torch.set_num_threads(train_config.num_threads)
     torch.manual_seed(train_config.seed)

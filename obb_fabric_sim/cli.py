@@ -1,6 +1,14 @@
 """Verbs of obb_fabric_sim for the `obb-fabric` CLI: `sim collect` and `bench sim`."""
 
 import argparse
+import json
+
+import numpy as np
+
+from obb_fabric.cell_geometry import START
+from obb_fabric_sim.cell import SimCell, run_trial
+from obb_fabric_sim.cloth import DEFAULT_PHYSICS, PHYSICS
+from obb_fabric_sim.scene import parse_obstacle
 
 
 def _resolution(text: str) -> tuple:
@@ -75,7 +83,6 @@ def register(subparsers, bench) -> None:
 
 
 def _physics_argument(parser, three_d=False) -> None:
-    from obb_fabric_sim.cloth import DEFAULT_PHYSICS, PHYSICS
     from obb_fabric_sim.collect import THREE_D_PHYSICS
 
     default = f'default {DEFAULT_PHYSICS!r}' + (
@@ -89,7 +96,6 @@ def _physics_argument(parser, three_d=False) -> None:
 
 def _collect(args) -> int:
     from obb_fabric_sim.collect import collect
-    from obb_fabric_sim.scene import parse_obstacle
 
     parse_obstacle(None if args.three_d else args.obstacle)  # fail before starting workers
     summaries = collect(args.out, args.trajectories, args.seed, args.fabric, args.obstacle,
@@ -101,12 +107,8 @@ def _collect(args) -> int:
 
 
 def _trial(args) -> int:
-    import json
 
-    import numpy as np
 
-    from obb_fabric.cell_geometry import START
-    from obb_fabric_sim.cell import SimCell, run_trial
     from obb_fabric_sim.collect import make_trajectory
 
     values = [float(v) for v in args.control.split(',')]
@@ -133,8 +135,6 @@ def _trial(args) -> int:
 
 
 def _figures(args) -> int:
-    import json
-
     from obb_fabric_sim.figures import make_figures
 
     print(json.dumps(make_figures(args.out, args.repeats, args.physics, args.suffix), indent=2))

@@ -20,10 +20,12 @@ Stamps start at BASE_STAMP_NS, so the same seed gives the same messages at the s
 """
 
 import json
+import multiprocessing
 import pathlib
 from dataclasses import dataclass, replace
 
 import numpy as np
+from tqdm import tqdm
 
 from obb_fabric.cell_geometry import (
     GOAL,
@@ -226,9 +228,7 @@ def collect(out, trajectories: int, seed: int, fabric='A', obstacle=None, three_
     """
     if physics is None and three_d:
         physics = THREE_D_PHYSICS
-    import multiprocessing
 
-    from tqdm import tqdm
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)

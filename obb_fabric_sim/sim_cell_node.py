@@ -26,11 +26,16 @@ from obb_fabric.cell_geometry import (
     TOOL_QUATERNION,
 )
 from obb_fabric.geometry import pose_matrix
+from obb_fabric.obb import obb_to_msg
 from obb_fabric.parameters import Settings, param
 from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfBroadcaster
-from obb_fabric_sim.cell import WIDTH_AXES
+from obb_fabric_driver.fake_rc8 import FakeRc8
+from obb_fabric_driver.trajectory_check import TrajectoryRejected, checked_trajectory
+from obb_fabric_sim.camera import CameraModel
+from obb_fabric_sim.cell import WIDTH_AXES, SimCell
 from obb_fabric_sim.cloth import PHYSICS
+from obb_fabric_sim.disturbances import Gust
 
 #: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
 MAX_STEP = 0.1
@@ -115,8 +120,6 @@ class SimCellNode(Node):
         from std_msgs.msg import Bool, Float64
 
         from obb_fabric.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
-        from obb_fabric_sim.camera import CameraModel
-        from obb_fabric_sim.cell import SimCell
 
         p = self.params = declare_dataclass(self, SimCellParams)
         camera = CameraModel(width=p.camera_width, height=p.camera_height)
@@ -125,7 +128,6 @@ class SimCellNode(Node):
                             endpoint=START, physics=p.physics or None)
         self.motion_start = None   # simulation time the endpoint first moved [s]
         if p.gust_speed > 0:
-            from obb_fabric_sim.disturbances import Gust
             gust = Gust(p.gust_speed, p.gust_time, p.gust_rise, tuple(p.gust_direction))
             self.cell.gust = lambda t: (np.zeros(3) if self.motion_start is None
                                         else gust(t - self.motion_start))
@@ -147,7 +149,6 @@ class SimCellNode(Node):
         self.fake_rc8 = None
         self._last_plan_stamp = None
         if p.endpoint_source == 'fake_rc8':
-            from obb_fabric_driver.fake_rc8 import FakeRc8
             # The fake RC8 runs its control cycle on the simulation clock (one cycle per tick,
             # see tick()): sharing this process with the physics, a wall-clock cycle thread
             # was starved, and the twin saw the motion slowed down.
@@ -185,7 +186,6 @@ class SimCellNode(Node):
         if stamp == self._last_plan_stamp or not msg.positions:
             return
         self._last_plan_stamp = stamp
-        from obb_fabric_driver.trajectory_check import TrajectoryRejected, checked_trajectory
         try:
             checked_trajectory(msg)   # the bridge's sample checks: finite, time-ordered
         except TrajectoryRejected as error:
@@ -218,7 +218,6 @@ class SimCellNode(Node):
         since the last tick times real_time_factor (at most
         MAX_STEP): a late timer makes a longer step rather than slowing simulated time down.
         """
-        from obb_fabric.obb import obb_to_msg
         from obb_fabric.pointcloud import make_cloud
         from obb_fabric_sim.collect import endpoint_state
 

@@ -66,6 +66,14 @@ def test_collect_is_resumable_and_fit_writes_the_calibration(tmp_path, capsys):
         assert pair['straight'] == (abs(pair['control'][2] - START[2]) < 1e-3)
         assert 0.0 < pair['t_min'] <= 3.0
     assert any(pair['chosen'] for pair in record['pairs'])
+    # every margin sent either an executed candidate or an executed naive path, not both
+    candidate_margins = {m for pair in record['pairs'] for m in pair['chosen_at']}
+    naive_margins = [m for naive in record['naive'] for m in naive['chosen_at']]
+    assert candidate_margins.isdisjoint(naive_margins)
+    assert candidate_margins | set(naive_margins) == set(calibration.MARGINS)
+    assert len(naive_margins) == len(set(naive_margins))
+    for naive in record['naive']:
+        assert np.isfinite(naive['observed']) and naive['path_length'] > 0.6
 
     # the fit on known pairs: scores 0, 1, ..., 19 mm, alpha 0.1 -> rank 19 -> 18 mm
     with open(out, 'a') as f:
@@ -158,7 +166,16 @@ def test_decision_fit_on_known_scenes(tmp_path, capsys):
     out.write_text(''.join(json.dumps(s) + '\n' for s in scenes)
                    + json.dumps({'seed': 99, 'fabric': 'A', 'skipped': 'refused'}) + '\n')
     chosen, touched, seeds = calibration.decision_scores([out])
-    assert touched[0.0].sum() == 1 and not touched[0.02].any()
+    assert touched[0.0].sum() == 1 and not touched[0.02].any() and not touched[0.05].any()
+    # a naive path sent at 50 mm that touched is a loss there (the same scenes, one naive
+    # contact): 50 mm is then not certified at alpha 0.1 (p = 0.080), so nothing is
+    scenes[5]['naive'] = [{'chosen_at': [0.05], 'predicted': -0.01, 'observed': -0.002,
+                           'contact': True}]
+    touching = tmp_path / 'naive.jsonl'
+    touching.write_text(''.join(json.dumps(s) + '\n' for s in scenes))
+    assert calibration.decision_scores([touching])[1][0.05].sum() == 1
+    with pytest.raises(risk.CalibrationError, match='no margin certified'):
+        calibration.fit_decision([touching], 0.1, {})
     assert sorted(chosen) == [0.0, 0.02, 0.05] and len(seeds) == 40
     assert np.isnan(chosen[0.05]).all()
     np.testing.assert_allclose(chosen[0.02], 0.01)

@@ -17,6 +17,12 @@ each project module gets a layer:
 
 A module may import its own layer and those below it, never one above; no module imports
 another that, through any chain, imports it back.
+
+Imports go at the top of a module. A function imports only what is slow to import or needs a
+ROS environment, deferred until it runs (`obb-fabric --help`, a test, a node that does not
+need it): torch, Open3D, Matplotlib, rclpy and launch, ROS message packages, SciPy's stats
+and integrate, the optional tf2_ros, and every project module that imports one of them at
+its top (its top-level imports, followed through the project).
 """
 
 import ast
@@ -80,6 +86,50 @@ def project_imports(modules: dict) -> dict:
 MODULES = project_modules()
 GRAPH = project_imports(MODULES)
 
+#: What a function may import (module docstring); ROS message packages too (is_heavy).
+HEAVY = {'torch', 'open3d', 'matplotlib', 'rclpy', 'launch', 'launch_ros', 'tf2_ros',
+         'scipy.stats', 'scipy.integrate'}
+
+
+def _top_level_imports(path: pathlib.Path):
+    """Yield the names a module imports when it is imported (module body, if and try)."""
+    statements = list(ast.parse(path.read_text(), str(path)).body)
+    while statements:
+        node = statements.pop()
+        if isinstance(node, (ast.If, ast.Try)):
+            statements += node.body + node.orelse + getattr(node, 'finalbody', [])
+            statements += [s for h in getattr(node, 'handlers', []) for s in h.body]
+        elif isinstance(node, ast.Import):
+            yield from (alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            yield node.module
+            yield from (f'{node.module}.{alias.name}' for alias in node.names)
+
+
+def is_heavy(name: str, _seen=None) -> bool:
+    """Whether importing `name` costs what a function may defer (HEAVY, the module docstring)."""
+    root = name.split('.')[0]
+    if any(name == h or name.startswith(h + '.') for h in HEAVY) or \
+            root.endswith(('_msgs', '_interfaces')):
+        return True
+    if name not in MODULES:
+        return False
+    seen = _seen if _seen is not None else set()
+    seen.add(name)
+    return any(is_heavy(n, seen) for n in _top_level_imports(MODULES[name])
+               if n not in seen and n != name.split('.')[0])
+
+
+def function_imports(path: pathlib.Path):
+    """Yield (imported name, line) of every import inside a function of the file."""
+    for function in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for node in ast.walk(function):
+                if isinstance(node, ast.Import):
+                    yield from ((alias.name, node.lineno) for alias in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    yield node.module, node.lineno
+
 
 def test_every_package_has_a_layer():
     packages = {m.split('.')[0] for m in MODULES}
@@ -121,6 +171,22 @@ def test_no_import_cycle():
         if module not in state:
             visit(module, [module])
     assert not cycles, '\n'.join(cycles)
+
+
+def test_a_function_imports_only_what_is_slow_to_import():
+    found = sorted({f'{MODULES[m].relative_to(ROOT)}:{line}: {name}'
+                    for m in MODULES for name, line in function_imports(MODULES[m])
+                    if not is_heavy(name)
+                    and not any(is_heavy(f'{name}.{a}') for a in _names_at(MODULES[m], line))})
+    assert not found, 'import these at the top of the module:\n' + '\n'.join(found)
+
+
+def _names_at(path: pathlib.Path, line: int):
+    """Return the names a `from X import a, b` at `line` imports (for `from pkg import mod`)."""
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.lineno == line:
+            return [alias.name for alias in node.names]
+    return []
 
 
 @pytest.mark.parametrize('source, expected', [

@@ -150,6 +150,10 @@ def test_decision_margin_is_the_smallest_of_the_certified_run():
     assert [r['certified'] for r in rows] == [True, True, True, False, False]
     # a score equal to the margin is no loss (a contact needs score >= predicted > margin)
     assert risk.decision_margin(risk.score_losses({0.02: np.full(n, 0.02)}), 0.1)[0] == 0.02
+    # the naive path's contact counts where it was sent (NaN score), nowhere else
+    losses = risk.score_losses({0.02: np.array([np.nan, np.nan, 0.0])},
+                               {0.02: np.array([True, False, True])})
+    np.testing.assert_array_equal(losses[0.02], [True, False, False])
     # contacts as the loss: 0 of 40 at 20 mm certified, 2 of 40 at 10 mm not
     contacts = {0.02: np.zeros(n, bool), 0.01: np.r_[True, True, np.zeros(n - 2, bool)]}
     assert risk.decision_margin(contacts, 0.1)[0] == 0.02
