@@ -1,6 +1,6 @@
 """Launch the obb_fabric node graph on a full ROS 2 Jazzy install (`ros2 launch`).
 
-    ros2 launch obb_fabric obb_fabric.launch.py mode:=sim|bag|live [bag:=PATH]
+    ros2 launch obb_fabric obb_fabric.launch.py mode:=sim|bag|live|standard [bag:=PATH]
         [namespace:=cell1] [use_sim_time:=auto|true|false]
         [remappings:='camera/points:=/camera/depth/points;robot/endpoint:=/arm/endpoint']
 
@@ -63,7 +63,8 @@ def _nodes(context):
 def generate_launch_description():
     """Declare the arguments and start the mode's nodes."""
     return LaunchDescription([
-        DeclareLaunchArgument('mode', default_value='sim', description='sim, bag or live'),
+        DeclareLaunchArgument('mode', default_value='sim',
+                              description='sim, bag, live or standard'),
         DeclareLaunchArgument('bag', default_value='', description='MCAP bag for mode bag'),
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of every node, e.g. cell1'),
