@@ -16,7 +16,7 @@ it). Until session 4 only candidates predicted in 0..45 mm were executed, which 
 the straight path's error (issue 14).
 A pair is (predicted d_min, observed true-mesh d_min, contact), as the candidate-set
 evaluation (obb_fabric_app.candidate_set) records it: the scene observed at rest through
-the perception code (trials.observe_at_rest), the execution by trials' own _execute.
+the perception code (trials.observe_at_rest), the execution by trials' own execute_seeds.
 
 Output: JSON lines, one per scene (its pairs, or why it gave none, the twin's physics and the
 SHA-256 of the checkpoint that predicted), appended as each scene ends: an interrupted run
@@ -24,8 +24,9 @@ rerun with the same file skips the scenes already there; a file of another physi
 checkpoint is refused. Scenes run in a process pool (`workers`). Units: m.
 
 Cost: a pair is one twin execution (its factors drawn afresh, so each settles its own sheet);
-a scene adds one survey at rest (two settled sheets) and one scene search; the executions
-dominate (v2: about 12,000 substeps each).
+a scene's executions run as one vectorized batch (trials.execute_seeds, each member the same
+as its single execution); a scene adds one survey at rest (two settled sheets) and one scene
+search per margin; the executions dominate (v2: about 12,000 substeps each).
 """
 
 import concurrent.futures
@@ -37,7 +38,7 @@ from tqdm import tqdm
 
 from obb_fabric.cell_geometry import GOAL, START
 from obb_fabric.paths import config_dir
-from obb_fabric_app.trials import Scenario, _execute, case_obstacles, observe_at_rest
+from obb_fabric_app.trials import Scenario, case_obstacles, execute_seeds, observe_at_rest
 from obb_fabric_planner.planner import PlannerSettings
 from obb_fabric_planner.risk import (
     CALIBRATION_VERSION,
@@ -177,22 +178,24 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
     predicted = np.array([pool[k][1] for k in keys])
     chosen = [keys.index(k) for k in chosen_at]
     # every margin's plan is executed (decision_scores needs them all), whatever per_scene
-    for k, index in enumerate(pick_candidates(predicted, chosen,
-                                              max(per_scene, len(chosen)))):
-        key = keys[index]
-        trajectory, d_pred, length, t_min = pool[key]
-        d_min, contact = _execute((trajectory, cases, seed * SEED_STRIDE + k, scene['fabric'],
-                                   physics))
+    picked = [keys[i] for i in pick_candidates(predicted, chosen, max(per_scene, len(chosen)))]
+    seeds = [seed * SEED_STRIDE + k for k in range(len(picked))]
+    seeds += [seed * SEED_STRIDE + SEED_STRIDE // 2 + j for j in range(len(naive))]
+    # one batch: every candidate and naive path with its own seed (trials.execute_seeds)
+    trajectories = [pool[key][0] for key in picked] + [v[0] for v in naive.values()]
+    outcomes = execute_seeds(trajectories, cases, seeds, scene['fabric'], physics) \
+        if trajectories else []
+    for key, exec_seed, (d_min, contact) in zip(picked, seeds, outcomes, strict=False):
+        _, d_pred, length, t_min = pool[key]
         record['pairs'].append({
             'control': [round(float(v), 5) for v in key], 'path_length': length,
             'chosen': bool(chosen_at.get(key)), 'chosen_at': chosen_at.get(key, []),
             'straight': bool(abs(key[2] - START[2]) < 1e-3), 't_min': t_min,
             'predicted': d_pred, 'observed': float(d_min), 'contact': bool(contact),
-            'exec_seed': seed * SEED_STRIDE + k})
+            'exec_seed': exec_seed})
     record['naive'] = []
-    for j, (height, (trajectory, d_pred, margins)) in enumerate(naive.items()):
-        exec_seed = seed * SEED_STRIDE + SEED_STRIDE // 2 + j
-        d_min, contact = _execute((trajectory, cases, exec_seed, scene['fabric'], physics))
+    for (height, (trajectory, d_pred, margins)), exec_seed, (d_min, contact) in zip(
+            naive.items(), seeds[len(picked):], outcomes[len(picked):], strict=True):
         record['naive'].append({'height': height, 'path_length': float(trajectory.path_length()),
                                 'chosen_at': margins, 'predicted': d_pred,
                                 'observed': float(d_min), 'contact': bool(contact),
