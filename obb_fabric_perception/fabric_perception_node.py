@@ -17,7 +17,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, check_box, finite_vector, guarded, stamp_of
 from obb_fabric.obb import obb_to_msg
 from obb_fabric.on_demand import on_demand_subscription, take_pending
@@ -49,7 +48,7 @@ class FabricPerceptionNode(Node):
         super().__init__('fabric_perception')
         self.cfg = declare_dataclass(self, FabricPerceptionParams)
         self.params = from_values(FabricObbParams, vars(self.cfg))
-        self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
+        self.camera_pose = self.cfg.fallback_pose()
         self.endpoints = EndpointBuffer(self.cfg.endpoint_horizon, self.cfg.endpoint_tolerance)
         self.obstacles = None
         self.input_log = InputLog(self.get_logger(), self.cfg.warn_period)

@@ -181,3 +181,38 @@ def average_obstacles(frames: list[list[DetectedObstacle]],
         averaged.append(DetectedObstacle(*map(float, median), group[0].z_floor,
                                          int(np.median([o.point_count for o in group]))))
     return sorted(averaged, key=lambda o: o.x_min)
+
+
+class LatchedDetection:
+    """The obstacle_detector's run: detections of `frames` frames, their median latched.
+
+    After every `frames` frames (`add`) the median is taken. An obstacle found ends the run
+    (`done`); none found ends it too unless `retry`, and the empty result is published only
+    once. `reset` starts a fresh run (the node's `redetect`).
+    """
+
+    def __init__(self, frames: int, retry: bool):
+        """Start a run over `frames` frames; `retry`: go on while nothing is found."""
+        self.frames_to_average, self.retry = frames, retry
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the frames and the outcome: a fresh run."""
+        self.frames, self.done, self.published_empty = [], False, False
+
+    def add(self, detected: list) -> tuple | None:
+        """Add one frame's detections; None while collecting, else (median, publish it).
+
+        The median is a list of DetectedObstacle (empty when none was found); publish is
+        false for an empty result already published in this run.
+        """
+        self.frames.append(detected)
+        if len(self.frames) < self.frames_to_average:
+            return None
+        obstacles = average_obstacles(self.frames)
+        self.frames = []
+        self.done = bool(obstacles) or not self.retry
+        publish = bool(obstacles) or not self.published_empty
+        if publish:
+            self.published_empty = not obstacles
+        return obstacles, publish

@@ -17,14 +17,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from obb_fabric.geometry import pose_matrix
 from obb_fabric.guard import BadMessage, InputLog, guarded, stamp_of
 from obb_fabric.parameters import from_values
 from obb_fabric.qos import LATCHED_QOS, SENSOR_QOS
 from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfListener
 from obb_fabric_perception.cloud_input import BASE_FRAME, CloudInputError, cloud_points
-from obb_fabric_perception.obstacle import ObstacleParams, average_obstacles, detect_obstacles
+from obb_fabric_perception.obstacle import LatchedDetection, ObstacleParams, detect_obstacles
 from obb_fabric_perception.parameter_specs import ObstacleDetectorParams
 
 
@@ -53,11 +52,9 @@ class ObstacleDetectorNode(Node):
         super().__init__('obstacle_detector')
         self.cfg = declare_dataclass(self, ObstacleDetectorParams)
         self.params = from_values(ObstacleParams, vars(self.cfg))
-        self.camera_pose = pose_matrix(self.cfg.camera_position, self.cfg.camera_quaternion)
+        self.camera_pose = self.cfg.fallback_pose()
         self.tf = TfListener(self)
-        self.frames = []
-        self.done = False
-        self.published_empty = False
+        self.detection = LatchedDetection(self.cfg.frames_to_average, self.cfg.retry_when_none)
         from obb_fabric_msgs.msg import ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.pub = self.create_publisher(ObstacleArray, 'obstacles', LATCHED_QOS)
@@ -85,20 +82,20 @@ class ObstacleDetectorNode(Node):
         """Start a fresh detection when `redetect` is set true."""
         for parameter in parameters:
             if parameter.name == 'redetect' and parameter.value:
-                self.frames, self.done, self.published_empty = [], False, False
+                self.detection.reset()
                 self._listen()
                 self.get_logger().info('re-detecting obstacles')
         return SetParametersResult(successful=True)
 
     def on_cloud(self, msg) -> None:
         """Detect in one more frame; publish the median after `frames_to_average`."""
-        if self.done:
+        if self.detection.done:
             return
         stamp_of(msg.header)
         if len(msg.data) > self.cfg.max_cloud_bytes:
             raise BadMessage(f'cloud of {len(msg.data) / 2**20:.1f} MiB is larger than '
                              f'max_cloud_bytes {self.cfg.max_cloud_bytes / 2**20:.1f} MiB; dropped')
-        if not self.frames:
+        if not self.detection.frames:
             # A fresh detection takes the parameters as they are now (set with redetect).
             names = [f.name for f in dataclasses.fields(ObstacleParams)]
             values = {p.name: p.value for p in self.get_parameters(names)}
@@ -112,17 +109,14 @@ class ObstacleDetectorNode(Node):
             self.get_logger().warning('empty cloud; dropped',
                                       throttle_duration_sec=self.cfg.warn_period)
             return
-        self.frames.append(detect_obstacles(points, pose, self.params))
-        if len(self.frames) < self.cfg.frames_to_average:
+        outcome = self.detection.add(detect_obstacles(points, pose, self.params))
+        if outcome is None:
             return
-        obstacles = average_obstacles(self.frames)
-        self.frames = []
-        self.done = bool(obstacles) or not self.cfg.retry_when_none
-        if self.done:
+        obstacles, publish = outcome
+        if self.detection.done:
             self._stop_listening()
-        if obstacles or not self.published_empty:
+        if publish:
             self.pub.publish(obstacle_array_msg(obstacles, msg.header.stamp))
-            self.published_empty = not obstacles
         if self.get_parameter('redetect').value:
             self.set_parameters([Parameter('redetect', Parameter.Type.BOOL, False)])
         self.get_logger().info(

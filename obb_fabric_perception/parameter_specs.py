@@ -11,7 +11,10 @@ obb_fabric.cell_geometry, the one source the twin and the planner share.
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from obb_fabric.cell_geometry import CAMERA_POSITION, CAMERA_QUATERNION
+from obb_fabric.geometry import pose_matrix
 from obb_fabric.parameters import Settings, param
 from obb_fabric_perception.fabric_obb import FabricObbParams
 from obb_fabric_perception.obstacle import ObstacleParams
@@ -33,6 +36,10 @@ class CameraParams(Settings):
                                's', 0.0)
     max_cloud_bytes: int = param(32 * 2**20, 'largest cloud processed (1120 x 800 x 32 B is '
                                  '27 MiB); a larger one is dropped with a log line', 'bytes', 1)
+
+    def fallback_pose(self) -> np.ndarray:
+        """Return the pose of camera_frame as a 4x4 matrix (base_link <- camera; m)."""
+        return pose_matrix(self.camera_position, self.camera_quaternion)
 
 
 @dataclass(frozen=True)

@@ -165,7 +165,7 @@ def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     # The first test's frames hold no obstacle: one empty result, published once, and the
     # detector goes on looking (retry_when_none).
     assert len(received['obstacles']) == 1 and not received['obstacles'][0].obstacles
-    assert not detector.done
+    assert not detector.detection.done
     # Ask again, with full pixel density for these half-resolution frames.
     detector.set_parameters([Parameter('pixel_stride', Parameter.Type.INTEGER, 1),
                              Parameter('redetect', Parameter.Type.BOOL, True)])
@@ -182,7 +182,7 @@ def test_obstacle_detector_latches_the_median_of_its_first_frames(graph):
     assert obstacle.min_corner.z == pytest.approx(case.z_floor)
     assert detector.get_parameter('redetect').value is False
     # Done: the detector no longer takes the clouds (perception still does).
-    assert detector.done and detector.cloud_sub is None
+    assert detector.detection.done and detector.cloud_sub is None
     assert wait_until(lambda: pubs['cloud'].get_subscription_count() == 1)
     # The perception node took the latched boxes to cut them out of the fabric region.
     assert wait_until(lambda: len(perception.obstacles) == 1)

@@ -6,6 +6,7 @@ import pytest
 from obb_fabric.cell_geometry import PAPER_CASES
 from obb_fabric_perception.obstacle import (
     DetectedObstacle,
+    LatchedDetection,
     ObstacleParams,
     average_obstacles,
     detect_obstacles,
@@ -53,3 +54,21 @@ def test_average_takes_the_median_and_drops_spurious_detections():
     (averaged,) = average_obstacles(frames)
     assert averaged.x_min == pytest.approx(0.172)
     assert averaged.z_max == pytest.approx(-1.348)
+
+
+def test_a_latched_detection_publishes_the_median_once_found_and_an_empty_result_once():
+    box = DetectedObstacle(0.1, 0.3, -0.1, 0.1, -1.35, -2.3, 500)
+    moved = DetectedObstacle(0.1, 0.32, -0.1, 0.1, -1.35, -2.3, 700)
+    retrying = LatchedDetection(frames=2, retry=True)
+    assert retrying.add([]) is None                        # collecting
+    assert retrying.add([]) == ([], True)                  # nothing found: published once
+    assert not retrying.done
+    assert retrying.add([]) is None and retrying.add([]) == ([], False)   # not again
+    assert retrying.add([box]) is None
+    obstacles, publish = retrying.add([moved])
+    assert publish and retrying.done and len(obstacles) == 1
+    assert obstacles[0].x_max == pytest.approx(0.31) and obstacles[0].point_count == 600
+    retrying.reset()
+    assert not retrying.done and retrying.add([box]) is None
+    once = LatchedDetection(frames=1, retry=False)
+    assert once.add([]) == ([], True) and once.done        # no retry: an empty result ends it
