@@ -14,7 +14,7 @@ from obb_fabric_app import candidate_set
 from obb_fabric_predictor.bench import bench_rollout
 from obb_fabric_predictor.config import PRECISIONS, ModelConfig, PointLSTMConfig, TrainConfig
 from obb_fabric_predictor.figures import plot_rollouts
-from obb_fabric_predictor.msd import SEARCH_RANGES, fit_msd, save_params
+from obb_fabric_predictor.msd import SEARCH_RANGES, fit_msd, load_msd, save_params
 from obb_fabric_predictor.registry import load_predictor, shipped_checkpoint
 from obb_fabric_sim.fabrics import fabric_by_name
 
@@ -152,8 +152,9 @@ def _evaluate(args) -> int:
 
 def _msd_fit(args) -> int:
     dataset = _load_dataset(args.data)
+    init = load_msd(args.init).params if args.init else None
     params, history = fit_msd(dataset, args.trajectories, args.population, args.generations,
-                              args.seed, progress=lambda m: print(m, file=sys.stderr))
+                              args.seed, progress=lambda m: print(m, file=sys.stderr), init=init)
     best = min(h[1] for h in history)
     save_params(args.out, params, {
         'data': str(args.data), 'score_mm': best, 'objective': 'rollout ADE + FDE [mm]',
@@ -288,6 +289,8 @@ def register(subparsers, bench) -> None:
     fit.add_argument('--population', type=int, default=16, help='parameter sets per generation')
     fit.add_argument('--generations', type=int, default=8)
     fit.add_argument('--seed', type=int, default=0)
+    fit.add_argument('--init', type=pathlib.Path,
+                     help='an earlier fit (parameter JSON) that joins generation 0')
     fit.set_defaults(func=_msd_fit)
 
     point = subparsers.add_parser('point-lstm', help='the PointLSTM point-cloud predictor')

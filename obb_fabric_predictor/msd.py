@@ -309,10 +309,12 @@ def _simulate_cases(params: MsdParams, start, future, repeats: int) -> np.ndarra
 
 
 def fit_msd(dataset, trajectories: int = 16, population: int = 16, generations: int = 8,
-            seed: int = 0, progress=print) -> tuple[MsdParams, list]:
+            seed: int = 0, progress=print, init: MsdParams | None = None
+            ) -> tuple[MsdParams, list]:
     """Fit MsdParams on `trajectories` training rollouts by a seeded evolution strategy.
 
-    Generation 0 draws `population` sets log-uniformly from SEARCH_RANGES (plus the defaults);
+    Generation 0 draws `population` sets log-uniformly from SEARCH_RANGES (plus the defaults,
+    and `init`, e.g. an earlier fit, clipped to the ranges, in place of one draw);
     each later one keeps the best quarter and draws around their mean in log space with a
     step that starts at a quarter of each range and shrinks by SIGMA_DECAY per generation (a
     (mu, lambda) strategy, CMA-like without the covariance), the best set so far carried
@@ -325,6 +327,8 @@ def fit_msd(dataset, trajectories: int = 16, population: int = 16, generations: 
     high = np.log([SEARCH_RANGES[n][1] for n in PARAM_NAMES])
     default = np.log([getattr(MsdParams(), n) for n in PARAM_NAMES])
     draws = np.vstack([default, rng.uniform(low, high, (population - 1, len(low)))])
+    if init is not None:
+        draws[1] = np.clip(np.log([getattr(init, n) for n in PARAM_NAMES]), low, high)
     history, best = [], (np.inf, None)
     sigma = 0.25 * (high - low)
     for generation in range(generations):

@@ -119,6 +119,10 @@ def test_fit_is_seeded_beats_its_start_and_loads_as_a_predictor(tmp_path):
         for name, value in params.items():
             low, high = SEARCH_RANGES[name]
             assert low * (1 - 1e-9) <= value <= high * (1 + 1e-9), (name, value)
+    seeded, history = fit_msd(dataset, trajectories=2, population=4, generations=1, seed=5,
+                              progress=None, init=first)    # an earlier fit joins generation 0
+    assert history[1][2] == pytest.approx(first.to_dict(), rel=1e-12)
+    assert min(h[1] for h in history) == pytest.approx(history[1][1])
     path = save_params(tmp_path / 'msd.json', first, {'command': 'test'})
     assert json.loads(path.read_text())['params'] == first.to_dict()
     predictor = load_predictor(f'msd:{path}')
