@@ -12,10 +12,8 @@ clock; with `publish_clock` it is published on /clock and stamps every message, 
 stamps are the node clock's.
 """
 
-import time
 from dataclasses import dataclass
 
-import numpy as np
 from rclpy.node import Node
 
 from obb_fabric.cell_geometry import (
@@ -28,17 +26,22 @@ from obb_fabric.cell_geometry import (
 from obb_fabric.geometry import pose_matrix
 from obb_fabric.obb import obb_to_msg
 from obb_fabric.parameters import Settings, param
+from obb_fabric.pointcloud import make_cloud
 from obb_fabric.ros_node import declare_dataclass, run
 from obb_fabric.tf_io import TfBroadcaster
 from obb_fabric_driver.fake_rc8 import FakeRc8
-from obb_fabric_driver.trajectory_check import TrajectoryRejected, checked_trajectory
+from obb_fabric_driver.trajectory_check import (
+    TrajectoryRejected,
+    checked_trajectory,
+    samples_from_msg,
+)
 from obb_fabric_sim.camera import CameraModel
 from obb_fabric_sim.cell import WIDTH_AXES, SimCell
 from obb_fabric_sim.cloth import PHYSICS
+from obb_fabric_sim.collect import endpoint_state
 from obb_fabric_sim.disturbances import Gust
+from obb_fabric_sim.live_cell import LiveCell
 
-#: Longest simulated step of one timer tick [s]: beyond it the simulation falls behind.
-MAX_STEP = 0.1
 
 @dataclass(frozen=True)
 class SimCellParams(Settings):
@@ -91,24 +94,6 @@ class SimCellParams(Settings):
                                   '(normalized)')
 
 
-class TrajectoryFollower:
-    """Endpoint positions of a PlannedTrajectory's samples, linearly interpolated in time."""
-
-    def __init__(self, msg, start_time: float):
-        self.times = np.asarray(msg.time_from_start, dtype=float)
-        self.positions = np.array([[p.x, p.y, p.z] for p in msg.positions], dtype=float)
-        self.start_time = start_time
-
-    def position(self, t: float) -> np.ndarray:
-        """Commanded endpoint position at simulation time t [m, base_link]."""
-        local = t - self.start_time
-        return np.array([np.interp(local, self.times, self.positions[:, k]) for k in range(3)])
-
-    def finished(self, t: float) -> bool:
-        """Whether the trajectory has ended by time t."""
-        return t - self.start_time >= self.times[-1]
-
-
 class SimCellNode(Node):
     """The twin's robot, fabric and camera as ROS topics."""
 
@@ -126,11 +111,24 @@ class SimCellNode(Node):
         self.cell = SimCell(p.fabric, p.obstacle.split(';'), p.seed, p.variation, p.orientation,
                             camera,
                             endpoint=START, physics=p.physics or None)
-        self.motion_start = None   # simulation time the endpoint first moved [s]
-        if p.gust_speed > 0:
-            gust = Gust(p.gust_speed, p.gust_time, p.gust_rise, tuple(p.gust_direction))
-            self.cell.gust = lambda t: (np.zeros(3) if self.motion_start is None
-                                        else gust(t - self.motion_start))
+        self.fake_rc8 = None
+        self._last_plan_stamp = None
+        if p.endpoint_source == 'fake_rc8':
+            # The fake RC8 runs its control cycle on the simulation clock (one cycle per tick,
+            # see tick()): sharing this process with the physics, a wall-clock cycle thread
+            # was starved, and the twin saw the motion slowed down.
+            self.fake_rc8 = FakeRc8(host=p.fake_rc8_host, port=p.fake_rc8_port,
+                                    cycle_s=1.0 / p.endpoint_rate, initial_position_m=START,
+                                    max_empty_cycles=p.fake_rc8_max_empty_cycles,
+                                    # Sim-paced: its arm-holder watchdog runs on simulation
+                                    # time too, so a slow physics tick never expires the bridge.
+                                    self_paced=False).start()
+            self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
+        gust = Gust(p.gust_speed, p.gust_time, p.gust_rise, tuple(p.gust_direction)) \
+            if p.gust_speed > 0 else None
+        self.live = LiveCell(self.cell, 1.0 / p.endpoint_rate, 1.0 / camera.rate,
+                             p.real_time_factor, p.start_tolerance, gust, self.fake_rc8,
+                             p.fake_rc8_lockstep_timeout)
         self.endpoint_pub = self.create_publisher(EndpointState, 'robot/endpoint', RELIABLE_QOS)
         self.cloud_pub = self.create_publisher(PointCloud2, 'camera/points', SENSOR_QOS)
         self.tf = TfBroadcaster(self)
@@ -145,38 +143,17 @@ class SimCellNode(Node):
             obstacles = self.create_publisher(ObstacleArray, 'sim/obstacles', LATCHED_QOS)
             from obb_fabric_sim.collect import obstacle_array
             obstacles.publish(obstacle_array(self.cell, self._stamp()))
-        self.follower = None
-        self.fake_rc8 = None
-        self._last_plan_stamp = None
-        if p.endpoint_source == 'fake_rc8':
-            # The fake RC8 runs its control cycle on the simulation clock (one cycle per tick,
-            # see tick()): sharing this process with the physics, a wall-clock cycle thread
-            # was starved, and the twin saw the motion slowed down.
-            self.fake_rc8 = FakeRc8(host=p.fake_rc8_host, port=p.fake_rc8_port,
-                                    cycle_s=1.0 / p.endpoint_rate, initial_position_m=START,
-                                    max_empty_cycles=p.fake_rc8_max_empty_cycles,
-                                    # Sim-paced: its arm-holder watchdog runs on simulation
-                                    # time too, so a slow physics tick never expires the bridge.
-                                    self_paced=False).start()
-            self.get_logger().info(f'fake RC8 listening on {p.fake_rc8_host}:{self.fake_rc8.port}')
-        else:                        # 'trajectory'
+        if self.fake_rc8 is None:    # 'trajectory'
             self.create_subscription(PlannedTrajectory, p.trajectory_topic, self.on_trajectory,
                                      LATCHED_QOS)
         self._Bool, self._Float64, self._Clock = Bool, Float64, Clock
-        self.period = 1.0 / p.endpoint_rate
-        self.frame_period = 1.0 / camera.rate
-        self.next_frame = 0.0
-        self.sim_time = 0.0
-        self.previous = self.cell.endpoint.copy()
-        self._contact_steps = self.cell.contact_steps
-        self._last_wall = time.monotonic()
-        self.create_timer(self.period / p.real_time_factor, self.tick)
+        self.create_timer(self.live.period / p.real_time_factor, self.tick)
 
     def _stamp(self):
         """Stamp of the current simulation time (sim clock) or of the node clock."""
         if self.params.publish_clock:
             from builtin_interfaces.msg import Time
-            ns = int(round(self.sim_time * 1e9))
+            ns = int(round(self.live.sim_time * 1e9))
             return Time(sec=ns // 10**9, nanosec=ns % 10**9)
         return self.get_clock().now().to_msg()
 
@@ -191,76 +168,34 @@ class SimCellNode(Node):
         except TrajectoryRejected as error:
             self.get_logger().error(f'trajectory rejected: {error}')
             return
-        first = np.array([msg.positions[0].x, msg.positions[0].y, msg.positions[0].z])
-        gap = float(np.linalg.norm(first - self.cell.endpoint))
-        if gap > self.params.start_tolerance:
-            self.get_logger().error(f'trajectory rejected: it starts {gap * 1000:.1f} mm from '
-                                    f'the endpoint (tolerance '
-                                    f'{self.params.start_tolerance * 1000:.1f} mm)')
+        times, positions, _, _ = samples_from_msg(msg)
+        refused = self.live.follow(times, positions)
+        if refused:
+            self.get_logger().error(f'trajectory rejected: {refused}')
             return
-        self.follower = TrajectoryFollower(msg, self.sim_time)
-        self.get_logger().info(f'executing a {self.follower.times[-1]:.2f} s trajectory')
-
-    def _target(self) -> np.ndarray:
-        if self.fake_rc8 is not None:
-            return self.fake_rc8.commanded_endpoint()
-        if self.follower is not None:
-            target = self.follower.position(self.sim_time)
-            if self.follower.finished(self.sim_time):
-                self.follower = None
-            return target
-        return self.cell.endpoint
+        self.get_logger().info(f'executing a {times[-1]:.2f} s trajectory')
 
     def tick(self) -> None:
-        """Advance the twin; publish the endpoint and, when due, a camera frame.
-
-        With the fake RC8, one controller cycle per tick; otherwise the step is the wall time
-        since the last tick times real_time_factor (at most
-        MAX_STEP): a late timer makes a longer step rather than slowing simulated time down.
-        """
-        from obb_fabric.pointcloud import make_cloud
-        from obb_fabric_sim.collect import endpoint_state
-
-        now = time.monotonic()
-        step = min((now - self._last_wall) * self.params.real_time_factor, MAX_STEP)
-        self._last_wall = now
-        if self.fake_rc8 is not None:
-            # Exactly one controller cycle per tick: every commanded pose holds for 8 ms of
-            # simulated time, however late the tick (the twin then runs behind the wall clock).
-            step = self.period
-        if step <= 0.0:
+        """Advance the twin (LiveCell.tick); publish the endpoint and, when due, a frame."""
+        tick = self.live.tick()
+        if tick is None:
             return
-        self.sim_time += step
-        if self.fake_rc8 is not None:
-            if self.params.fake_rc8_lockstep_timeout > 0.0:
-                self.fake_rc8.wait_for_sync_pose(self.params.fake_rc8_lockstep_timeout)
-            self.fake_rc8.run_cycle(self.sim_time)
-        target = self._target()
-        if self.motion_start is None and np.linalg.norm(target - self.previous) > 1e-6:
-            self.motion_start = self.sim_time - step
-        self.cell.step_to(self.sim_time, target)
         if self.clock_pub is not None:
             self.clock_pub.publish(self._Clock(clock=self._stamp()))
         stamp = self._stamp()
-        velocity = (target - self.previous) / step
-        self.previous = target.copy()
         if self.params.publish_endpoint:
-            self.endpoint_pub.publish(endpoint_state(target, velocity, stamp))
-            self.tool_pose[:3, 3] = target
+            self.endpoint_pub.publish(endpoint_state(tick.target, tick.velocity, stamp))
+            self.tool_pose[:3, 3] = tick.target
             self.tf.send(BASE_FRAME, TOOL_FRAME, self.tool_pose, stamp)
-        if self.sim_time + 1e-9 < self.next_frame:
+        if not tick.frame:
             return
-        while self.next_frame <= self.sim_time + 1e-9:   # frames missed under load are skipped
-            self.next_frame += self.frame_period
         self.cloud_pub.publish(make_cloud(self.cell.render_cloud(), CAMERA_OPTICAL_FRAME, stamp))
         if self.params.publish_truth:
             cell = self.cell
             self.obb_pub.publish(obb_to_msg(cell.true_obb(), stamp, BASE_FRAME,
                                             len(cell.fabric_vertices()),
                                             not cell.fully_in_view()))
-            touched = cell.contact_steps > self._contact_steps or cell.in_contact()
-            self._contact_steps = cell.contact_steps
-            self.contact_pub.publish(self._Bool(data=bool(touched)))
+            self.contact_pub.publish(self._Bool(data=self.live.touched()))
             self.clearance_pub.publish(self._Float64(data=cell.min_distance_to_obstacles()))
 
     def destroy_node(self):
