@@ -18,6 +18,7 @@ import time
 
 import yaml
 
+from obb_fabric.processes import stop_processes
 from obb_fabric.ros_node import config_parameters, ros_args_with_defaults
 
 #: Node name -> its class, 'module:Class'; the console script has the node's name.
@@ -287,14 +288,7 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
         # (even inside an import, with a traceback and code 1) is not a failed node.
         crashed = [n for n, p in processes.items()
                    if n not in given_up and p.poll() is not None and p.returncode not in (0, -2)]
-        for p in processes.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in processes.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(processes.values(), signal.SIGINT, timeout=10)
     failed = given_up + crashed
     if failed:
         print(f'nodes exited with an error: {failed}', file=sys.stderr)

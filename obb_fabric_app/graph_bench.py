@@ -18,6 +18,7 @@ the latency). The machine's load average is printed beside them.
 
 import os
 import resource
+import signal
 import subprocess
 import sys
 import threading
@@ -27,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from obb_fabric.network import apply_network_defaults
+from obb_fabric.processes import stop_processes
 from obb_fabric_perception.bench import recorded_frames
 from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
 from obb_fabric_predictor.rollout import WINDOW
@@ -175,11 +177,7 @@ def run_graph(bag: str, duration: float, processes: bool, extra=(), tree=None) -
             time.sleep(0.1)
         time.sleep(duration)
     finally:
-        graph.send_signal(2)
-        try:
-            graph.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            graph.kill()
+        stop_processes([graph], signal.SIGINT, timeout=30)
         executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown()
