@@ -4,8 +4,6 @@ import os
 import pathlib
 import sys
 
-from ament_index_python.packages import get_package_share_directory
-
 _SOURCE_ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
@@ -14,6 +12,7 @@ def share_dir() -> pathlib.Path:
     if (_SOURCE_ROOT / 'config').is_dir() and (_SOURCE_ROOT / 'package.xml').is_file():
         return _SOURCE_ROOT
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    from ament_index_python.packages import get_package_share_directory  # an install only
     return pathlib.Path(get_package_share_directory('obb_fabric'))
 
 

@@ -20,8 +20,9 @@ another that, through any chain, imports it back.
 
 Imports go at the top of a module. A function imports only what is slow to import or needs a
 ROS environment, deferred until it runs (`obb-fabric --help`, a test, a node that does not
-need it): torch, Open3D, Matplotlib, rclpy and launch, ROS message packages, SciPy's stats
-and integrate, the optional tf2_ros, and every project module that imports one of them at
+need it): torch, Open3D, Matplotlib, rclpy and launch, ROS message packages, the ament index
+(an installed package's share folder), SciPy's stats and integrate, the optional tf2_ros,
+and every project module that imports one of them at
 its top (its top-level imports, followed through the project).
 """
 
@@ -88,7 +89,7 @@ GRAPH = project_imports(MODULES)
 
 #: What a function may import (module docstring); ROS message packages too (is_heavy).
 HEAVY = {'torch', 'open3d', 'matplotlib', 'rclpy', 'launch', 'launch_ros', 'tf2_ros',
-         'scipy.stats', 'scipy.integrate'}
+         'ament_index_python', 'scipy.stats', 'scipy.integrate'}
 
 
 def _top_level_imports(path: pathlib.Path):
