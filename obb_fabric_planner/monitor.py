@@ -26,10 +26,10 @@ and the fitted mass-spring-damper sheet both predict 15-20 mm more clearance for
 `Monitor.decide` returns a `Decision`: going on while it is predicted no more than
 `tolerance` below the margin (the scatter of a nominal motion's re-predictions), else the
 replanned tail with the least extra lift among those predicted safe (the transport still
-reaches the goal, on the shortest safe path), else
-the predicted safest of the best tail, the best stop and going on, where an alternative must
-be predicted clearly better (`min_gain`) and a stop, which abandons the transport, is taken
-only when going on is predicted to touch and the stop is not. Every motion
+reaches the goal, on the shortest safe path), else going on unless it is predicted to touch,
+and then the predicted safest of the best tail, the best stop and going on, where an
+alternative must be predicted clearly better (`min_gain`) and a stop, which abandons the
+transport, must be predicted not to touch. Every motion
 here has `duration` [s] and `sample(times) -> (p, v, a)` (T, 3) each, like
 `TransportTrajectory` and `LiftMoveLower`; times are seconds since the start of the running
 trajectory, positions metres in base_link. No rclpy: the node (motion_monitor_node), the
@@ -252,8 +252,9 @@ class MonitorSettings:
     the tail's extra endpoint displacement: the fabric carried along with the clamp) or
     'rollout' (the predictor on the tail itself; see the module docstring); min_gain [m]:
     with no alternative predicted safe, how much better than going on one must be predicted
-    to be chosen; stop_below [m]: a stop only when going on is predicted this close or
-    closer (0: touching) and the stop is predicted not to touch; tolerance [m]: going on is
+    to be chosen; stop_below [m]: with no tail predicted safe, a tail or a stop only when
+    going on is predicted this close or closer (0: touching), a stop only when it is
+    predicted not to touch; tolerance [m]: going on is
     kept while its predicted d_min >= margin - tolerance. A plan is the shortest candidate
     predicted just above the margin, and its re-predictions during a nominal motion scatter
     by a few mm around the plan's prediction (the window's perception noise and the fabric's
@@ -428,14 +429,17 @@ class Monitor:
         safe = [i for i in tails if d_min[i] >= margin]
         if safe:  # the least extra lift predicted safe: the shortest safe tail
             return min(safe, key=lambda i: candidates[i].lift), why
-        # None safe: whichever is predicted clearly better than going on (by min_gain); a stop
-        # (the transport abandoned) only when going on is predicted to touch (stop_below)
-        # and the stop is predicted not to.
+        # None safe: going on unless it is predicted to touch (stop_below): a tail still
+        # predicted inside the margin buys no margin for its detour. Then whichever is
+        # predicted clearly better than going on (by min_gain); a stop (the transport
+        # abandoned) only when it is predicted not to touch.
         cfg = self.settings
         options = [0]
+        if d_min[0] > cfg.stop_below:
+            return 0, why
         if best_tail is not None and d_min[best_tail] >= d_min[0] + cfg.min_gain:
             options.append(best_tail)
-        if (best_stop is not None and d_min[0] <= cfg.stop_below and d_min[best_stop] > 0
+        if (best_stop is not None and d_min[best_stop] > 0
                 and d_min[best_stop] >= d_min[0] + cfg.min_gain):
             options.append(best_stop)
         return max(options, key=lambda i: d_min[i]), why

@@ -128,6 +128,13 @@ def test_monitor_goes_on_within_the_tolerance_below_the_margin():
     assert decision.action == REPLAN and decision.chosen_d_min >= 0.0156
     with pytest.raises(ValueError, match='tolerance'):
         MonitorSettings(tolerance=-0.001)
+    # no tail predicted safe and going on predicted clear (inside the margin, not touching):
+    # a tail that is still inside the margin is not worth its detour
+    small = Monitor(RigidPredictor(), MonitorSettings(margin=0.0156, lifts=(0.005,)))
+    decision = small.decide(PLAN, 0.2, s, pv, [deeper])
+    assert 0 < decision.d_min < 0.0096 and decision.action == CONTINUE
+    lifted = decision.alternatives[1][1]   # clearly better than going on, still inside
+    assert decision.d_min + small.settings.min_gain < lifted < 0.0156
 
 
 def test_monitor_stops_when_no_tail_is_safe():
