@@ -181,7 +181,7 @@ def _summary(result, model: str) -> dict:
                    'path_length': result.path_length, 'max_height': result.max_height,
                    'd_min': result.d_min},
         'naive': {'height': result.naive.height, 'path_length': result.naive.path_length,
-                  'd_min': result.naive_d_min},
+                  'd_min': result.naive_d_min, 'd_min_complete': result.naive_complete},
         'candidates_total': len(search.candidates),
         'candidates_safe': int(search.safe.sum()),
         'candidates': search.table(),
@@ -202,8 +202,10 @@ def _print_summary(summary: dict) -> None:
     where = '' if summary['kind'] == 'naive' else f'p_c = ({_mm(chosen["control"])}) mm, '
     print(f'{label}: {where}path {chosen["path_length"] * 1000:.1f} mm, max height '
           f'{chosen["max_height"] * 1000:.1f} mm, predicted d_min {chosen["d_min"] * 1000:.1f} mm')
+    # <= : its prediction stopped once a shorter candidate was safe (planner.Rider)
     print(f'naive: lift to z = {naive["height"] * 1000:.1f} mm, path '
-          f'{naive["path_length"] * 1000:.1f} mm, predicted d_min {naive["d_min"] * 1000:.1f} mm')
+          f'{naive["path_length"] * 1000:.1f} mm, predicted d_min '
+          f'{"" if naive["d_min_complete"] else "<="}{naive["d_min"] * 1000:.1f} mm')
     print(f'search: {summary["search"]}, {summary["candidates_total"]} candidates predicted')
     print(f'{"#":>4s}  {"p_c x, y, z [mm]":^27s} {"path mm":>8s} {"d_min mm":>9s}  safe')
     for row in summary['candidates']:
