@@ -76,8 +76,8 @@ MULTITHREADED = {'transport_planner', 'denso_bridge', 'motion_monitor'}
 #: camera's 13 Hz on a quiet machine, with 0.5 ms all of it (docs/results.md, "The running
 #: graph"); under others' load the free core, and so the effect, was rare. Set by
 #: `bringup --in-process` only: the demo (main_job) with it failed to find the planner's
-#: action server within 10 s in 2 of 4 runs of test_end_to_end (0 of 5 without; not
-#: understood), so NodeThreads leaves the interval alone.
+#: action server within 10 s in 2 of 4 runs of test_end_to_end, 0 of 5 without (too few to
+#: name the cause, not reproduced with the planner alone), so NodeThreads leaves it alone.
 SWITCH_INTERVAL = 0.0005
 
 
