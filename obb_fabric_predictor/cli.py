@@ -13,6 +13,7 @@ from obb_fabric.parameters import add_arguments, overrides
 from obb_fabric_app import candidate_set
 from obb_fabric_predictor.bench import bench_rollout
 from obb_fabric_predictor.config import PRECISIONS, ModelConfig, PointLSTMConfig, TrainConfig
+from obb_fabric_predictor.dataset import PARTIAL_FRAMES, FabricDataset, build_dataset
 from obb_fabric_predictor.figures import plot_rollouts
 from obb_fabric_predictor.msd import SEARCH_RANGES, fit_msd, load_msd, save_params
 from obb_fabric_predictor.registry import load_predictor, shipped_checkpoint
@@ -21,7 +22,6 @@ from obb_fabric_sim.fabrics import fabric_by_name
 
 def _load_dataset(path):
     """Return the FabricDataset at `path`, or raise CliError saying why it is not one."""
-    from obb_fabric_predictor.dataset import FabricDataset
     path = pathlib.Path(path)
     if not path.is_file():
         raise CliError(f'--data {path}: no such file')
@@ -50,7 +50,6 @@ def _bag_paths(items) -> list[pathlib.Path]:
 
 
 def _dataset_build(args) -> int:
-    from obb_fabric_predictor.dataset import build_dataset
     bags = _bag_paths(args.bags)
     if not bags:
         print('no .mcap bag given', file=sys.stderr)
@@ -58,7 +57,8 @@ def _dataset_build(args) -> int:
     spec = fabric_by_name(args.fabric)  # the perception must know the fabric's size
     dataset = build_dataset(bags, fabric=args.fabric, val_fraction=args.val_fraction,
                             test_fraction=args.test_fraction, seed=args.seed,
-                            n_points=args.points, fabric_size=(spec.width, spec.height))
+                            n_points=args.points, fabric_size=(spec.width, spec.height),
+                            partial=args.partial)
     dataset.save(args.out)
     print(json.dumps({'out': str(args.out), **dataset.summary()}))
     return 0
@@ -244,6 +244,10 @@ def register(subparsers, bench) -> None:
     build.add_argument('--seed', type=int, default=0, help='seed of the split')
     build.add_argument('--points', type=int, default=256,
                        help='fabric points kept per frame for the coverage metrics')
+    build.add_argument('--partial', choices=PARTIAL_FRAMES, default='drop',
+                       help="frames the camera does not see whole: 'drop' them (the paper), or "
+                            "'truth': the twin bag's true box (/sim/fabric_obb), so that the "
+                            'deceleration and the stop are in the windows')
     build.set_defaults(func=_dataset_build)
 
     train = subparsers.add_parser('train', help='train OBB-Transformer or OBB-LSTM')
