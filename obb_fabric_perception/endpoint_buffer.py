@@ -65,3 +65,45 @@ class EndpointBuffer:
             return None
         position, velocity = self._states[nearest]
         return position + velocity * dt
+
+
+class WaitingClouds:
+    """Clouds that wait for the endpoint state of their capture time, oldest first.
+
+    A cloud waits while the newest endpoint state is older than its capture stamp, at most
+    `wait` [s] on the caller's clock; at most `capacity` wait, and one more releases the
+    oldest. Each method returns the clouds to process now, in order.
+    """
+
+    def __init__(self, wait: float, capacity: int):
+        """Hold clouds up to `wait` [s] (0: never) and `capacity` at once."""
+        self.wait = wait
+        self._queue = deque(maxlen=capacity)   # (cloud, capture stamp [s], arrival time [s])
+
+    def __len__(self) -> int:
+        """Return how many clouds wait."""
+        return len(self._queue)
+
+    def must_wait(self, stamp: float, newest: float | None) -> bool:
+        """Whether a cloud captured at `stamp` [s] waits, the newest state being at `newest`."""
+        return self.wait > 0.0 and newest is not None and newest < stamp
+
+    def add(self, cloud, stamp: float, now: float) -> list:
+        """Queue `cloud` (captured at `stamp`, arrived at `now` [s]); return the released one."""
+        released = [self._queue.popleft()[0]] if len(self._queue) == self._queue.maxlen else []
+        self._queue.append((cloud, stamp, now))
+        return released
+
+    def reached(self, endpoint_stamp: float) -> list:
+        """Return (and drop) the clouds captured at or before an endpoint state's stamp [s]."""
+        out = []
+        while self._queue and endpoint_stamp >= self._queue[0][1]:
+            out.append(self._queue.popleft()[0])
+        return out
+
+    def expired(self, now: float) -> list:
+        """Return (and drop) the clouds that have waited `wait` [s] or longer by `now`."""
+        out = []
+        while self._queue and now - self._queue[0][2] >= self.wait:
+            out.append(self._queue.popleft()[0])
+        return out

@@ -10,7 +10,6 @@ and a frame that cannot give an OBB gives a throttled warning instead. Obstacles
 than an executor cycle for each.
 """
 
-from collections import deque
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -31,7 +30,7 @@ from obb_fabric_perception.cloud_input import (
     cloud_points,
     stamp_seconds,
 )
-from obb_fabric_perception.endpoint_buffer import EndpointBuffer
+from obb_fabric_perception.endpoint_buffer import EndpointBuffer, WaitingClouds
 from obb_fabric_perception.fabric_obb import FabricObbParams, fabric_obb
 from obb_fabric_perception.parameter_specs import FabricPerceptionParams
 
@@ -54,8 +53,8 @@ class FabricPerceptionNode(Node):
         self.input_log = InputLog(self.get_logger(), self.cfg.warn_period)
         self.last_cloud_stamp = None
         self.tf = TfListener(self)
-        # Clouds waiting for the endpoint state of their capture time: (msg, arrival time).
-        self.pending = deque(maxlen=self.cfg.max_waiting_clouds)
+        # Clouds waiting for the endpoint state of their capture time (node clock).
+        self.waiting = WaitingClouds(self.cfg.endpoint_wait, self.cfg.max_waiting_clouds)
         from obb_fabric_msgs.msg import EndpointState, FabricObb, ObstacleArray
         from sensor_msgs.msg import PointCloud2
         self.obb_pub = self.create_publisher(FabricObb, 'fabric/obb', RELIABLE_QOS)
@@ -95,21 +94,20 @@ class FabricPerceptionNode(Node):
         velocity = finite_vector(msg.velocity, 'velocity')
         stamp = stamp_of(msg.header)
         self.endpoints.add(stamp, position, velocity)
-        while self.pending and stamp >= stamp_seconds(self.pending[0][0].header.stamp):
-            self.process(self.pending.popleft()[0])
+        for cloud in self.waiting.reached(stamp):
+            self.process(cloud)
 
     def on_poll_timer(self) -> None:
         """Read the endpoint states that came, running the clouds they reach; stop if none waits."""
         take_pending(self.endpoint_sub)
-        if not self.pending:
+        if not len(self.waiting):
             self.poll_timer.cancel()
 
     def on_wait_timer(self) -> None:
         """Run the waiting clouds whose endpoint state has not come within endpoint_wait."""
         take_pending(self.endpoint_sub)
-        now = self._now()
-        while self.pending and now - self.pending[0][1] >= self.cfg.endpoint_wait:
-            self.process(self.pending.popleft()[0])
+        for cloud in self.waiting.expired(self._now()):
+            self.process(cloud)
 
     def on_obstacles(self, msg) -> None:
         """Keep the latest obstacle boxes [m, base_link]; a malformed array keeps the last."""
@@ -136,11 +134,9 @@ class FabricPerceptionNode(Node):
                 'go back in time'))
         self.last_cloud_stamp = stamp
         take_pending(self.endpoint_sub)
-        newest = self.endpoints.newest()
-        if self.cfg.endpoint_wait > 0.0 and newest is not None and newest < stamp:
-            if len(self.pending) == self.pending.maxlen:
-                self.process(self.pending.popleft()[0])
-            self.pending.append((msg, self._now()))
+        if self.waiting.must_wait(stamp, self.endpoints.newest()):
+            for cloud in self.waiting.add(msg, stamp, self._now()):
+                self.process(cloud)
             if self.poll_timer.is_canceled():
                 self.poll_timer.reset()
             return

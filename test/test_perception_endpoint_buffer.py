@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from obb_fabric_perception.endpoint_buffer import EndpointBuffer
+from obb_fabric_perception.endpoint_buffer import EndpointBuffer, WaitingClouds
 
 
 def test_interpolates_between_states_and_extrapolates_a_little():
@@ -35,3 +35,16 @@ def test_a_jump_back_in_time_clears_the_history():
     buffer.add(0.0, (5.0, 0.0, 0.0))        # the bag started again from its beginning
     assert len(buffer) == 1
     np.testing.assert_allclose(buffer.at(0.0), (5.0, 0.0, 0.0))
+
+
+def test_clouds_wait_for_their_endpoint_state_at_most_the_wait_and_the_capacity():
+    waiting = WaitingClouds(wait=0.05, capacity=2)
+    assert waiting.must_wait(10.0, newest=9.99)
+    assert not waiting.must_wait(10.0, newest=10.0) and not waiting.must_wait(10.0, None)
+    assert not WaitingClouds(0.0, 2).must_wait(10.0, newest=9.0)   # wait 0: never
+    assert waiting.add('a', 10.00, now=1.00) == []
+    assert waiting.add('b', 10.08, now=1.08) == []
+    assert waiting.add('c', 10.16, now=1.16) == ['a']            # full: the oldest goes
+    assert waiting.reached(10.10) == ['b'] and len(waiting) == 1
+    assert waiting.expired(now=1.20) == []
+    assert waiting.expired(now=1.21) == ['c'] and len(waiting) == 0

@@ -98,7 +98,7 @@ def _settled(perception, pubs, received, warnings, published, stamp):
     holds those newer than its endpoint states for up to endpoint_wait: once none is held and
     the warning of an empty cloud of `stamp` [s] sent now is logged, the earlier ones are done.
     """
-    assert wait_until(lambda: not perception.pending)
+    assert wait_until(lambda: not len(perception.waiting))
     empty = make_cloud(np.empty((0, 3), np.float32), 'camera', _stamp(stamp))
     assert _warned(warnings, pubs['cloud'], empty, 'empty cloud')
     assert wait_until(lambda: len(received['obb']) == len(published))
