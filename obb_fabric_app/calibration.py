@@ -421,7 +421,7 @@ def fit_decision(paths, alpha: float, card: dict, delta: float = 0.05,
         raise CalibrationError(
             f'no margin certified at alpha {alpha:g}, delta {delta:g} over {n} scenes: the '
             f'largest, {top["margin"] * 1000:.1f} mm, has {top["losses"]} losses (p = '
-            f'{top["p_value"]:.3g}); with no loss it needs {needed} scenes')
+            f'{top["p_value"]:.3g}); alpha {alpha:g} needs no loss in at least {needed} scenes')
     sent = {m: int(np.isfinite(v).sum()) for m, v in chosen.items()}
     event = 'touches' if loss == 'contact' else 'scores above the margin'
     data = {'version': CALIBRATION_VERSION, 'rule': 'learn-then-test', 'loss': loss,

@@ -200,7 +200,7 @@ def test_decision_fit_on_known_scenes(tmp_path, capsys):
     # alpha 0.01 needs 299 loss-free scenes: a clear error, no file written over
     assert main(['calibrate', 'fit', str(out), '--alpha', '0.01', '--model', str(model),
                  '--out', str(tmp_path / 'x.json')]) == 1
-    assert 'needs 299 scenes' in capsys.readouterr().err
+    assert 'needs no loss in at least 299 scenes' in capsys.readouterr().err
     assert not (tmp_path / 'x.json').exists()
     # scenes predicted by another checkpoint than the model's are refused
     other = tmp_path / 'other.pt'
