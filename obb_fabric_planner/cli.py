@@ -146,7 +146,7 @@ def _plan(args) -> int:
         controls = grid_candidates(dx=policy.search_dx, dz=policy.search_dz)
         observed = at_rest_observation(start, window)
     try:
-        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1], margin)
+        obstacles = check_obstacles(obstacles, start, goal, observed[0][-1])
     except SceneError as error:
         raise CliError(str(error)) from None
     settings = PlannerSettings(clearance_threshold=margin, planar=not args.three_d,
