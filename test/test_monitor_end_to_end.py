@@ -3,6 +3,8 @@
 The whole graph in one process (obb-fabric demo --gust): the twin's fabric meets a 0.6 m/s gust
 along the motion 0.2 s after the start; the motion monitor re-predicts from the boxes it sees,
 and splices a replanned tail into the bridge's stream. Slow (the shipped model in the loop).
+On twin 'v2' the paper's case 2 clears that gust (45-51 mm), so the box is results.md's m1,
+mid-path, where the monitored twin trials lifted at 0.19 s in 7 of 7 executions.
 """
 
 import os
@@ -16,7 +18,7 @@ from obb_fabric_app.main_job import run_demo  # noqa: E402
 
 @pytest.mark.slow
 def test_the_monitor_intervenes_against_a_gust_in_the_main_job():
-    report = run_demo(obstacle='case2', plot=None, timeout=300, gust=(0.6, 0.2),
+    report = run_demo(obstacle='-0.0500,0.0500,-1.2300', plot=None, timeout=300, gust=(0.6, 0.2),
                       say=lambda line: None)
     assert report.success, report.message
     assert report.monitor_decisions >= 5
