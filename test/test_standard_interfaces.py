@@ -117,6 +117,7 @@ def test_endpoint_adapter_from_pose_and_twist_and_from_tf(ros):
     tf.send_static('base_link', 'world', transform_matrix([0.0, 0.0, 1.0], [0, 0, 0, 1]),
                    _stamp(0.0))
     adapter = EndpointAdapterNode()
+    retired = []  # nodes taken off the executor, destroyed only at the end (see below)
     ros.add_node(probe)
     ros.add_node(adapter)
     try:
@@ -142,8 +143,10 @@ def test_endpoint_adapter_from_pose_and_twist_and_from_tf(ros):
         assert all(s.header.frame_id == 'base_link' for s in states)
 
         # Source tf: base_link -> tool0 sampled at `rate` on the node clock.
+        # Not destroyed here: the spinning executor may still be building its wait set from
+        # the removed node, and a destroyed handle there kills the spin thread (seen in CI).
         ros.remove_node(adapter)
-        adapter.destroy_node()
+        retired.append(adapter)
         adapter = EndpointAdapterNode(parameter_overrides=[
             Parameter('source', Parameter.Type.STRING, 'tf')])
         ros.add_node(adapter)
@@ -155,6 +158,6 @@ def test_endpoint_adapter_from_pose_and_twist_and_from_tf(ros):
             pytest.approx((0.1, 0.45, -1.0))
         assert states[-1].velocity.x == pytest.approx(0.0)
     finally:
-        for node in (adapter, probe):
+        for node in (adapter, probe, *retired):
             ros.remove_node(node)
             node.destroy_node()
