@@ -120,9 +120,13 @@ def test_bag_player_replays_with_qos_timing_and_clock(tmp_path):
     _stop(executor, player, sink)
     assert [obb_from_msg(m)[0] for _, m in boxes][-5:] == [15, 16, 17, 18, 19]
     assert {float(read_points(c)[0, 0]) for c in clouds} <= {0.0, 5.0, 10.0, 15.0}
-    # 19 periods of 50 ms at rate 2 take about 0.475 s.
-    span = boxes[-1][0] - boxes[0][0]
-    assert 0.35 < span < 0.9, span
+    # Periods of 50 ms at rate 2: 25 ms apart (50 at rate 1). The median gap, not the span,
+    # so that one late receipt on a loaded machine does not decide it (a span of 1.17 s was seen
+    # for the 0.475 s expected).
+    arrivals = [t for t, _ in boxes]
+    gap = float(np.median(np.diff(arrivals)))
+    assert 0.015 < gap < 0.0375, gap
+    assert arrivals[-1] - arrivals[0] > 0.35  # paced, not one burst
     last = clocks[-1].clock
     assert (last.sec, last.nanosec) == (1_700_000_000, 950_000_000)
 
