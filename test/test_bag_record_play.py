@@ -120,15 +120,27 @@ def test_bag_player_replays_with_qos_timing_and_clock(tmp_path):
     _stop(executor, player, sink)
     assert [obb_from_msg(m)[0] for _, m in boxes][-5:] == [15, 16, 17, 18, 19]
     assert {float(read_points(c)[0, 0]) for c in clouds} <= {0.0, 5.0, 10.0, 15.0}
-    # Periods of 50 ms at rate 2: 25 ms apart (50 at rate 1). The median gap, not the span,
-    # so that one late receipt on a loaded machine does not decide it (a span of 1.17 s was seen
-    # for the 0.475 s expected).
+    # Paced, not one burst (19 periods of 50 ms at rate 2: 0.475 s). The exact schedule is
+    # test_playback_follows_the_bag_clock_at_its_rate's: receipts here also carry the sink's
+    # delivery, which took 1.16 s on a loaded clean-clone run while the player took 0.51 s.
     arrivals = [t for t, _ in boxes]
-    gap = float(np.median(np.diff(arrivals)))
-    assert 0.015 < gap < 0.0375, gap
-    assert arrivals[-1] - arrivals[0] > 0.35  # paced, not one burst
+    assert arrivals[-1] - arrivals[0] > 0.35
     last = clocks[-1].clock
     assert (last.sec, last.nanosec) == (1_700_000_000, 950_000_000)
+
+
+def test_playback_follows_the_bag_clock_at_its_rate(tmp_path):
+    path = tmp_path / 'in.mcap'
+    _write_bag(path)
+    wall = [100.0]  # a fake monotonic clock [s] that only sleeping advances
+    published = []
+    count, error = play(BagReader(path), PlaybackOptions(rate=2.0),
+                        lambda topic, name, data, log_time: published.append(
+                            (topic, log_time, wall[0])),
+                        sleep=lambda s: wall.__setitem__(0, wall[0] + s), now=lambda: wall[0])
+    assert error == '' and count == len(published) == 25
+    for topic, log_time, at in published:
+        assert at - 100.0 == pytest.approx((log_time - T0) / 1e9 / 2.0, abs=1e-9), topic
 
 
 def test_playback_of_a_truncated_bag_plays_what_it_can(tmp_path):
