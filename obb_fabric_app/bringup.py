@@ -235,10 +235,6 @@ RESPAWN_DELAY = 1.0
 MAX_RESPAWNS = 5
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def run_processes(nodes: list[str], overrides: list[str] = (), duration: float | None = None,
                   shared: list[str] = (), respawn_delay: float = RESPAWN_DELAY,
                   max_respawns: int = MAX_RESPAWNS):
@@ -255,14 +251,19 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
         params = [*shared, *override_args(o.split(':', 1)[1] for o in own)]
         commands[name] = [str(bindir / name)] + (['--ros-args', *params] if params else [])
     processes = {name: subprocess.Popen(commands[name]) for name in nodes}
-    # SIGTERM (a supervisor, `kill`) stops the graph as Ctrl-C does: nodes stopped, files gone.
-    previous = signal.signal(signal.SIGTERM, _interrupt) \
-        if threading.current_thread() is threading.main_thread() else None
+    # Ctrl-C and SIGTERM (a supervisor, `kill`) stop the graph: nodes stopped, files gone. The
+    # handlers only set a flag: a KeyboardInterrupt raised inside Popen.poll() can leave its
+    # wait lock held, and the stop's wait() then hangs (a clean-clone CI run).
+    stop = threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
     respawns = dict.fromkeys(nodes, 0)
     given_up = []
     end = None if duration is None else time.monotonic() + duration
     try:
-        while not given_up and (end is None or time.monotonic() < end):
+        while not given_up and not stop.is_set() and (end is None or time.monotonic() < end):
             for name, process in processes.items():
                 code = process.poll()
                 if code is None:
@@ -276,14 +277,13 @@ def run_processes(nodes: list[str], overrides: list[str] = (), duration: float |
                 print(f'bringup: {name} exited with code {code}; respawning in '
                       f'{respawn_delay:g} s ({respawns[name]} of {max_respawns})',
                       file=sys.stderr, flush=True)
-                time.sleep(respawn_delay)
+                if stop.wait(respawn_delay):
+                    break
                 processes[name] = subprocess.Popen(commands[name])
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
+            stop.wait(0.2)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         # Errors are the exits seen before the stop: a node that the stop's SIGINT interrupts
         # (even inside an import, with a traceback and code 1) is not a failed node.
         crashed = [n for n, p in processes.items()
