@@ -40,10 +40,10 @@ motion_monitor:
     # Highest endpoint z of a tail, base_link [m].
     max_height: -0.7
     # A splice point later than where the arm is by less than this when the request leaves is
-    # moved to it (the bridge's queued and lead cycles and the request's time: 72 ms + the
-    # request for its buffered default, 24 ms + the request synchronous, as in the twin: 0.04)
-    # [s] (range 0.0 .. 1.0).
-    splice_margin: 0.09
+    # moved to it (BridgeParams.splice_margin: the bridge's queued and lead cycles and the
+    # request's, 0.088 for its buffered default, 0.04 synchronous as in the twin) [s] (range
+    # 0.0 .. 1.0).
+    splice_margin: 0.088
     # The bridge's control cycle: the tails' sample period [s] (range 0.001 .. 0.1).
     cycle_period: 0.008
     # Observed boxes the predictor needs (L) [count] (range 1 .. 100).

@@ -20,6 +20,7 @@ import yaml
 
 from obb_fabric.processes import stop_processes
 from obb_fabric.ros_node import config_parameters, ros_args_with_defaults
+from obb_fabric_driver.bridge_params import BridgeParams
 
 #: Node name -> its class, 'module:Class'; the console script has the node's name.
 NODE_CLASSES = {
@@ -58,12 +59,13 @@ MODES = {
 #: RC8's strict 8 ms and 50 ms: a pause only pauses the simulated cell, never the motion in it.
 #: Lockstep needs the bridge synchronous (a buffered bridge paces itself on wall time, ahead of
 #: a twin slower than real time); a cell's bridge streams buffered (docs/driver.md), so the
-#: monitor's splice margin drops to the synchronous bridge's 0.04 s here.
+#: monitor's splice margin drops to the synchronous bridge's (BridgeParams.splice_margin).
 #: config/denso_bridge.yaml keeps the real limits.
 SIM_OVERRIDES = ['sim_cell:endpoint_source:=fake_rc8', 'sim_cell:publish_endpoint:=false',
                  'sim_cell:fake_rc8_max_empty_cycles:=30',
                  'sim_cell:fake_rc8_lockstep_timeout:=1.0', 'denso_bridge:cycle_timeout:=5.0',
-                 'denso_bridge:stream_mode:=sync', 'motion_monitor:splice_margin:=0.04']
+                 'denso_bridge:stream_mode:=sync', 'motion_monitor:splice_margin:='
+                 f"{BridgeParams(stream_mode='sync').splice_margin()}"]
 
 
 #: Nodes that block in a callback on another callback of theirs (an action or service call).

@@ -26,6 +26,10 @@ _SESSION = SessionConfig()
 #: SessionConfig and the twin (lockstep) stay synchronous.
 CELL_STREAM_MODE = 'buffered'
 
+#: Cycles a splice request takes from the motion monitor to the streaming loop (the service
+#: call and the loop's next poll), counted in `BridgeParams.splice_margin`.
+SPLICE_REQUEST_CYCLES = 2
+
 
 def _param(default, unit, description, low=None, high=None, choices=None, address=False):
     return param(default, description, unit, low, high, choices=choices,
@@ -100,6 +104,19 @@ class BridgeParams(Settings):
                                      'cycles after the next pose to send', 1, 1000)
     splice_timeout: float = _param(0.5, 's', 'how long a splice request waits for the stream '
                                    'to take it', 1e-3, 10.0)
+
+    def splice_margin(self) -> float:
+        """Return how far ahead of where the arm is a splice point must lie to be taken [s].
+
+        The poses this bridge has sent and the arm has not yet reached (buffered: its
+        buffer_lead queued + the one in flight; sync: the one in flight), its
+        splice_lead_cycles, and SPLICE_REQUEST_CYCLES for the request to reach the streaming
+        loop: 88 ms for the buffered default, 40 ms synchronous (the twin). The motion
+        monitor's splice_margin defaults to this.
+        """
+        queued = self.buffer_lead + 1 if self.stream_mode == 'buffered' else 1
+        cycles = queued + self.splice_lead_cycles + SPLICE_REQUEST_CYCLES
+        return round(cycles * self.cycle_period, 9)
 
     def session_config(self) -> SessionConfig:
         """Return the b-CAP session the node opens."""

@@ -10,10 +10,12 @@ from dataclasses import dataclass
 from obb_fabric.cell_geometry import CLEARANCE_THRESHOLD
 from obb_fabric.parameters import param
 from obb_fabric.topics import SceneTopics
+from obb_fabric_driver.bridge_params import BridgeParams
 from obb_fabric_planner.monitor import MonitorSettings
 from obb_fabric_predictor.config import PRECISIONS, RuntimeParams
 
 _S = MonitorSettings()
+_BRIDGE = BridgeParams()
 
 
 def _margin(value) -> None:
@@ -49,11 +51,11 @@ class MonitorParams(RuntimeParams, SceneTopics):
     max_acceleration: float = param(_S.max_acceleration, 'largest endpoint acceleration of a '
                                     "tail (the bridge's limit)", 'm/s^2', 0.1, 100.0)
     max_height: float = param(_S.max_height, 'highest endpoint z of a tail, base_link', 'm')
-    splice_margin: float = param(0.09, 'a splice point later than where the arm is by less '
-                                 'than this when the request leaves is moved to it (the '
-                                 "bridge's queued and lead cycles and the request's time: "
-                                 '72 ms + the request for its buffered default, 24 ms + the '
-                                 'request synchronous, as in the twin: 0.04)', 's', 0.0, 1.0)
+    splice_margin: float = param(_BRIDGE.splice_margin(), 'a splice point later than where '
+                                 'the arm is by less than this when the request leaves is '
+                                 "moved to it (BridgeParams.splice_margin: the bridge's queued "
+                                 "and lead cycles and the request's, 0.088 for its buffered "
+                                 'default, 0.04 synchronous as in the twin)', 's', 0.0, 1.0)
     cycle_period: float = param(0.008, "the bridge's control cycle: the tails' sample period",
                                 's', 1e-3, 0.1)
     window: int = param(5, 'observed boxes the predictor needs (L)', 'count', 1, 100)

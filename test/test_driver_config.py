@@ -11,7 +11,6 @@ from obb_fabric_driver.bridge_params import CELL_STREAM_MODE, BridgeParams
 from obb_fabric_driver.cycle_clock import CYCLE_S
 from obb_fabric_driver.streaming import SessionConfig
 from obb_fabric_driver.trajectory_check import MotionLimits
-from obb_fabric_planner.monitor_params import MonitorParams
 
 
 def yaml_values():
@@ -67,16 +66,3 @@ def test_a_bad_value_is_refused_naming_the_parameter(name, value, says):
 
 def test_a_ros_integer_is_taken_where_a_real_is_expected():
     assert from_values(BridgeParams, {'timeout': 2}).timeout == 2.0
-
-
-def test_the_monitor_s_splice_margin_covers_the_buffered_bridge_s_queue():
-    """The monitor's late splice reaches a buffered bridge after its queue.
-
-    A late splice is moved to where the arm is + splice_margin; a buffered bridge takes it
-    only after its queue (buffer_lead + 1 poses) and its lead cycles, 72 ms by default; two
-    more cycles for the request to arrive.
-    """
-    bridge = BridgeParams()
-    ahead = (bridge.buffer_lead + 1 + bridge.splice_lead_cycles) * bridge.cycle_period
-    assert bridge.stream_mode == 'buffered'
-    assert MonitorParams().splice_margin >= ahead + 2 * bridge.cycle_period

@@ -11,11 +11,19 @@ from wait_helpers import wait_until
 
 from obb_fabric.cell_geometry import GOAL, START
 from obb_fabric.trajectory import TransportTrajectory
+from obb_fabric_app.bringup import SIM_OVERRIDES
+from obb_fabric_driver.bridge_params import SPLICE_REQUEST_CYCLES, BridgeParams
 from obb_fabric_driver.fake_rc8 import FakeRc8
 from obb_fabric_driver.splice import StreamSplicer, hermite_state
 from obb_fabric_driver.streaming import DensoSession, SessionConfig, run_trajectory
-from obb_fabric_driver.trajectory_check import MotionLimits, make_trajectory, resample
+from obb_fabric_driver.trajectory_check import (
+    MotionLimits,
+    make_trajectory,
+    plan_stream,
+    resample,
+)
 from obb_fabric_planner.monitor import LiftTail
+from obb_fabric_planner.monitor_params import MonitorParams
 
 LIMITS = MotionLimits()
 CYCLE = 0.008
@@ -160,3 +168,41 @@ def test_a_buffered_stream_splices_after_its_queue(fake):
     np.testing.assert_allclose(poses_m[:-3], expected, atol=2e-6)
     _assert_continuous(poses_m)
     assert fake.error_code == 0
+
+
+@pytest.mark.parametrize('mode', ['buffered', 'sync'])
+def test_a_splice_the_monitor_s_margin_ahead_of_the_arm_is_taken_by_the_bridge(mode):
+    """The monitor's splice_margin is the bridge's (one rule: BridgeParams.splice_margin).
+
+    When the request leaves, the arm is at cycle `arm`; it reaches the streaming loop
+    SPLICE_REQUEST_CYCLES later, when the loop's next pose is ahead of the arm by the poses
+    sent and not yet run (buffered: buffer_lead + 1; sync: 1). A splice point splice_margin
+    after the arm is taken there, one cycle earlier is refused.
+    """
+    bridge = BridgeParams(stream_mode=mode)
+    margin = bridge.splice_margin()
+    if mode == 'buffered':   # a cell's bridge: the monitor's default
+        assert MonitorParams().splice_margin == margin
+    else:                    # the twin's synchronous bridge: bringup's override
+        assert f'motion_monitor:splice_margin:={margin}' in SIM_OVERRIDES
+    traj = _samples(PLAN)
+    stream = plan_stream(traj, START, LIMITS, CYCLE)
+    arm = 40
+    queued = bridge.buffer_lead + 1 if mode == 'buffered' else 1
+    at_loop = arm + queued + SPLICE_REQUEST_CYCLES
+    for lead, accepted in ((margin, True), (margin - CYCLE, False)):
+        splicer = StreamSplicer(LIMITS, CYCLE, bridge.settle_cycles, bridge.splice_lead_cycles)
+        splicer.begin(traj, stream)
+        splicer.poll(at_loop, stream)
+        done = threading.Event()
+
+        def loop(splicer=splicer, done=done):
+            while not done.wait(0.001):
+                splicer.poll(at_loop, stream)
+        thread = threading.Thread(target=loop)
+        thread.start()
+        when = arm * CYCLE + lead
+        answer = splicer.request_tail(when, _samples(LiftTail(PLAN, when, 0.06, 0.3, 0.6), when))
+        done.set()
+        thread.join()
+        assert answer.accepted == accepted, (lead, answer.message)
