@@ -1,10 +1,13 @@
 """PointLSTM: forward and backward on a tiny batch, its pieces, and its use as a predictor."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
 from obb_fabric.cell_geometry import START
+from obb_fabric_app.cli import main as cli_main
 from obb_fabric_predictor.baselines import at_rest_observation
 from obb_fabric_predictor.config import PointLSTMConfig
 from obb_fabric_predictor.evaluate import evaluate
@@ -114,6 +117,20 @@ def test_trained_checkpoint_is_a_predictor_with_and_without_points(tmp_path):
     plot_rollouts({'rigid': load_predictor('rigid'), 'msd': MsdPredictor(),
                    'point_lstm': predictor}, dataset, tmp_path / 'fig8.png', every=6)
     assert (tmp_path / 'fig8.png').stat().st_size > 10_000
+
+
+def test_cli_evaluate_takes_a_point_lstm_checkpoint_and_msd(tmp_path, capsys):
+    """`obb-fabric evaluate --model CKPT msd`: one Table II row each, on the same test set."""
+    dataset = synthetic_dataset(6, seed=3)
+    model, _ = train_point_lstm(dataset, TINY, progress=None)
+    ckpt = save_point_lstm(tmp_path / 'point_lstm.pt', model, {'command': 'test'})
+    data = dataset.save(tmp_path / 'data.npz')
+    assert cli_main(['evaluate', '--model', str(ckpt), 'msd', '--data', str(data), '--json']) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r['model'] for r in rows] == [str(ckpt), 'msd']
+    for row in rows:
+        assert row['rollout']['sequences'] == len(dataset.trajectory_ids('test'))
+        assert row['window']['ADE_mm'] > 0 and 0 <= row['rollout']['FIOU'] <= 1
 
 
 def test_config_rejects_a_bad_setting_by_name():
