@@ -10,7 +10,10 @@ Beyond the paper: a camera that sees the top obliquely may see part of it hidden
 hanging fabric (the twin's camera does, at the start position). The box's vertical side faces,
 found by the same RANSAC loop, still show its full extent below the fabric: a side face that
 reaches far down from the top and lies next to it widens the top's x and y bounds to its own.
-The fabric itself never qualifies: it rises above the top and does not reach the floor.
+The fabric itself never qualifies: it rises above the top and does not reach the floor. With
+several boxes, a face next to two tops widens only the one whose height is nearest the face's
+upper end (its own box's): the face of a lower box beside a taller one does not reach up to the
+taller top, and would otherwise merge the two boxes into one.
 """
 
 from dataclasses import dataclass
@@ -96,21 +99,42 @@ def passthrough(cloud: np.ndarray, camera_pose: np.ndarray, params: ObstaclePara
     return points[keep]
 
 
-def _top_surface(patch: np.ndarray, sides: list, params: ObstacleParams):
-    """Return the DetectedObstacle of a horizontal patch, widened by its side faces, or None."""
+def _top(patch: np.ndarray, params: ObstacleParams):
+    """Return (lower (3,), upper (3,), z_max) of a horizontal patch wide enough, or None."""
     lower, upper = patch.min(axis=0), patch.max(axis=0)
     if len(patch) < params.min_points or np.any(upper[:2] - lower[:2] < params.min_width):
         return None
-    z_max = float(np.median(patch[:, 2]))
-    near_lower, near_upper = lower[:2] - params.side_max_gap, upper[:2] + params.side_max_gap
-    for side_lower, side_upper in sides:
-        if (side_upper[2] <= z_max + 2.0 * params.plane_distance
+    return lower, upper, float(np.median(patch[:, 2]))
+
+
+def _fits(side, top, params: ObstacleParams) -> bool:
+    """Whether a side face (lower, upper) may widen a top (lower, upper, z_max).
+
+    It must lie next to the top in x and y, reach far below it and not rise above it.
+    """
+    (side_lower, side_upper), (lower, upper, z_max) = side, top
+    return bool(side_upper[2] <= z_max + 2.0 * params.plane_distance
                 and side_lower[2] <= z_max - params.side_min_drop
-                and np.all(side_upper[:2] >= near_lower) and np.all(side_lower[:2] <= near_upper)):
-            lower[:2] = np.minimum(lower[:2], side_lower[:2])
-            upper[:2] = np.maximum(upper[:2], side_upper[:2])
-    return DetectedObstacle(float(lower[0]), float(upper[0]), float(lower[1]), float(upper[1]),
-                            z_max, params.floor_z, len(patch))
+                and np.all(side_upper[:2] >= lower[:2] - params.side_max_gap)
+                and np.all(side_lower[:2] <= upper[:2] + params.side_max_gap))
+
+
+def _widened(patches: list, sides: list, params: ObstacleParams) -> list:
+    """Return the DetectedObstacle of each wide-enough top patch, widened by its side faces.
+
+    A face that fits several tops widens the one whose z_max is nearest its upper end.
+    """
+    tops = [(patch, top) for patch in patches if (top := _top(patch, params)) is not None]
+    bounds = [[top[0][:2].copy(), top[1][:2].copy()] for _, top in tops]
+    for side in sides:
+        fitting = [i for i, (_, top) in enumerate(tops) if _fits(side, top, params)]
+        if fitting:
+            owner = min(fitting, key=lambda i: abs(tops[i][1][2] - side[1][2]))
+            bounds[owner][0] = np.minimum(bounds[owner][0], side[0][:2])
+            bounds[owner][1] = np.maximum(bounds[owner][1], side[1][:2])
+    return [DetectedObstacle(float(lower[0]), float(upper[0]), float(lower[1]), float(upper[1]),
+                             top[2], params.floor_z, len(patch))
+            for (patch, top), (lower, upper) in zip(tops, bounds, strict=True)]
 
 
 def _patches(cloud, params: ObstacleParams) -> list:
@@ -152,8 +176,7 @@ def detect_obstacles(cloud: np.ndarray, camera_pose: np.ndarray,
         elif normal_z <= np.sin(params.horizontal_tolerance):
             sides += [(patch.min(axis=0), patch.max(axis=0)) for patch in _patches(plane, params)]
         remaining = remaining.select_by_index(inliers, invert=True)
-    obstacles = [_top_surface(patch, sides, params) for patch in tops]
-    return sorted((o for o in obstacles if o is not None), key=lambda o: o.x_min)
+    return sorted(_widened(tops, sides, params), key=lambda o: o.x_min)
 
 
 def average_obstacles(frames: list[list[DetectedObstacle]],

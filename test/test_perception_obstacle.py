@@ -72,3 +72,18 @@ def test_a_latched_detection_publishes_the_median_once_found_and_an_empty_result
     assert not retrying.done and retrying.add([box]) is None
     once = LatchedDetection(frames=1, retry=False)
     assert once.add([]) == ([], True) and once.done        # no retry: an empty result ends it
+
+
+def test_two_boxes_stay_two_where_the_lower_ones_face_lies_beside_the_taller_top():
+    # The main job's two boxes in the twin's camera: the lower box's front face lies within
+    # side_max_gap of the taller top and far below it; it once widened that top to x 375 mm.
+    from obb_fabric_perception.offline import default_camera_pose
+    from obb_fabric_sim.cell import SimCell
+    boxes = [(-0.05, 0.10, -1.35), (0.17, 0.38, -1.40)]
+    cell = SimCell('A', [','.join(map(str, box)) for box in boxes], seed=0)
+    found = detect_obstacles(cell.render_cloud(), default_camera_pose(), PARAMS)
+    assert len(found) == 2
+    for top, (x_min, x_max, z_max) in zip(found, boxes, strict=True):
+        assert top.x_min == pytest.approx(x_min, abs=3e-3)
+        assert top.x_max == pytest.approx(x_max, abs=3e-3)
+        assert top.z_max == pytest.approx(z_max, abs=1e-3)
