@@ -82,6 +82,6 @@ transport_planner:
     # follow_joint_trajectory (a ros2_control joint trajectory controller, the action below;
     # joints from the VS-087's inverse kinematics, seeded from joint_states).
     execute_via: execute_trajectory
-    follow_joint_trajectory_action: joint_trajectory_controller/follow_joint_trajectory
+    follow_joint_trajectory_action: arm_controller/follow_joint_trajectory
     joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
     joint_states_topic: joint_states

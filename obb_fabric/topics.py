@@ -10,6 +10,12 @@ from dataclasses import dataclass
 
 from obb_fabric.parameters import Settings, param
 
+#: The arm's control_msgs/FollowJointTrajectory action (a relative name: a namespace applies):
+#: the action the transport_planner sends a plan to with `execute_via: follow_joint_trajectory`,
+#: and the one the twin's joint_trajectory_controller serves, as a ros2_control
+#: joint_trajectory_controller named `arm_controller` does.
+FOLLOW_JOINT_TRAJECTORY_ACTION = 'arm_controller/follow_joint_trajectory'
+
 
 @dataclass(frozen=True)
 class FabricTopics(Settings):

@@ -18,7 +18,7 @@ from obb_fabric.cell_geometry import (
     SETTLE_TIME,
 )
 from obb_fabric.parameters import param
-from obb_fabric.topics import SceneTopics
+from obb_fabric.topics import FOLLOW_JOINT_TRAJECTORY_ACTION, SceneTopics
 from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
 from obb_fabric_planner.planner import MAX_ACCELERATION
 from obb_fabric_planner.search import FALLBACKS, SEARCH_MODES
@@ -99,7 +99,7 @@ class TransportPlannerParams(RuntimeParams, SceneTopics):
                              "'follow_joint_trajectory' (a ros2_control joint trajectory "
                              'controller)', choices=EXECUTE_VIA)
     follow_joint_trajectory_action: str = param(
-        'joint_trajectory_controller/follow_joint_trajectory',
+        FOLLOW_JOINT_TRAJECTORY_ACTION,
         'control_msgs/FollowJointTrajectory action of execute_via follow_joint_trajectory')
     joint_names: tuple = param(tuple(JOINT_NAMES), "the arm's joints J1..J6, in the "
                                "controller's names")

@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 
 from obb_fabric.qos import RELIABLE_QOS
 from obb_fabric.ros_node import declare_parameters, run
+from obb_fabric.topics import FOLLOW_JOINT_TRAJECTORY_ACTION
 from obb_fabric_driver.vs087_kinematics import JOINT_NAMES
 from obb_fabric_sim.joint_trajectory import JointTrajectoryPlayer
 
@@ -38,7 +39,7 @@ class JointControllerNode(Node):
     def __init__(self):
         super().__init__('joint_trajectory_controller')
         self.params = declare_parameters(self, {
-            'action_name': ('arm_controller/follow_joint_trajectory',
+            'action_name': (FOLLOW_JOINT_TRAJECTORY_ACTION,
                             'the control_msgs/FollowJointTrajectory action served'),
             'joint_names': (list(JOINT_NAMES), "the arm's joints, in this order"),
             'joint_states_topic': ('joint_states', 'sensor_msgs/JointState published'),

@@ -2,7 +2,8 @@
 
 The twin's joint_trajectory_controller (its own process) plays the planner's joint trajectory
 and publishes joint_states; a cancel of the PlanTransport goal mid-motion must cancel the
-controller's goal, and the arm must come to rest short of the goal and stay there.
+controller's goal, and the arm must come to rest short of the goal and stay there. Both nodes
+keep their default action name: the planner's must be the one the controller serves.
 """
 
 import os
@@ -27,8 +28,6 @@ from obb_fabric.cell_geometry import GOAL, START  # noqa: E402
 from obb_fabric.qos import RELIABLE_QOS  # noqa: E402
 from obb_fabric_driver import vs087_kinematics as kinematics  # noqa: E402
 
-ACTION = 'arm_controller/follow_joint_trajectory'
-
 
 def _q_start():
     tool_down = np.eye(4)
@@ -41,13 +40,11 @@ def test_cancel_during_execution_stops_the_controller_and_the_arm():
     q_start = _q_start()
     controller = subprocess.Popen(
         [sys.executable, '-m', 'obb_fabric_sim.joint_controller_node', '--ros-args',
-         '-p', f'action_name:={ACTION}',
          '-p', f'initial_positions:=[{", ".join(f"{v:.12f}" for v in q_start)}]'],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     rclpy.init(args=['--ros-args', '-p', 'transport_planner:model:=rigid',
                      '-p', 'transport_planner:search:=paper',
-                     '-p', 'transport_planner:execute_via:=follow_joint_trajectory',
-                     '-p', f'transport_planner:follow_joint_trajectory_action:={ACTION}'])
+                     '-p', 'transport_planner:execute_via:=follow_joint_trajectory'])
     from obb_fabric_planner.transport_planner_node import TransportPlannerNode
     planner = TransportPlannerNode()
     cell = rclpy.create_node('fjt_cancel_client')
