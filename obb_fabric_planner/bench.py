@@ -3,8 +3,10 @@
 Part 1 (`bench_search`): the paper's 25-candidate grid and the scene-derived coarse-to-fine
 search (search.plan, each with its naive path predicted) side by side on `BENCH_SCENES`, each
 way of evaluating them (`SEARCH_VARIANTS`: every candidate, shortest first with early stop,
-the naive path riding the first call or in its own): candidates, candidates evaluated, boxes
-predicted, median wall time, the trajectory chosen, and the 10x finer grid's shortest safe
+the naive path riding the first call or in its own; `--variants` picks some), at d*_min
+(`--clearance`, default the model's calibrated margin): candidates, candidates evaluated,
+boxes predicted, median wall and CPU time (the process's, which other jobs inflate less than
+the wall time), the trajectory chosen, and the 10x finer grid's shortest safe
 path (`fine_reference`); the ratios of the times in the same run against `TARGET_RATIO`,
 and each whole plan against `TARGET_25`. Part 2 (`bench_planner`), below:
 
@@ -51,14 +53,19 @@ LOOP_SAMPLE = 50
 
 
 def _median_time(function, repeats: int) -> tuple:
-    """Return the median wall time [s] of `repeats` calls after a warm-up, and the last result."""
+    """Return the median wall and CPU times [s] of `repeats` calls, and the last result.
+
+    One warm-up call first. CPU: this process's (all its threads), which other jobs inflate
+    less than the wall time.
+    """
     result = function()
-    samples = []
+    walls, cpus = [], []
     for _ in range(repeats):
-        begin = time.perf_counter()
+        begin, begin_cpu = time.perf_counter(), time.process_time()
         result = function()
-        samples.append(time.perf_counter() - begin)
-    return statistics.median(samples), result
+        walls.append(time.perf_counter() - begin)
+        cpus.append(time.process_time() - begin_cpu)
+    return statistics.median(walls), statistics.median(cpus), result
 
 
 class _OwnCalls:
@@ -110,29 +117,36 @@ def fine_reference(predictor, obstacles, clearance_threshold: float):
     return float(reference.path_lengths[reference.chosen]) if reference.success else np.nan
 
 
-def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0.0179) -> list:
-    """Return one dict per scene and variant: candidates, evaluated, boxes, median [s], choice.
+def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0.0179,
+                 variants=None) -> list:
+    """Return one dict per scene and variant: candidates, evaluated, boxes, medians [s], choice.
 
-    Variants: SEARCH_VARIANTS. report(row): called as soon as a row is measured. d*_min: the
-    cell's margin. Each scene's last row also holds `fine_path_length` (fine_reference).
+    variants: labels of SEARCH_VARIANTS (None: all). report(row): called as soon as a row is
+    measured. clearance_threshold: d*_min [m]. Each scene's last row also holds
+    `fine_path_length` (fine_reference).
     """
+    chosen = [v for v in SEARCH_VARIANTS if variants is None or v[0] in variants]
+    unknown = set(variants or ()) - {label for label, *_ in SEARCH_VARIANTS}
+    if unknown or not chosen:
+        raise ValueError(f'unknown variants {sorted(unknown) or variants}: choose from '
+                         f'{[label for label, *_ in SEARCH_VARIANTS]}')
     rows = []
     for name, boxes in BENCH_SCENES:
         obstacles = [BoxObstacle(*box) for box in boxes]
-        for label, fields, own_call in SEARCH_VARIANTS:
+        for label, fields, own_call in chosen:
             settings = PlannerSettings(clearance_threshold=clearance_threshold, **fields)
             runner = _OwnCalls(predictor) if own_call else predictor
-            wall, result = _median_time(lambda s=settings, o=obstacles, r=runner: plan(
+            wall, cpu, result = _median_time(lambda s=settings, o=obstacles, r=runner: plan(
                 r, START, GOAL, o, settings=s), repeats)
             predicted = result.search.predicted[:, 1:, 0]
-            rows.append({'scene': name, 'search': label, 'wall_s': wall,
+            rows.append({'scene': name, 'search': label, 'wall_s': wall, 'cpu_s': cpu,
                          'candidates': len(result.search.candidates),
                          'evaluated': int(np.isfinite(result.search.clearance.d_min).sum()),
                          'boxes': int(np.isfinite(predicted).sum()), 'kind': result.kind,
                          'success': result.success, 'path_length': result.path_length,
                          'naive_path_length': result.naive.path_length,
                          'd_min': result.d_min, 'fine_path_length': None})
-            if label == SEARCH_VARIANTS[-1][0]:
+            if label == chosen[-1][0]:
                 rows[-1]['fine_path_length'] = fine_reference(predictor, obstacles,
                                                               clearance_threshold)
             if report is not None:
@@ -143,8 +157,8 @@ def bench_search(predictor, repeats: int = 5, report=None, clearance_threshold=0
 def print_search_header() -> None:
     """Print part 1's header."""
     print(f'{"scene":10s} {"search":12s} {"cands":>5s} {"eval":>4s} {"boxes":>6s} '
-          f'{"wall ms":>8s} {"chosen":>9s} {"path mm":>8s} {"naive mm":>8s} {"d_min mm":>8s}'
-          f' {"fine mm":>8s}', flush=True)
+          f'{"wall ms":>8s} {"cpu ms":>8s} {"chosen":>9s} {"path mm":>8s} {"naive mm":>8s} '
+          f'{"d_min mm":>8s} {"fine mm":>8s}', flush=True)
 
 
 def print_search_row(row) -> None:
@@ -153,7 +167,7 @@ def print_search_row(row) -> None:
     fine = '' if fine is None else f'{fine * 1e3:8.1f}'
     print(f'{row["scene"]:10s} {row["search"]:12s} {row["candidates"]:5d} '
           f'{row["evaluated"]:4d} {row["boxes"]:6d} {row["wall_s"] * 1e3:8.1f} '
-          f'{row["kind"]:>9s} {row["path_length"] * 1e3:8.1f} '
+          f'{row["cpu_s"] * 1e3:8.1f} {row["kind"]:>9s} {row["path_length"] * 1e3:8.1f} '
           f'{row["naive_path_length"] * 1e3:8.1f} {row["d_min"] * 1e3:8.1f} {fine}', flush=True)
 
 
@@ -162,12 +176,15 @@ def print_search_verdict(rows) -> None:
     by = {}
     for row in rows:
         by.setdefault(row['search'], []).append(row)
-    for label, *_ in SEARCH_VARIANTS:
+    for label in by:
         median = statistics.median(r['wall_s'] for r in by[label])
-        print(f'whole plan, {label}: median {median * 1e3:.1f} ms over the scenes, '
-              f'{"meets" if median <= TARGET_25 else "MISSES"} the '
+        cpu = statistics.median(r['cpu_s'] for r in by[label])
+        print(f'whole plan, {label}: median {median * 1e3:.1f} ms over the scenes (CPU '
+              f'{cpu * 1e3:.1f} ms), {"meets" if median <= TARGET_25 else "MISSES"} the '
               f'{TARGET_25 * 1e3:.0f} ms target', flush=True)
     for scene, paper in (('scene', 'paper'), ('scene-sf', 'paper-sf'), ('scene-sf', 'paper')):
+        if scene not in by or paper not in by:
+            continue
         ratios = [b['wall_s'] / a['wall_s'] for a, b in zip(by[paper], by[scene], strict=True)]
         ratio = statistics.median(ratios)
         shorter = sum(b['path_length'] < a['path_length'] - 1e-6
@@ -176,9 +193,9 @@ def print_search_verdict(rows) -> None:
               f'{", ".join(f"{r:.2f}" for r in ratios)}), '
               f'{"meets" if ratio <= TARGET_RATIO else "MISSES"} the {TARGET_RATIO}x target; '
               f'shorter path in {shorter} of {len(ratios)} scenes')
-    gaps = [(r['path_length'] - f['fine_path_length']) * 1e3
-            for r, f in zip(by['scene-sf'], by[SEARCH_VARIANTS[-1][0]], strict=True)
-            if r['kind'] == 'candidate' and np.isfinite(f['fine_path_length'])]
+    fine = {r['scene']: r['fine_path_length'] for r in rows if r['fine_path_length'] is not None}
+    gaps = [(r['path_length'] - fine[r['scene']]) * 1e3 for r in by.get('scene-sf', ())
+            if r['kind'] == 'candidate' and np.isfinite(fine[r['scene']])]
     if gaps:
         print(f"scene-sf path - the 10x finer grid's shortest safe path: "
               f'{", ".join(f"{g:+.1f}" for g in gaps)} mm, '
@@ -203,13 +220,13 @@ def bench_planner(predictor, repeats: int = 5, report=None) -> list:
 
         # The fine grid is timed once: with a learned model one plan takes seconds.
         times = repeats if refine == 1 else 1
-        batched, plan = _median_time(lambda run=run: run(0), times)
+        batched, _, plan = _median_time(lambda run=run: run(0), times)
         sample = controls[np.linspace(0, len(controls) - 1, min(LOOP_SAMPLE, len(controls)))
                           .round().astype(int)]
-        loop, _ = _median_time(lambda run=run, sample=sample: run(1, sample), times)
+        loop, _, _ = _median_time(lambda run=run, sample=sample: run(1, sample), times)
         loop *= len(controls) / len(sample)
-        unpruned, _ = _median_time(lambda run=run: run(0, prune=False), times)
-        lazy, lazy_plan = _median_time(lambda run=run: run(0, early_stop=True), times)
+        unpruned, _, _ = _median_time(lambda run=run: run(0, prune=False), times)
+        lazy, _, lazy_plan = _median_time(lambda run=run: run(0, early_stop=True), times)
         rows.append({'grid': name, 'candidates': len(controls), 'batched_s': batched,
                      'loop_s': loop, 'loop_sampled': len(sample) < len(controls),
                      'speedup': loop / batched, 'unpruned_s': unpruned,

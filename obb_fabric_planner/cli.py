@@ -13,6 +13,7 @@ from obb_fabric.clearance import BoxObstacle
 from obb_fabric.errors import CliError
 from obb_fabric.parameters import add_arguments, overrides
 from obb_fabric_planner.bench import (
+    SEARCH_VARIANTS,
     bench_planner,
     bench_search,
     print_grid_header,
@@ -88,6 +89,13 @@ def register(subparsers, bench) -> None:
                          help='torch CPU threads of a learned model (default 2)')
     planner.add_argument('--search-only', action='store_true',
                          help='only the paper grid against the scene search (part 1)')
+    planner.add_argument('--variants', default='', metavar='LABEL,...',
+                         help='part 1 only these ways of planning (default: all of '
+                         f'{", ".join(label for label, *_ in SEARCH_VARIANTS)})')
+    planner.add_argument('--clearance', default='calibrated', metavar='M|calibrated',
+                         help="part 1's safety margin d*_min [m], or 'calibrated' (default): "
+                         "the model's calibration file, else, with a warning, "
+                         f'{CLEARANCE_THRESHOLD}')
     planner.set_defaults(func=_bench)
 
 
@@ -98,6 +106,19 @@ def _obstacle(text: str):
         return BoxObstacle(x_min, x_max, z_max)
     except ValueError as error:
         raise argparse.ArgumentTypeError(f'expected XMIN,XMAX,ZMAX in m: {error}') from None
+
+
+def _margin(model, clearance: str) -> tuple:
+    """Return (d*_min [m], its source) of --clearance M|calibrated for `model`.
+
+    A warning goes to stderr when the model's calibration does not apply.
+    """
+    try:
+        return resolve_margin(model, clearance, CLEARANCE_THRESHOLD,
+                              lambda message: print(f'warning: {message}', file=sys.stderr))
+    except ValueError:
+        raise CliError(f"--clearance: a margin [m] or 'calibrated', got {clearance!r}") \
+            from None
 
 
 def _box(text: str):
@@ -123,13 +144,7 @@ def _plan(args) -> int:
         obstacles.append(BoxObstacle(case.x_min, case.x_max, case.z_max, case.z_floor))
     predictor, model = load_model(args.model, precision=args.precision)
     window = max(predictor.window, 1)
-    try:
-        margin, margin_source = resolve_margin(
-            model, args.clearance, CLEARANCE_THRESHOLD,
-            lambda message: print(f'warning: {message}', file=sys.stderr))
-    except ValueError:
-        raise CliError(f"--clearance: a margin [m] or 'calibrated', got {args.clearance!r}") \
-            from None
+    margin, margin_source = _margin(model, args.clearance)
     if args.three_d:
         scenario = TSHIRT_SCENARIO
         start, goal = scenario.start, scenario.goal
@@ -221,9 +236,17 @@ def _bench(args) -> int:
     predictor, model = load_model(args.model, precision=args.precision)
     if 'torch' in sys.modules:
         sys.modules['torch'].set_num_threads(args.threads)
+    margin, source = _margin(model, args.clearance)
+    variants = [v for v in args.variants.split(',') if v] or None
     print_header(model, args.precision)
+    print(f'd*_min {margin * 1e3:.1f} mm ({source})')
     print_search_header()
-    print_search_verdict(bench_search(predictor, args.repeats, report=print_search_row))
+    try:
+        rows = bench_search(predictor, args.repeats, report=print_search_row,
+                            clearance_threshold=margin, variants=variants)
+    except ValueError as error:
+        raise CliError(f'--variants: {error}') from None
+    print_search_verdict(rows)
     print(f'load average {os.getloadavg()[0]:.1f}')
     if not args.search_only:
         print_grid_header()

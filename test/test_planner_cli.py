@@ -115,3 +115,18 @@ def test_bench_search_prints_every_variant_and_the_fine_reference(capsys):
     print_search_verdict(rows)
     out = capsys.readouterr().out
     assert 'whole plan, scene-sf: median' in out and 'within 2 mm' in out
+
+
+def test_bench_search_runs_the_variants_asked_for_at_the_margin_given(capsys):
+    from obb_fabric_planner.bench import BENCH_SCENES, bench_search, print_search_verdict
+    from obb_fabric_predictor.baselines import RigidPredictor
+    rows = bench_search(RigidPredictor(), repeats=1, clearance_threshold=0.0,
+                        variants=['paper', 'scene-sf'])
+    assert [row['search'] for row in rows] == ['paper', 'scene-sf'] * len(BENCH_SCENES)
+    assert all(row['cpu_s'] > 0 and row['wall_s'] > 0 for row in rows)
+    assert all(row['fine_path_length'] is not None for row in rows[1::2])
+    print_search_verdict(rows)
+    out = capsys.readouterr().out
+    assert 'scene-sf / paper wall time' in out and 'scene / paper' not in out
+    with pytest.raises(ValueError, match='unknown variants'):
+        bench_search(RigidPredictor(), repeats=1, variants=['fast'])
