@@ -59,6 +59,8 @@ def test_the_main_job_with_two_obstacles_given_on_the_command_line(tmp_path):
     assert code == 0, report['message']
     assert len(report['obstacles']) == 2                # both detected from the camera
     assert sorted(round(o[0], 2) for o in report['obstacles']) == [-0.05, 0.17]
+    # each box its own extent: the lower box's face once widened the mid-path top to 375 mm
+    assert sorted(round(o[1], 2) for o in report['obstacles']) == [0.10, 0.38]
     assert report['success'] and report['contact'] is False
     assert report['kind'] in ('candidate', 'naive')
     # the node's default margin: the shipped model's calibration (issue 14), or the configured
