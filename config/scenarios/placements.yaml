@@ -20,7 +20,9 @@ fabric: A
 predictor: models/obb_transformer.pt
 trials: 20
 seed: 7000
-# The cell's margin: margin_200.yaml's (2 x the largest observed std over 200 executions).
-margins: [0.0179]
+# The model's calibrated margin (models/obb_transformer.calibration.json, issue 14; without a
+# file fitted for the shipped checkpoint, the configured 15.6 mm with a warning). The 'v1' and
+# first 'v2' tables in docs/results.md ran at 0.0179, margin_200.yaml's 2-sigma.
+margins: [calibrated]
 search: scene
 on_no_safe_candidate: naive

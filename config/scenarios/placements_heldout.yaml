@@ -13,6 +13,7 @@ fabric: A
 predictor: models/obb_transformer.pt
 trials: 10
 seed: 9000
-margins: [0.0179]
+# The model's calibrated margin (as placements.yaml; the earlier runs: 0.0179).
+margins: [calibrated]
 search: scene
 on_no_safe_candidate: naive
