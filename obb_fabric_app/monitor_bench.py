@@ -10,6 +10,10 @@ taken the tail into its running stream:
 3. the bridge: the tail that the decision chose, or else its best alternative (so that every
    frame pays for one), sampled at the 8 ms cycle, validated and spliced into a running
    stream (`splice.StreamSplicer`, polled every 8 ms by a thread as the streaming loop does).
+   The loop is a cell's bridge (`BridgeParams()`, buffered): its next pose to send is ahead
+   of the arm by the queued poses, the arm runs on the wall clock from the frame's stamp,
+   and a splice point nearer than `splice_margin` to the arm when the request leaves is moved
+   there, as the motion_monitor node does; a refusal is printed.
 The baseline, in the same run on the same frames: step 2 replaced by a full replan, the scene
 search of the planner (`search.plan`, 25+ candidates in coarse-to-fine levels) from the same
 last L boxes. torch runs on `threads` threads, the model's layers in `precision`; the load
@@ -24,8 +28,9 @@ import numpy as np
 from obb_fabric.cell_geometry import GOAL, START
 from obb_fabric_app.monitored_trial import _corners
 from obb_fabric_app.trials import observe_at_rest
+from obb_fabric_driver.bridge_params import BridgeParams
 from obb_fabric_driver.splice import StreamSplicer
-from obb_fabric_driver.trajectory_check import MotionLimits, make_trajectory, plan_stream
+from obb_fabric_driver.trajectory_check import make_trajectory, plan_stream
 from obb_fabric_perception.fabric_obb import fabric_obb
 from obb_fabric_planner.monitor import CONTINUE, Monitor, MonitorSettings, tail_samples
 from obb_fabric_planner.planner import PlannerSettings
@@ -54,16 +59,21 @@ def _frames(trajectory, case, fabric: str, seed: int):
 
 
 class _Loop:
-    """A stand-in for the bridge's streaming loop: polls a StreamSplicer every 8 ms."""
+    """A stand-in for the bridge's streaming loop: polls a StreamSplicer every 8 ms.
 
-    def __init__(self, splicer, stream):
-        self.splicer, self.stream, self.k = splicer, stream, 0
+    arm(): where the arm is on the stream's clock [s]; the next pose to send is `queued`
+    cycles ahead of it (a buffered bridge's queue and the pose in flight).
+    """
+
+    def __init__(self, splicer, stream, arm, queued: int):
+        self.splicer, self.stream, self.arm, self.queued = splicer, stream, arm, queued
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self):
         while not self._stop.wait(self.splicer.cycle_s):
-            self.splicer.poll(self.k, self.stream)
+            k = int(np.ceil(self.arm() / self.splicer.cycle_s)) + self.queued
+            self.splicer.poll(k, self.stream)
 
     def __enter__(self):
         self.thread.start()
@@ -94,16 +104,18 @@ def run(model: str = '', threads: int = 1, seed: int = 7, precision: str = 'bflo
     pose = default_camera_pose()
     boxes = [_corners(o) for o in obstacles]
     monitor = Monitor(predictor, MonitorSettings(margin=margin))
-    limits, cycle = MotionLimits(), 0.008
+    bridge = BridgeParams()
+    limits, cycle = bridge.motion_limits(), bridge.cycle_period
+    queued = bridge.buffer_lead + 1 if bridge.stream_mode == 'buffered' else 1
     running = make_trajectory(*tail_samples(motion, 0.0, cycle))
     stream = plan_stream(running, START, limits, cycle)
     rows = {'monitor': [], 'full replan': []}
     stages = {'perception': [], 'decision': [], 'bridge': []}
-    actions = []
+    actions, moved, ahead = [], 0, []
     window_s, window_pv = [], []
     load = [float(x) for x in open('/proc/loadavg').read().split()[:3]]
     for t, cloud, p, v in frames:
-        began = time.perf_counter()
+        began = stamp = time.perf_counter()
         result = fabric_obb(cloud, pose, p, obstacles=boxes)
         perceived = time.perf_counter() - began
         if result.state is None:
@@ -119,15 +131,22 @@ def run(model: str = '', threads: int = 1, seed: int = 7, precision: str = 'bflo
         tail = decision.motion if decision.action != CONTINUE else _best_alternative(
             monitor, motion, t, decision)
         decided = time.perf_counter() - began
-        splicer = StreamSplicer(limits, cycle)
+        splicer = StreamSplicer(limits, cycle, bridge.settle_cycles, bridge.splice_lead_cycles)
         splicer.begin(running, stream)
-        with _Loop(splicer, stream):
+
+        def arm(t=t, stamp=stamp):   # where the arm is: it ran on since the frame
+            return t + time.perf_counter() - stamp
+        with _Loop(splicer, stream, arm, queued):
             began = time.perf_counter()
             splice_time = decision.splice_time if decision.action != CONTINUE else \
                 t + monitor.settings.lead_time
+            earliest = arm() + bridge.splice_margin()   # as motion_monitor._send
+            if splice_time < earliest:
+                splice_time, tail, moved = earliest, tail.moved(earliest), moved + 1
             answer = splicer.request_tail(splice_time, make_trajectory(
                 *tail_samples(tail, splice_time, cycle)))
             bridged = time.perf_counter() - began
+        ahead.append(splice_time - t)
         if not answer.accepted:
             say(f'  frame {t:.3f} s: the bridge refused the tail: {answer.message}')
         rows['monitor'].append(perceived + decided + bridged)
@@ -143,6 +162,9 @@ def run(model: str = '', threads: int = 1, seed: int = 7, precision: str = 'bflo
         f'{precision}, load '
         f'average {load[0]:.2f} before, {after[0]:.2f} after ({name})')
     say(f'decisions: {", ".join(f"{a} {actions.count(a)}" for a in sorted(set(actions)))}')
+    say(f'bridge {bridge.stream_mode}, {queued} poses ahead of the arm: the splice point '
+        f'{np.median(ahead) * 1000:.0f} ms (median) after the frame, moved later (splice_margin '
+        f'{bridge.splice_margin() * 1000:.0f} ms) in {moved} of {len(ahead)} frames')
     say(f"{'frame -> tail at the bridge':32s} {'median':>8s} {'p90':>8s} {'max':>8s} [ms]")
     for label, values in rows.items():
         v = np.asarray(values) * 1000
