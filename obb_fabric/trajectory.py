@@ -202,11 +202,15 @@ class TransportTrajectory:
 
 
 #: Naive transport's timing: peak speed [m/s] (|v_c^x| of the paper's transport) and peak
-#: acceleration [m/s^2] of each straight leg, and the hold before the lowering [s] (in the
-#: twin it raised the smallest observed d_min beside a wide mid-path box from 16.6 to 19.9 mm).
+#: acceleration [m/s^2] of each straight leg, and the hold before the lowering [s]. The move's
+#: stop leaves a slow swing (about 2.9 s a period on twin 'v2'); after a 1 s hold the fabric
+#: is lowered into its first back-swing, 167-217 mm toward the start past its place at rest
+#: (fabrics A-D; it touched boxes near the goal in session 4), after a 3 s hold that peak
+#: passes above the boxes and the next reaches 80-149 mm (issue 14; the planner keeps the
+#: naive path off boxes within planner.NAIVE_SWING_REACH of the goal).
 NAIVE_SPEED = 0.8
 NAIVE_ACCELERATION = 2.0
-NAIVE_DWELL = 1.0
+NAIVE_DWELL = 3.0
 #: Peak speed and acceleration of a rest-to-rest quintic (minimum jerk) over length L and time T
 #: are these factors times L / T and L / T^2.
 _MIN_JERK_SPEED = 1.875

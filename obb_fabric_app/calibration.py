@@ -54,9 +54,11 @@ from obb_fabric_planner.search import plan
 from obb_fabric_predictor.registry import load_predictor
 from obb_fabric_sim.cloth import physics_by_name
 
-#: Margins d*_min every scene is planned with [m]: 0, the configured one, larger ones up to the
-#: straight path's worst error (issue 14); the candidate chosen at each is executed.
-MARGINS = (0.0, 0.0156, 0.03, 0.06, 0.10, 0.15)
+#: Margins d*_min every scene is planned with [m]: 0, the configured one, and a finer grid where
+#: the truth-trained Transformer (sha256 3620558a) separates touching plans (predicted 22-42 mm)
+#: from clear ones (61 mm and up) (issue 14, session 5; session 4 went up to 150 mm); the
+#: candidate chosen at each is executed.
+MARGINS = (0.0, 0.0156, 0.03, 0.04, 0.05, 0.06, 0.075, 0.10)
 #: Predicted d_min of the other candidates executed [m]: any a plan could send.
 WINDOW = (0.0, np.inf)
 #: Obstacle x range (x_min of the box) over the whole path, widths and tops [m].
@@ -170,6 +172,8 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
                                  found.prediction_times) - 1)]))
             if search.kind == 'candidate' and index == found.chosen:
                 chosen_at.setdefault(key, []).append(margin)
+        if search.kind == 'none':    # nothing sent (the naive path's swing reaches a box)
+            record.setdefault('refused_at', []).append(margin)
         if search.kind == 'naive':   # sent whatever its prediction: its risk is counted too
             height = round(float(search.naive.height), 6)
             naive.setdefault(height, [search.trajectory, float(search.d_min), []])[2].append(
@@ -181,10 +185,13 @@ def collect_scene(seed: int, predictor_spec: str, per_scene: int = 8,
     picked = [keys[i] for i in pick_candidates(predicted, chosen, max(per_scene, len(chosen)))]
     seeds = [seed * SEED_STRIDE + k for k in range(len(picked))]
     seeds += [seed * SEED_STRIDE + SEED_STRIDE // 2 + j for j in range(len(naive))]
-    # one batch: every candidate and naive path with its own seed (trials.execute_seeds)
-    trajectories = [pool[key][0] for key in picked] + [v[0] for v in naive.values()]
-    outcomes = execute_seeds(trajectories, cases, seeds, scene['fabric'], physics) \
-        if trajectories else []
+    # the candidates as one batch, each with its own seed (trials.execute_seeds), and the naive
+    # path apart: it lasts longer (its hold), and a batch runs every member to the longest end
+    outcomes = []
+    for trajectories, batch in (([pool[key][0] for key in picked], seeds[:len(picked)]),
+                                ([v[0] for v in naive.values()], seeds[len(picked):])):
+        if trajectories:
+            outcomes += execute_seeds(trajectories, cases, batch, scene['fabric'], physics)
     for key, exec_seed, (d_min, contact) in zip(picked, seeds, outcomes, strict=False):
         _, d_pred, length, t_min = pool[key]
         record['pairs'].append({

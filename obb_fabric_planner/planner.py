@@ -297,13 +297,35 @@ def _mm(point) -> str:
     return '(' + ', '.join(f'{v * 1000:.1f}' for v in point) + ')'
 
 
+#: The naive path's clearance above the obstacle tops [m]: the paper's configured d*_min, fixed,
+#: not the planner's prediction margin (which bounds a model's error and may be calibrated to
+#: 100 mm): the naive path's argument is geometric. In the twin ('v2', fabric A, 18 executions,
+#: issue 14) the fabric never hung more than 0.1 mm lower during the lift, move and hold than at
+#: rest, so the clearance covers the observed rest box's error only.
+NAIVE_CLEARANCE = CLEARANCE_THRESHOLD
+#: How far the fabric swings beyond its box at rest at the goal, along x, once lowered there by
+#: the naive path [m]. The move's stop leaves a slow swing (period about 2.9 s on twin 'v2',
+#: losing about a third of its amplitude a period) that the hold above the goal damps only
+#: partly; after the 3 s hold (trajectory.NAIVE_DWELL) it swung 80-149 mm past its place at
+#: rest within 3 s of the lowering (fabrics A-D, 10 executions, issue 14; a 2.5-4 s lowering:
+#: 105-114 mm). An obstacle closer than this, its top above the fabric's bottom there, is hit
+#: (the naive path touched boxes 86-96 mm from it in session 4): the naive path is then no
+#: fallback.
+NAIVE_SWING_REACH = 0.160
+
+
 @dataclass(frozen=True)
 class NaiveTransport:
-    """The naive transport: lift to `height`, move across, lower (paper V-C3) [m, base_link]."""
+    """The naive transport: lift to `height`, move across, lower (paper V-C3) [m, base_link].
+
+    swing_clear: no obstacle stands within NAIVE_SWING_REACH of the fabric at rest at the goal
+    (False: its swing after the lowering would reach one, so it is no safe fallback).
+    """
 
     height: float
     path_length: float
     waypoints: np.ndarray
+    swing_clear: bool = True
 
     def trajectory(self) -> LiftMoveLower:
         """Return the naive transport as a timed trajectory (trajectory.LiftMoveLower)."""
@@ -311,17 +333,23 @@ class NaiveTransport:
 
 
 def naive_transport(start, goal, obstacles, rest_box,
-                    clearance_threshold: float = CLEARANCE_THRESHOLD) -> NaiveTransport:
+                    clearance: float = NAIVE_CLEARANCE) -> NaiveTransport:
     """Return the lowest naive transport whose still-hanging fabric clears every obstacle top.
 
     rest_box: the fabric's box (7,) hanging at rest under `start`; the fabric is assumed to hang
     like that all the way (the naive method ignores its swing), so its lowest corner must pass
-    d*_min above the highest obstacle top.
+    `clearance` [m] above the highest obstacle top (NAIVE_CLEARANCE, not the prediction margin).
+    Its swing after the lowering is checked against the obstacles near the goal (swing_clear).
     """
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    hang = start[2] - obb_corners_3d(np.asarray(rest_box, dtype=float))[:, 2].min()
+    corners = obb_corners_3d(np.asarray(rest_box, dtype=float))
+    hang = start[2] - corners[:, 2].min()
     tops = [o.z_max for o in obstacles]
-    height = max([start[2], goal[2]] + [top + clearance_threshold + hang for top in tops])
+    height = max([start[2], goal[2]] + [top + clearance + hang for top in tops])
     waypoints = np.array([start, [start[0], start[1], height], [goal[0], goal[1], height], goal])
     length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-    return NaiveTransport(float(height), length, waypoints)
+    at_goal = corners + (goal - start)  # the fabric at rest at the goal
+    x_low, x_high, bottom = at_goal[:, 0].min(), at_goal[:, 0].max(), at_goal[:, 2].min()
+    swing_clear = all(o.z_max <= bottom or max(o.x_min - x_high, x_low - o.x_max)
+                      >= NAIVE_SWING_REACH for o in obstacles)
+    return NaiveTransport(float(height), length, waypoints, bool(swing_clear))

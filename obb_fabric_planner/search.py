@@ -19,7 +19,9 @@ trajectory.LiftMoveLower) is predicted and checked like a candidate, and its pre
 reported. The result is the shortest predicted-safe candidate, or the naive path when it is
 predicted safe and shorter, so a chosen path is never longer than the naive one. When no
 candidate is safe, `on_no_safe_candidate` decides (`FALLBACKS`): 'naive' (the default) sends the
-naive path, whose still-hanging fabric clears every top by d*_min by construction, and says
+naive path, whose still-hanging fabric clears every top by planner.NAIVE_CLEARANCE by
+construction (unless its swing after the lowering reaches an obstacle near the goal:
+planner.NAIVE_SWING_REACH; then nothing is sent), and says
 when its prediction disagrees (the shipped Transformer never saw a stop-and-lower motion and
 mispredicts the fabric's settle after it: docs/planner.md); 'naive_checked' sends it only when
 it is also predicted safe; 'fail' sends nothing. Units: SI, base_link.
@@ -91,6 +93,8 @@ def scene_box(start, goal, obstacles, rest_box, clearance_threshold: float) -> S
     Its top stays within the workspace (scene_check.WORKSPACE_MAX).
     """
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    # where the naive path would pass with the prediction margin as its clearance: a candidate
+    # must clear the tops by d*_min as predicted
     naive = naive_transport(start, goal, obstacles, rest_box, clearance_threshold)
     top = min(max(start[2] + PAPER_LIFT, naive.height + LIFT_ABOVE_NAIVE), WORKSPACE_MAX[2])
     return SearchBox((goal[0] + X_EDGE, start[0] - X_EDGE), (start[2], top), float(start[1]))
@@ -297,8 +301,7 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     if observed is None:
         observed = at_rest_observation(start, window=max(predictor.window, 1))
     observed = tuple(np.asarray(a, dtype=float) for a in observed)
-    naive = naive_transport(start, goal, obstacles, observed[0][-1],
-                            settings.clearance_threshold)
+    naive = naive_transport(start, goal, obstacles, observed[0][-1])
     rider = naive_rider(naive, settings)[2]  # the naive path rides the search's first call
     if settings.search == 'scene' and settings.planar:
         search = scene_search(predictor, start, goal, obstacles, observed, settings, progress,
@@ -311,8 +314,9 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     naive_trajectory, naive_states, naive_times, naive_d_min, naive_complete = predict_naive(
         predictor, naive, obstacles, observed, settings, rider)
     naive_safe = naive_d_min > settings.clearance_threshold
-    # Out of the robot's reach the naive path is no fallback.
-    reachable = naive.height <= WORKSPACE_MAX[2]
+    # Out of the robot's reach, or swinging into an obstacle near the goal after its
+    # lowering (planner.NAIVE_SWING_REACH), the naive path is no fallback.
+    reachable = naive.height <= WORKSPACE_MAX[2] and naive.swing_clear
     naive_safe = naive_safe and reachable
     threshold = f'd*_min = {settings.clearance_threshold * 1000:.1f} mm'
     evaluated = int(np.isfinite(search.clearance.d_min).sum())
@@ -346,7 +350,10 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
         message = (f'no candidate clears {threshold} ({count}); the closest, p_c = '
                    f'{_mm(closest.control)} mm, has d_min {search.d_min * 1000:.1f} mm; '
                    f'{naive_text}' + ('; on_no_safe_candidate: fail' if reachable else
-                                      f', above the workspace top z = {WORKSPACE_MAX[2]} m'))
+                                      f', above the workspace top z = {WORKSPACE_MAX[2]} m'
+                                      if naive.swing_clear else
+                                      ', whose swing after the lowering reaches an obstacle '
+                                      'near the goal'))
     if kind == 'naive':
         trajectory, d_min, predicted, times = (naive_trajectory, naive_d_min, naive_states,
                                                naive_times)

@@ -6,9 +6,16 @@ from test_planner_doubles import SwingPredictor
 
 from obb_fabric.cell_geometry import AT_REST, GOAL, PAPER_CASES, START
 from obb_fabric.clearance import BoxObstacle, clearance
-from obb_fabric.trajectory import LiftMoveLower
+from obb_fabric.obb import obb_corners_3d
+from obb_fabric.trajectory import NAIVE_DWELL, LiftMoveLower
 from obb_fabric_planner.candidates import grid_candidates
-from obb_fabric_planner.planner import PlannerSettings, naive_transport, plan_transport
+from obb_fabric_planner.planner import (
+    NAIVE_CLEARANCE,
+    NAIVE_SWING_REACH,
+    PlannerSettings,
+    naive_transport,
+    plan_transport,
+)
 from obb_fabric_planner.scene_check import REST_TOLERANCE, SceneError, check_obstacles
 from obb_fabric_planner.search import (
     COARSE_POINTS,
@@ -128,10 +135,33 @@ def test_the_naive_path_rides_the_first_predictor_call():
 def test_the_paper_grid_finds_no_plan_in_these_scenes_and_falls_back_to_naive(name):
     result = plan(RigidPredictor(), START, GOAL, SCENES[name],
                   settings=PlannerSettings(clearance_threshold=THRESHOLD, search='paper'))
-    assert not result.search.success and result.kind == 'naive' and result.success
+    assert not result.search.success
+    if not result.naive.swing_clear:   # a box within the naive path's swing at the goal
+        assert result.kind == 'none' and not result.success
+        assert 'swing after the lowering reaches an obstacle' in result.message
+        return
+    assert result.kind == 'naive' and result.success
     assert isinstance(result.trajectory, LiftMoveLower)
     assert result.path_length == pytest.approx(result.naive.path_length)
     assert np.isfinite(result.naive_d_min) and result.d_min == result.naive_d_min
+
+
+def test_the_naive_path_keeps_its_own_clearance_and_its_swing_off_boxes_near_the_goal():
+    # Its height is geometric (NAIVE_CLEARANCE), whatever the prediction margin.
+    for margin in (0.0, 0.05, 0.10):
+        result = plan(RigidPredictor(), START, GOAL, SCENES['higher top'],
+                      settings=PlannerSettings(clearance_threshold=margin, search='paper'))
+        assert result.naive.height == pytest.approx(
+            -1.325 + NAIVE_CLEARANCE + START[2] - obb_corners_3d(REST)[:, 2].min())
+    # The fabric at rest at the goal spans x -194..-186 mm: a box whose near face is closer
+    # than NAIVE_SWING_REACH is in the swing; one as close but below the fabric is not.
+    near = GOAL[0] + 0.064 + NAIVE_SWING_REACH
+    assert not naive_transport(START, GOAL, [BoxObstacle(near - 0.01, near + 0.1, -1.35)],
+                               REST).swing_clear
+    assert naive_transport(START, GOAL, [BoxObstacle(near + 0.01, near + 0.1, -1.35)],
+                           REST).swing_clear
+    assert naive_transport(START, GOAL, [BoxObstacle(near - 0.01, near + 0.1, -1.42)],
+                           REST).swing_clear
 
 
 def test_no_safe_candidate_fallbacks():
@@ -159,9 +189,10 @@ def test_a_swinging_fabric_gets_a_plan_never_longer_than_naive(name):
     predictor = SwingPredictor().windowed()
     result = plan(predictor, START, GOAL, SCENES[name],
                   settings=PlannerSettings(clearance_threshold=THRESHOLD))
-    assert result.success
+    # no safe candidate and a box within the naive path's swing: nothing is sent
+    assert result.success or (result.kind == 'none' and not result.naive.swing_clear)
     assert result.path_length <= result.naive.path_length + 1e-9
-    assert result.d_min > THRESHOLD or result.kind == 'naive'
+    assert result.d_min > THRESHOLD or result.kind in ('naive', 'none')
     assert np.isfinite(result.naive_d_min)
 
 
@@ -185,7 +216,7 @@ def test_lift_move_lower_timing_and_samples():
     assert positions[:, 2].max() == pytest.approx(naive.height)
     # It holds still above the goal before lowering.
     above = np.flatnonzero(np.all(np.abs(positions - naive.waypoints[2]) < 1e-9, axis=1))
-    assert times[above[-1]] - times[above[0]] == pytest.approx(1.0, abs=2e-3)
+    assert times[above[-1]] - times[above[0]] == pytest.approx(NAIVE_DWELL, abs=2e-3)
     assert np.linalg.norm(velocities, axis=1).max() <= 0.8 + 1e-6
     assert np.linalg.norm(accelerations, axis=1).max() <= 2.0 + 1e-3
     np.testing.assert_allclose(np.gradient(positions, times, axis=0), velocities, atol=2e-3)
