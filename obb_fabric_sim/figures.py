@@ -117,15 +117,16 @@ def spread_figure(path, repeats=20, physics=None) -> dict:
     return numbers
 
 
-def swing_history(fabric='A', physics=None, rate=100.0):
+def swing_history(fabric='A', physics=None, rate=100.0, after=1.0):
     """Sample the tilt theta - 90 [deg] and the lowest point's rise [mm] along case 1.
 
-    Nominal factors, no obstacle, at `rate` [Hz]: (times since motion start [s], tilt, rise).
+    Nominal factors, no obstacle, at `rate` [Hz], until `after` [s] past the stop:
+    (times since motion start [s], tilt, rise).
     """
     trajectory = make_trajectory(CASE1.paper_control)
     cell = SimCell(fabric, None, 0, variation=0.0, camera=None, endpoint=trajectory.start,
                    physics=physics)
-    times = np.arange(-REST_TIME, trajectory.duration + 1.0 + 1e-9, 1.0 / rate)
+    times = np.arange(-REST_TIME, trajectory.duration + after + 1e-9, 1.0 / rate)
     positions = trajectory.sample(times)[0]
     tilt, rise = [], []
     for t, p in zip(times, positions, strict=True):

@@ -240,12 +240,17 @@ def rest_sag(fabric='A', physics=None, duration=1.0, ny=None, dt=None) -> float:
 
 
 def case1_clearances(fabric='A', physics=None, nx=None, ny=None, dt=None) -> tuple:
-    """Table III case 1 with the paper's p_c, nominal factors: (true d_min, OBB d_min) [m]."""
+    """Table III case 1 with the paper's p_c, nominal factors: (true d_min, OBB d_min) [m].
+
+    No settling at the goal after the stop (run_trial's `settle`): there the fabric hangs
+    600 mm from case 1's box, so both figures are those of the full trial to the bit, at
+    a fifth less cost.
+    """
     case = PAPER_CASES[0]
     trajectory = make_trajectory(case.paper_control)
     cell = SimCell(fabric, case, 0, variation=0.0, camera=None, nx=nx, ny=ny, dt=dt,
                    endpoint=trajectory.start, physics=physics)
-    result = run_trial(trajectory, seed=0, cell=cell, render=False)
+    result = run_trial(trajectory, seed=0, cell=cell, render=False, settle=0.0)
     return result.min_distance, result.obb_min_distance
 
 

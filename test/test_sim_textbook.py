@@ -103,10 +103,12 @@ def test_every_bench_check_within_tolerance():
 @pytest.mark.parametrize('fabric', ['A', 'B'])
 def test_swing_along_case1_follows_the_rigid_hinged_plate(fabric):
     # The peak tilt along case 1 is the rigid hinged plate's (an ODE with the same added mass)
-    # within 15 %, and the added mass roughly doubles it against the old twin's.
+    # within 15 %, and the added mass roughly doubles it against the old twin's. Both peak
+    # during the motion (A at 1.06 s, B at 0.86 s of 1.5 s), so the swing stops at the stop.
     from obb_fabric_sim.figures import swing_history
     rigid = V.rigid_plate_swing(fabric, PHYSICS)
-    _, tilt, _ = swing_history(fabric, PHYSICS, rate=50.0)
+    _, tilt, _ = swing_history(fabric, PHYSICS, rate=50.0, after=0.0)
+    assert tilt.argmax() < len(tilt) - 1                  # a peak, not the window's end
     assert tilt.max() == pytest.approx(rigid['peak_tilt_deg'], rel=0.15)
     assert rigid['peak_tilt_deg'] > 1.6 * V.rigid_plate_swing(fabric, 'v1')['peak_tilt_deg']
 
