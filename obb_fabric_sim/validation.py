@@ -242,9 +242,9 @@ def rest_sag(fabric='A', physics=None, duration=1.0, ny=None, dt=None) -> float:
 def case1_clearances(fabric='A', physics=None, nx=None, ny=None, dt=None) -> tuple:
     """Table III case 1 with the paper's p_c, nominal factors: (true d_min, OBB d_min) [m].
 
-    No settling at the goal after the stop (run_trial's `settle`): there the fabric hangs
-    600 mm from case 1's box, so both figures are those of the full trial to the bit, at
-    a fifth less cost.
+    No settling at the goal after the stop (run_trial's `settle`): the fabric hangs there
+    over 300 mm beyond case 1's box, so both figures are the full trial's to the bit (checked
+    at the default and the doubled mesh), at a fifth less cost.
     """
     case = PAPER_CASES[0]
     trajectory = make_trajectory(case.paper_control)
