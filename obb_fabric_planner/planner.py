@@ -140,8 +140,11 @@ class Rider:
     steps are 10 windows); riding along, it shares the candidates' windows. It goes on alone
     past their horizon only while its prediction can still matter: it stops with them when one
     of them is predicted safe and shorter than it (it cannot be chosen then; its d_min is that
-    of the steps predicted, an upper bound). Only a WindowedPredictor takes riders (it stops
-    each row at its own horizon); others leave `boxes` None and the caller predicts it alone.
+    of the steps predicted, an upper bound). In a call that is not a plan's last (early_stop's
+    chunks), it also stops when every candidate of the call is unsafe, and rides the next call
+    instead: going on alone there would cost windows of batch 1 that a later call's safe,
+    shorter candidate makes useless. Only a WindowedPredictor takes riders (it stops each row at
+    its own horizon); others leave `boxes` None and the caller predicts it alone.
     """
 
     future_pv: np.ndarray
@@ -149,12 +152,14 @@ class Rider:
     boxes: np.ndarray | None = None
 
 
-def _rollout(predictor, observed, future_pv, stop, rider, lengths):
+def _rollout(predictor, observed, future_pv, stop, rider, lengths, last=True):
     """Return predictor.rollout of future_pv (B, T, 6), predicting `rider` in the same call.
 
     The rows are padded to the longer horizon (at rest at their last state); each stops at its
     own: `stop` sees only the candidates' steps up to T. lengths (B,): the candidates' path
-    lengths [m] (Rider: when the rider stops with them).
+    lengths [m] (Rider: when the rider stops with them). last: no predictor call follows in
+    this plan; else a rider whose call's candidates are all unsafe is left for the next
+    (its boxes stay None).
     """
     if rider is None or rider.boxes is not None or not isinstance(predictor, WindowedPredictor):
         return predictor.rollout(*observed, future_pv, stop=stop)
@@ -168,6 +173,7 @@ def _rollout(predictor, observed, future_pv, stop, rider, lengths):
 
     ends = np.append(np.full(count, steps), len(extra))
     predicted = [0]  # steps predicted so far (the rollout calls joint_stop once a window)
+    deferred = [False]  # the rider stopped to ride the next call
 
     def joint_stop(alive, boxes):
         begin = predicted[0]
@@ -178,15 +184,18 @@ def _rollout(predictor, observed, future_pv, stop, rider, lengths):
             return flags
         unsafe = np.asarray(stop(alive[candidates], boxes[candidates, :steps - begin]), bool)
         flags[candidates] |= unsafe
+        none_safe = unsafe.all()
         if predicted[0] >= steps:  # the candidates' last window: those not unsafe are safe
             safe = alive[candidates][~unsafe]
             if len(safe) and lengths[safe].min() < rider.path_length:
                 flags[~candidates] = True
+        if none_safe and not last:
+            flags[~candidates] = deferred[0] = True
         return flags
 
     boxes = predictor.rollout(*observed, np.concatenate([padded(future_pv), padded(extra)[None]]),
                               stop=joint_stop)
-    rider.boxes = boxes[-1, :len(extra)]
+    rider.boxes = None if deferred[0] else boxes[-1, :len(extra)]
     return boxes[:count, :steps]
 
 
@@ -215,7 +224,8 @@ def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progre
     stay NaN, its d_min is that of the steps before: clearance.RunningClearance). With
     settings.early_stop the loop ends after the first chunk holding a safe candidate; the
     candidates left out keep NaN boxes and d_min (and closest_step -1). `rider` (a Rider) is
-    predicted in the first call; lengths (B,): the candidates' path lengths [m].
+    predicted in the first call (or a later one: Rider); lengths (B,): the candidates' path
+    lengths [m].
     """
     observed_s, observed_pv = observed
     total, steps = future_pv.shape[:2]
@@ -232,7 +242,8 @@ def _evaluate(predictor, observed, future_pv, order, obstacles, settings, progre
         running = RunningClearance(observed_s[-1], len(chunk), obstacles,
                                    settings.clearance_threshold)
         boxes = _rollout(predictor, observed, future_pv[chunk],
-                         running.update if settings.prune else None, rider, lengths[chunk])
+                         running.update if settings.prune else None, rider, lengths[chunk],
+                         last=begin >= total)
         predicted[chunk, 0] = observed_s[-1]
         predicted[chunk, 1:] = boxes
         part = running.result(boxes)

@@ -131,6 +131,25 @@ def test_the_naive_path_rides_the_first_predictor_call():
         [fallback.naive_predicted[None, :1], alone], axis=1), high).d_min[0])
 
 
+def test_the_naive_path_waits_for_a_later_call_when_the_first_calls_candidates_fail():
+    # Shortest first: the first candidates of case 1 are unsafe; the naive path does not go on
+    # alone after them (10 windows of batch 1) but rides the call that finds a safe one.
+    predictor, windows = _counting(SwingPredictor().windowed())
+    settings = PlannerSettings(search='paper', early_stop=True)
+    obstacles = [box_obstacle(PAPER_CASES[0])]
+    result = plan(predictor, START, GOAL, obstacles, settings=settings)
+    evaluated = int(np.isfinite(result.search.clearance.d_min).sum())
+    assert result.kind == 'candidate' and evaluated > 1       # several predictor calls
+    assert 1 not in windows                  # never the naive path alone
+    assert not result.naive_complete         # it stopped with the safe, shorter candidate
+    every = plan(predictor, START, GOAL, obstacles, settings=PlannerSettings(search='paper'))
+    assert result.path_length == pytest.approx(every.path_length)
+    known = np.isfinite(result.naive_predicted[:, 0])
+    alone = predictor.rollout(*at_rest_observation(START, predictor.window),
+                              naive_rider(result.naive, settings)[2].future_pv[None])[0]
+    np.testing.assert_allclose(result.naive_predicted[1:][known[1:]], alone[known[1:]])
+
+
 @pytest.mark.parametrize('name', ['near the goal', 'two', 'higher top'])
 def test_the_paper_grid_finds_no_plan_in_these_scenes_and_falls_back_to_naive(name):
     result = plan(RigidPredictor(), START, GOAL, SCENES[name],
