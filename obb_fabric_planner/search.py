@@ -295,13 +295,15 @@ def plan(predictor, start, goal, obstacles, observed=None, settings: PlannerSett
     if settings.on_no_safe_candidate not in FALLBACKS:
         raise ValueError(f'on_no_safe_candidate must be one of {FALLBACKS}, '
                          f'got {settings.on_no_safe_candidate!r}')
-    # The closest unsafe candidate's exact d_min matters only when it is the result.
-    settings = replace(settings, exact_closest=settings.on_no_safe_candidate == 'fail')
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     if observed is None:
         observed = at_rest_observation(start, window=max(predictor.window, 1))
     observed = tuple(np.asarray(a, dtype=float) for a in observed)
     naive = naive_transport(start, goal, obstacles, observed[0][-1])
+    # The closest unsafe candidate's exact d_min (and boxes) matter only when it is the result:
+    # no fallback, or a naive path that is none (out of reach, or swinging into a box)
+    settings = replace(settings, exact_closest=settings.on_no_safe_candidate == 'fail' or not (
+        naive.swing_clear and naive.height <= WORKSPACE_MAX[2]))
     rider = naive_rider(naive, settings)[2]  # the naive path rides the search's first call
     if settings.search == 'scene' and settings.planar:
         search = scene_search(predictor, start, goal, obstacles, observed, settings, progress,

@@ -51,16 +51,18 @@ def test_the_main_job_with_two_obstacles_given_on_the_command_line(tmp_path):
     from obb_fabric_app.cli import main
     report_path = tmp_path / 'demo.json'
     # The shipped model: a box near the start and one mid-path, which no candidate of the
-    # family clears (docs/planner.md): the naive path goes, and touches nothing.
-    code = main(['demo', '--obstacle', '0.17,0.38,-1.40', '--obstacle', '-0.05,0.10,-1.35',
+    # family clears by the calibrated margin (docs/planner.md): the naive path goes, and touches
+    # nothing (the mid-path box 186 mm from the goal's fabric, beyond the naive path's swing;
+    # at -0.05 m it would be within it and nothing would be sent: planner.NAIVE_SWING_REACH).
+    code = main(['demo', '--obstacle', '0.17,0.38,-1.40', '--obstacle', '0.0,0.12,-1.35',
                  '--plot', str(tmp_path / 'two.png'), '--json', str(report_path),
                  '--timeout', '200'])
     report = json.loads(report_path.read_text())
     assert code == 0, report['message']
     assert len(report['obstacles']) == 2                # both detected from the camera
-    assert sorted(round(o[0], 2) for o in report['obstacles']) == [-0.05, 0.17]
+    assert sorted(round(o[0], 2) for o in report['obstacles']) == [0.0, 0.17]
     # each box its own extent: the lower box's face once widened the mid-path top to 375 mm
-    assert sorted(round(o[1], 2) for o in report['obstacles']) == [0.10, 0.38]
+    assert sorted(round(o[1], 2) for o in report['obstacles']) == [0.12, 0.38]
     assert report['success'] and report['contact'] is False
     assert report['kind'] in ('candidate', 'naive')
     # the node's default margin: the shipped model's calibration (issue 14), or the configured

@@ -158,6 +158,8 @@ def test_the_paper_grid_finds_no_plan_in_these_scenes_and_falls_back_to_naive(na
     if not result.naive.swing_clear:   # a box within the naive path's swing at the goal
         assert result.kind == 'none' and not result.success
         assert 'swing after the lowering reaches an obstacle' in result.message
+        # the closest candidate is the result: predicted in full (the node draws its boxes)
+        assert np.isfinite(result.predicted).all() and result.search.clearance.complete.all()
         return
     assert result.kind == 'naive' and result.success
     assert isinstance(result.trajectory, LiftMoveLower)
