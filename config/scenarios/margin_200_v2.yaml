@@ -1,4 +1,6 @@
-# issue 19: margin_200.yaml with the margin the protocol chose on twin v2 (2 x 7.0 mm = 13.9 mm)
+# issue 19: margin_200.yaml with the margin the protocol (paper_table3.yaml's 'auto') chose on twin
+# v2 with the shipped truth-trained Transformer 3620558a: 2 x 6.9 mm = 13.8 mm (session 5; with
+# a77fd04d, session 4: 13.9 mm)
 # Over 200 executions with the margin the paper's protocol chose (obb-fabric trials with
 # paper_table3.yaml: d*_min = 2 x the largest std of the observed d_min at d*_min = 0):
 # Table III's obstacles and two more placements of obstacle A and B, 40 executions each.
@@ -7,4 +9,4 @@ fabric: A
 predictor: models/obb_transformer.pt
 trials: 40
 seed: 5000
-margins: [0.0139]
+margins: [0.013811]
