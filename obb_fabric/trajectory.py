@@ -206,7 +206,7 @@ class TransportTrajectory:
 #: stop leaves a slow swing (about 2.9 s a period on twin 'v2'); after a 1 s hold the fabric
 #: is lowered into its first back-swing, 167-217 mm toward the start past its place at rest
 #: (fabrics A-D; it touched boxes near the goal in session 4), after a 3 s hold that peak
-#: passes above the boxes and the next reaches 80-149 mm (issue 14; the planner keeps the
+#: passes above the boxes and the next reaches 79-149 mm (issue 14; the planner keeps the
 #: naive path off boxes within planner.NAIVE_SWING_REACH of the goal).
 NAIVE_SPEED = 0.8
 NAIVE_ACCELERATION = 2.0

@@ -317,8 +317,8 @@ NAIVE_CLEARANCE = CLEARANCE_THRESHOLD
 #: How far the fabric swings beyond its box at rest at the goal, along x, once lowered there by
 #: the naive path [m]. The move's stop leaves a slow swing (period about 2.9 s on twin 'v2',
 #: losing about a third of its amplitude a period) that the hold above the goal damps only
-#: partly; after the 3 s hold (trajectory.NAIVE_DWELL) it swung 80-149 mm past its place at
-#: rest within 3 s of the lowering (fabrics A-D, 10 executions, issue 14; a 2.5-4 s lowering:
+#: partly; after the 3 s hold (trajectory.NAIVE_DWELL) it swung 79-149 mm past its place at
+#: rest within 3 s of the lowering (fabrics A-D, 12 executions, issue 14; a 2.5-4 s lowering:
 #: 105-114 mm). An obstacle closer than this, its top above the fabric's bottom there, is hit
 #: (the naive path touched boxes 86-96 mm from it in session 4): the naive path is then no
 #: fallback.
