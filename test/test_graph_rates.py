@@ -56,7 +56,7 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
         assert wait_until(lambda: predictor.count_subscribers('/fabric/predicted') >= 1
                           and boxes.get_subscription_count() >= 1
                           and endpoints.get_subscription_count() >= 1, 10.0, period=0.05)
-        for _loop in range(2):   # the same stamps twice: a looped bag jumps back in time
+        for loop in range(2):   # the same stamps twice: a looped bag jumps back in time
             for t in (t0 - 0.05, t0 - 0.03):   # the robot's state streams before the boxes
                 endpoints.publish(_endpoint(t))
             time.sleep(0.2)
@@ -66,6 +66,11 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
                 endpoints.publish(_endpoint(t + 0.01))
                 boxes.publish(obb_to_msg(state, seconds_stamp(t)))
                 time.sleep(CAMERA_PERIOD)
+                if not slow_rollout and k >= window - 1:
+                    # A rollout that keeps up: the next box waits for this one's prediction, so
+                    # that a host stall (a loaded CI machine) cannot make it one that lags.
+                    due_so_far = loop * (count - window + 1) + k - window + 2
+                    wait_until(lambda n=due_so_far: len(series) >= n, 5.0, period=0.005)
             time.sleep(1.0 + 2 * slow_rollout)
     finally:
         executor.shutdown()
