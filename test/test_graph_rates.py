@@ -52,6 +52,7 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
     endpoints = probe.create_publisher(EndpointState, '/robot/endpoint', RELIABLE_QOS)
     state = at_rest_observation(START, 1)[0][0]
     t0, count, window = 500.0, 20, predictor.window
+    last = seconds_stamp(t0 + (count - 1) * CAMERA_PERIOD)   # each loop's last box
     try:
         assert wait_until(lambda: predictor.count_subscribers('/fabric/predicted') >= 1
                           and boxes.get_subscription_count() >= 1
@@ -71,7 +72,9 @@ def test_every_box_after_the_first_l_gets_a_prediction_and_none_is_lost(slow_rol
                     # that a host stall (a loaded CI machine) cannot make it one that lags.
                     due_so_far = loop * (count - window + 1) + k - window + 2
                     wait_until(lambda n=due_so_far: len(series) >= n, 5.0, period=0.005)
-            time.sleep(1.0 + 2 * slow_rollout)
+            # The loop's last box gets its prediction (then every earlier one is in too), however
+            # slow the host: a fixed sleep lost it on a loaded CI machine.
+            wait_until(lambda n=loop + 1: sum(s.header.stamp == last for s in series) >= n, 10.0)
     finally:
         executor.shutdown()
         for node in (predictor, probe):
