@@ -106,7 +106,7 @@ def run(model: str = '', threads: int = 1, seed: int = 7, precision: str = 'bflo
     monitor = Monitor(predictor, MonitorSettings(margin=margin))
     bridge = BridgeParams()
     limits, cycle = bridge.motion_limits(), bridge.cycle_period
-    queued = bridge.buffer_lead + 1 if bridge.stream_mode == 'buffered' else 1
+    queued = bridge.poses_ahead()
     running = make_trajectory(*tail_samples(motion, 0.0, cycle))
     stream = plan_stream(running, START, limits, cycle)
     rows = {'monitor': [], 'full replan': []}

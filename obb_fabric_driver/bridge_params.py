@@ -105,17 +105,22 @@ class BridgeParams(Settings):
     splice_timeout: float = _param(0.5, 's', 'how long a splice request waits for the stream '
                                    'to take it', 1e-3, 10.0)
 
+    def poses_ahead(self) -> int:
+        """Return the poses sent and not yet run by the arm [count].
+
+        Buffered: its buffer_lead queued + the one in flight; sync: the one in flight.
+        """
+        return self.buffer_lead + 1 if self.stream_mode == 'buffered' else 1
+
     def splice_margin(self) -> float:
         """Return how far ahead of where the arm is a splice point must lie to be taken [s].
 
-        The poses this bridge has sent and the arm has not yet reached (buffered: its
-        buffer_lead queued + the one in flight; sync: the one in flight), its
+        The poses this bridge has sent and the arm has not yet reached (poses_ahead), its
         splice_lead_cycles, and SPLICE_REQUEST_CYCLES for the request to reach the streaming
         loop: 88 ms for the buffered default, 40 ms synchronous (the twin). The motion
         monitor's splice_margin defaults to this.
         """
-        queued = self.buffer_lead + 1 if self.stream_mode == 'buffered' else 1
-        cycles = queued + self.splice_lead_cycles + SPLICE_REQUEST_CYCLES
+        cycles = self.poses_ahead() + self.splice_lead_cycles + SPLICE_REQUEST_CYCLES
         return round(cycles * self.cycle_period, 9)
 
     def session_config(self) -> SessionConfig:
